@@ -1,0 +1,397 @@
+//! Least-squares fits: (τ, t0) of any fusion law to contact-angle series; (a0, λa) to volume data;
+//! (b0, λb) to length data; and the direct time-unit fit of a simulation onto an experiment
+//! (section 2.4.4). Every parameter has a standard error.
+//!
+//! Residuals are taken in the space the data were measured in (sin²θ, sin θ, or θ): no arcsin of
+//! a measured value is ever taken, so the ambiguity of sin θ past π/2 (contracting cylinders, the
+//! smaller sphere of an uneven pair) does not arise.
+
+use crate::error::{FusionError, Result};
+use crate::lsq;
+use crate::model::{FusionModel, ModelState};
+use crate::relaxation::Relaxation;
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+/// What a series measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observable {
+    /// sin²θ = (r/R)², Eq. 2.24.
+    Sin2Theta,
+    /// sin θ = r/R, Eq. 2.41.
+    SinTheta,
+    ThetaRad,
+    ThetaDeg,
+}
+
+/// Which aggregate's angle: the larger (θ1) or the smaller (θ2) of an uneven pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Aggregate {
+    #[default]
+    Larger,
+    Smaller,
+}
+
+impl Observable {
+    pub fn of_angle(self, theta: f64) -> f64 {
+        match self {
+            Observable::Sin2Theta => theta.sin().powi(2),
+            Observable::SinTheta => theta.sin(),
+            Observable::ThetaRad => theta,
+            Observable::ThetaDeg => theta.to_degrees(),
+        }
+    }
+
+    pub fn of_state(self, state: &ModelState, aggregate: Aggregate) -> f64 {
+        self.of_angle(match aggregate {
+            Aggregate::Larger => state.theta1,
+            Aggregate::Smaller => state.theta2,
+        })
+    }
+}
+
+/// One measured series: times, values, optional one-sigma errors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub t: Vec<f64>,
+    pub y: Vec<f64>,
+    pub sigma: Option<Vec<f64>>,
+    pub observable: Observable,
+    pub aggregate: Aggregate,
+}
+
+impl Series {
+    pub fn validate(&self, max_points: usize) -> Result<()> {
+        let n = self.t.len();
+        if n != self.y.len() {
+            return Err(FusionError::Series(format!("{n} times but {} values", self.y.len())));
+        }
+        if n > max_points {
+            return Err(FusionError::Series(format!("{n} points exceed the limit {max_points}")));
+        }
+        if let Some(s) = &self.sigma {
+            if s.len() != n {
+                return Err(FusionError::Series(format!("{n} values but {} errors", s.len())));
+            }
+            if s.iter().any(|&e| !(e.is_finite() && e > 0.0)) {
+                return Err(FusionError::Series("errors must be finite and > 0".into()));
+            }
+        }
+        if self.t.iter().chain(&self.y).any(|v| !v.is_finite()) {
+            return Err(FusionError::Series("times and values must be finite".into()));
+        }
+        Ok(())
+    }
+
+    /// Mean ± standard deviation over replicate series measured at the same times (as in
+    /// Figs 2.11 and 2.13). With a single replicate the errors are left out.
+    pub fn from_replicates(
+        t: Vec<f64>,
+        replicates: &[Vec<f64>],
+        observable: Observable,
+        aggregate: Aggregate,
+    ) -> Result<Series> {
+        let n = t.len();
+        if replicates.is_empty() || replicates.iter().any(|r| r.len() != n) {
+            return Err(FusionError::Series(format!(
+                "every replicate needs {n} values, one per time"
+            )));
+        }
+        let m = replicates.len() as f64;
+        let mean: Vec<f64> =
+            (0..n).map(|i| replicates.iter().map(|r| r[i]).sum::<f64>() / m).collect();
+        let sigma = (replicates.len() > 1).then(|| {
+            (0..n)
+                .map(|i| {
+                    let var = replicates.iter().map(|r| (r[i] - mean[i]).powi(2)).sum::<f64>()
+                        / (m - 1.0);
+                    var.sqrt().max(1e-12)
+                })
+                .collect()
+        });
+        Ok(Series { t, y: mean, sigma, observable, aggregate })
+    }
+}
+
+/// A fitted parameter with its standard error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub error: f64,
+}
+
+/// Goodness of fit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Goodness {
+    /// Σ (residual/σ)² (σ = 1 without errors).
+    pub chi_square: f64,
+    pub degrees_of_freedom: usize,
+    pub reduced_chi_square: f64,
+    /// RMS of the raw residuals.
+    pub rms_residual: f64,
+    /// 1 − SSR/SST on the raw values.
+    pub r_squared: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FusionFit {
+    pub tau: Estimate,
+    /// None when t0 was held fixed.
+    pub t0: Option<Estimate>,
+    pub t0_value: f64,
+    pub goodness: Goodness,
+}
+
+/// Options of the (τ, t0) fit.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FitOptions {
+    /// Hold t0 at this value instead of fitting it.
+    pub fixed_t0: Option<f64>,
+    pub initial_tau: Option<f64>,
+    pub initial_t0: Option<f64>,
+}
+
+fn goodness(series: &[&Series], raw: &[f64], weighted: &DVector<f64>, params: usize) -> Goodness {
+    let values: Vec<f64> = series.iter().flat_map(|s| s.y.iter().copied()).collect();
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let sst: f64 = values.iter().map(|v| (v - mean).powi(2)).sum();
+    let ssr: f64 = raw.iter().map(|r| r * r).sum();
+    let dof = n.saturating_sub(params);
+    let chi_square = weighted.norm_squared();
+    Goodness {
+        chi_square,
+        degrees_of_freedom: dof,
+        reduced_chi_square: chi_square / dof.max(1) as f64,
+        rms_residual: (ssr / n as f64).sqrt(),
+        r_squared: if sst > 0.0 { 1.0 - ssr / sst } else { 0.0 },
+    }
+}
+
+/// Raw residuals model − data for all series, in order.
+fn fusion_residuals(model: &FusionModel, series: &[&Series], tau: f64, t0: f64) -> Result<Vec<f64>> {
+    let mut out = Vec::new();
+    for s in series {
+        let states = model.states(&s.t, tau, t0)?;
+        out.extend(states.iter().zip(&s.y).map(|(st, y)| s.observable.of_state(st, s.aggregate) - y));
+    }
+    Ok(out)
+}
+
+fn weights(series: &[&Series]) -> (Vec<f64>, bool) {
+    let has_errors = series.iter().all(|s| s.sigma.is_some());
+    let w = series
+        .iter()
+        .flat_map(|s| match (&s.sigma, has_errors) {
+            (Some(e), true) => e.iter().map(|e| 1.0 / e).collect::<Vec<_>>(),
+            _ => vec![1.0; s.t.len()],
+        })
+        .collect();
+    (w, has_errors)
+}
+
+/// Fits τ and t0 (or τ alone) of `model` to one or more series.
+pub fn fit_fusion(model: &FusionModel, series: &[Series], options: FitOptions) -> Result<FusionFit> {
+    if series.is_empty() {
+        return Err(FusionError::Series("no series to fit".into()));
+    }
+    for s in series {
+        s.validate(usize::MAX)?;
+    }
+    let refs: Vec<&Series> = series.iter().collect();
+    let (w, has_errors) = weights(&refs);
+    let all_t: Vec<f64> = series.iter().flat_map(|s| s.t.iter().copied()).collect();
+    let t_min = all_t.iter().copied().fold(f64::INFINITY, f64::min);
+    let t_max = all_t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let span = (t_max - t_min).max(1e-12);
+    let weighted = |tau: f64, t0: f64| -> Result<DVector<f64>> {
+        let raw = fusion_residuals(model, &refs, tau, t0)?;
+        Ok(DVector::from_iterator(raw.len(), raw.iter().zip(&w).map(|(r, w)| r * w)))
+    };
+    // Start from the best point of a coarse grid over ln τ and t0, unless given.
+    let (tau_start, t0_start) = match (options.initial_tau, options.initial_t0.or(options.fixed_t0)) {
+        (Some(tau), Some(t0)) => (tau, t0),
+        (tau_given, t0_given) => {
+            let mut best = (f64::INFINITY, span, t_min);
+            let taus: Vec<f64> = match tau_given {
+                Some(t) => vec![t],
+                None => (0..25).map(|k| span * 10f64.powf(-2.0 + 3.0 * k as f64 / 24.0)).collect(),
+            };
+            let t0s: Vec<f64> = match t0_given {
+                Some(t) => vec![t],
+                None => (0..9).map(|k| t_min - span * (k as f64 / 8.0 - 0.25)).collect(),
+            };
+            for &tau in &taus {
+                for &t0 in &t0s {
+                    if let Ok(r) = weighted(tau, t0) {
+                        let ssr = r.norm_squared();
+                        if ssr < best.0 {
+                            best = (ssr, tau, t0);
+                        }
+                    }
+                }
+            }
+            (best.1, best.2)
+        }
+    };
+    let tau_step = 1e-6;
+    let t0_step = 1e-6 * span;
+    let fit = match options.fixed_t0 {
+        Some(t0) => lsq::minimize(|p| weighted(p[0].exp(), t0), &[tau_start.ln()], &[tau_step])?,
+        None => lsq::minimize(
+            |p| weighted(p[0].exp(), p[1]),
+            &[tau_start.ln(), t0_start],
+            &[tau_step, t0_step],
+        )?,
+    };
+    let errors = fit.standard_errors(!has_errors);
+    let tau = fit.params[0].exp();
+    let t0_value = options.fixed_t0.unwrap_or_else(|| fit.params[1]);
+    let raw = fusion_residuals(model, &refs, tau, t0_value)?;
+    let weighted_res = weighted(tau, t0_value)?;
+    Ok(FusionFit {
+        // σ_τ = τ σ_lnτ (delta method).
+        tau: Estimate { value: tau, error: tau * errors[0] },
+        t0: options.fixed_t0.is_none().then(|| Estimate { value: t0_value, error: errors[1] }),
+        t0_value,
+        goodness: goodness(&refs, &raw, &weighted_res, fit.params.len()),
+    })
+}
+
+/// A fitted relaxation law x(t) = x∞ + (1 − x∞)e^{−λt}.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RelaxationFit {
+    /// a0 or b0.
+    pub final_value: Estimate,
+    /// λ (inverse time).
+    pub rate: Estimate,
+    /// 1/λ (time), error by the delta method.
+    pub relaxation_time: Estimate,
+    pub goodness: Goodness,
+}
+
+impl RelaxationFit {
+    pub fn law(&self) -> Relaxation {
+        Relaxation { final_value: self.final_value.value, rate: self.rate.value }
+    }
+}
+
+/// Fits a relaxation law to (t, value) with value = x(t)^power: power 3 for volume data V/V0 = a³
+/// (Eq. 2.19), 1 for length data L/L0 = z (Eq. 2.42) or for R_s/R_s0 = a. Times from the series'
+/// own origin (the first measurement of V0 or L0 at t = 0).
+pub fn fit_relaxation(t: &[f64], value: &[f64], sigma: Option<&[f64]>, power: i32) -> Result<RelaxationFit> {
+    let series = Series {
+        t: t.to_vec(),
+        y: value.to_vec(),
+        sigma: sigma.map(|s| s.to_vec()),
+        observable: Observable::ThetaRad,
+        aggregate: Aggregate::Larger,
+    };
+    series.validate(usize::MAX)?;
+    if t.len() < 3 {
+        return Err(FusionError::Series("a relaxation law needs at least 3 points".into()));
+    }
+    let w: Vec<f64> = match sigma {
+        Some(s) => s.iter().map(|e| 1.0 / e).collect(),
+        None => vec![1.0; t.len()],
+    };
+    let span = t.iter().copied().fold(0.0, f64::max).max(1e-12);
+    // Parameters: x∞ and ln λ.
+    let raw = |p: &DVector<f64>| -> Vec<f64> {
+        let law = Relaxation { final_value: p[0], rate: p[1].exp() };
+        t.iter().zip(value).map(|(&t, &v)| law.value(t).powi(power) - v).collect()
+    };
+    let residual = |p: &DVector<f64>| -> Result<DVector<f64>> {
+        Ok(DVector::from_iterator(t.len(), raw(p).iter().zip(&w).map(|(r, w)| r * w)))
+    };
+    // Initial guess: the last value as the plateau, the mid-span as the relaxation time.
+    let last = value.last().copied().unwrap_or(1.0).max(1e-6).powf(1.0 / power as f64);
+    let mut best = (f64::INFINITY, [last, (2.0 / span).ln()]);
+    for k in 0..20 {
+        for x_inf in [0.5 * last, last, (last + 1.0) / 2.0, 0.9 * last] {
+            let p = DVector::from_vec(vec![x_inf, (10f64.powf(-1.0 + 3.0 * k as f64 / 19.0) / span).ln()]);
+            let ssr = residual(&p)?.norm_squared();
+            if ssr < best.0 {
+                best = (ssr, [p[0], p[1]]);
+            }
+        }
+    }
+    let fit = lsq::minimize(residual, &best.1, &[1e-7, 1e-6])?;
+    let errors = fit.standard_errors(sigma.is_none());
+    let rate = fit.params[1].exp();
+    let raw_res = raw(&fit.params);
+    let weighted = residual(&fit.params)?;
+    Ok(RelaxationFit {
+        final_value: Estimate { value: fit.params[0], error: errors[0] },
+        rate: Estimate { value: rate, error: rate * errors[1] },
+        relaxation_time: Estimate { value: 1.0 / rate, error: errors[1] / rate },
+        goodness: goodness(&[&series], &raw_res, &weighted, 2),
+    })
+}
+
+/// The direct time-unit fit of section 2.4.4: experiment θ_E(t) ≈ θ_S((t − shift)/T), with the
+/// simulation series interpolated linearly (held at its end values outside its range). Returns T
+/// (experiment time unit per simulation time unit) and the shift (experiment time unit).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimeUnitFit {
+    pub time_unit: Estimate,
+    pub shift: Estimate,
+    pub goodness: Goodness,
+}
+
+pub fn fit_time_unit(simulation: &Series, experiment: &Series, initial_time_unit: f64) -> Result<TimeUnitFit> {
+    simulation.validate(usize::MAX)?;
+    experiment.validate(usize::MAX)?;
+    if simulation.observable != experiment.observable {
+        return Err(FusionError::Series("simulation and experiment must measure the same observable".into()));
+    }
+    if simulation.t.len() < 2 || simulation.t.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(FusionError::Series("simulation times must increase".into()));
+    }
+    let sim_at = |t: f64| -> f64 {
+        let (ts, ys) = (&simulation.t, &simulation.y);
+        let k = ts.partition_point(|&x| x < t);
+        if k == 0 {
+            ys[0]
+        } else if k >= ts.len() {
+            ys[ts.len() - 1]
+        } else {
+            let f = (t - ts[k - 1]) / (ts[k] - ts[k - 1]);
+            ys[k - 1] + f * (ys[k] - ys[k - 1])
+        }
+    };
+    let (w, has_errors) = weights(&[experiment]);
+    let raw = |p: &DVector<f64>| -> Vec<f64> {
+        let unit = p[0].exp();
+        experiment.t.iter().zip(&experiment.y).map(|(&t, &y)| sim_at((t - p[1]) / unit) - y).collect()
+    };
+    let residual = |p: &DVector<f64>| -> Result<DVector<f64>> {
+        Ok(DVector::from_iterator(experiment.t.len(), raw(p).iter().zip(&w).map(|(r, w)| r * w)))
+    };
+    let span_e = experiment.t.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - experiment.t.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut best = (f64::INFINITY, [initial_time_unit.ln(), 0.0]);
+    for k in 0..41 {
+        let unit = initial_time_unit * 10f64.powf(-1.0 + k as f64 / 20.0);
+        for j in 0..21 {
+            let shift = span_e * (j as f64 / 10.0 - 1.0);
+            let p = DVector::from_vec(vec![unit.ln(), shift]);
+            let ssr = residual(&p)?.norm_squared();
+            if ssr < best.0 {
+                best = (ssr, [p[0], p[1]]);
+            }
+        }
+    }
+    let fit = lsq::minimize(residual, &best.1, &[1e-6, 1e-6 * span_e.max(1e-9)])?;
+    let errors = fit.standard_errors(!has_errors);
+    let unit = fit.params[0].exp();
+    let raw_res = raw(&fit.params);
+    let weighted = residual(&fit.params)?;
+    Ok(TimeUnitFit {
+        time_unit: Estimate { value: unit, error: unit * errors[0] },
+        shift: Estimate { value: fit.params[1], error: errors[1] },
+        goodness: goodness(&[experiment], &raw_res, &weighted, 2),
+    })
+}

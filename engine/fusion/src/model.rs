@@ -1,0 +1,169 @@
+//! One type for every fusion law, so fits, effective times and the service treat them alike.
+
+use crate::cylinders::{ConservingCylinders, ContractingCylinders};
+use crate::error::Result;
+use crate::relaxation::Relaxation;
+use crate::spheres::{SpherePair, check_tau};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Geometry {
+    Spheres,
+    Cylinders,
+}
+
+/// The shape at one instant. For cylinders θ2 = θ1 and R2 = R1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModelState {
+    /// Δt = t − t0.
+    pub dt: f64,
+    pub theta1: f64,
+    pub theta2: f64,
+    pub radius1_ratio: f64,
+    pub radius2_ratio: f64,
+    /// r/R10.
+    pub neck_ratio: f64,
+    /// L/L0 (1 for spheres).
+    pub length_ratio: f64,
+    /// V/V0 = a³.
+    pub volume_ratio: f64,
+}
+
+impl ModelState {
+    /// The reported curve of the larger aggregate: sin²θ1 (spheres, Eq. 2.24) or sin θ (cylinders,
+    /// Eq. 2.41).
+    pub fn reported(&self, geometry: Geometry) -> f64 {
+        reported_curve(geometry, self.theta1)
+    }
+}
+
+pub fn reported_curve(geometry: Geometry, theta: f64) -> f64 {
+    match geometry {
+        Geometry::Spheres => theta.sin().powi(2),
+        Geometry::Cylinders => theta.sin(),
+    }
+}
+
+#[derive(Debug, Clone)]
+pub enum FusionModel {
+    Spheres(SpherePair),
+    ConservingCylinders(ConservingCylinders),
+    ContractingCylinders(ContractingCylinders),
+}
+
+/// Numerical settings: table cells of the separable laws, ODE tolerance of contracting cylinders.
+#[derive(Debug, Clone, Copy)]
+pub struct Accuracy {
+    pub table_cells: usize,
+    pub ode_tolerance: f64,
+}
+
+impl Default for Accuracy {
+    fn default() -> Self {
+        Accuracy {
+            table_cells: crate::separable::DEFAULT_CELLS,
+            ode_tolerance: crate::cylinders::DEFAULT_TOLERANCE,
+        }
+    }
+}
+
+impl FusionModel {
+    /// Spheres with radius ratio b and volume law a(t) (Relaxation::NONE conserves volume).
+    pub fn spheres(b: f64, volume: Relaxation, accuracy: Accuracy) -> Result<Self> {
+        Ok(FusionModel::Spheres(SpherePair::new(b, volume, accuracy.table_cells)?))
+    }
+
+    /// Even cylinders with volume law a(t) and length law z(t).
+    pub fn cylinders(volume: Relaxation, length: Relaxation, accuracy: Accuracy) -> Result<Self> {
+        if volume.is_constant() && length.is_constant() {
+            Ok(FusionModel::ConservingCylinders(ConservingCylinders::new(accuracy.table_cells)?))
+        } else {
+            Ok(FusionModel::ContractingCylinders(ContractingCylinders::new(
+                volume,
+                length,
+                accuracy.ode_tolerance,
+            )?))
+        }
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        match self {
+            FusionModel::Spheres(_) => Geometry::Spheres,
+            _ => Geometry::Cylinders,
+        }
+    }
+
+    /// The same geometry (same b) with volume and length conserved: the law behind τ* and τ_c*.
+    pub fn conserving(&self, accuracy: Accuracy) -> Result<FusionModel> {
+        match self {
+            FusionModel::Spheres(pair) => {
+                FusionModel::spheres(pair.radius_ratio_b(), Relaxation::NONE, accuracy)
+            }
+            _ => FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, accuracy),
+        }
+    }
+
+    /// States at times `t` for fusion time τ and onset t0.
+    pub fn states(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<ModelState>> {
+        check_tau(tau)?;
+        if !t0.is_finite() {
+            return Err(crate::FusionError::Parameter {
+                name: "t0",
+                value: t0,
+                allowed: "finite",
+            });
+        }
+        let dts = t.iter().map(|&t| t - t0);
+        match self {
+            FusionModel::Spheres(pair) => {
+                let law = pair.volume_law();
+                Ok(dts
+                    .map(|dt| {
+                        let s = pair.state(dt, tau);
+                        ModelState {
+                            dt,
+                            theta1: s.theta1,
+                            theta2: s.theta2,
+                            radius1_ratio: s.radius1_ratio,
+                            radius2_ratio: s.radius2_ratio,
+                            neck_ratio: s.neck_ratio,
+                            length_ratio: 1.0,
+                            volume_ratio: law.value(dt).powi(3),
+                        }
+                    })
+                    .collect())
+            }
+            FusionModel::ConservingCylinders(law) => Ok(dts
+                .map(|dt| cylinder_state(dt, law.state(dt, tau), 1.0))
+                .collect()),
+            FusionModel::ContractingCylinders(law) => {
+                let dt_end = t.iter().map(|&t| t - t0).fold(0.0, f64::max);
+                let solution = law.solve(tau, dt_end)?;
+                let volume = law.volume_law();
+                Ok(dts
+                    .map(|dt| cylinder_state(dt, solution.state(dt), volume.value(dt).powi(3)))
+                    .collect())
+            }
+        }
+    }
+
+    /// The reported curve (sin²θ1 or sin θ) at times `t`.
+    pub fn reported(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<f64>> {
+        let g = self.geometry();
+        Ok(self.states(t, tau, t0)?.iter().map(|s| s.reported(g)).collect())
+    }
+}
+
+fn cylinder_state(dt: f64, s: crate::cylinders::CylinderPairState, volume_ratio: f64) -> ModelState {
+    ModelState {
+        dt,
+        theta1: s.theta,
+        theta2: s.theta,
+        radius1_ratio: s.radius_ratio,
+        radius2_ratio: s.radius_ratio,
+        neck_ratio: s.neck_ratio,
+        length_ratio: s.length_ratio,
+        volume_ratio,
+    }
+}
