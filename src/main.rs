@@ -1,1 +1,280 @@
-fn main() {}
+//! cpdmd: a REST service that runs scientific engines as jobs.
+//!
+//! `cpdmd serve` (the default) runs the HTTP API, the worker pool and the web page;
+//! `cpdmd run JOB.json` runs one job without a server.
+
+mod api;
+mod jobs;
+mod plots;
+mod store;
+
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use clap::{Args, Parser, Subcommand};
+
+use jobs::kind::Limits;
+use jobs::registry::Registry;
+use jobs::worker::Queue;
+use store::Store;
+
+#[derive(Parser)]
+#[command(name = "cpdmd", version, about = "Runs scientific engines as jobs behind a REST API")]
+#[command(args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Options of `serve`, which runs when no subcommand is given.
+    #[command(flatten)]
+    serve: ServeArgs,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the API and the web page (the default).
+    Serve(ServeArgs),
+    /// Run one job without a server, writing its artifacts into a directory.
+    Run(RunArgs),
+}
+
+#[derive(Args, Clone)]
+struct LimitArgs {
+    /// Largest number of points in any series of a spec.
+    #[arg(long, env = "CPDMD_MAX_SERIES_POINTS", default_value = "100000", value_parser = parse_count)]
+    max_series_points: usize,
+    /// Largest job size (kind-defined: grid cells, steps, ...).
+    #[arg(long, env = "CPDMD_MAX_JOB_SIZE", default_value = "1e6", value_parser = parse_count)]
+    max_job_size: usize,
+    /// Threads of the compute pool (default: all cores).
+    #[arg(long, env = "CPDMD_THREADS")]
+    threads: Option<usize>,
+}
+
+#[derive(Args, Clone)]
+struct ServeArgs {
+    /// Address to listen on. Beyond loopback, CPDMD_TOKEN must be set.
+    #[arg(long, env = "CPDMD_ADDR", default_value = "127.0.0.1:8080")]
+    addr: String,
+    /// Data directory: the database and the job directories.
+    #[arg(long, env = "CPDMD_DATA", default_value = "./var")]
+    data: PathBuf,
+    /// Jobs that run at the same time.
+    #[arg(long, env = "CPDMD_WORKERS", default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
+    workers: u16,
+    /// Largest request body, in bytes.
+    #[arg(long, env = "CPDMD_MAX_BODY_BYTES", default_value = "1048576", value_parser = parse_count)]
+    max_body_bytes: usize,
+    #[command(flatten)]
+    limits: LimitArgs,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// The job spec (JSON file; `-` reads stdin).
+    job: PathBuf,
+    /// Output directory (default: ./run-<kind>-<unix time>). Rerunning into the same directory
+    /// resumes from the checkpoint a kind saved there.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    limits: LimitArgs,
+}
+
+/// A count written as an integer or in scientific notation (`1e6`).
+fn parse_count(s: &str) -> Result<usize, String> {
+    if let Ok(n) = s.parse::<usize>() {
+        return Ok(n);
+    }
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x <= usize::MAX as f64 => Ok(x as usize),
+        _ => Err(format!("{s:?} is not a non-negative whole number")),
+    }
+}
+
+impl LimitArgs {
+    fn limits(&self) -> Limits {
+        Limits {
+            max_series_points: self.max_series_points,
+            max_job_size: self.max_job_size,
+        }
+    }
+
+    fn compute_pool(&self) -> anyhow::Result<rayon::ThreadPool> {
+        let threads = self
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .thread_name(|i| format!("cpdmd-compute-{i}"))
+            .build()
+            .context("building the compute thread pool")
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let result = match cli.command {
+        None => serve(cli.serve),
+        Some(Command::Serve(args)) => serve(args),
+        Some(Command::Run(args)) => run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// The token from CPDMD_TOKEN; an empty value counts as unset.
+fn token_from_env() -> Option<String> {
+    std::env::var("CPDMD_TOKEN").ok().filter(|t| !t.trim().is_empty())
+}
+
+fn resolve_addr(addr: &str) -> anyhow::Result<SocketAddr> {
+    addr.to_socket_addrs()
+        .with_context(|| format!("invalid listen address {addr:?} (expected HOST:PORT)"))?
+        .next()
+        .with_context(|| format!("listen address {addr:?} resolves to nothing"))
+}
+
+fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    let addr = resolve_addr(&args.addr)?;
+    let token = token_from_env();
+    if !addr.ip().is_loopback() && token.is_none() {
+        bail!(
+            "refusing to listen on {addr} without a token: beyond loopback, set CPDMD_TOKEN \
+             (POST and DELETE then need `Authorization: Bearer <token>`), or listen on 127.0.0.1"
+        );
+    }
+    let data = args.data.clone();
+    let store = Arc::new(Store::open(&data)?);
+    let recovery = store.recover_interrupted()?;
+    if recovery.requeued + recovery.cancelled > 0 {
+        tracing::info!(
+            requeued = recovery.requeued,
+            cancelled = recovery.cancelled,
+            "recovered jobs interrupted by the last shutdown"
+        );
+    }
+    let registry = Arc::new(Registry::builtin());
+    let queue = Queue::new(store.clone(), registry.clone(), data);
+    let compute = Arc::new(args.limits.compute_pool()?);
+    queue.start(args.workers as usize, compute);
+
+    let state = api::AppState {
+        store,
+        registry: registry.clone(),
+        queue: queue.clone(),
+        limits: args.limits.limits(),
+        max_body_bytes: args.max_body_bytes,
+        token: token.map(Arc::from),
+        workers: args.workers as usize,
+        openapi: Arc::new(api::openapi::document(&registry)),
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("cpdmd-http")
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("binding {addr}"))?;
+        let local = listener.local_addr()?;
+        {
+            use std::io::Write;
+            let mut out = std::io::stdout();
+            writeln!(out, "cpdmd listening on http://{local}")?;
+            out.flush()?;
+        }
+        tracing::info!(%local, workers = args.workers, data = %args.data.display(), "serving");
+        axum::serve(listener, api::router(state))
+            .with_graceful_shutdown(shutdown_signal())
+            .await
+            .context("serving HTTP")?;
+        anyhow::Ok(())
+    })?;
+    // Running jobs are not waited for: they are requeued at the next start and resume from
+    // their checkpoints.
+    queue.shutdown();
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = terminate => {},
+    }
+    tracing::info!("shutting down");
+}
+
+fn run(args: RunArgs) -> anyhow::Result<()> {
+    let text = if args.job.as_os_str() == "-" {
+        std::io::read_to_string(std::io::stdin()).context("reading the job from stdin")?
+    } else {
+        std::fs::read_to_string(&args.job).with_context(|| format!("reading {}", args.job.display()))?
+    };
+    let spec: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", args.job.display()))?;
+    let registry = Registry::builtin();
+    let out = args.out.clone().unwrap_or_else(|| {
+        let kind = spec.get("kind").and_then(|k| k.as_str()).unwrap_or("job");
+        let secs = store::now_ms() / 1000;
+        PathBuf::from(format!("run-{kind}-{secs}"))
+    });
+    let pool = args.limits.compute_pool()?;
+    let summary = jobs::run_local(&registry, &args.limits.limits(), &spec, &out, &pool)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_accept_scientific_notation() {
+        assert_eq!(parse_count("1e6"), Ok(1_000_000));
+        assert_eq!(parse_count("1048576"), Ok(1_048_576));
+        assert!(parse_count("1.5").is_err());
+        assert!(parse_count("-1").is_err());
+    }
+
+    #[test]
+    fn cli_parses() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+        let cli = Cli::try_parse_from(["cpdmd", "serve", "--addr", "127.0.0.1:0", "--workers", "3"]).unwrap();
+        assert!(matches!(cli.command, Some(Command::Serve(ref a)) if a.workers == 3));
+        let cli = Cli::try_parse_from(["cpdmd", "run", "job.json", "--out", "x"]).unwrap();
+        assert!(matches!(cli.command, Some(Command::Run(_))));
+        let cli = Cli::try_parse_from(["cpdmd", "--workers", "4"]).unwrap();
+        assert!(cli.command.is_none() && cli.serve.workers == 4);
+    }
+}

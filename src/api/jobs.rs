@@ -1,0 +1,323 @@
+//! /api/jobs: submit, list, show, cancel, delete, artifacts.
+
+use std::time::Duration;
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::rejection::{BytesRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use super::error::{ApiError, Problem};
+use super::views::{ArtifactList, ArtifactView, JobListParams, JobPage, JobSpec, JobView};
+use super::{AppState, blocking};
+use crate::store::files::is_valid_artifact_name;
+use crate::store::{JobQuery, JobRecord, Status};
+
+fn job_not_found(id: &str) -> ApiError {
+    ApiError::NotFound(format!("no job with id {id}"))
+}
+
+fn with_live_progress(state: &AppState, mut job: JobRecord) -> JobRecord {
+    if job.status == Status::Running
+        && let Some((p, eta)) = state.queue.live_progress(&job.id)
+    {
+        job.progress = p;
+        job.eta_s = eta;
+    }
+    job
+}
+
+async fn load_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
+    let store = state.store.clone();
+    let key = id.to_string();
+    let job = blocking(move || Ok(store.get_job(&key)?)).await?;
+    job.map(|j| with_live_progress(state, j))
+        .ok_or_else(|| job_not_found(id))
+}
+
+/// Submit a job.
+#[utoipa::path(
+    post, path = "/api/jobs", tag = "jobs",
+    request_body(content = JobSpec, description = "A job spec: `kind` and that kind's fields (schemas `spec.<kind>`)"),
+    responses(
+        (status = 202, description = "Queued", body = JobView,
+         headers(("Location" = String, description = "URL of the job"))),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid spec; `field` names the offending path", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn submit_job(
+    State(state): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge {
+                limit: state.max_body_bytes,
+            }
+        } else {
+            ApiError::MalformedJson(e.body_text())
+        }
+    })?;
+    let st = state.clone();
+    let job = blocking(move || {
+        let spec: serde_json::Value =
+            serde_json::from_slice(&body).map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+        let kind = st.registry.validate(&spec, &st.limits)?;
+        let id = uuid::Uuid::new_v4().to_string();
+        Ok(st.store.insert_job(&id, kind.name, &spec)?)
+    })
+    .await?;
+    state.queue.notify();
+    let location = HeaderValue::from_str(&format!("/api/jobs/{}", job.id))
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    let mut response = (StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response();
+    response.headers_mut().insert(header::LOCATION, location);
+    Ok(response)
+}
+
+/// List jobs, newest first.
+#[utoipa::path(
+    get, path = "/api/jobs", tag = "jobs", params(JobListParams),
+    responses(
+        (status = 200, description = "A page of jobs", body = JobPage),
+        (status = 422, description = "Invalid query parameter", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn list_jobs(
+    State(state): State<AppState>,
+    params: Result<Query<JobListParams>, QueryRejection>,
+) -> Result<Json<JobPage>, ApiError> {
+    let Query(params) = params.map_err(|e| ApiError::invalid("query", e.body_text()))?;
+    let limit = params.limit.unwrap_or(50);
+    if !(1..=500).contains(&limit) {
+        return Err(ApiError::invalid("limit", format!("{limit} is out of range 1..=500")));
+    }
+    let status = match params.status.as_deref() {
+        None | Some("") => None,
+        Some(s) => Some(Status::parse(s).ok_or_else(|| {
+            ApiError::invalid(
+                "status",
+                format!("unknown status {s:?}; expected one of: queued, running, succeeded, failed, cancelled"),
+            )
+        })?),
+    };
+    let query = JobQuery {
+        kind: params.kind.filter(|k| !k.is_empty()),
+        status,
+        limit,
+        offset: params.offset.unwrap_or(0),
+    };
+    let store = state.store.clone();
+    let q = query.clone();
+    let (items, total) = blocking(move || Ok(store.list_jobs(&q)?)).await?;
+    let n = items.len() as u64;
+    let items = items
+        .into_iter()
+        .map(|j| {
+            let mut view = JobView::from_record(with_live_progress(&state, j));
+            view.spec = None;
+            view.summary = None;
+            view
+        })
+        .collect();
+    let next = query.offset + n;
+    Ok(Json(JobPage {
+        items,
+        total,
+        limit,
+        offset: query.offset,
+        next_offset: (next < total).then_some(next),
+    }))
+}
+
+/// Show a job.
+#[utoipa::path(
+    get, path = "/api/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The job", body = JobView),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobView>, ApiError> {
+    Ok(Json(JobView::from_record(load_job(&state, &id).await?)))
+}
+
+enum Stop {
+    /// The job is cancelled, or told to stop (202 with the job).
+    Cancelling(JobRecord),
+    /// The job had already finished.
+    Finished(JobRecord),
+}
+
+/// Cancels a queued or running job; waits up to about a second for a running job to stop.
+async fn stop_job(state: &AppState, id: &str) -> Result<Stop, ApiError> {
+    for _ in 0..5 {
+        let job = load_job(state, id).await?;
+        match job.status {
+            Status::Queued => {
+                let store = state.store.clone();
+                let key = id.to_string();
+                if blocking(move || Ok(store.cancel_queued(&key)?)).await? {
+                    return Ok(Stop::Cancelling(load_job(state, id).await?));
+                }
+            }
+            Status::Running => {
+                let queue = state.queue.clone();
+                let key = id.to_string();
+                blocking(move || Ok(queue.cancel_running(&key))).await?;
+                let mut job = job;
+                for _ in 0..24 {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    job = load_job(state, id).await?;
+                    if job.status != Status::Running {
+                        break;
+                    }
+                }
+                return Ok(Stop::Cancelling(job));
+            }
+            _ => return Ok(Stop::Finished(job)),
+        }
+    }
+    Err(ApiError::Conflict(format!("job {id} keeps changing state; try again")))
+}
+
+/// Cancel a job (queued or running) or delete a finished one.
+///
+/// A queued or running job is cancelled (202 with the job; a running job stops within about a
+/// second). A finished job (succeeded, failed or cancelled) is deleted with its artifacts (204).
+#[utoipa::path(
+    delete, path = "/api/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 202, description = "Cancelled or cancelling", body = JobView),
+        (status = 204, description = "Deleted"),
+        (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job keeps changing state", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    match stop_job(&state, &id).await? {
+        Stop::Cancelling(job) => Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response()),
+        Stop::Finished(_) => {
+            let store = state.store.clone();
+            let dir = state.queue.job_dir(&id);
+            let key = id.clone();
+            let deleted = blocking(move || {
+                if !store.delete_finished(&key)? {
+                    return Ok(false);
+                }
+                match std::fs::remove_dir_all(&dir) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => tracing::warn!("removing {}: {e}", dir.display()),
+                }
+                Ok(true)
+            })
+            .await?;
+            if deleted {
+                Ok(StatusCode::NO_CONTENT.into_response())
+            } else {
+                Err(ApiError::Conflict(format!("job {id} changed state; try again")))
+            }
+        }
+    }
+}
+
+/// Cancel a queued or running job, keeping its record.
+#[utoipa::path(
+    post, path = "/api/jobs/{id}/cancel", tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 202, description = "Cancelled or cancelling", body = JobView),
+        (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has already finished", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    match stop_job(&state, &id).await? {
+        Stop::Cancelling(job) => Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response()),
+        Stop::Finished(job) => Err(ApiError::Conflict(format!(
+            "job {id} has already finished ({}); DELETE it to remove it",
+            job.status.as_str()
+        ))),
+    }
+}
+
+/// List the artifacts of a job.
+#[utoipa::path(
+    get, path = "/api/jobs/{id}/artifacts", tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The artifacts written so far", body = ArtifactList),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn list_artifacts(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<ArtifactList>, ApiError> {
+    let store = state.store.clone();
+    let key = id.clone();
+    let items = blocking(move || {
+        if store.get_job(&key)?.is_none() {
+            return Err(job_not_found(&key));
+        }
+        Ok(store.list_artifacts(&key)?)
+    })
+    .await?;
+    Ok(Json(ArtifactList {
+        items: items.into_iter().map(ArtifactView::from_record).collect(),
+    }))
+}
+
+/// Download an artifact. The name is looked up in the artifact table, never used as a path.
+#[utoipa::path(
+    get, path = "/api/jobs/{id}/artifacts/{name}", tag = "jobs",
+    params(("id" = String, Path, description = "Job id"), ("name" = String, Path, description = "Artifact name")),
+    responses(
+        (status = 200, description = "The file, with its content type"),
+        (status = 404, description = "No such job or artifact", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get_artifact(
+    State(state): State<AppState>,
+    Path((id, name)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let store = state.store.clone();
+    let dir = state.queue.job_dir(&id);
+    let (key, artifact_name) = (id.clone(), name.clone());
+    let (content_type, bytes) = blocking(move || {
+        let not_found = || ApiError::NotFound(format!("job {key} has no artifact {artifact_name:?}"));
+        let artifact = store.get_artifact(&key, &artifact_name)?.ok_or_else(not_found)?;
+        // The file name came from our own table; check it anyway.
+        if !is_valid_artifact_name(&artifact.file) {
+            return Err(not_found());
+        }
+        match std::fs::read(dir.join(&artifact.file)) {
+            Ok(bytes) => Ok((artifact.content_type, bytes)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(not_found()),
+            Err(e) => Err(e.into()),
+        }
+    })
+    .await?;
+    let content_type = HeaderValue::from_str(&content_type)
+        .unwrap_or_else(|_| HeaderValue::from_static("application/octet-stream"));
+    let mut response = bytes.into_response();
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_TYPE, content_type);
+    headers.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static("sandbox"));
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(response)
+}

@@ -1,0 +1,269 @@
+//! What a running job sees of the service: progress, cancellation, checkpoints and artifacts.
+//!
+//! The same [`JobContext`] serves the server (artifacts registered in the job store, progress
+//! flushed to the database by the worker pool) and `cpdmd run` (artifacts written to an output
+//! directory, progress printed on stderr). `JobContext` is `Sync`: a kind may share `&ctx`
+//! with rayon tasks to report progress or poll for cancellation.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crate::store::Store;
+use crate::store::files::{is_valid_artifact_name, write_atomic};
+
+/// File name of the checkpoint inside a job directory. Artifact names cannot start with a dot.
+pub const CHECKPOINT_FILE: &str = ".checkpoint";
+
+/// Live state of one run, shared between the job and whoever watches it.
+#[derive(Debug)]
+pub struct RunState {
+    cancel: AtomicBool,
+    progress_bits: AtomicU64,
+    dirty: AtomicBool,
+    /// Time and progress of the first report of this run (the base of the ETA, also after a resume).
+    first_report: Mutex<Option<(Instant, f64)>>,
+}
+
+impl Default for RunState {
+    fn default() -> Self {
+        RunState {
+            cancel: AtomicBool::new(false),
+            progress_bits: AtomicU64::new(0f64.to_bits()),
+            dirty: AtomicBool::new(false),
+            first_report: Mutex::new(None),
+        }
+    }
+}
+
+impl RunState {
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    pub fn progress(&self) -> f64 {
+        f64::from_bits(self.progress_bits.load(Ordering::Relaxed))
+    }
+
+    fn set_progress(&self, fraction: f64) {
+        let fraction = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        self.progress_bits
+            .store(fraction.to_bits(), Ordering::Relaxed);
+        self.dirty.store(true, Ordering::Release);
+        if let Ok(mut first) = self.first_report.lock()
+            && first.is_none()
+        {
+            *first = Some((Instant::now(), fraction));
+        }
+    }
+
+    /// Returns true once per change of progress (used by the flusher).
+    pub fn take_dirty(&self) -> bool {
+        self.dirty.swap(false, Ordering::AcqRel)
+    }
+
+    /// Estimated seconds left, from the rate since the first report of this run.
+    pub fn eta_s(&self) -> Option<f64> {
+        let (t0, p0) = (*self.first_report.lock().ok()?)?;
+        let p = self.progress();
+        if p >= 1.0 {
+            return Some(0.0);
+        }
+        let done = p - p0;
+        if done <= 1e-9 {
+            return None;
+        }
+        let elapsed = t0.elapsed().as_secs_f64();
+        Some(elapsed * (1.0 - p) / done)
+    }
+}
+
+/// Where progress and artifacts go.
+enum Sink {
+    /// Server: artifacts registered in the store; progress flushed by the worker pool.
+    Store { store: Arc<Store> },
+    /// `cpdmd run`: artifacts written to the output directory; progress printed on stderr.
+    Terminal { last_print: Mutex<Option<Instant>> },
+}
+
+/// The handle a job kind gets in `run`.
+pub struct JobContext {
+    job_id: String,
+    dir: PathBuf,
+    state: Arc<RunState>,
+    sink: Sink,
+    artifacts: Vec<String>,
+}
+
+const PRINT_EVERY: Duration = Duration::from_millis(250);
+
+impl JobContext {
+    /// A context for a job run by the server; `dir` is `<data>/jobs/<id>`.
+    pub fn for_store(job_id: &str, dir: PathBuf, state: Arc<RunState>, store: Arc<Store>) -> Self {
+        JobContext {
+            job_id: job_id.to_string(),
+            dir,
+            state,
+            sink: Sink::Store { store },
+            artifacts: Vec::new(),
+        }
+    }
+
+    /// A context for `cpdmd run`, writing into `dir` and printing progress on stderr.
+    pub fn for_terminal(job_id: &str, dir: PathBuf, state: Arc<RunState>) -> Self {
+        JobContext {
+            job_id: job_id.to_string(),
+            dir,
+            state,
+            sink: Sink::Terminal {
+                last_print: Mutex::new(None),
+            },
+            artifacts: Vec::new(),
+        }
+    }
+
+    /// The job id (a UUID for the server, `run` for `cpdmd run`).
+    pub fn job_id(&self) -> &str {
+        &self.job_id
+    }
+
+    /// The directory that holds this job's artifacts and checkpoint.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Names of the artifacts written so far in this run.
+    pub fn artifacts(&self) -> &[String] {
+        &self.artifacts
+    }
+
+    /// Reports progress (0..1). Cheap: an atomic store; the database is written at most every
+    /// 250 ms by the worker pool, the terminal at most every 250 ms.
+    pub fn progress(&self, fraction: f64) {
+        self.state.set_progress(fraction);
+        if let Sink::Terminal { last_print } = &self.sink {
+            let Ok(mut last) = last_print.lock() else {
+                return;
+            };
+            let now = Instant::now();
+            let due = last.is_none_or(|t| now.duration_since(t) >= PRINT_EVERY);
+            if due || self.state.progress() >= 1.0 {
+                *last = Some(now);
+                eprint!("\r{}", progress_line(self.state.progress(), self.state.eta_s()));
+            }
+        }
+    }
+
+    /// Whether the user asked to cancel. Cheap (an atomic load): poll it often, at least every
+    /// few hundred milliseconds, and return `Err(JobError::Cancelled)` when it is true.
+    pub fn is_cancelled(&self) -> bool {
+        self.state.is_cancelled()
+    }
+
+    /// What the last `save_checkpoint` wrote for this job, also across server restarts.
+    pub fn load_checkpoint(&self) -> Option<Vec<u8>> {
+        std::fs::read(self.dir.join(CHECKPOINT_FILE)).ok()
+    }
+
+    /// Saves restartable state atomically (temp file, fsync, rename).
+    pub fn save_checkpoint(&self, bytes: &[u8]) -> std::io::Result<()> {
+        write_atomic(&self.dir, CHECKPOINT_FILE, bytes)
+    }
+
+    /// Writes an artifact atomically and registers it. Names are 1..=128 characters of
+    /// `[A-Za-z0-9._-]`, not starting with a dot. Writing the same name again replaces it.
+    pub fn write_artifact(
+        &mut self,
+        name: &str,
+        content_type: &str,
+        bytes: &[u8],
+    ) -> std::io::Result<()> {
+        if !is_valid_artifact_name(name) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("invalid artifact name {name:?}: use 1..=128 characters of [A-Za-z0-9._-], not starting with '.'"),
+            ));
+        }
+        write_atomic(&self.dir, name, bytes)?;
+        if let Sink::Store { store } = &self.sink {
+            store
+                .put_artifact(&self.job_id, name, content_type, bytes.len() as u64, name)
+                .map_err(std::io::Error::other)?;
+        }
+        if !self.artifacts.iter().any(|a| a == name) {
+            self.artifacts.push(name.to_string());
+        }
+        Ok(())
+    }
+
+    /// Ends the terminal progress line (no-op for the server).
+    pub fn finish_terminal(&self) {
+        if let Sink::Terminal { .. } = &self.sink {
+            eprintln!("\r{}", progress_line(self.state.progress(), Some(0.0)));
+        }
+    }
+}
+
+fn progress_line(p: f64, eta: Option<f64>) -> String {
+    const WIDTH: usize = 30;
+    let filled = ((p * WIDTH as f64).round() as usize).min(WIDTH);
+    let eta = match eta {
+        Some(s) => format!("eta {:>6.1} s", s),
+        None => "eta      ? s".to_string(),
+    };
+    format!(
+        "[{}{}] {:>5.1}%  {eta}",
+        "#".repeat(filled),
+        ".".repeat(WIDTH - filled),
+        p * 100.0
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn terminal_context_writes_artifacts_and_checkpoints() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = Arc::new(RunState::default());
+        let mut ctx = JobContext::for_terminal("run", dir.path().to_path_buf(), state.clone());
+        assert!(ctx.load_checkpoint().is_none());
+        ctx.save_checkpoint(b"row=3").unwrap();
+        assert_eq!(ctx.load_checkpoint().unwrap(), b"row=3");
+        ctx.write_artifact("a.csv", "text/csv", b"x,y\n").unwrap();
+        assert_eq!(std::fs::read(dir.path().join("a.csv")).unwrap(), b"x,y\n");
+        assert!(ctx.write_artifact("../evil", "text/plain", b"").is_err());
+        assert!(ctx.write_artifact(".checkpoint", "text/plain", b"").is_err());
+        assert_eq!(ctx.artifacts(), ["a.csv"]);
+        ctx.progress(0.5);
+        assert_eq!(state.progress(), 0.5);
+        assert!(!ctx.is_cancelled());
+        state.cancel();
+        assert!(ctx.is_cancelled());
+    }
+
+    #[test]
+    fn progress_is_clamped_and_eta_estimated() {
+        let state = RunState::default();
+        state.set_progress(0.2);
+        std::thread::sleep(Duration::from_millis(20));
+        state.set_progress(0.6);
+        let eta = state.eta_s().unwrap();
+        assert!(eta > 0.0 && eta < 1.0, "eta {eta}");
+        state.set_progress(7.0);
+        assert_eq!(state.progress(), 1.0);
+        assert_eq!(state.eta_s(), Some(0.0));
+        state.set_progress(f64::NAN);
+        assert_eq!(state.progress(), 0.0);
+    }
+}

@@ -1,0 +1,54 @@
+//! Jobs: the kind contract, the registry of kinds and presets, the run context and the worker pool.
+
+pub mod context;
+pub mod fusion;
+pub mod kind;
+pub mod registry;
+pub mod worker;
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::Context as _;
+
+use context::{JobContext, RunState};
+use kind::{JobError, Limits};
+use registry::{Registry, SpecError};
+
+/// Runs one job without a server (`cpdmd run`): validates `spec`, runs it on `pool` and writes
+/// its artifacts into `out`. Progress goes to stderr. Returns the summary.
+///
+/// Running again with the same `out` resumes from the checkpoint the kind saved there.
+pub fn run_local(
+    registry: &Registry,
+    limits: &Limits,
+    spec: &serde_json::Value,
+    out: &Path,
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<serde_json::Value> {
+    let kind = match registry.validate(spec, limits) {
+        Ok(kind) => kind,
+        Err(SpecError::Invalid(e)) => anyhow::bail!("invalid job spec: field `{}`: {}", e.path, e.reason),
+        Err(SpecError::Internal(msg)) => anyhow::bail!("{msg}"),
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let state = Arc::new(RunState::default());
+    let mut ctx = JobContext::for_terminal("run", out.to_path_buf(), state);
+    eprintln!("running {} into {}", kind.name, out.display());
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        pool.install(|| (kind.run)(spec, &mut ctx))
+    }));
+    ctx.finish_terminal();
+    match result {
+        Ok(Ok(summary)) => {
+            let _ = std::fs::remove_file(out.join(context::CHECKPOINT_FILE));
+            for name in ctx.artifacts() {
+                eprintln!("  wrote {}", out.join(name).display());
+            }
+            Ok(summary)
+        }
+        Ok(Err(JobError::Cancelled)) => anyhow::bail!("job cancelled"),
+        Ok(Err(JobError::Failed(msg))) => anyhow::bail!("job failed: {msg}"),
+        Err(panic) => anyhow::bail!("job panicked: {}", worker::panic_message(&panic)),
+    }
+}

@@ -1,0 +1,225 @@
+//! The worker pool: N worker threads take queued jobs from the store and run them on a rayon
+//! compute pool; a flusher thread writes progress to the store at most every 250 ms.
+//!
+//! Nothing here runs on the async executor. Queued jobs live in the database, so a restart
+//! runs them too; jobs left `running` by a killed server are requeued at start.
+
+use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+use crate::jobs::context::{CHECKPOINT_FILE, JobContext, RunState};
+use crate::jobs::kind::JobError;
+use crate::jobs::registry::Registry;
+use crate::store::{JobRecord, Status, Store};
+
+/// How often progress is written to the database.
+pub const PROGRESS_FLUSH: Duration = Duration::from_millis(250);
+
+/// Text of a panic payload.
+pub fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = panic.downcast_ref::<&str>() {
+        s.to_string()
+    } else if let Some(s) = panic.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".to_string()
+    }
+}
+
+/// Outcome of a cancel request for a job that is believed to be running.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CancelOutcome {
+    /// The running job was told to stop.
+    Signalled,
+    /// The job is not running in this process (it finished or was never claimed).
+    NotRunning,
+}
+
+/// The queue shared by the API and the workers.
+pub struct Queue {
+    store: Arc<Store>,
+    registry: Arc<Registry>,
+    data_dir: PathBuf,
+    /// Jobs running now. Claiming a job and registering it here happen under this lock, so a
+    /// job that the database calls running is always found here.
+    running: Mutex<HashMap<String, Arc<RunState>>>,
+    wake: (Mutex<u64>, Condvar),
+    shutdown: AtomicBool,
+}
+
+impl Queue {
+    pub fn new(store: Arc<Store>, registry: Arc<Registry>, data_dir: PathBuf) -> Arc<Queue> {
+        Arc::new(Queue {
+            store,
+            registry,
+            data_dir,
+            running: Mutex::new(HashMap::new()),
+            wake: (Mutex::new(0), Condvar::new()),
+            shutdown: AtomicBool::new(false),
+        })
+    }
+
+    /// `<data>/jobs/<id>`.
+    pub fn job_dir(&self, id: &str) -> PathBuf {
+        self.data_dir.join("jobs").join(id)
+    }
+
+    /// Wakes the idle workers (after a submit).
+    pub fn notify(&self) {
+        let (lock, cvar) = &self.wake;
+        *lock.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+        cvar.notify_all();
+    }
+
+    /// Tells a running job to stop. The job sees `ctx.is_cancelled()` and returns.
+    pub fn cancel_running(&self, id: &str) -> CancelOutcome {
+        let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        match running.get(id) {
+            Some(state) => {
+                state.cancel();
+                let _ = self.store.mark_cancel_requested(id);
+                CancelOutcome::Signalled
+            }
+            None => CancelOutcome::NotRunning,
+        }
+    }
+
+    /// Live progress of a running job (fresher than the database).
+    pub fn live_progress(&self, id: &str) -> Option<(f64, Option<f64>)> {
+        let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        running.get(id).map(|s| (s.progress(), s.eta_s()))
+    }
+
+    /// Stops claiming new jobs (running ones are left to finish or to be requeued at restart).
+    pub fn shutdown(&self) {
+        self.shutdown.store(true, Ordering::SeqCst);
+        self.notify();
+    }
+
+    /// Starts `workers` worker threads and the progress flusher.
+    pub fn start(self: &Arc<Self>, workers: usize, compute: Arc<rayon::ThreadPool>) {
+        for i in 0..workers.max(1) {
+            let queue = self.clone();
+            let compute = compute.clone();
+            std::thread::Builder::new()
+                .name(format!("cpdmd-worker-{i}"))
+                .spawn(move || queue.worker_loop(&compute))
+                .expect("spawning a worker thread");
+        }
+        let queue = self.clone();
+        std::thread::Builder::new()
+            .name("cpdmd-progress".into())
+            .spawn(move || queue.flush_loop())
+            .expect("spawning the progress thread");
+    }
+
+    fn claim(&self) -> rusqlite::Result<Option<(JobRecord, Arc<RunState>)>> {
+        let mut running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        let Some(job) = self.store.claim_next()? else {
+            return Ok(None);
+        };
+        let state = Arc::new(RunState::default());
+        if job.cancel_requested {
+            state.cancel();
+        }
+        running.insert(job.id.clone(), state.clone());
+        Ok(Some((job, state)))
+    }
+
+    fn worker_loop(&self, compute: &rayon::ThreadPool) {
+        while !self.shutdown.load(Ordering::SeqCst) {
+            let generation = *self.wake.0.lock().unwrap_or_else(|e| e.into_inner());
+            match self.claim() {
+                Ok(Some((job, state))) => self.run_job(job, state, compute),
+                Ok(None) => {
+                    let (lock, cvar) = &self.wake;
+                    let guard = lock.lock().unwrap_or_else(|e| e.into_inner());
+                    if *guard == generation {
+                        let _ = cvar.wait_timeout(guard, Duration::from_secs(1));
+                    }
+                }
+                Err(e) => {
+                    tracing::error!("claiming a job failed: {e}");
+                    std::thread::sleep(Duration::from_secs(1));
+                }
+            }
+        }
+    }
+
+    fn run_job(&self, job: JobRecord, state: Arc<RunState>, compute: &rayon::ThreadPool) {
+        let id = job.id.clone();
+        let dir = self.job_dir(&id);
+        tracing::info!(job = %id, kind = %job.kind, "job started");
+        let outcome: Result<serde_json::Value, JobError> = match self.registry.kind(&job.kind) {
+            None => Err(JobError::Failed(format!(
+                "job kind {} is not available in this build",
+                job.kind
+            ))),
+            Some(kind) => match std::fs::create_dir_all(&dir) {
+                Err(e) => Err(JobError::Failed(format!("creating {}: {e}", dir.display()))),
+                Ok(()) if state.is_cancelled() => Err(JobError::Cancelled),
+                Ok(()) => {
+                    let mut ctx =
+                        JobContext::for_store(&id, dir.clone(), state.clone(), self.store.clone());
+                    let run = kind.run;
+                    match catch_unwind(AssertUnwindSafe(|| {
+                        compute.install(|| run(&job.spec, &mut ctx))
+                    })) {
+                        Ok(result) => result,
+                        Err(panic) => Err(JobError::Failed(format!(
+                            "job panicked: {}",
+                            panic_message(&panic)
+                        ))),
+                    }
+                }
+            },
+        };
+        let (status, summary, error) = match outcome {
+            Ok(summary) => (Status::Succeeded, Some(summary), None),
+            Err(JobError::Cancelled) => (Status::Cancelled, None, None),
+            Err(JobError::Failed(msg)) => (Status::Failed, None, Some(msg)),
+        };
+        let _ = std::fs::remove_file(dir.join(CHECKPOINT_FILE));
+        let mut attempt = 0;
+        loop {
+            match self.store.finish_job(&id, status, summary.as_ref(), error.as_deref()) {
+                Ok(_) => break,
+                Err(e) if attempt < 5 => {
+                    attempt += 1;
+                    tracing::warn!(job = %id, "recording the end of the job failed, retrying: {e}");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Err(e) => {
+                    tracing::error!(job = %id, "recording the end of the job failed: {e}");
+                    break;
+                }
+            }
+        }
+        self.running
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(&id);
+        tracing::info!(job = %id, status = status.as_str(), "job finished");
+    }
+
+    fn flush_loop(&self) {
+        loop {
+            std::thread::sleep(PROGRESS_FLUSH);
+            let updates: Vec<(String, f64, Option<f64>)> = {
+                let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+                running
+                    .iter()
+                    .filter(|(_, s)| s.take_dirty())
+                    .map(|(id, s)| (id.clone(), s.progress(), s.eta_s()))
+                    .collect()
+            };
+            if let Err(e) = self.store.update_progress(&updates) {
+                tracing::warn!("writing progress failed: {e}");
+            }
+        }
+    }
+}
