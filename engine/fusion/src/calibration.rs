@@ -13,7 +13,13 @@ pub fn time_unit(tau_experiment_effective: f64, tau_simulation: f64) -> f64 {
 }
 
 /// Eq. 2.31: T2,τ ≈ T1 τ_E2 τ_S1/(τ_E1 τ_S2).
-pub fn time_unit_by_fusion_times(t1: f64, tau_e1: f64, tau_e2: f64, tau_s1: f64, tau_s2: f64) -> f64 {
+pub fn time_unit_by_fusion_times(
+    t1: f64,
+    tau_e1: f64,
+    tau_e2: f64,
+    tau_s1: f64,
+    tau_s2: f64,
+) -> f64 {
     t1 * tau_e2 * tau_s1 / (tau_e1 * tau_s2)
 }
 
@@ -53,7 +59,9 @@ pub fn fusion_time_from_effective(
             return Ok(x1);
         }
     }
-    Err(FusionError::Numerical("inverse of the effective fusion time did not converge".into()))
+    Err(FusionError::Numerical(
+        "inverse of the effective fusion time did not converge".into(),
+    ))
 }
 
 /// How step 3 of section 2.5.4 turns τ*_E1 into τ_E1.

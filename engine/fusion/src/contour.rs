@@ -64,7 +64,10 @@ pub fn predict_timeline(
     times_h: &[f64],
     points: usize,
 ) -> Result<Vec<ContourFrame>> {
-    let sim_times: Vec<f64> = times_h.iter().map(|t| (t - map.shift_h) / map.time_unit_h).collect();
+    let sim_times: Vec<f64> = times_h
+        .iter()
+        .map(|t| (t - map.shift_h) / map.time_unit_h)
+        .collect();
     let states = model.states(&sim_times, tau_sim, t0_sim)?;
     let onset_h = map.shift_h + map.time_unit_h * t0_sim;
     let mut frames = Vec::with_capacity(2 * times_h.len());
@@ -74,9 +77,14 @@ pub fn predict_timeline(
             let factor = match (scaled, model.geometry()) {
                 (false, _) => 1.0,
                 (true, Geometry::Spheres) => volume.value(dt_h),
-                (true, Geometry::Cylinders) => volume.value(dt_h).powf(1.5) / length.value(dt_h).sqrt(),
+                (true, Geometry::Cylinders) => {
+                    volume.value(dt_h).powf(1.5) / length.value(dt_h).sqrt()
+                }
             };
-            let (r1, r2) = (r10_um * s.radius1_ratio * factor, r20_um * s.radius2_ratio * factor);
+            let (r1, r2) = (
+                r10_um * s.radius1_ratio * factor,
+                r20_um * s.radius2_ratio * factor,
+            );
             frames.push(ContourFrame {
                 time_h,
                 simulation_time,

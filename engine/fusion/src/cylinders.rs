@@ -76,7 +76,9 @@ pub struct ConservingCylinders {
 
 impl ConservingCylinders {
     pub fn new(cells: usize) -> Result<Self> {
-        Ok(ConservingCylinders { table: SeparableTable::build(&ConservingIntegrand, cells)? })
+        Ok(ConservingCylinders {
+            table: SeparableTable::build(&ConservingIntegrand, cells)?,
+        })
     }
 
     pub fn fusion_integral(&self, theta: f64) -> f64 {
@@ -86,7 +88,12 @@ impl ConservingCylinders {
     pub fn state(&self, dt: f64, tau: f64) -> CylinderPairState {
         let theta = self.table.angle(dt.max(0.0) / tau);
         let rho = tc::radius_ratio(theta);
-        CylinderPairState { theta, radius_ratio: rho, neck_ratio: rho * theta.sin(), length_ratio: 1.0 }
+        CylinderPairState {
+            theta,
+            radius_ratio: rho,
+            neck_ratio: rho * theta.sin(),
+            length_ratio: 1.0,
+        }
     }
 }
 
@@ -114,11 +121,20 @@ impl ContractingCylinders {
     /// `volume` a(t) and `length` z(t) with rates in inverse time units of τ; `tolerance` relative
     /// and absolute tolerance of the integration (1e-4 .. 1e-13).
     pub fn new(volume: Relaxation, length: Relaxation, tolerance: f64) -> Result<Self> {
-        crate::error::check_range("tolerance", tolerance, 1e-14, 1e-2, "1e-14 <= tolerance <= 1e-2")?;
+        crate::error::check_range(
+            "tolerance",
+            tolerance,
+            1e-14,
+            1e-2,
+            "1e-14 <= tolerance <= 1e-2",
+        )?;
         Ok(ContractingCylinders {
             volume,
             length,
-            tolerance: Tolerance { relative: tolerance, absolute: tolerance },
+            tolerance: Tolerance {
+                relative: tolerance,
+                absolute: tolerance,
+            },
         })
     }
 
@@ -134,14 +150,25 @@ impl ContractingCylinders {
     pub fn solve(&self, tau: f64, dt_end: f64) -> Result<ContractingSolution> {
         let mut steps = Vec::new();
         self.solve_into(tau, dt_end, &mut steps)?;
-        Ok(ContractingSolution { steps, volume: self.volume, length: self.length, tau })
+        Ok(ContractingSolution {
+            steps,
+            volume: self.volume,
+            length: self.length,
+            tau,
+        })
     }
 
     fn solve_into(&self, tau: f64, dt_end: f64, steps: &mut Vec<DenseStep>) -> Result<()> {
         let x_end = (dt_end / tau).max(1e-6);
         // Rates in units of 1/τ.
-        let volume = Relaxation { rate: self.volume.rate * tau, ..self.volume };
-        let length = Relaxation { rate: self.length.rate * tau, ..self.length };
+        let volume = Relaxation {
+            rate: self.volume.rate * tau,
+            ..self.volume
+        };
+        let length = Relaxation {
+            rate: self.length.rate * tau,
+            ..self.length
+        };
         let rhs = |_p: f64, y: &[f64; 2]| -> Result<[f64; 2]> {
             let (theta, x) = (y[0], y[1]);
             if !(theta.is_finite() && (0.0..PI).contains(&theta)) {
@@ -175,7 +202,16 @@ impl ContractingCylinders {
             Ok([rate, theta2])
         };
         let tol = self.tolerance;
-        ode::integrate(rhs, 0.0, [0.0, 0.0], 1e-2, tol, 2_000_000, |y| y[1] >= x_end, steps)
+        ode::integrate(
+            rhs,
+            0.0,
+            [0.0, 0.0],
+            1e-2,
+            tol,
+            2_000_000,
+            |y| y[1] >= x_end,
+            steps,
+        )
     }
 }
 
@@ -192,12 +228,21 @@ impl ContractingSolution {
     /// The state at Δt (≤ 0 → touching; beyond `end()` → the last state, θ frozen).
     pub fn state(&self, dt: f64) -> CylinderPairState {
         let x = dt / self.tau;
-        let theta = if x <= 0.0 || self.steps.is_empty() { 0.0 } else { self.angle_at(x) };
+        let theta = if x <= 0.0 || self.steps.is_empty() {
+            0.0
+        } else {
+            self.angle_at(x)
+        };
         let t = dt.max(0.0);
         let a = self.volume.value(t);
         let z = self.length.value(t);
         let rho = tc::radius_ratio(theta) * a.powf(1.5) / z.sqrt();
-        CylinderPairState { theta, radius_ratio: rho, neck_ratio: rho * theta.sin(), length_ratio: z }
+        CylinderPairState {
+            theta,
+            radius_ratio: rho,
+            neck_ratio: rho * theta.sin(),
+            length_ratio: z,
+        }
     }
 
     fn angle_at(&self, x: f64) -> f64 {
@@ -271,7 +316,9 @@ mod tests {
         )
         .unwrap();
         let sol = law.solve(1.0, 20.0).unwrap();
-        let peak = (0..400).map(|k| sol.state(0.05 * k as f64).theta).fold(0.0, f64::max);
+        let peak = (0..400)
+            .map(|k| sol.state(0.05 * k as f64).theta)
+            .fold(0.0, f64::max);
         assert!(peak > FRAC_PI_2, "peak {peak}");
         let s = sol.state(7.0);
         let a = Relaxation::volume(0.76, 19.0 / 50.0).unwrap().value(7.0);

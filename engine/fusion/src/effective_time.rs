@@ -22,7 +22,10 @@ pub struct Protocol {
 
 impl Default for Protocol {
     fn default() -> Self {
-        Protocol { points: 200, window_over_tau: 3.0 }
+        Protocol {
+            points: 200,
+            window_over_tau: 3.0,
+        }
     }
 }
 
@@ -45,8 +48,9 @@ pub fn effective_fusion_time(
 ) -> Result<EffectiveTime> {
     crate::spheres::check_tau(tau)?;
     let n = protocol.points.max(2);
-    let times: Vec<f64> =
-        (1..=n).map(|k| protocol.window_over_tau * tau * k as f64 / n as f64).collect();
+    let times: Vec<f64> = (1..=n)
+        .map(|k| protocol.window_over_tau * tau * k as f64 / n as f64)
+        .collect();
     let target = DVector::from_vec(model.reported(&times, tau, 0.0)?);
     let conserving = model.conserving(accuracy)?;
     // Fit ln τ* so that τ* stays positive.

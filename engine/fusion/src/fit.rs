@@ -66,21 +66,31 @@ impl Series {
     pub fn validate(&self, max_points: usize) -> Result<()> {
         let n = self.t.len();
         if n != self.y.len() {
-            return Err(FusionError::Series(format!("{n} times but {} values", self.y.len())));
+            return Err(FusionError::Series(format!(
+                "{n} times but {} values",
+                self.y.len()
+            )));
         }
         if n > max_points {
-            return Err(FusionError::Series(format!("{n} points exceed the limit {max_points}")));
+            return Err(FusionError::Series(format!(
+                "{n} points exceed the limit {max_points}"
+            )));
         }
         if let Some(s) = &self.sigma {
             if s.len() != n {
-                return Err(FusionError::Series(format!("{n} values but {} errors", s.len())));
+                return Err(FusionError::Series(format!(
+                    "{n} values but {} errors",
+                    s.len()
+                )));
             }
             if s.iter().any(|&e| !(e.is_finite() && e > 0.0)) {
                 return Err(FusionError::Series("errors must be finite and > 0".into()));
             }
         }
         if self.t.iter().chain(&self.y).any(|v| !v.is_finite()) {
-            return Err(FusionError::Series("times and values must be finite".into()));
+            return Err(FusionError::Series(
+                "times and values must be finite".into(),
+            ));
         }
         Ok(())
     }
@@ -100,18 +110,28 @@ impl Series {
             )));
         }
         let m = replicates.len() as f64;
-        let mean: Vec<f64> =
-            (0..n).map(|i| replicates.iter().map(|r| r[i]).sum::<f64>() / m).collect();
+        let mean: Vec<f64> = (0..n)
+            .map(|i| replicates.iter().map(|r| r[i]).sum::<f64>() / m)
+            .collect();
         let sigma = (replicates.len() > 1).then(|| {
             (0..n)
                 .map(|i| {
-                    let var = replicates.iter().map(|r| (r[i] - mean[i]).powi(2)).sum::<f64>()
+                    let var = replicates
+                        .iter()
+                        .map(|r| (r[i] - mean[i]).powi(2))
+                        .sum::<f64>()
                         / (m - 1.0);
                     var.sqrt().max(1e-12)
                 })
                 .collect()
         });
-        Ok(Series { t, y: mean, sigma, observable, aggregate })
+        Ok(Series {
+            t,
+            y: mean,
+            sigma,
+            observable,
+            aggregate,
+        })
     }
 }
 
@@ -171,11 +191,21 @@ fn goodness(series: &[&Series], raw: &[f64], weighted: &DVector<f64>, params: us
 }
 
 /// Raw residuals model − data for all series, in order.
-fn fusion_residuals(model: &FusionModel, series: &[&Series], tau: f64, t0: f64) -> Result<Vec<f64>> {
+fn fusion_residuals(
+    model: &FusionModel,
+    series: &[&Series],
+    tau: f64,
+    t0: f64,
+) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for s in series {
         let states = model.states(&s.t, tau, t0)?;
-        out.extend(states.iter().zip(&s.y).map(|(st, y)| s.observable.of_state(st, s.aggregate) - y));
+        out.extend(
+            states
+                .iter()
+                .zip(&s.y)
+                .map(|(st, y)| s.observable.of_state(st, s.aggregate) - y),
+        );
     }
     Ok(out)
 }
@@ -193,7 +223,11 @@ fn weights(series: &[&Series]) -> (Vec<f64>, bool) {
 }
 
 /// Fits τ and t0 (or τ alone) of `model` to one or more series.
-pub fn fit_fusion(model: &FusionModel, series: &[Series], options: FitOptions) -> Result<FusionFit> {
+pub fn fit_fusion(
+    model: &FusionModel,
+    series: &[Series],
+    options: FitOptions,
+) -> Result<FusionFit> {
     if series.is_empty() {
         return Err(FusionError::Series("no series to fit".into()));
     }
@@ -208,20 +242,28 @@ pub fn fit_fusion(model: &FusionModel, series: &[Series], options: FitOptions) -
     let span = (t_max - t_min).max(1e-12);
     let weighted = |tau: f64, t0: f64| -> Result<DVector<f64>> {
         let raw = fusion_residuals(model, &refs, tau, t0)?;
-        Ok(DVector::from_iterator(raw.len(), raw.iter().zip(&w).map(|(r, w)| r * w)))
+        Ok(DVector::from_iterator(
+            raw.len(),
+            raw.iter().zip(&w).map(|(r, w)| r * w),
+        ))
     };
     // Start from the best point of a coarse grid over ln τ and t0, unless given.
-    let (tau_start, t0_start) = match (options.initial_tau, options.initial_t0.or(options.fixed_t0)) {
+    let (tau_start, t0_start) = match (options.initial_tau, options.initial_t0.or(options.fixed_t0))
+    {
         (Some(tau), Some(t0)) => (tau, t0),
         (tau_given, t0_given) => {
             let mut best = (f64::INFINITY, span, t_min);
             let taus: Vec<f64> = match tau_given {
                 Some(t) => vec![t],
-                None => (0..25).map(|k| span * 10f64.powf(-2.0 + 3.0 * k as f64 / 24.0)).collect(),
+                None => (0..25)
+                    .map(|k| span * 10f64.powf(-2.0 + 3.0 * k as f64 / 24.0))
+                    .collect(),
             };
             let t0s: Vec<f64> = match t0_given {
                 Some(t) => vec![t],
-                None => (0..9).map(|k| t_min - span * (k as f64 / 8.0 - 0.25)).collect(),
+                None => (0..9)
+                    .map(|k| t_min - span * (k as f64 / 8.0 - 0.25))
+                    .collect(),
             };
             for &tau in &taus {
                 for &t0 in &t0s {
@@ -253,8 +295,14 @@ pub fn fit_fusion(model: &FusionModel, series: &[Series], options: FitOptions) -
     let weighted_res = weighted(tau, t0_value)?;
     Ok(FusionFit {
         // σ_τ = τ σ_lnτ (delta method).
-        tau: Estimate { value: tau, error: tau * errors[0] },
-        t0: options.fixed_t0.is_none().then(|| Estimate { value: t0_value, error: errors[1] }),
+        tau: Estimate {
+            value: tau,
+            error: tau * errors[0],
+        },
+        t0: options.fixed_t0.is_none().then(|| Estimate {
+            value: t0_value,
+            error: errors[1],
+        }),
         t0_value,
         goodness: goodness(&refs, &raw, &weighted_res, fit.params.len()),
     })
@@ -274,14 +322,22 @@ pub struct RelaxationFit {
 
 impl RelaxationFit {
     pub fn law(&self) -> Relaxation {
-        Relaxation { final_value: self.final_value.value, rate: self.rate.value }
+        Relaxation {
+            final_value: self.final_value.value,
+            rate: self.rate.value,
+        }
     }
 }
 
 /// Fits a relaxation law to (t, value) with value = x(t)^power: power 3 for volume data V/V0 = a³
 /// (Eq. 2.19), 1 for length data L/L0 = z (Eq. 2.42) or for R_s/R_s0 = a. Times from the series'
 /// own origin (the first measurement of V0 or L0 at t = 0).
-pub fn fit_relaxation(t: &[f64], value: &[f64], sigma: Option<&[f64]>, power: i32) -> Result<RelaxationFit> {
+pub fn fit_relaxation(
+    t: &[f64],
+    value: &[f64],
+    sigma: Option<&[f64]>,
+    power: i32,
+) -> Result<RelaxationFit> {
     let series = Series {
         t: t.to_vec(),
         y: value.to_vec(),
@@ -291,7 +347,9 @@ pub fn fit_relaxation(t: &[f64], value: &[f64], sigma: Option<&[f64]>, power: i3
     };
     series.validate(usize::MAX)?;
     if t.len() < 3 {
-        return Err(FusionError::Series("a relaxation law needs at least 3 points".into()));
+        return Err(FusionError::Series(
+            "a relaxation law needs at least 3 points".into(),
+        ));
     }
     let w: Vec<f64> = match sigma {
         Some(s) => s.iter().map(|e| 1.0 / e).collect(),
@@ -300,18 +358,35 @@ pub fn fit_relaxation(t: &[f64], value: &[f64], sigma: Option<&[f64]>, power: i3
     let span = t.iter().copied().fold(0.0, f64::max).max(1e-12);
     // Parameters: x∞ and ln λ.
     let raw = |p: &DVector<f64>| -> Vec<f64> {
-        let law = Relaxation { final_value: p[0], rate: p[1].exp() };
-        t.iter().zip(value).map(|(&t, &v)| law.value(t).powi(power) - v).collect()
+        let law = Relaxation {
+            final_value: p[0],
+            rate: p[1].exp(),
+        };
+        t.iter()
+            .zip(value)
+            .map(|(&t, &v)| law.value(t).powi(power) - v)
+            .collect()
     };
     let residual = |p: &DVector<f64>| -> Result<DVector<f64>> {
-        Ok(DVector::from_iterator(t.len(), raw(p).iter().zip(&w).map(|(r, w)| r * w)))
+        Ok(DVector::from_iterator(
+            t.len(),
+            raw(p).iter().zip(&w).map(|(r, w)| r * w),
+        ))
     };
     // Initial guess: the last value as the plateau, the mid-span as the relaxation time.
-    let last = value.last().copied().unwrap_or(1.0).max(1e-6).powf(1.0 / power as f64);
+    let last = value
+        .last()
+        .copied()
+        .unwrap_or(1.0)
+        .max(1e-6)
+        .powf(1.0 / power as f64);
     let mut best = (f64::INFINITY, [last, (2.0 / span).ln()]);
     for k in 0..20 {
         for x_inf in [0.5 * last, last, (last + 1.0) / 2.0, 0.9 * last] {
-            let p = DVector::from_vec(vec![x_inf, (10f64.powf(-1.0 + 3.0 * k as f64 / 19.0) / span).ln()]);
+            let p = DVector::from_vec(vec![
+                x_inf,
+                (10f64.powf(-1.0 + 3.0 * k as f64 / 19.0) / span).ln(),
+            ]);
             let ssr = residual(&p)?.norm_squared();
             if ssr < best.0 {
                 best = (ssr, [p[0], p[1]]);
@@ -324,9 +399,18 @@ pub fn fit_relaxation(t: &[f64], value: &[f64], sigma: Option<&[f64]>, power: i3
     let raw_res = raw(&fit.params);
     let weighted = residual(&fit.params)?;
     Ok(RelaxationFit {
-        final_value: Estimate { value: fit.params[0], error: errors[0] },
-        rate: Estimate { value: rate, error: rate * errors[1] },
-        relaxation_time: Estimate { value: 1.0 / rate, error: errors[1] / rate },
+        final_value: Estimate {
+            value: fit.params[0],
+            error: errors[0],
+        },
+        rate: Estimate {
+            value: rate,
+            error: rate * errors[1],
+        },
+        relaxation_time: Estimate {
+            value: 1.0 / rate,
+            error: errors[1] / rate,
+        },
         goodness: goodness(&[&series], &raw_res, &weighted, 2),
     })
 }
@@ -341,11 +425,17 @@ pub struct TimeUnitFit {
     pub goodness: Goodness,
 }
 
-pub fn fit_time_unit(simulation: &Series, experiment: &Series, initial_time_unit: f64) -> Result<TimeUnitFit> {
+pub fn fit_time_unit(
+    simulation: &Series,
+    experiment: &Series,
+    initial_time_unit: f64,
+) -> Result<TimeUnitFit> {
     simulation.validate(usize::MAX)?;
     experiment.validate(usize::MAX)?;
     if simulation.observable != experiment.observable {
-        return Err(FusionError::Series("simulation and experiment must measure the same observable".into()));
+        return Err(FusionError::Series(
+            "simulation and experiment must measure the same observable".into(),
+        ));
     }
     if simulation.t.len() < 2 || simulation.t.windows(2).any(|w| w[1] <= w[0]) {
         return Err(FusionError::Series("simulation times must increase".into()));
@@ -365,12 +455,24 @@ pub fn fit_time_unit(simulation: &Series, experiment: &Series, initial_time_unit
     let (w, has_errors) = weights(&[experiment]);
     let raw = |p: &DVector<f64>| -> Vec<f64> {
         let unit = p[0].exp();
-        experiment.t.iter().zip(&experiment.y).map(|(&t, &y)| sim_at((t - p[1]) / unit) - y).collect()
+        experiment
+            .t
+            .iter()
+            .zip(&experiment.y)
+            .map(|(&t, &y)| sim_at((t - p[1]) / unit) - y)
+            .collect()
     };
     let residual = |p: &DVector<f64>| -> Result<DVector<f64>> {
-        Ok(DVector::from_iterator(experiment.t.len(), raw(p).iter().zip(&w).map(|(r, w)| r * w)))
+        Ok(DVector::from_iterator(
+            experiment.t.len(),
+            raw(p).iter().zip(&w).map(|(r, w)| r * w),
+        ))
     };
-    let span_e = experiment.t.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    let span_e = experiment
+        .t
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
         - experiment.t.iter().copied().fold(f64::INFINITY, f64::min);
     let mut best = (f64::INFINITY, [initial_time_unit.ln(), 0.0]);
     for k in 0..41 {
@@ -390,8 +492,14 @@ pub fn fit_time_unit(simulation: &Series, experiment: &Series, initial_time_unit
     let raw_res = raw(&fit.params);
     let weighted = residual(&fit.params)?;
     Ok(TimeUnitFit {
-        time_unit: Estimate { value: unit, error: unit * errors[0] },
-        shift: Estimate { value: fit.params[1], error: errors[1] },
+        time_unit: Estimate {
+            value: unit,
+            error: unit * errors[0],
+        },
+        shift: Estimate {
+            value: fit.params[1],
+            error: errors[1],
+        },
         goodness: goodness(&[experiment], &raw_res, &weighted, 2),
     })
 }

@@ -26,8 +26,14 @@ impl LeastSquares {
     /// (unknown data errors); otherwise (JᵀJ)⁻¹ (residuals already divided by known errors).
     pub fn standard_errors(&self, scale_by_residuals: bool) -> Vec<f64> {
         let dof = self.degrees_of_freedom().max(1) as f64;
-        let s2 = if scale_by_residuals { self.sum_of_squares / dof } else { 1.0 };
-        (0..self.params.len()).map(|i| (s2 * self.inverse_normal[(i, i)]).max(0.0).sqrt()).collect()
+        let s2 = if scale_by_residuals {
+            self.sum_of_squares / dof
+        } else {
+            1.0
+        };
+        (0..self.params.len())
+            .map(|i| (s2 * self.inverse_normal[(i, i)]).max(0.0).sqrt())
+            .collect()
     }
 }
 
@@ -50,7 +56,9 @@ where
     fn set_params(&mut self, x: &DVector<f64>) {
         self.params.copy_from(x);
         self.evaluations += 1;
-        self.current = (self.residual)(x).ok().filter(|r| r.iter().all(|v| v.is_finite()));
+        self.current = (self.residual)(x)
+            .ok()
+            .filter(|r| r.iter().all(|v| v.is_finite()));
     }
 
     fn params(&self) -> DVector<f64> {
@@ -123,7 +131,9 @@ where
         .ok_or_else(|| FusionError::Numerical("Jacobian not finite at the optimum".into()))?;
     let normal = j.transpose() * &j;
     let inverse_normal = normal.clone().try_inverse().ok_or_else(|| {
-        FusionError::Numerical("singular normal matrix: parameters not determined by the data".into())
+        FusionError::Numerical(
+            "singular normal matrix: parameters not determined by the data".into(),
+        )
     })?;
     Ok(LeastSquares {
         params,

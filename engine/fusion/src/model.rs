@@ -71,19 +71,23 @@ impl Default for Accuracy {
 impl FusionModel {
     /// Spheres with radius ratio b and volume law a(t) (Relaxation::NONE conserves volume).
     pub fn spheres(b: f64, volume: Relaxation, accuracy: Accuracy) -> Result<Self> {
-        Ok(FusionModel::Spheres(SpherePair::new(b, volume, accuracy.table_cells)?))
+        Ok(FusionModel::Spheres(SpherePair::new(
+            b,
+            volume,
+            accuracy.table_cells,
+        )?))
     }
 
     /// Even cylinders with volume law a(t) and length law z(t).
     pub fn cylinders(volume: Relaxation, length: Relaxation, accuracy: Accuracy) -> Result<Self> {
         if volume.is_constant() && length.is_constant() {
-            Ok(FusionModel::ConservingCylinders(ConservingCylinders::new(accuracy.table_cells)?))
-        } else {
-            Ok(FusionModel::ContractingCylinders(ContractingCylinders::new(
-                volume,
-                length,
-                accuracy.ode_tolerance,
+            Ok(FusionModel::ConservingCylinders(ConservingCylinders::new(
+                accuracy.table_cells,
             )?))
+        } else {
+            Ok(FusionModel::ContractingCylinders(
+                ContractingCylinders::new(volume, length, accuracy.ode_tolerance)?,
+            ))
         }
     }
 
@@ -151,11 +155,19 @@ impl FusionModel {
     /// The reported curve (sin²θ1 or sin θ) at times `t`.
     pub fn reported(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<f64>> {
         let g = self.geometry();
-        Ok(self.states(t, tau, t0)?.iter().map(|s| s.reported(g)).collect())
+        Ok(self
+            .states(t, tau, t0)?
+            .iter()
+            .map(|s| s.reported(g))
+            .collect())
     }
 }
 
-fn cylinder_state(dt: f64, s: crate::cylinders::CylinderPairState, volume_ratio: f64) -> ModelState {
+fn cylinder_state(
+    dt: f64,
+    s: crate::cylinders::CylinderPairState,
+    volume_ratio: f64,
+) -> ModelState {
     ModelState {
         dt,
         theta1: s.theta,

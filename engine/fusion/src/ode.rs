@@ -58,7 +58,9 @@ impl DenseStep {
     pub fn eval(&self, sigma: f64) -> State {
         let [r1, r2, r3, r4, r5] = &self.coefficients;
         let s1 = 1.0 - sigma;
-        std::array::from_fn(|i| r1[i] + sigma * (r2[i] + s1 * (r3[i] + sigma * (r4[i] + s1 * r5[i]))))
+        std::array::from_fn(|i| {
+            r1[i] + sigma * (r2[i] + s1 * (r3[i] + sigma * (r4[i] + s1 * r5[i])))
+        })
     }
 
     pub fn start(&self) -> State {
@@ -104,25 +106,46 @@ where
     while steps.len() < max_steps {
         let k2 = f(x + C2 * h, &comb(&y, &[(A21, &k1)], h))?;
         let k3 = f(x + C3 * h, &comb(&y, &[(A31, &k1), (A32, &k2)], h))?;
-        let k4 = f(x + C4 * h, &comb(&y, &[(A41, &k1), (A42, &k2), (A43, &k3)], h))?;
-        let k5 = f(x + C5 * h, &comb(&y, &[(A51, &k1), (A52, &k2), (A53, &k3), (A54, &k4)], h))?;
+        let k4 = f(
+            x + C4 * h,
+            &comb(&y, &[(A41, &k1), (A42, &k2), (A43, &k3)], h),
+        )?;
+        let k5 = f(
+            x + C5 * h,
+            &comb(&y, &[(A51, &k1), (A52, &k2), (A53, &k3), (A54, &k4)], h),
+        )?;
         let k6 = f(
             x + h,
-            &comb(&y, &[(A61, &k1), (A62, &k2), (A63, &k3), (A64, &k4), (A65, &k5)], h),
+            &comb(
+                &y,
+                &[(A61, &k1), (A62, &k2), (A63, &k3), (A64, &k4), (A65, &k5)],
+                h,
+            ),
         )?;
-        let y1 = comb(&y, &[(A71, &k1), (A73, &k3), (A74, &k4), (A75, &k5), (A76, &k6)], h);
+        let y1 = comb(
+            &y,
+            &[(A71, &k1), (A73, &k3), (A74, &k4), (A75, &k5), (A76, &k6)],
+            h,
+        );
         let k7 = f(x + h, &y1)?;
         let mut err = 0.0;
         for i in 0..DIM {
-            let e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+            let e =
+                h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
             let scale = tol.absolute + tol.relative * y[i].abs().max(y1[i].abs());
             err += (e / scale).powi(2);
         }
         let err = (err / DIM as f64).sqrt();
         if !err.is_finite() {
-            return Err(FusionError::Numerical(format!("non-finite error estimate at x = {x}")));
+            return Err(FusionError::Numerical(format!(
+                "non-finite error estimate at x = {x}"
+            )));
         }
-        let factor = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+        let factor = if err == 0.0 {
+            5.0
+        } else {
+            (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+        };
         if err <= 1.0 {
             let ydiff: State = std::array::from_fn(|i| y1[i] - y[i]);
             let bspl: State = std::array::from_fn(|i| h * k1[i] - ydiff[i]);
@@ -130,7 +153,11 @@ where
             let r5: State = std::array::from_fn(|i| {
                 h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
             });
-            steps.push(DenseStep { x0: x, h, coefficients: [y, ydiff, bspl, r4, r5] });
+            steps.push(DenseStep {
+                x0: x,
+                h,
+                coefficients: [y, ydiff, bspl, r4, r5],
+            });
             x += h;
             y = y1;
             k1 = k7;
@@ -142,12 +169,16 @@ where
         } else {
             rejected_in_a_row += 1;
             if rejected_in_a_row > 60 {
-                return Err(FusionError::Numerical(format!("step size underflow at x = {x}")));
+                return Err(FusionError::Numerical(format!(
+                    "step size underflow at x = {x}"
+                )));
             }
             h *= factor.min(1.0);
         }
     }
-    Err(FusionError::Numerical(format!("more than {max_steps} steps")))
+    Err(FusionError::Numerical(format!(
+        "more than {max_steps} steps"
+    )))
 }
 
 #[cfg(test)]
@@ -158,7 +189,10 @@ mod tests {
     #[test]
     fn harmonic_oscillator_dense_output() {
         let mut steps = Vec::new();
-        let tol = Tolerance { relative: 1e-11, absolute: 1e-11 };
+        let tol = Tolerance {
+            relative: 1e-11,
+            absolute: 1e-11,
+        };
         integrate(
             |_, y| Ok([y[1], -y[0]]),
             0.0,
@@ -176,11 +210,22 @@ mod tests {
                 let sigma = k as f64 / 10.0;
                 let x = s.x0 + sigma * s.h;
                 let y = s.eval(sigma);
-                worst = worst.max((y[0] - x.cos()).abs()).max((y[1] + x.sin()).abs());
+                worst = worst
+                    .max((y[0] - x.cos()).abs())
+                    .max((y[1] + x.sin()).abs());
             }
         }
         assert!(worst < 1e-9, "dense output error {worst}");
-        let capped = integrate(|_, y| Ok([y[1], -y[0]]), 0.0, [1.0, 0.0], 0.01, tol, 50, |_| false, &mut steps);
+        let capped = integrate(
+            |_, y| Ok([y[1], -y[0]]),
+            0.0,
+            [1.0, 0.0],
+            0.01,
+            tol,
+            50,
+            |_| false,
+            &mut steps,
+        );
         assert!(capped.is_err());
     }
 }

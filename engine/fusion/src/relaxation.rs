@@ -15,20 +15,41 @@ pub struct Relaxation {
 
 impl Relaxation {
     /// The identity law x(t) = 1 (conserved volume or length).
-    pub const NONE: Relaxation = Relaxation { final_value: 1.0, rate: 0.0 };
+    pub const NONE: Relaxation = Relaxation {
+        final_value: 1.0,
+        rate: 0.0,
+    };
 
     /// A volume law a(t): 0.05 ≤ a0 ≤ 1, 0 ≤ λa ≤ 1e6.
     pub fn volume(a0: f64, rate: f64) -> Result<Self> {
         check_range("a0", a0, 0.05, 1.0, "0.05 <= a0 <= 1")?;
-        check_range("lambda_a", rate, 0.0, 1e6, "0 <= lambda_a <= 1e6 (inverse time)")?;
-        Ok(Relaxation { final_value: a0, rate })
+        check_range(
+            "lambda_a",
+            rate,
+            0.0,
+            1e6,
+            "0 <= lambda_a <= 1e6 (inverse time)",
+        )?;
+        Ok(Relaxation {
+            final_value: a0,
+            rate,
+        })
     }
 
     /// A length law z(t): 0.05 ≤ b0 ≤ 4, 0 ≤ λb ≤ 1e6.
     pub fn length(b0: f64, rate: f64) -> Result<Self> {
         check_range("b0", b0, 0.05, 4.0, "0.05 <= b0 <= 4")?;
-        check_range("lambda_b", rate, 0.0, 1e6, "0 <= lambda_b <= 1e6 (inverse time)")?;
-        Ok(Relaxation { final_value: b0, rate })
+        check_range(
+            "lambda_b",
+            rate,
+            0.0,
+            1e6,
+            "0 <= lambda_b <= 1e6 (inverse time)",
+        )?;
+        Ok(Relaxation {
+            final_value: b0,
+            rate,
+        })
     }
 
     pub fn is_constant(&self) -> bool {
@@ -88,7 +109,10 @@ mod tests {
                 sum += w / law.value(k as f64 * h);
             }
             let simpson = sum * h / 3.0;
-            assert!((law.inverse_clock(t) - simpson).abs() < 1e-9 * simpson, "t={t}");
+            assert!(
+                (law.inverse_clock(t) - simpson).abs() < 1e-9 * simpson,
+                "t={t}"
+            );
         }
         let far = law.inverse_clock(1e9);
         assert!(far.is_finite() && (far - 1e9 / 0.73).abs() < 1e-6 * far);

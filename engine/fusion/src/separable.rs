@@ -28,7 +28,11 @@ pub trait SeparableIntegrand {
     /// F = −N/D; both vanish at the touching state, where F → 0 (F ∝ θ for spheres, θ² for
     /// cylinders).
     fn integrand(&self, theta: f64) -> f64 {
-        if theta <= 0.0 { 0.0 } else { -self.numerator(theta) / self.denominator(theta) }
+        if theta <= 0.0 {
+            0.0
+        } else {
+            -self.numerator(theta) / self.denominator(theta)
+        }
     }
 }
 
@@ -93,8 +97,14 @@ impl SeparableTable {
                     - smooth(theta_max - 4.0 * h)
             });
         }
-        if remainder.iter().chain(&remainder_slope).any(|v| !v.is_finite()) {
-            return Err(FusionError::Numerical("non-finite fusion integral table".into()));
+        if remainder
+            .iter()
+            .chain(&remainder_slope)
+            .any(|v| !v.is_finite())
+        {
+            return Err(FusionError::Numerical(
+                "non-finite fusion integral table".into(),
+            ));
         }
         let remainder_min = remainder.iter().copied().fold(f64::INFINITY, f64::min);
         let remainder_max = remainder.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -37,7 +37,11 @@ struct UnevenIntegrand {
 
 impl UnevenIntegrand {
     fn partner_angle(&self, theta1: f64) -> f64 {
-        if self.b == 1.0 { theta1 } else { cap::angle_for_neck(self.b * cap::neck_ratio(theta1)) }
+        if self.b == 1.0 {
+            theta1
+        } else {
+            cap::angle_for_neck(self.b * cap::neck_ratio(theta1))
+        }
     }
 
     fn partner_slope(&self, theta1: f64, theta2: f64) -> f64 {
@@ -124,7 +128,10 @@ impl SpherePair {
     /// `cells` = table resolution (`separable::DEFAULT_CELLS`).
     pub fn new(b: f64, volume: Relaxation, cells: usize) -> Result<Self> {
         check_range("b", b, 1.0, 10.0, "1 <= b = R10/R20 <= 10")?;
-        let integrand = UnevenIntegrand { b, theta_max: max_contact_angle(b) };
+        let integrand = UnevenIntegrand {
+            b,
+            theta_max: max_contact_angle(b),
+        };
         let table = SeparableTable::build(&integrand, cells)?;
         let partner = (b != 1.0).then(|| {
             let n = cells;
@@ -139,7 +146,12 @@ impl SpherePair {
             }
             PartnerTable { step, angle, slope }
         });
-        Ok(SpherePair { b, volume, table, partner })
+        Ok(SpherePair {
+            b,
+            volume,
+            table,
+            partner,
+        })
     }
 
     pub fn radius_ratio_b(&self) -> f64 {
@@ -194,7 +206,11 @@ impl SpherePair {
 
     /// The even-sphere approximation of Eq. 2.28 (ρ0s ≈ 1): sin²θ ≈ 1 − e^{−t/τ}.
     pub fn approximate_sin2(dt: f64, tau: f64) -> f64 {
-        if dt <= 0.0 { 0.0 } else { -(-dt / tau).exp_m1() }
+        if dt <= 0.0 {
+            0.0
+        } else {
+            -(-dt / tau).exp_m1()
+        }
     }
 }
 
@@ -203,7 +219,11 @@ pub fn check_tau(tau: f64) -> Result<f64> {
     if tau.is_finite() && tau > 0.0 && tau < 1e12 {
         Ok(tau)
     } else {
-        Err(FusionError::Parameter { name: "tau", value: tau, allowed: "0 < tau < 1e12" })
+        Err(FusionError::Parameter {
+            name: "tau",
+            value: tau,
+            allowed: "0 < tau < 1e12",
+        })
     }
 }
 
@@ -242,7 +262,10 @@ mod tests {
             }
             let direct = sum * h / 3.0;
             let table = pair.fusion_integral(theta);
-            assert!((table - direct).abs() < 1e-9 * (1.0 + direct), "{theta}: {table} vs {direct}");
+            assert!(
+                (table - direct).abs() < 1e-9 * (1.0 + direct),
+                "{theta}: {table} vs {direct}"
+            );
         }
     }
 
@@ -253,7 +276,10 @@ mod tests {
             let exact = pair.state(t, 1.0).theta1.sin().powi(2);
             let approx = SpherePair::approximate_sin2(t, 1.0);
             // ρ0s = 1 + O(θ⁴): the relative difference is O(t²)
-            assert!(((exact - approx) / approx).abs() < 2.0 * t, "t={t}: {exact} vs {approx}");
+            assert!(
+                ((exact - approx) / approx).abs() < 2.0 * t,
+                "t={t}: {exact} vs {approx}"
+            );
         }
     }
 
@@ -267,7 +293,10 @@ mod tests {
             assert!((r1 - r2).abs() < 1e-8 * r2, "b={b}: radii {r1} {r2}");
             assert!((s.theta1 + s.theta2 - PI).abs() < 1e-8, "b={b}");
             let final_radius = (b.powi(3) + 1.0).cbrt();
-            assert!((r1 - final_radius).abs() < 1e-8, "b={b}: {r1} vs {final_radius}");
+            assert!(
+                (r1 - final_radius).abs() < 1e-8,
+                "b={b}: {r1} vs {final_radius}"
+            );
         }
     }
 
@@ -297,7 +326,13 @@ mod tests {
                 let pair = SpherePair::new(b, law, 64).unwrap();
                 for &t in &[-1e300, -1.0, 0.0, 1e-300, 1e-12, 0.5, 10.0, 1e6, 1e300] {
                     let s = pair.state(t, 1.0);
-                    for v in [s.theta1, s.theta2, s.radius1_ratio, s.radius2_ratio, s.neck_ratio] {
+                    for v in [
+                        s.theta1,
+                        s.theta2,
+                        s.radius1_ratio,
+                        s.radius2_ratio,
+                        s.neck_ratio,
+                    ] {
                         assert!(v.is_finite(), "b={b} a0={a0} t={t}: {s:?}");
                     }
                 }

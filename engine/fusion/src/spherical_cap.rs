@@ -118,7 +118,10 @@ mod tests {
     fn neck_inverse_round_trips() {
         for &theta in &[1e-6, 0.3, 1.5, 2.5, 3.1] {
             let back = angle_for_neck(neck_ratio(theta));
-            assert!((back - theta).abs() < 1e-12 * (1.0 + theta), "{theta} -> {back}");
+            assert!(
+                (back - theta).abs() < 1e-12 * (1.0 + theta),
+                "{theta} -> {back}"
+            );
         }
     }
 

@@ -43,7 +43,11 @@ pub fn strain_factor(theta: f64) -> f64 {
 
 /// g_c(θ)/θ, finite at θ = 0 (→ −1): lets the contraction ODE start exactly at θ = 0.
 pub fn strain_factor_over_angle(theta: f64) -> f64 {
-    let sinc = if theta.abs() < 1e-8 { 1.0 - theta * theta / 6.0 } else { theta.sin() / theta };
+    let sinc = if theta.abs() < 1e-8 {
+        1.0 - theta * theta / 6.0
+    } else {
+        theta.sin() / theta
+    };
     -sinc * (PI - theta) / (PI * area_fraction(theta))
 }
 
@@ -79,7 +83,8 @@ mod tests {
             let g = strain_factor(theta);
             let lhs = -2.0 * g * g / surface_ratio_slope(theta);
             let (s, c) = theta.sin_cos();
-            let rhs = 2.0 * (PI - theta).powi(2) * s * theta.tan() / ((PI - theta) * c + s)
+            let rhs = 2.0 * (PI - theta).powi(2) * s * theta.tan()
+                / ((PI - theta) * c + s)
                 / area_fraction(theta).sqrt();
             assert!((lhs - rhs).abs() < 1e-12 * rhs);
         }

@@ -1,9 +1,49 @@
+//! The fusion-theory job kinds: thin adapters from validated specs to `engine/fusion` and from
+//! its results to artifacts (results.json, CSV, SVG).
+
+mod curve;
+mod fit;
+mod output;
+mod predict;
+mod presets;
+mod spec;
+mod sweep;
+
 use crate::jobs::kind::{JobKind, Preset};
 
 pub fn kinds() -> Vec<JobKind> {
-    Vec::new()
+    vec![
+        JobKind {
+            name: "fusion.curve",
+            description: "Model curves of a fusion law (spheres even/uneven, volume loss; cylinders with volume loss and length contraction) for given tau and t0.",
+            validate: curve::validate,
+            run: curve::run,
+            schema: || spec::schema_with_kind::<curve::CurveSpec>("fusion.curve"),
+        },
+        JobKind {
+            name: "fusion.fit",
+            description: "Least-squares fit of tau and t0 (with standard errors) to contact-angle series, after (a0, lambda_a) and (b0, lambda_b) from volume and length data.",
+            validate: fit::validate,
+            run: fit::run,
+            schema: || spec::schema_with_kind::<fit::FitSpec>("fusion.fit"),
+        },
+        JobKind {
+            name: "fusion.predict",
+            description: "Calibration of the CPD time unit (T1, T2 by Eqs 2.29-2.32 or the six steps of 2.5.4) and the predicted contour timeline of an experiment.",
+            validate: predict::validate,
+            run: predict::run,
+            schema: || spec::schema_with_kind::<predict::PredictSpec>("fusion.predict"),
+        },
+        JobKind {
+            name: "fusion.sweep",
+            description: "Effective fusion time ratio tau*/tau over a grid of a0 x lambda_a tau (spheres) or b0 x lambda_b tau_c (cylinders), as a heat map; checkpoints per row.",
+            validate: sweep::validate,
+            run: sweep::run,
+            schema: || spec::schema_with_kind::<sweep::SweepSpec>("fusion.sweep"),
+        },
+    ]
 }
 
 pub fn presets() -> Vec<Preset> {
-    Vec::new()
+    presets::presets()
 }

@@ -1,0 +1,321 @@
+//! Job specs shared by the fusion kinds: the model, the time unit and the numerical accuracy,
+//! with serde parsing that names the field path and range checks that name the allowed range.
+
+use crate::jobs::kind::FieldError;
+use fusion::model::Accuracy;
+use fusion::{FusionError, FusionModel, Geometry, Relaxation};
+use schemars::JsonSchema;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// Parses a whole spec (its `kind` tag removed) into `T`, naming the failing field.
+pub fn parse<T: DeserializeOwned>(spec: &serde_json::Value) -> Result<T, FieldError> {
+    let mut body = spec.clone();
+    if let Some(object) = body.as_object_mut() {
+        object.remove("kind");
+    }
+    serde_path_to_error::deserialize(&body).map_err(FieldError::from_serde)
+}
+
+/// `lo <= value <= hi` and finite, or a field error naming the range.
+pub fn check(path: &str, value: f64, lo: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number in [{lo}, {hi}] (got {value})"),
+        ))
+    }
+}
+
+/// `value > lo`, `value <= hi` and finite.
+pub fn check_positive(path: &str, value: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value > 0.0 && value <= hi {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number in (0, {hi}] (got {value})"),
+        ))
+    }
+}
+
+pub fn check_count(path: &str, n: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
+    if (lo..=hi).contains(&n) {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must hold between {lo} and {hi} entries (got {n})"),
+        ))
+    }
+}
+
+pub fn check_finite(path: &str, values: &[f64]) -> Result<(), FieldError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(FieldError::new(
+            format!("{path}[{i}]"),
+            "must be a finite number",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The time unit of every time-like number of a job: experimental hours or CPD time units.
+/// Summary names carry it (`tau_h` for hours, `tau` for CPD units).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeUnit {
+    H,
+    #[default]
+    Cpd,
+}
+
+impl TimeUnit {
+    /// `name` with the unit suffix: `tau` → `tau_h` (hours) or `tau` (CPD units).
+    pub fn name(self, name: &str) -> String {
+        match self {
+            TimeUnit::H => format!("{name}_h"),
+            TimeUnit::Cpd => name.to_string(),
+        }
+    }
+
+    pub fn axis(self) -> &'static str {
+        match self {
+            TimeUnit::H => "h",
+            TimeUnit::Cpd => "CPD time units",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GeometrySpec {
+    Spheres,
+    Cylinders,
+}
+
+impl From<GeometrySpec> for Geometry {
+    fn from(g: GeometrySpec) -> Self {
+        match g {
+            GeometrySpec::Spheres => Geometry::Spheres,
+            GeometrySpec::Cylinders => Geometry::Cylinders,
+        }
+    }
+}
+
+/// Volume law V/V0 = a³, a(t) = a0 + (1 − a0)e^{−t/τa} (Eq. 2.19), t from the fusion onset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeLawSpec {
+    /// a0 = a(∞) in [0.05, 1].
+    pub a0: f64,
+    /// 1/λa, the volume relaxation time, in the job's time unit.
+    pub lambda_a_inv: f64,
+}
+
+/// Length law z(t) = L/L0 = b0 + (1 − b0)e^{−t/τb} (Eq. 2.42).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LengthLawSpec {
+    /// b0 = z(∞) in [0.05, 4] (b0 > 1 lengthens; see the cylinder model's docs).
+    pub b0: f64,
+    /// 1/λb, the length relaxation time, in the job's time unit.
+    pub lambda_b_inv: f64,
+}
+
+impl VolumeLawSpec {
+    pub fn law(&self) -> Result<Relaxation, FusionError> {
+        Relaxation::volume(self.a0, 1.0 / self.lambda_a_inv)
+    }
+
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        check(&format!("{path}.a0"), self.a0, 0.05, 1.0)?;
+        check_positive(&format!("{path}.lambda_a_inv"), self.lambda_a_inv, 1e9)
+    }
+}
+
+impl LengthLawSpec {
+    pub fn law(&self) -> Result<Relaxation, FusionError> {
+        Relaxation::length(self.b0, 1.0 / self.lambda_b_inv)
+    }
+
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        check(&format!("{path}.b0"), self.b0, 0.05, 4.0)?;
+        check_positive(&format!("{path}.lambda_b_inv"), self.lambda_b_inv, 1e9)
+    }
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// A fusion law: geometry, radius ratio b (spheres), and optional volume and length laws.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    pub geometry: GeometrySpec,
+    /// b = R10/R20 in [1, 10] (spheres; cylinders are even, b = 1).
+    #[serde(default = "one")]
+    pub b: f64,
+    #[serde(default)]
+    pub volume: Option<VolumeLawSpec>,
+    /// Length contraction (cylinders only).
+    #[serde(default)]
+    pub length: Option<LengthLawSpec>,
+}
+
+impl ModelSpec {
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        check(&format!("{path}.b"), self.b, 1.0, 10.0)?;
+        if self.geometry == GeometrySpec::Cylinders && self.b != 1.0 {
+            return Err(FieldError::new(
+                format!("{path}.b"),
+                "cylinders are even: b must be 1",
+            ));
+        }
+        if let Some(v) = &self.volume {
+            v.validate(&format!("{path}.volume"))?;
+        }
+        if let Some(l) = &self.length {
+            if self.geometry == GeometrySpec::Spheres {
+                return Err(FieldError::new(
+                    format!("{path}.length"),
+                    "a length law applies to cylinders only",
+                ));
+            }
+            l.validate(&format!("{path}.length"))?;
+        }
+        Ok(())
+    }
+
+    pub fn volume_law(&self) -> Result<Relaxation, FusionError> {
+        self.volume.map_or(Ok(Relaxation::NONE), |v| v.law())
+    }
+
+    pub fn length_law(&self) -> Result<Relaxation, FusionError> {
+        self.length.map_or(Ok(Relaxation::NONE), |l| l.law())
+    }
+
+    pub fn build(&self, accuracy: Accuracy) -> Result<FusionModel, FusionError> {
+        self.build_with(self.volume_law()?, self.length_law()?, accuracy)
+    }
+
+    /// The model with the given laws in place of the spec's own.
+    pub fn build_with(
+        &self,
+        volume: Relaxation,
+        length: Relaxation,
+        accuracy: Accuracy,
+    ) -> Result<FusionModel, FusionError> {
+        match self.geometry {
+            GeometrySpec::Spheres => FusionModel::spheres(self.b, volume, accuracy),
+            GeometrySpec::Cylinders => FusionModel::cylinders(volume, length, accuracy),
+        }
+    }
+}
+
+fn default_cells() -> usize {
+    fusion::separable::DEFAULT_CELLS
+}
+
+fn default_tolerance() -> f64 {
+    fusion::cylinders::DEFAULT_TOLERANCE
+}
+
+/// Numerical accuracy: table cells of the separable laws, ODE tolerance of contracting cylinders.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AccuracySpec {
+    /// In [16, 65536]; default 256.
+    #[serde(default = "default_cells")]
+    pub table_cells: usize,
+    /// In [1e-13, 1e-4]; default 1e-10.
+    #[serde(default = "default_tolerance")]
+    pub ode_tolerance: f64,
+}
+
+impl Default for AccuracySpec {
+    fn default() -> Self {
+        AccuracySpec {
+            table_cells: default_cells(),
+            ode_tolerance: default_tolerance(),
+        }
+    }
+}
+
+impl AccuracySpec {
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        check_count(&format!("{path}.table_cells"), self.table_cells, 16, 65536).map_err(|_| {
+            FieldError::new(format!("{path}.table_cells"), "must be in [16, 65536]")
+        })?;
+        check(
+            &format!("{path}.ode_tolerance"),
+            self.ode_tolerance,
+            1e-13,
+            1e-4,
+        )
+    }
+
+    pub fn accuracy(&self) -> Accuracy {
+        Accuracy {
+            table_cells: self.table_cells,
+            ode_tolerance: self.ode_tolerance,
+        }
+    }
+}
+
+/// The JSON schema of a spec type, with the `kind` tag it is posted under.
+pub fn schema_with_kind<T: JsonSchema>(kind: &str) -> serde_json::Value {
+    let mut schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
+    if let Some(object) = schema.as_object_mut() {
+        if let Some(props) = object.get_mut("properties").and_then(|p| p.as_object_mut()) {
+            props.insert("kind".into(), serde_json::json!({ "const": kind }));
+        }
+        if let Some(required) = object.get_mut("required").and_then(|r| r.as_array_mut()) {
+            required.insert(0, serde_json::json!("kind"));
+        }
+    }
+    schema
+}
+
+/// What a series measures (fusion::fit::Observable).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservableSpec {
+    Sin2Theta,
+    SinTheta,
+    ThetaRad,
+    ThetaDeg,
+}
+
+impl From<ObservableSpec> for fusion::fit::Observable {
+    fn from(o: ObservableSpec) -> Self {
+        use fusion::fit::Observable as O;
+        match o {
+            ObservableSpec::Sin2Theta => O::Sin2Theta,
+            ObservableSpec::SinTheta => O::SinTheta,
+            ObservableSpec::ThetaRad => O::ThetaRad,
+            ObservableSpec::ThetaDeg => O::ThetaDeg,
+        }
+    }
+}
+
+/// Which aggregate of an uneven pair a series belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AggregateSpec {
+    #[default]
+    Larger,
+    Smaller,
+}
+
+impl From<AggregateSpec> for fusion::fit::Aggregate {
+    fn from(a: AggregateSpec) -> Self {
+        match a {
+            AggregateSpec::Larger => fusion::fit::Aggregate::Larger,
+            AggregateSpec::Smaller => fusion::fit::Aggregate::Smaller,
+        }
+    }
+}
