@@ -234,8 +234,8 @@ pub fn presets() -> Vec<Preset> {
 
     out.push(preset(
         "sweep-spheres",
-        "tau*/tau of even spheres over a0 in [0.2, 1] x lambda_a tau in [0.05, 20] (48 x 48 grid) under the effective-time protocol: the full map behind Eq. 2.26.",
-        json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.2, "max": 1.0, "n": 48}, "lambda_a_tau": {"min": 0.05, "max": 20.0, "n": 48}}),
+        "tau*/tau of even spheres over a0 in [0.2, 1] x lambda_a tau in [0.05, 20] (96 x 96 grid) under the effective-time protocol: the full map behind Eq. 2.26; about half a minute on 2 cores.",
+        json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.2, "max": 1.0, "n": 96}, "lambda_a_tau": {"min": 0.05, "max": 20.0, "n": 96}}),
     ));
     out.push(preset(
         "sweep-spheres-small",
