@@ -5,6 +5,7 @@
 //! directory, progress printed on stderr). `JobContext` is `Sync`: a kind may share `&ctx`
 //! with rayon tasks to report progress or poll for cancellation.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -105,6 +106,8 @@ pub struct JobContext {
 }
 
 const PRINT_EVERY: Duration = Duration::from_millis(250);
+/// Without a terminal, progress goes out as one line per second.
+const LOG_EVERY: Duration = Duration::from_secs(1);
 
 impl JobContext {
     /// A context for a job run by the server; `dir` is `<data>/jobs/<id>`.
@@ -132,11 +135,13 @@ impl JobContext {
     }
 
     /// The job id (a UUID for the server, `run` for `cpdmd run`).
+    #[allow(dead_code)] // part of the API offered to job kinds
     pub fn job_id(&self) -> &str {
         &self.job_id
     }
 
     /// The directory that holds this job's artifacts and checkpoint.
+    #[allow(dead_code)] // part of the API offered to job kinds
     pub fn dir(&self) -> &Path {
         &self.dir
     }
@@ -155,10 +160,16 @@ impl JobContext {
                 return;
             };
             let now = Instant::now();
-            let due = last.is_none_or(|t| now.duration_since(t) >= PRINT_EVERY);
-            if due || self.state.progress() >= 1.0 {
+            let tty = std::io::stderr().is_terminal();
+            let every = if tty { PRINT_EVERY } else { LOG_EVERY };
+            if last.is_none_or(|t| now.duration_since(t) >= every) {
                 *last = Some(now);
-                eprint!("\r{}", progress_line(self.state.progress(), self.state.eta_s()));
+                let line = progress_line(self.state.progress(), self.state.eta_s());
+                if tty {
+                    eprint!("\r{line}");
+                } else {
+                    eprintln!("{line}");
+                }
             }
         }
     }
@@ -205,10 +216,14 @@ impl JobContext {
         Ok(())
     }
 
-    /// Ends the terminal progress line (no-op for the server).
-    pub fn finish_terminal(&self) {
+    /// Ends the terminal progress line (no-op for the server); a success shows 100 %.
+    pub fn finish_terminal(&self, succeeded: bool) {
         if let Sink::Terminal { .. } = &self.sink {
-            eprintln!("\r{}", progress_line(self.state.progress(), Some(0.0)));
+            if succeeded {
+                self.state.set_progress(1.0);
+            }
+            let cr = if std::io::stderr().is_terminal() { "\r" } else { "" };
+            eprintln!("{cr}{}", progress_line(self.state.progress(), Some(0.0)));
         }
     }
 }

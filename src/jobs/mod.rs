@@ -38,7 +38,7 @@ pub fn run_local(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         pool.install(|| (kind.run)(spec, &mut ctx))
     }));
-    ctx.finish_terminal();
+    ctx.finish_terminal(matches!(result, Ok(Ok(_))));
     match result {
         Ok(Ok(summary)) => {
             let _ = std::fs::remove_file(out.join(context::CHECKPOINT_FILE));

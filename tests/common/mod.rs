@@ -1,0 +1,262 @@
+//! Test harness: starts the real `cpdmd` binary on a free port with a temporary data directory
+//! and drives it with the `curl` command.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+pub const BIN: &str = env!("CARGO_BIN_EXE_cpdmd");
+
+/// The long job of the issue (tens of seconds, progress and a checkpoint per grid row).
+pub const LONG_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":24},"lambda_a_tau":{"min":0.1,"max":10.0,"n":24}}"#;
+/// A small sweep (3 x 3).
+pub const SMALL_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":3},"lambda_a_tau":{"min":0.1,"max":10.0,"n":3}}"#;
+/// A quick job that writes results.json, curve.csv and curve.svg.
+pub const CURVE: &str = r#"{"kind":"fusion.curve","model":{"geometry":"spheres","b":1.0},"tau":1.0,"t_end":3.0,"points":50}"#;
+
+pub struct Server {
+    child: Child,
+    _stdout: BufReader<ChildStdout>,
+    pub base: String,
+    pub data: PathBuf,
+    pub log: PathBuf,
+}
+
+pub struct Options<'a> {
+    pub workers: usize,
+    pub token: Option<&'a str>,
+    pub extra: &'a [&'a str],
+}
+
+impl Default for Options<'_> {
+    fn default() -> Self {
+        Options {
+            workers: 2,
+            token: None,
+            extra: &[],
+        }
+    }
+}
+
+fn unique(prefix: &str) -> String {
+    static N: AtomicU64 = AtomicU64::new(0);
+    format!("{prefix}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A fresh temporary directory (removed with the returned guard).
+pub fn temp_dir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("cpdmd-test-")
+        .tempdir()
+        .expect("creating a temp dir")
+}
+
+/// A `serve` command with a clean environment (no CPDMD_* from the caller).
+pub fn serve_command(data: &Path, addr: &str, opts: &Options<'_>, log: &Path) -> Command {
+    let mut cmd = Command::new(BIN);
+    cmd.arg("serve")
+        .args(["--addr", addr])
+        .arg("--data")
+        .arg(data)
+        .args(["--workers", &opts.workers.to_string()])
+        .args(opts.extra);
+    for (k, _) in std::env::vars() {
+        if k.starts_with("CPDMD_") {
+            cmd.env_remove(k);
+        }
+    }
+    if let Some(t) = opts.token {
+        cmd.env("CPDMD_TOKEN", t);
+    }
+    cmd.env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(log).expect("creating the server log"));
+    cmd
+}
+
+impl Server {
+    pub fn start(data: &Path) -> Server {
+        Server::start_with(data, &Options::default())
+    }
+
+    /// Starts the server on 127.0.0.1 with an OS-chosen port and waits until it listens.
+    pub fn start_with(data: &Path, opts: &Options<'_>) -> Server {
+        let log = std::env::temp_dir().join(unique("cpdmd-server") + ".log");
+        let mut child = serve_command(data, "127.0.0.1:0", opts, &log)
+            .spawn()
+            .expect("starting cpdmd");
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        let Some(base) = line.trim().strip_prefix("cpdmd listening on ") else {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "server did not start: {line:?}\n{}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            );
+        };
+        Server {
+            base: base.to_string(),
+            child,
+            _stdout: stdout,
+            data: data.to_path_buf(),
+            log,
+        }
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{}", self.base, path)
+    }
+
+    /// Kills the server with SIGKILL (no shutdown of any kind).
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    pub fn get(&self, path: &str) -> Resp {
+        curl(&[&self.url(path)])
+    }
+
+    pub fn post(&self, path: &str, body: &str) -> Resp {
+        curl(&["-X", "POST", "-H", "Content-Type: application/json", "--data-binary", body, &self.url(path)])
+    }
+
+    pub fn delete(&self, path: &str) -> Resp {
+        curl(&["-X", "DELETE", &self.url(path)])
+    }
+
+    /// Submits a spec and returns the job id (asserting 202).
+    pub fn submit(&self, spec: &str) -> String {
+        let r = self.post("/api/jobs", spec);
+        assert_eq!(r.status, 202, "submit {spec}: {}", r.text());
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        assert_eq!(r.header("location").as_deref(), Some(format!("/api/jobs/{id}").as_str()));
+        id
+    }
+
+    pub fn job(&self, id: &str) -> Value {
+        let r = self.get(&format!("/api/jobs/{id}"));
+        assert_eq!(r.status, 200, "{}", r.text());
+        r.json()
+    }
+
+    /// Polls a job until `pred` holds, panicking after `timeout`.
+    pub fn wait_job(&self, id: &str, timeout: Duration, pred: impl Fn(&Value) -> bool) -> Value {
+        let start = Instant::now();
+        loop {
+            let job = self.job(id);
+            if pred(&job) {
+                return job;
+            }
+            if start.elapsed() > timeout {
+                panic!("job {id} did not reach the expected state in {timeout:?}: {job}\n{}", self.log());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    pub fn wait_finished(&self, id: &str, timeout: Duration) -> Value {
+        self.wait_job(id, timeout, |j| {
+            matches!(j["status"].as_str(), Some("succeeded" | "failed" | "cancelled"))
+        })
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.log);
+    }
+}
+
+#[derive(Debug)]
+pub struct Resp {
+    pub status: u16,
+    /// Response headers, names lower-cased.
+    pub headers: Vec<(String, String)>,
+    pub body: Vec<u8>,
+}
+
+impl Resp {
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+
+    pub fn json(&self) -> Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", self.text()))
+    }
+
+    pub fn header(&self, name: &str) -> Option<String> {
+        self.headers
+            .iter()
+            .rev()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.clone())
+    }
+
+    /// Asserts a problem+json answer with this status and returns it.
+    pub fn problem(&self, status: u16) -> Value {
+        assert_eq!(self.status, status, "{}", self.text());
+        assert_eq!(
+            self.header("content-type").as_deref(),
+            Some("application/problem+json"),
+            "{}",
+            self.text()
+        );
+        let p = self.json();
+        assert_eq!(p["status"], status);
+        for k in ["type", "title", "detail"] {
+            assert!(p[k].is_string(), "problem lacks {k}: {p}");
+        }
+        p
+    }
+}
+
+/// Runs `curl` with `args` and returns status, headers and body.
+pub fn curl(args: &[&str]) -> Resp {
+    let headers_file = std::env::temp_dir().join(unique("cpdmd-curl") + ".headers");
+    let out = Command::new("curl")
+        .args(["-sS", "--max-time", "30", "-D"])
+        .arg(&headers_file)
+        .args(args)
+        .output()
+        .expect("running curl (is it installed?)");
+    let raw = std::fs::read_to_string(&headers_file).unwrap_or_default();
+    let _ = std::fs::remove_file(&headers_file);
+    assert!(out.status.success(), "curl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    // With `Expect: 100-continue` there are several header blocks; the last one counts.
+    let block = raw
+        .split("\r\n\r\n")
+        .filter(|b| b.starts_with("HTTP/"))
+        .last()
+        .unwrap_or("");
+    let mut lines = block.lines();
+    let status = lines
+        .next()
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let headers = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
+    Resp {
+        status,
+        headers,
+        body: out.stdout,
+    }
+}
