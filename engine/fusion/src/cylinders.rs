@@ -85,8 +85,12 @@ impl ConservingCylinders {
         self.table.integral(theta)
     }
 
+    pub fn contact_angle(&self, dt: f64, tau: f64) -> f64 {
+        self.table.angle(dt.max(0.0) / tau)
+    }
+
     pub fn state(&self, dt: f64, tau: f64) -> CylinderPairState {
-        let theta = self.table.angle(dt.max(0.0) / tau);
+        let theta = self.contact_angle(dt, tau);
         let rho = tc::radius_ratio(theta);
         CylinderPairState {
             theta,
@@ -226,13 +230,17 @@ impl ContractingSolution {
     }
 
     /// The state at Δt (≤ 0 → touching; beyond `end()` → the last state, θ frozen).
-    pub fn state(&self, dt: f64) -> CylinderPairState {
+    pub fn contact_angle(&self, dt: f64) -> f64 {
         let x = dt / self.tau;
-        let theta = if x <= 0.0 || self.steps.is_empty() {
+        if x <= 0.0 || self.steps.is_empty() {
             0.0
         } else {
             self.angle_at(x)
-        };
+        }
+    }
+
+    pub fn state(&self, dt: f64) -> CylinderPairState {
+        let theta = self.contact_angle(dt);
         let t = dt.max(0.0);
         let a = self.volume.value(t);
         let z = self.length.value(t);

@@ -45,9 +45,13 @@ impl Observable {
     }
 
     pub fn of_state(self, state: &ModelState, aggregate: Aggregate) -> f64 {
+        self.of_angles((state.theta1, state.theta2), aggregate)
+    }
+
+    pub fn of_angles(self, angles: (f64, f64), aggregate: Aggregate) -> f64 {
         self.of_angle(match aggregate {
-            Aggregate::Larger => state.theta1,
-            Aggregate::Smaller => state.theta2,
+            Aggregate::Larger => angles.0,
+            Aggregate::Smaller => angles.1,
         })
     }
 }

@@ -111,13 +111,7 @@ impl FusionModel {
     /// States at times `t` for fusion time τ and onset t0.
     pub fn states(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<ModelState>> {
         check_tau(tau)?;
-        if !t0.is_finite() {
-            return Err(crate::FusionError::Parameter {
-                name: "t0",
-                value: t0,
-                allowed: "finite",
-            });
-        }
+        check_onset(t0)?;
         let dts = t.iter().map(|&t| t - t0);
         match self {
             FusionModel::Spheres(pair) => {
@@ -152,14 +146,47 @@ impl FusionModel {
         }
     }
 
+    /// (θ1, θ2) at times `t` without the radii: the fast path of the fits.
+    pub fn contact_angles(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<(f64, f64)>> {
+        check_tau(tau)?;
+        check_onset(t0)?;
+        let dts = t.iter().map(|&t| t - t0);
+        Ok(match self {
+            FusionModel::Spheres(pair) => dts.map(|dt| pair.contact_angles(dt, tau)).collect(),
+            FusionModel::ConservingCylinders(law) => dts
+                .map(|dt| law.contact_angle(dt, tau))
+                .map(|a| (a, a))
+                .collect(),
+            FusionModel::ContractingCylinders(law) => {
+                let dt_end = t.iter().map(|&t| t - t0).fold(0.0, f64::max);
+                let solution = law.solve(tau, dt_end)?;
+                dts.map(|dt| solution.contact_angle(dt))
+                    .map(|a| (a, a))
+                    .collect()
+            }
+        })
+    }
+
     /// The reported curve (sin²θ1 or sin θ) at times `t`.
     pub fn reported(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<f64>> {
         let g = self.geometry();
         Ok(self
-            .states(t, tau, t0)?
+            .contact_angles(t, tau, t0)?
             .iter()
-            .map(|s| s.reported(g))
+            .map(|a| reported_curve(g, a.0))
             .collect())
+    }
+}
+
+fn check_onset(t0: f64) -> Result<f64> {
+    if t0.is_finite() {
+        Ok(t0)
+    } else {
+        Err(crate::FusionError::Parameter {
+            name: "t0",
+            value: t0,
+            allowed: "finite",
+        })
     }
 }
 

@@ -51,6 +51,8 @@ pub struct SeparableTable {
     remainder_slope: Vec<f64>,
     remainder_min: f64,
     remainder_max: f64,
+    /// I(θ_j) at the nodes j = 1..cells−1 (θ_cells = θmax has I = ∞), increasing.
+    node_integral: Vec<f64>,
 }
 
 impl SeparableTable {
@@ -108,6 +110,9 @@ impl SeparableTable {
         }
         let remainder_min = remainder.iter().copied().fold(f64::INFINITY, f64::min);
         let remainder_max = remainder.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let node_integral = (1..cells)
+            .map(|j| pole_strength * -(-(j as f64) / cells as f64).ln_1p() + remainder[j])
+            .collect();
         Ok(SeparableTable {
             theta_max,
             pole_strength,
@@ -116,6 +121,7 @@ impl SeparableTable {
             remainder_slope,
             remainder_min,
             remainder_max,
+            node_integral,
         })
     }
 
@@ -158,6 +164,9 @@ impl SeparableTable {
     }
 
     /// θ with I(θ) = x, for x ≥ 0 (x ≤ 0 gives 0). Never returns NaN for finite x.
+    ///
+    /// The start comes from the tabulated I at the nodes (binary search, then interpolation in L,
+    /// or the local power law I ∝ θ^k in the first cell), so Newton needs two or three steps.
     pub fn angle(&self, x: f64) -> f64 {
         if x.is_nan() || x <= 0.0 {
             return 0.0;
@@ -169,28 +178,54 @@ impl SeparableTable {
             return self.theta_max;
         }
         let theta_of = |l: f64| -self.theta_max * (-l).exp_m1();
-        // Initial guess: the pole term alone, or the small-angle quadratic I ≈ F'(0)θ²/2.
-        let mut l = 0.5 * (lo + hi);
-        for _ in 0..200 {
+        let mut l = self.initial_pole_coordinate(x).clamp(lo, hi);
+        for _ in 0..100 {
             let theta = theta_of(l);
             let (j, dj) = self.remainder_at(theta);
             let residual = k * l + j - x;
+            if residual == 0.0 {
+                return theta;
+            }
             if residual > 0.0 {
                 hi = l;
             } else {
                 lo = l;
             }
             // dI/dL = K + J'(θ)(θmax − θ)
-            let derivative = k + dj * (self.theta_max - theta);
-            let mut next = l - residual / derivative;
-            if !(next > lo && next < hi) || !next.is_finite() {
+            let step = residual / (k + dj * (self.theta_max - theta));
+            if step.abs() <= 1e-15 * l {
+                return theta_of(l - step);
+            }
+            let mut next = l - step;
+            if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);
             }
-            if (next - l).abs() <= 1e-15 * (1.0 + l) || hi - lo <= 1e-15 * (1.0 + l) {
+            if hi - lo <= 1e-15 * hi {
                 return theta_of(next);
             }
             l = next;
         }
         theta_of(l)
+    }
+
+    /// A starting L for `angle` from the node values I_j = K L_j + J_j.
+    fn initial_pole_coordinate(&self, x: f64) -> f64 {
+        let cells = self.node_integral.len();
+        let j = self.node_integral.partition_point(|&v| v < x);
+        let node_l = |j: usize| -(-(j as f64) / cells as f64).ln_1p();
+        if j == 0 {
+            // First cell: I ≈ I_1 (θ/θ_1)^k with the local exponent k from I_1, I_2.
+            let (i1, i2) = (self.node_integral[0], self.node_integral[1]);
+            let exponent = (i2 / i1).ln() / 2f64.ln();
+            let theta = self.cell_width * (x / i1).powf(1.0 / exponent);
+            -(-theta / self.theta_max).ln_1p()
+        } else if j >= cells {
+            // Beyond the last finite node: the pole dominates.
+            (x - self.remainder[cells]) / self.pole_strength
+        } else {
+            let (i0, i1) = (self.node_integral[j - 1], self.node_integral[j]);
+            let (l0, l1) = (node_l(j), node_l(j + 1));
+            l0 + (x - i0) / (i1 - i0) * (l1 - l0)
+        }
     }
 }

@@ -68,6 +68,21 @@ impl SeparableIntegrand for UnevenIntegrand {
     fn max_angle(&self) -> f64 {
         self.theta_max
     }
+
+    /// −N/D with one partner-angle solve for both.
+    fn integrand(&self, theta1: f64) -> f64 {
+        if theta1 <= 0.0 {
+            return 0.0;
+        }
+        let b = self.b;
+        let theta2 = self.partner_angle(theta1);
+        let h = self.partner_slope(theta1, theta2);
+        let (g1, g2) = (cap::strain_factor(theta1), cap::strain_factor(theta2));
+        let numerator = b * b * g1 * g1 + g2 * g2 * h * h / b;
+        let denominator =
+            b * b * cap::surface_ratio_slope(theta1) + cap::surface_ratio_slope(theta2) * h;
+        -numerator / denominator
+    }
 }
 
 /// θmax(b): the larger aggregate's final contact angle, solving b ρ0s(θ) = ρ0s(π − θ).
@@ -191,17 +206,27 @@ impl SpherePair {
 
     /// The state at Δt = t − t0 (same time unit as `tau`); Δt ≤ 0 is the touching state θ = 0.
     pub fn state(&self, dt: f64, tau: f64) -> SpherePairState {
-        let clock = self.volume.inverse_clock(dt);
-        let theta1 = self.table.angle(clock / tau);
-        let theta2 = self.partner_angle(theta1);
+        let (theta1, theta2) = self.contact_angles(dt, tau);
         let a = self.volume.value(dt);
+        let rho1 = cap::radius_ratio(theta1);
+        let rho2 = if self.b == 1.0 {
+            rho1
+        } else {
+            cap::radius_ratio(theta2)
+        };
         SpherePairState {
             theta1,
             theta2,
-            radius1_ratio: a * cap::radius_ratio(theta1),
-            radius2_ratio: a * cap::radius_ratio(theta2),
-            neck_ratio: a * cap::neck_ratio(theta1),
+            radius1_ratio: a * rho1,
+            radius2_ratio: a * rho2,
+            neck_ratio: a * rho1 * theta1.sin(),
         }
+    }
+
+    /// (θ1, θ2) at Δt alone, the fast path of the fits.
+    pub fn contact_angles(&self, dt: f64, tau: f64) -> (f64, f64) {
+        let theta1 = self.table.angle(self.volume.inverse_clock(dt) / tau);
+        (theta1, self.partner_angle(theta1))
     }
 
     /// The even-sphere approximation of Eq. 2.28 (ρ0s ≈ 1): sin²θ ≈ 1 − e^{−t/τ}.

@@ -69,20 +69,31 @@ pub fn angle_for_neck(neck: f64) -> f64 {
     }
     // Bracket: neck_ratio(0) = 0 and neck_ratio → ∞ as θ → π.
     let (mut lo, mut hi) = (0.0_f64, std::f64::consts::PI);
-    let mut theta = (neck / 2f64.cbrt()).min(1.0).asin().min(3.0);
+    // Start: r ≈ θ for small caps, and r ≈ (16/3)^{1/3} (π − θ)^{-1/3} near θ = π.
+    let mut theta = if neck < 1.2 {
+        neck.min(1.5)
+    } else {
+        std::f64::consts::PI - (1.7472 / neck).powi(3).min(1.0)
+    };
     for _ in 0..100 {
         let value = neck_ratio(theta) - neck;
+        if value == 0.0 {
+            return theta;
+        }
         if value > 0.0 {
             hi = theta;
         } else {
             lo = theta;
         }
         let step = value / neck_ratio_slope(theta);
+        if step.abs() <= 1e-15 * theta {
+            return theta - step;
+        }
         let mut next = theta - step;
         if !(next > lo && next < hi) {
             next = 0.5 * (lo + hi);
         }
-        if (next - theta).abs() <= 1e-15 * (1.0 + theta) || hi - lo < 1e-15 {
+        if hi - lo <= 1e-15 * hi {
             return next;
         }
         theta = next;
