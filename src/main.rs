@@ -22,7 +22,11 @@ use jobs::worker::Queue;
 use store::Store;
 
 #[derive(Parser)]
-#[command(name = "cpdmd", version, about = "Runs scientific engines as jobs behind a REST API")]
+#[command(
+    name = "cpdmd",
+    version,
+    about = "Runs scientific engines as jobs behind a REST API"
+)]
 #[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
@@ -48,7 +52,7 @@ struct LimitArgs {
     /// Largest job size (kind-defined: grid cells, steps, ...).
     #[arg(long, env = "CPDMD_MAX_JOB_SIZE", default_value = "1e6", value_parser = parse_count)]
     max_job_size: usize,
-    /// Threads of the compute pool (default: all cores).
+    /// Threads of the rayon pool of each running job (default: all cores).
     #[arg(long, env = "CPDMD_THREADS")]
     threads: Option<usize>,
 }
@@ -89,7 +93,9 @@ fn parse_count(s: &str) -> Result<usize, String> {
         return Ok(n);
     }
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x <= usize::MAX as f64 => Ok(x as usize),
+        Ok(x) if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x <= usize::MAX as f64 => {
+            Ok(x as usize)
+        }
         _ => Err(format!("{s:?} is not a non-negative whole number")),
     }
 }
@@ -102,12 +108,15 @@ impl LimitArgs {
         }
     }
 
+    fn threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    }
+
     fn compute_pool(&self) -> anyhow::Result<rayon::ThreadPool> {
-        let threads = self
-            .threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
+            .num_threads(self.threads())
             .thread_name(|i| format!("cpdmd-compute-{i}"))
             .build()
             .context("building the compute thread pool")
@@ -118,6 +127,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
@@ -139,7 +149,9 @@ fn main() -> ExitCode {
 
 /// The token from CPDMD_TOKEN; an empty value counts as unset.
 fn token_from_env() -> Option<String> {
-    std::env::var("CPDMD_TOKEN").ok().filter(|t| !t.trim().is_empty())
+    std::env::var("CPDMD_TOKEN")
+        .ok()
+        .filter(|t| !t.trim().is_empty())
 }
 
 fn resolve_addr(addr: &str) -> anyhow::Result<SocketAddr> {
@@ -170,8 +182,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     let registry = Arc::new(Registry::builtin());
     let queue = Queue::new(store.clone(), registry.clone(), data);
-    let compute = Arc::new(args.limits.compute_pool()?);
-    queue.start(args.workers as usize, compute);
+    queue.start(args.workers as usize, args.limits.threads())?;
 
     let state = api::AppState {
         store,
@@ -238,10 +249,11 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     let text = if args.job.as_os_str() == "-" {
         std::io::read_to_string(std::io::stdin()).context("reading the job from stdin")?
     } else {
-        std::fs::read_to_string(&args.job).with_context(|| format!("reading {}", args.job.display()))?
+        std::fs::read_to_string(&args.job)
+            .with_context(|| format!("reading {}", args.job.display()))?
     };
-    let spec: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", args.job.display()))?;
+    let spec: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", args.job.display()))?;
     let registry = Registry::builtin();
     let out = args.out.clone().unwrap_or_else(|| {
         let kind = spec.get("kind").and_then(|k| k.as_str()).unwrap_or("job");
@@ -270,7 +282,9 @@ mod tests {
     fn cli_parses() {
         use clap::CommandFactory;
         Cli::command().debug_assert();
-        let cli = Cli::try_parse_from(["cpdmd", "serve", "--addr", "127.0.0.1:0", "--workers", "3"]).unwrap();
+        let cli =
+            Cli::try_parse_from(["cpdmd", "serve", "--addr", "127.0.0.1:0", "--workers", "3"])
+                .unwrap();
         assert!(matches!(cli.command, Some(Command::Serve(ref a)) if a.workers == 3));
         let cli = Cli::try_parse_from(["cpdmd", "run", "job.json", "--out", "x"]).unwrap();
         assert!(matches!(cli.command, Some(Command::Run(_))));

@@ -20,7 +20,10 @@ fn health_catalog_openapi_and_page() {
 
     let kinds = s.get("/api/kinds").json();
     for k in kinds.as_array().unwrap() {
-        assert!(k["name"].is_string() && k["description"].is_string() && k["schema"].is_object(), "{k}");
+        assert!(
+            k["name"].is_string() && k["description"].is_string() && k["schema"].is_object(),
+            "{k}"
+        );
     }
     let presets = s.get("/api/presets").json();
     for p in presets.as_array().unwrap() {
@@ -35,21 +38,38 @@ fn health_catalog_openapi_and_page() {
     assert_eq!(doc.status, 200);
     let doc = doc.json();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
-    for p in ["/api/jobs", "/api/jobs/{id}", "/api/jobs/{id}/artifacts/{name}", "/api/presets", "/api/kinds"] {
+    for p in [
+        "/api/jobs",
+        "/api/jobs/{id}",
+        "/api/jobs/{id}/artifacts/{name}",
+        "/api/presets",
+        "/api/kinds",
+    ] {
         assert!(doc["paths"][p].is_object(), "openapi lacks {p}");
     }
     for k in kinds.as_array().unwrap() {
         let key = format!("spec.{}", k["name"].as_str().unwrap());
-        assert!(doc["components"]["schemas"][&key].is_object(), "openapi lacks {key}");
+        assert!(
+            doc["components"]["schemas"][&key].is_object(),
+            "openapi lacks {key}"
+        );
     }
 
     let page = s.get("/");
     assert_eq!(page.status, 200);
-    assert!(page.header("content-type").unwrap().starts_with("text/html"));
+    assert!(
+        page.header("content-type")
+            .unwrap()
+            .starts_with("text/html")
+    );
     assert!(page.text().contains("/app.js"));
     let js = s.get("/app.js");
     assert_eq!(js.status, 200);
-    assert!(js.header("content-type").unwrap().starts_with("text/javascript"));
+    assert!(
+        js.header("content-type")
+            .unwrap()
+            .starts_with("text/javascript")
+    );
     assert_eq!(s.get("/style.css").status, 200);
     s.get("/no/such/page").problem(404);
     s.get("/api/nothing").problem(404);
@@ -67,12 +87,16 @@ fn bad_input_is_answered_with_problems() {
     );
 
     // Malformed JSON: 400.
-    s.post("/api/jobs", r#"{"kind": "fusion.curve", "#).problem(400);
+    s.post("/api/jobs", r#"{"kind": "fusion.curve", "#)
+        .problem(400);
     s.post("/api/jobs", "").problem(400);
     s.post("/api/jobs", "not json").problem(400);
 
     // Over the body limit: 413.
-    let big = format!(r#"{{"kind": "fusion.curve", "pad": "{}"}}"#, "x".repeat(5000));
+    let big = format!(
+        r#"{{"kind": "fusion.curve", "pad": "{}"}}"#,
+        "x".repeat(5000)
+    );
     s.post("/api/jobs", &big).problem(413);
 
     // Not an object, missing or unknown kind: 422 naming the field.
@@ -82,13 +106,21 @@ fn bad_input_is_answered_with_problems() {
     assert_eq!(p["field"], "kind");
     let p = s.post("/api/jobs", r#"{"kind": 7}"#).problem(422);
     assert_eq!(p["field"], "kind");
-    let p = s.post("/api/jobs", r#"{"kind": "no.such.kind"}"#).problem(422);
+    let p = s
+        .post("/api/jobs", r#"{"kind": "no.such.kind"}"#)
+        .problem(422);
     assert_eq!(p["field"], "kind");
-    assert!(p["detail"].as_str().unwrap().contains("no.such.kind"), "{p}");
+    assert!(
+        p["detail"].as_str().unwrap().contains("no.such.kind"),
+        "{p}"
+    );
     assert!(p["reason"].is_string());
 
     // Bad query parameters: 422.
-    assert_eq!(s.get("/api/jobs?status=bogus").problem(422)["field"], "status");
+    assert_eq!(
+        s.get("/api/jobs?status=bogus").problem(422)["field"],
+        "status"
+    );
     assert_eq!(s.get("/api/jobs?limit=0").problem(422)["field"], "limit");
     assert_eq!(s.get("/api/jobs?limit=x").problem(422)["field"], "query");
 
@@ -96,12 +128,24 @@ fn bad_input_is_answered_with_problems() {
     let missing = "00000000-0000-4000-8000-000000000000";
     s.get(&format!("/api/jobs/{missing}")).problem(404);
     s.delete(&format!("/api/jobs/{missing}")).problem(404);
-    s.post(&format!("/api/jobs/{missing}/cancel"), "").problem(404);
-    s.get(&format!("/api/jobs/{missing}/artifacts")).problem(404);
-    s.get(&format!("/api/jobs/{missing}/artifacts/curve.svg")).problem(404);
-    s.get(&format!("/api/jobs/{missing}/artifacts/..%2F..%2Fetc%2Fpasswd")).problem(404);
-    s.get("/api/jobs/..%2F..%2Fetc%2Fpasswd/artifacts/passwd").problem(404);
-    let r = curl(&["--path-as-is", &s.url(&format!("/api/jobs/{missing}/artifacts/../../../../etc/passwd"))]);
+    s.post(&format!("/api/jobs/{missing}/cancel"), "")
+        .problem(404);
+    s.get(&format!("/api/jobs/{missing}/artifacts"))
+        .problem(404);
+    s.get(&format!("/api/jobs/{missing}/artifacts/curve.svg"))
+        .problem(404);
+    s.get(&format!(
+        "/api/jobs/{missing}/artifacts/..%2F..%2Fetc%2Fpasswd"
+    ))
+    .problem(404);
+    s.get("/api/jobs/..%2F..%2Fetc%2Fpasswd/artifacts/passwd")
+        .problem(404);
+    let r = curl(&[
+        "--path-as-is",
+        &s.url(&format!(
+            "/api/jobs/{missing}/artifacts/../../../../etc/passwd"
+        )),
+    ]);
     assert_eq!(r.status, 404);
 
     // Nothing above took the server down.
@@ -126,13 +170,47 @@ fn token_guards_post_and_delete() {
     let p = r.problem(401);
     assert_eq!(p["title"], "Unauthorized");
     assert!(r.header("www-authenticate").unwrap().starts_with("Bearer"));
-    curl(&["-X", "POST", "-H", "Authorization: Bearer wrong", "--data-binary", body, &url]).problem(401);
-    curl(&["-X", "POST", "-H", "Authorization: s3cret", "--data-binary", body, &url]).problem(401);
+    curl(&[
+        "-X",
+        "POST",
+        "-H",
+        "Authorization: Bearer wrong",
+        "--data-binary",
+        body,
+        &url,
+    ])
+    .problem(401);
+    curl(&[
+        "-X",
+        "POST",
+        "-H",
+        "Authorization: s3cret",
+        "--data-binary",
+        body,
+        &url,
+    ])
+    .problem(401);
     // With the token the request gets through to validation.
-    curl(&["-X", "POST", "-H", "Authorization: Bearer s3cret", "--data-binary", body, &url]).problem(422);
+    curl(&[
+        "-X",
+        "POST",
+        "-H",
+        "Authorization: Bearer s3cret",
+        "--data-binary",
+        body,
+        &url,
+    ])
+    .problem(422);
     let missing = s.url("/api/jobs/00000000-0000-4000-8000-000000000000");
     curl(&["-X", "DELETE", &missing]).problem(401);
-    curl(&["-X", "DELETE", "-H", "Authorization: Bearer s3cret", &missing]).problem(404);
+    curl(&[
+        "-X",
+        "DELETE",
+        "-H",
+        "Authorization: Bearer s3cret",
+        &missing,
+    ])
+    .problem(404);
     // GETs stay open.
     assert_eq!(s.get("/api/jobs").status, 200);
     assert_eq!(s.get("/api/health").status, 200);
@@ -143,15 +221,31 @@ fn token_guards_post_and_delete() {
 fn refuses_public_address_without_token() {
     let dir = temp_dir();
     let log = dir.path().join("serve.log");
-    let out = serve_command(&dir.path().join("data"), "0.0.0.0:0", &Options::default(), &log)
-        .output()
-        .unwrap();
-    assert!(!out.status.success(), "serve on 0.0.0.0 without a token must fail");
+    let out = serve_command(
+        &dir.path().join("data"),
+        "0.0.0.0:0",
+        &Options::default(),
+        &log,
+    )
+    .output()
+    .unwrap();
+    assert!(
+        !out.status.success(),
+        "serve on 0.0.0.0 without a token must fail"
+    );
     let err = std::fs::read_to_string(&log).unwrap();
-    assert!(err.contains("CPDMD_TOKEN") && err.contains("0.0.0.0"), "{err}");
+    assert!(
+        err.contains("CPDMD_TOKEN") && err.contains("0.0.0.0"),
+        "{err}"
+    );
 
     // An empty token counts as none.
-    let mut cmd = serve_command(&dir.path().join("data"), "0.0.0.0:0", &Options::default(), &log);
+    let mut cmd = serve_command(
+        &dir.path().join("data"),
+        "0.0.0.0:0",
+        &Options::default(),
+        &log,
+    );
     let out = cmd.env("CPDMD_TOKEN", "").output().unwrap();
     assert!(!out.status.success());
 
@@ -168,10 +262,17 @@ fn refuses_public_address_without_token() {
     .spawn()
     .unwrap();
     let mut line = String::new();
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
     let _ = child.kill();
     let _ = child.wait();
-    assert!(line.starts_with("cpdmd listening on http://0.0.0.0:"), "{line:?}");
+    assert!(
+        line.starts_with("cpdmd listening on http://0.0.0.0:"),
+        "{line:?}"
+    );
 }
 
 #[test]
@@ -200,7 +301,13 @@ fn run_subcommand_rejects_bad_files() {
 
     let unknown = dir.path().join("unknown.json");
     std::fs::write(&unknown, r#"{"kind": "no.such.kind"}"#).unwrap();
-    let out = Command::new(BIN).arg("run").arg(&unknown).arg("--out").arg(dir.path().join("o")).output().unwrap();
+    let out = Command::new(BIN)
+        .arg("run")
+        .arg(&unknown)
+        .arg("--out")
+        .arg(dir.path().join("o"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("kind"));
 }

@@ -49,7 +49,10 @@ pub async fn list_presets(State(state): State<AppState>) -> Json<Vec<PresetView>
         (status = 200, description = "The preset", body = PresetView),
         (status = 404, description = "No such preset", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn get_preset(State(state): State<AppState>, Path(name): Path<String>) -> Result<Json<PresetView>, ApiError> {
+pub async fn get_preset(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<PresetView>, ApiError> {
     state
         .registry
         .preset(&name)
@@ -69,6 +72,11 @@ pub async fn health(State(state): State<AppState>) -> Result<Json<Health>, ApiEr
         workers: state.workers,
         queued,
         running,
-        kinds: state.registry.kinds().iter().map(|k| k.name.to_string()).collect(),
+        kinds: state
+            .registry
+            .kinds()
+            .iter()
+            .map(|k| k.name.to_string())
+            .collect(),
     }))
 }

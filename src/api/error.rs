@@ -195,7 +195,9 @@ mod tests {
         assert_eq!(r.headers()[header::CONTENT_TYPE], PROBLEM_JSON);
         assert!(r.headers().contains_key(header::WWW_AUTHENTICATE));
         assert_eq!(
-            ApiError::PayloadTooLarge { limit: 1 }.into_response().status(),
+            ApiError::PayloadTooLarge { limit: 1 }
+                .into_response()
+                .status(),
             StatusCode::PAYLOAD_TOO_LARGE
         );
     }

@@ -96,7 +96,10 @@ pub async fn list_jobs(
     let Query(params) = params.map_err(|e| ApiError::invalid("query", e.body_text()))?;
     let limit = params.limit.unwrap_or(50);
     if !(1..=500).contains(&limit) {
-        return Err(ApiError::invalid("limit", format!("{limit} is out of range 1..=500")));
+        return Err(ApiError::invalid(
+            "limit",
+            format!("{limit} is out of range 1..=500"),
+        ));
     }
     let status = match params.status.as_deref() {
         None | Some("") => None,
@@ -145,7 +148,10 @@ pub async fn list_jobs(
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
     )
 )]
-pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobView>, ApiError> {
+pub async fn get_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<JobView>, ApiError> {
     Ok(Json(JobView::from_record(load_job(&state, &id).await?)))
 }
 
@@ -185,7 +191,9 @@ async fn stop_job(state: &AppState, id: &str) -> Result<Stop, ApiError> {
             _ => return Ok(Stop::Finished(job)),
         }
     }
-    Err(ApiError::Conflict(format!("job {id} keeps changing state; try again")))
+    Err(ApiError::Conflict(format!(
+        "job {id} keeps changing state; try again"
+    )))
 }
 
 /// Cancel a job (queued or running) or delete a finished one.
@@ -204,9 +212,14 @@ async fn stop_job(state: &AppState, id: &str) -> Result<Stop, ApiError> {
     ),
     security((), ("bearer" = []))
 )]
-pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn delete_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     match stop_job(&state, &id).await? {
-        Stop::Cancelling(job) => Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response()),
+        Stop::Cancelling(job) => {
+            Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response())
+        }
         Stop::Finished(_) => {
             let store = state.store.clone();
             let dir = state.queue.job_dir(&id);
@@ -226,7 +239,9 @@ pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -
             if deleted {
                 Ok(StatusCode::NO_CONTENT.into_response())
             } else {
-                Err(ApiError::Conflict(format!("job {id} changed state; try again")))
+                Err(ApiError::Conflict(format!(
+                    "job {id} changed state; try again"
+                )))
             }
         }
     }
@@ -244,9 +259,14 @@ pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -
     ),
     security((), ("bearer" = []))
 )]
-pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn cancel_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     match stop_job(&state, &id).await? {
-        Stop::Cancelling(job) => Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response()),
+        Stop::Cancelling(job) => {
+            Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response())
+        }
         Stop::Finished(job) => Err(ApiError::Conflict(format!(
             "job {id} has already finished ({}); DELETE it to remove it",
             job.status.as_str()
@@ -298,8 +318,11 @@ pub async fn get_artifact(
     let dir = state.queue.job_dir(&id);
     let (key, artifact_name) = (id.clone(), name.clone());
     let (content_type, bytes) = blocking(move || {
-        let not_found = || ApiError::NotFound(format!("job {key} has no artifact {artifact_name:?}"));
-        let artifact = store.get_artifact(&key, &artifact_name)?.ok_or_else(not_found)?;
+        let not_found =
+            || ApiError::NotFound(format!("job {key} has no artifact {artifact_name:?}"));
+        let artifact = store
+            .get_artifact(&key, &artifact_name)?
+            .ok_or_else(not_found)?;
         // The file name came from our own table; check it anyway.
         if !is_valid_artifact_name(&artifact.file) {
             return Err(not_found());
@@ -316,8 +339,14 @@ pub async fn get_artifact(
     let mut response = bytes.into_response();
     let headers = response.headers_mut();
     headers.insert(header::CONTENT_TYPE, content_type);
-    headers.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
-    headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static("sandbox"));
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    headers.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static("sandbox"),
+    );
     headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     Ok(response)
 }

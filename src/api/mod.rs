@@ -59,7 +59,10 @@ pub fn router(state: AppState) -> Router {
         .route("/api/presets/{name}", get(catalog::get_preset))
         .route("/api/openapi.json", get(openapi::openapi_json))
         .route("/api/jobs", post(jobs::submit_job).get(jobs::list_jobs))
-        .route("/api/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
+        .route(
+            "/api/jobs/{id}",
+            get(jobs::get_job).delete(jobs::delete_job),
+        )
         .route("/api/jobs/{id}/cancel", post(jobs::cancel_job))
         .route("/api/jobs/{id}/artifacts", get(jobs::list_artifacts))
         .route("/api/jobs/{id}/artifacts/{name}", get(jobs::get_artifact))

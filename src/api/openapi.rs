@@ -70,7 +70,8 @@ pub fn document(registry: &Registry) -> Value {
         let mut schema = (kind.schema)();
         if let Some(obj) = schema.as_object_mut() {
             obj.remove("$schema");
-            obj.entry("description").or_insert_with(|| json!(kind.description));
+            obj.entry("description")
+                .or_insert_with(|| json!(kind.description));
         }
         let key = format!("spec.{}", kind.name);
         let reference = format!("#/components/schemas/{key}");

@@ -201,7 +201,9 @@ impl JobContext {
         if !is_valid_artifact_name(name) {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
-                format!("invalid artifact name {name:?}: use 1..=128 characters of [A-Za-z0-9._-], not starting with '.'"),
+                format!(
+                    "invalid artifact name {name:?}: use 1..=128 characters of [A-Za-z0-9._-], not starting with '.'"
+                ),
             ));
         }
         write_atomic(&self.dir, name, bytes)?;
@@ -222,7 +224,11 @@ impl JobContext {
             if succeeded {
                 self.state.set_progress(1.0);
             }
-            let cr = if std::io::stderr().is_terminal() { "\r" } else { "" };
+            let cr = if std::io::stderr().is_terminal() {
+                "\r"
+            } else {
+                ""
+            };
             eprintln!("{cr}{}", progress_line(self.state.progress(), Some(0.0)));
         }
     }
@@ -258,7 +264,10 @@ mod tests {
         ctx.write_artifact("a.csv", "text/csv", b"x,y\n").unwrap();
         assert_eq!(std::fs::read(dir.path().join("a.csv")).unwrap(), b"x,y\n");
         assert!(ctx.write_artifact("../evil", "text/plain", b"").is_err());
-        assert!(ctx.write_artifact(".checkpoint", "text/plain", b"").is_err());
+        assert!(
+            ctx.write_artifact(".checkpoint", "text/plain", b"")
+                .is_err()
+        );
         assert_eq!(ctx.artifacts(), ["a.csv"]);
         ctx.progress(0.5);
         assert_eq!(state.progress(), 0.5);

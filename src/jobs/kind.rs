@@ -100,7 +100,9 @@ pub struct JobKind {
 
 impl std::fmt::Debug for JobKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("JobKind").field("name", &self.name).finish_non_exhaustive()
+        f.debug_struct("JobKind")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
     }
 }
 

@@ -28,7 +28,9 @@ pub fn run_local(
 ) -> anyhow::Result<serde_json::Value> {
     let kind = match registry.validate(spec, limits) {
         Ok(kind) => kind,
-        Err(SpecError::Invalid(e)) => anyhow::bail!("invalid job spec: field `{}`: {}", e.path, e.reason),
+        Err(SpecError::Invalid(e)) => {
+            anyhow::bail!("invalid job spec: field `{}`: {}", e.path, e.reason)
+        }
         Err(SpecError::Internal(msg)) => anyhow::bail!("{msg}"),
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

@@ -26,7 +26,11 @@ impl Registry {
         }
         let mut seen = std::collections::HashSet::new();
         for p in &presets {
-            assert!(seen.insert(p.name.as_str()), "preset {} registered twice", p.name);
+            assert!(
+                seen.insert(p.name.as_str()),
+                "preset {} registered twice",
+                p.name
+            );
         }
         Registry { kinds, presets }
     }
@@ -66,7 +70,11 @@ impl Registry {
 
     /// Checks the whole spec: an object whose `"kind"` names a registered kind, then that kind's
     /// own validation.
-    pub fn validate(&self, spec: &serde_json::Value, limits: &Limits) -> Result<&JobKind, SpecError> {
+    pub fn validate(
+        &self,
+        spec: &serde_json::Value,
+        limits: &Limits,
+    ) -> Result<&JobKind, SpecError> {
         let Some(obj) = spec.as_object() else {
             return Err(SpecError::Invalid(FieldError::new(
                 ".",
@@ -91,7 +99,10 @@ impl Registry {
         let Some(kind) = self.kind(kind_name) else {
             return Err(SpecError::Invalid(FieldError::new(
                 "kind",
-                format!("unknown job kind {kind_name:?}; expected {}", self.kind_names()),
+                format!(
+                    "unknown job kind {kind_name:?}; expected {}",
+                    self.kind_names()
+                ),
             )));
         };
         match catch_unwind(AssertUnwindSafe(|| (kind.validate)(spec, limits))) {
@@ -162,13 +173,24 @@ mod tests {
     fn validation_names_the_field() {
         let r = registry();
         let l = Limits::default();
-        assert_eq!(r.validate(&json!({"kind": "test.echo", "n": 3}), &l).unwrap().name, "test.echo");
+        assert_eq!(
+            r.validate(&json!({"kind": "test.echo", "n": 3}), &l)
+                .unwrap()
+                .name,
+            "test.echo"
+        );
         assert_eq!(field(r.validate(&json!([1]), &l)), ".");
         assert_eq!(field(r.validate(&json!({}), &l)), "kind");
         assert_eq!(field(r.validate(&json!({"kind": 3}), &l)), "kind");
         assert_eq!(field(r.validate(&json!({"kind": "nope"}), &l)), "kind");
-        assert_eq!(field(r.validate(&json!({"kind": "test.echo", "n": "x"}), &l)), "n");
-        assert_eq!(field(r.validate(&json!({"kind": "test.echo", "n": 11}), &l)), "n");
+        assert_eq!(
+            field(r.validate(&json!({"kind": "test.echo", "n": "x"}), &l)),
+            "n"
+        );
+        assert_eq!(
+            field(r.validate(&json!({"kind": "test.echo", "n": 11}), &l)),
+            "n"
+        );
         assert!(matches!(
             r.validate(&json!({"kind": "test.panics"}), &l),
             Err(SpecError::Internal(_))
@@ -180,7 +202,9 @@ mod tests {
         let r = Registry::builtin();
         let l = Limits::default();
         for p in r.presets() {
-            let kind = r.validate(&p.spec, &l).unwrap_or_else(|e| panic!("preset {}: {e:?}", p.name));
+            let kind = r
+                .validate(&p.spec, &l)
+                .unwrap_or_else(|e| panic!("preset {}: {e:?}", p.name));
             assert_eq!(kind.name, p.kind, "preset {}", p.name);
         }
         for k in r.kinds() {

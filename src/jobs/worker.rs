@@ -1,5 +1,5 @@
-//! The worker pool: N worker threads take queued jobs from the store and run them on a rayon
-//! compute pool; a flusher thread writes progress to the store at most every 250 ms.
+//! The worker pool: N worker threads take queued jobs from the store and run them, each on its
+//! own rayon compute pool; a flusher thread writes progress to the store at most every 250 ms.
 //!
 //! Nothing here runs on the async executor. Queued jobs live in the database, so a restart
 //! runs them too; jobs left `running` by a killed server are requeued at start.
@@ -100,21 +100,29 @@ impl Queue {
         self.notify();
     }
 
-    /// Starts `workers` worker threads and the progress flusher.
-    pub fn start(self: &Arc<Self>, workers: usize, compute: Arc<rayon::ThreadPool>) {
+    /// Starts `workers` worker threads, each with its own rayon pool of `threads` threads, and
+    /// the progress flusher.
+    ///
+    /// One pool per worker, not one shared pool: in a shared pool a thread waiting for its own
+    /// job's parallel loop steals the other job's tasks, so one job's progress (and its reaction
+    /// to a cancel) gets tied to the other's. Separate pools oversubscribe the cores a little
+    /// when all workers are busy and leave the scheduling to the OS.
+    pub fn start(self: &Arc<Self>, workers: usize, threads: usize) -> anyhow::Result<()> {
         for i in 0..workers.max(1) {
+            let compute = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.max(1))
+                .thread_name(move |t| format!("cpdmd-compute-{i}-{t}"))
+                .build()?;
             let queue = self.clone();
-            let compute = compute.clone();
             std::thread::Builder::new()
                 .name(format!("cpdmd-worker-{i}"))
-                .spawn(move || queue.worker_loop(&compute))
-                .expect("spawning a worker thread");
+                .spawn(move || queue.worker_loop(&compute))?;
         }
         let queue = self.clone();
         std::thread::Builder::new()
             .name("cpdmd-progress".into())
-            .spawn(move || queue.flush_loop())
-            .expect("spawning the progress thread");
+            .spawn(move || queue.flush_loop())?;
+        Ok(())
     }
 
     fn claim(&self) -> rusqlite::Result<Option<(JobRecord, Arc<RunState>)>> {
@@ -186,7 +194,10 @@ impl Queue {
         let _ = std::fs::remove_file(dir.join(CHECKPOINT_FILE));
         let mut attempt = 0;
         loop {
-            match self.store.finish_job(&id, status, summary.as_ref(), error.as_deref()) {
+            match self
+                .store
+                .finish_job(&id, status, summary.as_ref(), error.as_deref())
+            {
                 Ok(_) => break,
                 Err(e) if attempt < 5 => {
                     attempt += 1;

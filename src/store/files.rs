@@ -51,7 +51,17 @@ mod tests {
         for ok in ["curve.svg", "results.json", "a-b_c.1.csv"] {
             assert!(is_valid_artifact_name(ok), "{ok}");
         }
-        for bad in ["", ".", "..", "../x", "a/b", "a\\b", ".hidden", "é.svg", &"x".repeat(129)] {
+        for bad in [
+            "",
+            ".",
+            "..",
+            "../x",
+            "a/b",
+            "a\\b",
+            ".hidden",
+            "é.svg",
+            &"x".repeat(129),
+        ] {
             assert!(!is_valid_artifact_name(bad), "{bad}");
         }
     }
@@ -63,7 +73,10 @@ mod tests {
         write_atomic(&sub, "f.txt", b"one").unwrap();
         write_atomic(&sub, "f.txt", b"two").unwrap();
         assert_eq!(fs::read(sub.join("f.txt")).unwrap(), b"two");
-        let names: Vec<_> = fs::read_dir(&sub).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = fs::read_dir(&sub)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names.len(), 1, "{names:?}");
     }
 }

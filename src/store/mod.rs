@@ -175,17 +175,16 @@ impl Store {
         })
     }
 
-    fn write<T>(&self, f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>) -> rusqlite::Result<T> {
+    fn write<T>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
+    ) -> rusqlite::Result<T> {
         let mut conn = self.writer.lock().unwrap_or_else(|e| e.into_inner());
         f(&mut conn)
     }
 
     fn read<T>(&self, f: impl FnOnce(&Connection) -> rusqlite::Result<T>) -> rusqlite::Result<T> {
-        let pooled = self
-            .readers
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .pop();
+        let pooled = self.readers.lock().unwrap_or_else(|e| e.into_inner()).pop();
         let conn = match pooled {
             Some(c) => c,
             None => {
@@ -203,7 +202,12 @@ impl Store {
         result
     }
 
-    pub fn insert_job(&self, id: &str, kind: &str, spec: &serde_json::Value) -> rusqlite::Result<JobRecord> {
+    pub fn insert_job(
+        &self,
+        id: &str,
+        kind: &str,
+        spec: &serde_json::Value,
+    ) -> rusqlite::Result<JobRecord> {
         let now = now_ms();
         let spec_text = spec.to_string();
         self.write(|c| {
@@ -253,7 +257,10 @@ impl Store {
                 "SELECT {JOB_COLUMNS} FROM jobs WHERE {filter} ORDER BY seq DESC LIMIT ?3 OFFSET ?4"
             ))?;
             let items = stmt
-                .query_map(params![q.kind, status, q.limit, q.offset as i64], job_from_row)?
+                .query_map(
+                    params![q.kind, status, q.limit, q.offset as i64],
+                    job_from_row,
+                )?
                 .collect::<rusqlite::Result<Vec<_>>>()?;
             Ok((items, total as u64))
         })
@@ -379,7 +386,10 @@ impl Store {
                 [],
             )?;
             tx.commit()?;
-            Ok(Recovery { requeued, cancelled })
+            Ok(Recovery {
+                requeued,
+                cancelled,
+            })
         })
     }
 
@@ -413,7 +423,11 @@ impl Store {
         })
     }
 
-    pub fn get_artifact(&self, job_id: &str, name: &str) -> rusqlite::Result<Option<ArtifactRecord>> {
+    pub fn get_artifact(
+        &self,
+        job_id: &str,
+        name: &str,
+    ) -> rusqlite::Result<Option<ArtifactRecord>> {
         self.read(|c| {
             c.query_row(
                 "SELECT job_id, name, content_type, bytes, file FROM artifacts WHERE job_id = ?1 AND name = ?2",
@@ -454,13 +468,21 @@ mod tests {
         s.update_progress(&[("a".into(), 0.5, Some(3.0))]).unwrap();
         let a = s.get_job("a").unwrap().unwrap();
         assert_eq!((a.progress, a.eta_s), (0.5, Some(3.0)));
-        assert!(!s.delete_finished("a").unwrap(), "running jobs are not deleted");
-        s.put_artifact("a", "x.svg", "image/svg+xml", 10, "x.svg").unwrap();
-        s.put_artifact("a", "x.svg", "image/svg+xml", 12, "x.svg").unwrap();
+        assert!(
+            !s.delete_finished("a").unwrap(),
+            "running jobs are not deleted"
+        );
+        s.put_artifact("a", "x.svg", "image/svg+xml", 10, "x.svg")
+            .unwrap();
+        s.put_artifact("a", "x.svg", "image/svg+xml", 12, "x.svg")
+            .unwrap();
         assert_eq!(s.list_artifacts("a").unwrap().len(), 1);
         assert_eq!(s.get_artifact("a", "x.svg").unwrap().unwrap().bytes, 12);
         assert!(s.get_artifact("a", "../x.svg").unwrap().is_none());
-        assert!(s.finish_job("a", Status::Succeeded, Some(&json!({"t": 1})), None).unwrap());
+        assert!(
+            s.finish_job("a", Status::Succeeded, Some(&json!({"t": 1})), None)
+                .unwrap()
+        );
         let a = s.get_job("a").unwrap().unwrap();
         assert_eq!(a.status, Status::Succeeded);
         assert_eq!(a.progress, 1.0);
@@ -468,7 +490,10 @@ mod tests {
         assert!(s.cancel_queued("b").unwrap());
         assert!(!s.cancel_queued("b").unwrap());
         assert!(s.delete_finished("a").unwrap());
-        assert!(s.list_artifacts("a").unwrap().is_empty(), "artifacts cascade");
+        assert!(
+            s.list_artifacts("a").unwrap().is_empty(),
+            "artifacts cascade"
+        );
         assert!(s.get_job("a").unwrap().is_none());
     }
 
@@ -479,15 +504,33 @@ mod tests {
             let kind = if i % 2 == 0 { "even" } else { "odd" };
             s.insert_job(&format!("j{i}"), kind, &json!({})).unwrap();
         }
-        let q = JobQuery { limit: 2, ..Default::default() };
+        let q = JobQuery {
+            limit: 2,
+            ..Default::default()
+        };
         let (items, total) = s.list_jobs(&q).unwrap();
         assert_eq!(total, 5);
-        assert_eq!(items.iter().map(|j| j.id.as_str()).collect::<Vec<_>>(), ["j4", "j3"]);
-        let q = JobQuery { kind: Some("even".into()), limit: 10, offset: 1, ..Default::default() };
+        assert_eq!(
+            items.iter().map(|j| j.id.as_str()).collect::<Vec<_>>(),
+            ["j4", "j3"]
+        );
+        let q = JobQuery {
+            kind: Some("even".into()),
+            limit: 10,
+            offset: 1,
+            ..Default::default()
+        };
         let (items, total) = s.list_jobs(&q).unwrap();
         assert_eq!(total, 3);
-        assert_eq!(items.iter().map(|j| j.id.as_str()).collect::<Vec<_>>(), ["j2", "j0"]);
-        let q = JobQuery { status: Some(Status::Running), limit: 10, ..Default::default() };
+        assert_eq!(
+            items.iter().map(|j| j.id.as_str()).collect::<Vec<_>>(),
+            ["j2", "j0"]
+        );
+        let q = JobQuery {
+            status: Some(Status::Running),
+            limit: 10,
+            ..Default::default()
+        };
         assert_eq!(s.list_jobs(&q).unwrap().1, 0);
     }
 
@@ -503,7 +546,13 @@ mod tests {
             s.mark_cancel_requested("b").unwrap();
         }
         let s = Store::open(dir.path()).unwrap();
-        assert_eq!(s.recover_interrupted().unwrap(), Recovery { requeued: 1, cancelled: 1 });
+        assert_eq!(
+            s.recover_interrupted().unwrap(),
+            Recovery {
+                requeued: 1,
+                cancelled: 1
+            }
+        );
         assert_eq!(s.get_job("a").unwrap().unwrap().status, Status::Queued);
         assert_eq!(s.get_job("b").unwrap().unwrap().status, Status::Cancelled);
     }

@@ -12,8 +12,9 @@ use serde_json::Value;
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_cpdmd");
 
-/// The long job of the issue (tens of seconds, progress and a checkpoint per grid row).
-pub const LONG_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":24},"lambda_a_tau":{"min":0.1,"max":10.0,"n":24}}"#;
+/// The long job of the issue (progress and a checkpoint per grid row). The issue's 24 x 24 grid
+/// runs in 1.5-3 s here, too short to cancel or kill reliably mid-run, so the grid is 64 x 64.
+pub const LONG_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":64},"lambda_a_tau":{"min":0.1,"max":10.0,"n":64}}"#;
 /// A small sweep (3 x 3).
 pub const SMALL_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":3},"lambda_a_tau":{"min":0.1,"max":10.0,"n":3}}"#;
 /// A quick job that writes results.json, curve.csv and curve.svg.
@@ -45,7 +46,11 @@ impl Default for Options<'_> {
 
 fn unique(prefix: &str) -> String {
     static N: AtomicU64 = AtomicU64::new(0);
-    format!("{prefix}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "{prefix}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A fresh temporary directory (removed with the returned guard).
@@ -130,7 +135,15 @@ impl Server {
     }
 
     pub fn post(&self, path: &str, body: &str) -> Resp {
-        curl(&["-X", "POST", "-H", "Content-Type: application/json", "--data-binary", body, &self.url(path)])
+        curl(&[
+            "-X",
+            "POST",
+            "-H",
+            "Content-Type: application/json",
+            "--data-binary",
+            body,
+            &self.url(path),
+        ])
     }
 
     pub fn delete(&self, path: &str) -> Resp {
@@ -142,7 +155,10 @@ impl Server {
         let r = self.post("/api/jobs", spec);
         assert_eq!(r.status, 202, "submit {spec}: {}", r.text());
         let id = r.json()["id"].as_str().unwrap().to_string();
-        assert_eq!(r.header("location").as_deref(), Some(format!("/api/jobs/{id}").as_str()));
+        assert_eq!(
+            r.header("location").as_deref(),
+            Some(format!("/api/jobs/{id}").as_str())
+        );
         id
     }
 
@@ -161,7 +177,10 @@ impl Server {
                 return job;
             }
             if start.elapsed() > timeout {
-                panic!("job {id} did not reach the expected state in {timeout:?}: {job}\n{}", self.log());
+                panic!(
+                    "job {id} did not reach the expected state in {timeout:?}: {job}\n{}",
+                    self.log()
+                );
             }
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -169,7 +188,10 @@ impl Server {
 
     pub fn wait_finished(&self, id: &str, timeout: Duration) -> Value {
         self.wait_job(id, timeout, |j| {
-            matches!(j["status"].as_str(), Some("succeeded" | "failed" | "cancelled"))
+            matches!(
+                j["status"].as_str(),
+                Some("succeeded" | "failed" | "cancelled")
+            )
         })
     }
 }
@@ -237,7 +259,11 @@ pub fn curl(args: &[&str]) -> Resp {
         .expect("running curl (is it installed?)");
     let raw = std::fs::read_to_string(&headers_file).unwrap_or_default();
     let _ = std::fs::remove_file(&headers_file);
-    assert!(out.status.success(), "curl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "curl {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // With `Expect: 100-continue` there are several header blocks; the last one counts.
     let block = raw
         .split("\r\n\r\n")
