@@ -8,10 +8,11 @@
 
 use crate::error::{FusionError, Result};
 use crate::lsq;
-use crate::model::{FusionModel, ModelState};
+use crate::model::{AngleCurve, FusionModel, ModelState};
 use crate::relaxation::Relaxation;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 
 /// What a series measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -194,24 +195,59 @@ fn goodness(series: &[&Series], raw: &[f64], weighted: &DVector<f64>, params: us
     }
 }
 
-/// Raw residuals model − data for all series, in order.
-fn fusion_residuals(
-    model: &FusionModel,
-    series: &[&Series],
-    tau: f64,
-    t0: f64,
-) -> Result<Vec<f64>> {
-    let mut out = Vec::new();
-    for s in series {
-        let states = model.states(&s.t, tau, t0)?;
-        out.extend(
-            states
-                .iter()
-                .zip(&s.y)
-                .map(|(st, y)| s.observable.of_state(st, s.aggregate) - y),
-        );
+/// The angle curve of the last τ, reused while only t0 moves (the grid's inner loop and the
+/// t0 column of the Jacobian): for contracting cylinders each new τ is an ODE solve.
+struct CurveCache<'a> {
+    model: &'a FusionModel,
+    t_max: f64,
+    last: RefCell<Option<AngleCurve<'a>>>,
+}
+
+impl<'a> CurveCache<'a> {
+    fn new(model: &'a FusionModel, series: &[&Series]) -> Self {
+        let t_max = series
+            .iter()
+            .flat_map(|s| s.t.iter().copied())
+            .fold(f64::NEG_INFINITY, f64::max);
+        CurveCache {
+            model,
+            t_max,
+            last: RefCell::new(None),
+        }
     }
-    Ok(out)
+
+    /// Raw residuals model − data for all series, in order.
+    fn residuals(&self, series: &[&Series], tau: f64, t0: f64) -> Result<Vec<f64>> {
+        if !t0.is_finite() {
+            return Err(FusionError::Parameter {
+                name: "t0",
+                value: t0,
+                allowed: "finite",
+            });
+        }
+        let dt_end = self.t_max - t0;
+        let mut last = self.last.borrow_mut();
+        let reuse = last
+            .as_ref()
+            .is_some_and(|c| c.tau() == tau && c.covers(dt_end));
+        if !reuse {
+            // Solve a little beyond the need, so that small t0 steps keep the curve.
+            *last = Some(
+                self.model
+                    .angle_curve(tau, 1.25 * dt_end.max(0.0) + 0.1 * tau)?,
+            );
+        }
+        let curve = last.as_ref().expect("set above");
+        let mut out = Vec::new();
+        for s in series {
+            out.extend(s.t.iter().zip(&s.y).map(|(&t, y)| {
+                s.observable
+                    .of_angles(curve.contact_angles(t - t0), s.aggregate)
+                    - y
+            }));
+        }
+        Ok(out)
+    }
 }
 
 fn weights(series: &[&Series]) -> (Vec<f64>, bool) {
@@ -244,8 +280,9 @@ pub fn fit_fusion(
     let t_min = all_t.iter().copied().fold(f64::INFINITY, f64::min);
     let t_max = all_t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = (t_max - t_min).max(1e-12);
+    let cache = CurveCache::new(model, &refs);
     let weighted = |tau: f64, t0: f64| -> Result<DVector<f64>> {
-        let raw = fusion_residuals(model, &refs, tau, t0)?;
+        let raw = cache.residuals(&refs, tau, t0)?;
         Ok(DVector::from_iterator(
             raw.len(),
             raw.iter().zip(&w).map(|(r, w)| r * w),
@@ -295,7 +332,7 @@ pub fn fit_fusion(
     let errors = fit.standard_errors(!has_errors);
     let tau = fit.params[0].exp();
     let t0_value = options.fixed_t0.unwrap_or_else(|| fit.params[1]);
-    let raw = fusion_residuals(model, &refs, tau, t0_value)?;
+    let raw = cache.residuals(&refs, tau, t0_value)?;
     let weighted_res = weighted(tau, t0_value)?;
     Ok(FusionFit {
         // σ_τ = τ σ_lnτ (delta method).

@@ -114,9 +114,9 @@ where
     };
     problem.set_params(&initial);
     let (problem, report) = LevenbergMarquardt::new()
-        .with_ftol(1e-14)
-        .with_xtol(1e-14)
-        .with_gtol(1e-14)
+        .with_ftol(1e-12)
+        .with_xtol(1e-12)
+        .with_gtol(1e-12)
         .with_patience(200)
         .minimize(problem);
     if report.termination.was_usage_issue() || problem.current.is_none() {

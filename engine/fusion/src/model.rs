@@ -45,6 +45,47 @@ pub fn reported_curve(geometry: Geometry, theta: f64) -> f64 {
     }
 }
 
+/// θ(Δt) of one law at one τ: a view of a tabulated law, or a solved contraction ODE. Shifting
+/// t0 reuses it; only a new τ needs a new curve.
+#[derive(Debug, Clone)]
+pub enum AngleCurve<'a> {
+    Spheres(&'a SpherePair, f64),
+    Cylinders(&'a ConservingCylinders, f64),
+    Contracting(crate::cylinders::ContractingSolution),
+}
+
+impl AngleCurve<'_> {
+    pub fn tau(&self) -> f64 {
+        match self {
+            AngleCurve::Spheres(_, tau) | AngleCurve::Cylinders(_, tau) => *tau,
+            AngleCurve::Contracting(solution) => solution.tau(),
+        }
+    }
+
+    /// Whether Δt up to `dt_end` is covered.
+    pub fn covers(&self, dt_end: f64) -> bool {
+        match self {
+            AngleCurve::Contracting(solution) => solution.end() >= dt_end,
+            _ => true,
+        }
+    }
+
+    /// (θ1, θ2) at Δt.
+    pub fn contact_angles(&self, dt: f64) -> (f64, f64) {
+        match self {
+            AngleCurve::Spheres(pair, tau) => pair.contact_angles(dt, *tau),
+            AngleCurve::Cylinders(law, tau) => {
+                let a = law.contact_angle(dt, *tau);
+                (a, a)
+            }
+            AngleCurve::Contracting(solution) => {
+                let a = solution.contact_angle(dt);
+                (a, a)
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub enum FusionModel {
     Spheres(SpherePair),
@@ -148,21 +189,20 @@ impl FusionModel {
 
     /// (θ1, θ2) at times `t` without the radii: the fast path of the fits.
     pub fn contact_angles(&self, t: &[f64], tau: f64, t0: f64) -> Result<Vec<(f64, f64)>> {
-        check_tau(tau)?;
         check_onset(t0)?;
-        let dts = t.iter().map(|&t| t - t0);
+        let dt_end = t.iter().map(|&t| t - t0).fold(0.0, f64::max);
+        let curve = self.angle_curve(tau, dt_end)?;
+        Ok(t.iter().map(|&t| curve.contact_angles(t - t0)).collect())
+    }
+
+    /// θ(Δt) at fusion time τ for 0 ≤ Δt ≤ `dt_end` (tabulated laws cover every Δt).
+    pub fn angle_curve(&self, tau: f64, dt_end: f64) -> Result<AngleCurve<'_>> {
+        check_tau(tau)?;
         Ok(match self {
-            FusionModel::Spheres(pair) => dts.map(|dt| pair.contact_angles(dt, tau)).collect(),
-            FusionModel::ConservingCylinders(law) => dts
-                .map(|dt| law.contact_angle(dt, tau))
-                .map(|a| (a, a))
-                .collect(),
+            FusionModel::Spheres(pair) => AngleCurve::Spheres(pair, tau),
+            FusionModel::ConservingCylinders(law) => AngleCurve::Cylinders(law, tau),
             FusionModel::ContractingCylinders(law) => {
-                let dt_end = t.iter().map(|&t| t - t0).fold(0.0, f64::max);
-                let solution = law.solve(tau, dt_end)?;
-                dts.map(|dt| solution.contact_angle(dt))
-                    .map(|a| (a, a))
-                    .collect()
+                AngleCurve::Contracting(law.solve(tau, dt_end)?)
             }
         })
     }

@@ -7,7 +7,7 @@
 //! I(θ) = K·L(θ) + J(θ),  L = −ln(1 − θ/θmax),  K = N(θmax)/D'(θmax),
 //!
 //! where J is the integral of the smooth remainder F − K/(θmax − θ). J is tabulated once per model
-//! on `cells` equal cells of [0, θmax] (Gauss–Legendre per cell, degree 10) together with its
+//! on `cells` equal cells of [0, θmax] (Gauss–Legendre per cell, degree 6: exact to the Hermite interpolation's h⁴ and beyond) together with its
 //! derivative, and interpolated by cubic Hermite polynomials (error ∝ cells⁻⁴: the knob the
 //! benchmark turns). Inversion solves K L + J(θmax(1 − e^{−L})) = x for L ≥ 0 by safeguarded Newton;
 //! the bracket [(x − Jmax)/K, (x − Jmin)/K] follows from the bounds of J, so every finite x ≥ 0
@@ -79,7 +79,7 @@ impl SeparableTable {
         }
         let smooth = |theta: f64| integrand.integrand(theta) - pole_strength / (theta_max - theta);
         let cell_width = theta_max / cells as f64;
-        let gauss = GaussLegendre::new(10.try_into().expect("nonzero degree"));
+        let gauss = GaussLegendre::new(6.try_into().expect("nonzero degree"));
         let mut remainder = Vec::with_capacity(cells + 1);
         let mut remainder_slope = Vec::with_capacity(cells + 1);
         let mut total = 0.0;
@@ -183,7 +183,9 @@ impl SeparableTable {
             let theta = theta_of(l);
             let (j, dj) = self.remainder_at(theta);
             let residual = k * l + j - x;
-            if residual == 0.0 {
+            // Near θ = 0 the pole term K·L and J nearly cancel; below their rounding floor the
+            // residual is noise and θ is as good as it gets.
+            if residual.abs() <= 4.0 * f64::EPSILON * (k * l + j.abs() + x) {
                 return theta;
             }
             if residual > 0.0 {
