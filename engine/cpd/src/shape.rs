@@ -1,0 +1,1 @@
+//! Shape analysis (being written).
