@@ -60,6 +60,12 @@ function fmtValue(v) {
   return String(v);
 }
 
+// JSON with arrays of numbers kept on one line each (specs can hold long series).
+function prettyJson(value) {
+  return JSON.stringify(value, null, 2).replace(/\[\s*((?:-?[\d.eE+-]+,\s*)*-?[\d.eE+-]+)\s*\]/g,
+    (_, inner) => "[" + inner.split(/,\s*/).join(", ") + "]");
+}
+
 function statusBadge(status) { return el("span", { class: "status " + status, text: status }); }
 
 // ---- home view -------------------------------------------------------------------------------
@@ -80,7 +86,7 @@ async function loadPresets() {
 function onPresetChange() {
   const p = state.presets.find((x) => x.name === $("#preset").value);
   $("#preset-description").textContent = p ? p.description : "";
-  if (p) $("#spec").value = JSON.stringify(p.spec, null, 2);
+  if (p) $("#spec").value = prettyJson(p.spec);
 }
 
 function showSubmitError(msg) {
@@ -171,7 +177,7 @@ async function refreshJob() {
   const finished = ["succeeded", "failed", "cancelled"].includes(job.status);
   $("#cancel-job").hidden = finished;
   $("#delete-job").hidden = !finished;
-  const specText = JSON.stringify(job.spec, null, 2);
+  const specText = prettyJson(job.spec);
   if ($("#job-spec").textContent !== specText) $("#job-spec").textContent = specText;
 
   const summary = scalarRows(job.summary);

@@ -19,6 +19,7 @@ use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::trace::TraceLayer;
 
 use crate::jobs::kind::Limits;
 use crate::jobs::registry::Registry;
@@ -73,6 +74,7 @@ pub fn router(state: AppState) -> Router {
         .fallback(not_found)
         .layer(middleware::from_fn_with_state(state.clone(), require_token))
         .layer(DefaultBodyLimit::max(max_body))
+        .layer(TraceLayer::new_for_http())
         .layer(CatchPanicLayer::custom(panic_response))
         .with_state(state)
 }
@@ -121,11 +123,170 @@ async fn require_token(State(state): State<AppState>, request: Request, next: Ne
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::jobs::context::JobContext;
+    use crate::jobs::kind::{FieldError, JobError, JobKind};
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use serde_json::{Value, json};
+    use tower::ServiceExt;
 
     #[test]
     fn token_comparison() {
         assert!(constant_time_eq(b"abc", b"abc"));
         assert!(!constant_time_eq(b"abc", b"abd"));
         assert!(!constant_time_eq(b"abc", b"abcd"));
+    }
+
+    fn validate_count(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
+        #[derive(serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Spec {
+            kind: String,
+            series: Vec<Point>,
+        }
+        #[derive(serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Point {
+            t: f64,
+        }
+        let spec: Spec = serde_path_to_error::deserialize(spec).map_err(FieldError::from_serde)?;
+        if spec.series.len() > limits.max_series_points {
+            return Err(FieldError::new(
+                "series",
+                format!("at most {} points", limits.max_series_points),
+            ));
+        }
+        Ok(())
+    }
+
+    fn run_nothing(_: &Value, _: &mut JobContext) -> Result<Value, JobError> {
+        Ok(json!({}))
+    }
+
+    fn app(dir: &std::path::Path, token: Option<&str>) -> Router {
+        let store = Arc::new(Store::open(dir).unwrap());
+        let kind = JobKind {
+            name: "test.series",
+            description: "a test kind",
+            validate: validate_count,
+            run: run_nothing,
+            schema: || json!({"type": "object"}),
+        };
+        let registry = Arc::new(Registry::new(vec![kind], Vec::new()));
+        let queue = Queue::new(store.clone(), registry.clone(), dir.to_path_buf());
+        router(AppState {
+            openapi: Arc::new(openapi::document(&registry)),
+            store,
+            registry,
+            queue,
+            limits: Limits {
+                max_series_points: 3,
+                max_job_size: 10,
+            },
+            max_body_bytes: 200,
+            token: token.map(Arc::from),
+            workers: 1,
+        })
+    }
+
+    async fn call(
+        app: &Router,
+        method: &str,
+        uri: &str,
+        body: &str,
+        auth: Option<&str>,
+    ) -> (StatusCode, Value) {
+        let mut req = Request::builder().method(method).uri(uri);
+        if let Some(a) = auth {
+            req = req.header("authorization", a);
+        }
+        let response = app
+            .clone()
+            .oneshot(req.body(Body::from(body.to_string())).unwrap())
+            .await
+            .unwrap();
+        let status = response.status();
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 20)
+            .await
+            .unwrap();
+        (
+            status,
+            serde_json::from_slice(&bytes).unwrap_or(Value::Null),
+        )
+    }
+
+    #[tokio::test]
+    async fn submit_validates_the_spec() {
+        let dir = tempfile::tempdir().unwrap();
+        let app = app(dir.path(), None);
+        let (s, p) = call(&app, "POST", "/api/jobs", "{", None).await;
+        assert_eq!(
+            (s, p["status"].as_u64()),
+            (StatusCode::BAD_REQUEST, Some(400))
+        );
+        let big = format!(r#"{{"kind":"test.series","pad":"{}"}}"#, "x".repeat(300));
+        let (s, _) = call(&app, "POST", "/api/jobs", &big, None).await;
+        assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
+        let (s, p) = call(&app, "POST", "/api/jobs", r#"{"kind":"nope"}"#, None).await;
+        assert_eq!(
+            (s, p["field"].as_str()),
+            (StatusCode::UNPROCESSABLE_ENTITY, Some("kind"))
+        );
+        let bad = r#"{"kind":"test.series","series":[{"t":1},{"t":"x"}]}"#;
+        let (s, p) = call(&app, "POST", "/api/jobs", bad, None).await;
+        assert_eq!(
+            (s, p["field"].as_str()),
+            (StatusCode::UNPROCESSABLE_ENTITY, Some("series[1].t"))
+        );
+        let long = r#"{"kind":"test.series","series":[{"t":1},{"t":2},{"t":3},{"t":4}]}"#;
+        let (s, p) = call(&app, "POST", "/api/jobs", long, None).await;
+        assert_eq!(
+            (s, p["field"].as_str()),
+            (StatusCode::UNPROCESSABLE_ENTITY, Some("series"))
+        );
+        assert!(p["detail"].as_str().unwrap().contains("at most 3"));
+
+        let ok = r#"{"kind":"test.series","series":[{"t":1}]}"#;
+        let (s, job) = call(&app, "POST", "/api/jobs", ok, None).await;
+        assert_eq!(s, StatusCode::ACCEPTED);
+        assert_eq!(job["status"], "queued");
+        let id = job["id"].as_str().unwrap();
+        let (s, got) = call(&app, "GET", &format!("/api/jobs/{id}"), "", None).await;
+        assert_eq!(
+            (s, &got["spec"]),
+            (StatusCode::OK, &serde_json::from_str::<Value>(ok).unwrap())
+        );
+        let (s, page) = call(&app, "GET", "/api/jobs?kind=test.series", "", None).await;
+        assert_eq!((s, page["total"].as_u64()), (StatusCode::OK, Some(1)));
+        let (s, _) = call(&app, "GET", "/api/jobs/nope", "", None).await;
+        assert_eq!(s, StatusCode::NOT_FOUND);
+        // A queued job is cancelled by DELETE, then deleted by a second DELETE.
+        let (s, job) = call(&app, "DELETE", &format!("/api/jobs/{id}"), "", None).await;
+        assert_eq!(
+            (s, job["status"].as_str()),
+            (StatusCode::ACCEPTED, Some("cancelled"))
+        );
+        let (s, _) = call(&app, "POST", &format!("/api/jobs/{id}/cancel"), "", None).await;
+        assert_eq!(s, StatusCode::CONFLICT);
+        let (s, _) = call(&app, "DELETE", &format!("/api/jobs/{id}"), "", None).await;
+        assert_eq!(s, StatusCode::NO_CONTENT);
+    }
+
+    #[tokio::test]
+    async fn token_is_required_for_changes_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let app = app(dir.path(), Some("t0k"));
+        let ok = r#"{"kind":"test.series","series":[]}"#;
+        let (s, p) = call(&app, "POST", "/api/jobs", ok, None).await;
+        assert_eq!(
+            (s, p["status"].as_u64()),
+            (StatusCode::UNAUTHORIZED, Some(401))
+        );
+        let (s, _) = call(&app, "POST", "/api/jobs", ok, Some("Bearer nope")).await;
+        assert_eq!(s, StatusCode::UNAUTHORIZED);
+        let (s, _) = call(&app, "POST", "/api/jobs", ok, Some("Bearer t0k")).await;
+        assert_eq!(s, StatusCode::ACCEPTED);
+        let (s, _) = call(&app, "GET", "/api/jobs", "", None).await;
+        assert_eq!(s, StatusCode::OK);
     }
 }
