@@ -8,4 +8,12 @@
 //! CPD reduced units (Eq. 2.3): length σ_intra (the CP diameter), time T = σ_intra²/D, energy
 //! E_T = μD; σ_intra = D = μ = 1.
 
+pub mod forces;
+pub mod integrator;
+pub mod neighbor;
+pub mod noise;
+pub mod params;
+pub mod potential;
+pub mod scene;
 pub mod shape;
+pub mod system;

@@ -1,0 +1,218 @@
+//! The CPD kernels: forces against finite differences of the energy, bitwise determinism on 1
+//! and 2 threads and across a resume, start-up from overlapping particles, blow-up reports.
+
+use cpd::integrator::{IntegratorSettings, RunError, Simulation};
+use cpd::params::ModelParameters;
+use cpd::scene::{cylindrical_aggregate, fusion_pair, spherical_aggregate};
+use cpd::system::ParticleState;
+
+fn never() -> bool {
+    false
+}
+
+fn small_pair() -> ParticleState {
+    fusion_pair(
+        &spherical_aggregate(20, 1),
+        &spherical_aggregate(20, 2),
+        1.0,
+    )
+}
+
+fn relaxed(state: ParticleState, steps: u64) -> ParticleState {
+    let mut sim = Simulation::new(
+        state,
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        5,
+        0,
+    );
+    sim.run(steps, &never, 100).unwrap();
+    sim.state
+}
+
+fn total_energy(state: &ParticleState) -> f64 {
+    let mut sim = Simulation::new(
+        state.clone(),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        0,
+        0,
+    );
+    let e = sim.energies();
+    e.intercellular + e.intracellular
+}
+
+fn coordinate(s: &mut ParticleState, axis: usize) -> &mut Vec<f64> {
+    match axis {
+        0 => &mut s.x,
+        1 => &mut s.y,
+        _ => &mut s.z,
+    }
+}
+
+#[test]
+fn forces_are_minus_the_energy_gradient() {
+    let state = relaxed(small_pair(), 3000);
+    let mut sim = Simulation::new(
+        state.clone(),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        0,
+        0,
+    );
+    let forces = sim.forces();
+    let h = 1e-6;
+    for &i in &[0usize, 7, 133, 250, 399] {
+        for axis in 0..3 {
+            let mut plus = state.clone();
+            let mut minus = state.clone();
+            coordinate(&mut plus, axis)[i] += h;
+            coordinate(&mut minus, axis)[i] -= h;
+            let fd = -(total_energy(&plus) - total_energy(&minus)) / (2.0 * h);
+            let f = forces[axis][i];
+            assert!(
+                (fd - f).abs() < 1e-4 * (1.0 + f.abs()),
+                "particle {i} axis {axis}: {f} vs {fd}"
+            );
+        }
+    }
+}
+
+fn run_on(threads: usize, state: ParticleState, steps: u64) -> ParticleState {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(
+            state,
+            ModelParameters::default(),
+            IntegratorSettings::default(),
+            42,
+            0,
+        );
+        sim.run(steps, &never, 100).unwrap();
+        sim.state
+    })
+}
+
+#[test]
+fn bitwise_identical_on_one_and_two_threads() {
+    let state = small_pair();
+    let one = run_on(1, state.clone(), 600);
+    let two = run_on(2, state, 600);
+    assert_eq!(one, two);
+}
+
+#[test]
+fn bitwise_identical_across_a_resume() {
+    let state = small_pair();
+    let mut straight = Simulation::new(
+        state.clone(),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        9,
+        0,
+    );
+    straight.run(500, &never, 100).unwrap();
+    let mut first = Simulation::new(
+        state,
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        9,
+        0,
+    );
+    first.run(230, &never, 100).unwrap();
+    // A checkpoint is the state, the step and the seed; the neighbour list is rebuilt.
+    let mut resumed = Simulation::new(
+        first.state.clone(),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        9,
+        first.step,
+    );
+    resumed.run(270, &never, 100).unwrap();
+    assert_eq!(resumed.state, straight.state);
+}
+
+#[test]
+fn periodic_cylinder_is_deterministic_and_stays_in_the_box() {
+    let state = cylindrical_aggregate(4.0, 12.0, 3);
+    let one = run_on(1, state.clone(), 300);
+    let two = run_on(2, state, 300);
+    assert_eq!(one, two);
+    let l = one.bounds.lengths[2];
+    assert!(one.z.iter().all(|&z| (0.0..l).contains(&z)));
+}
+
+#[test]
+fn overlapping_particles_start_without_exploding() {
+    let mut state = spherical_aggregate(30, 4);
+    // Two CPs of one cell 1e-3 apart, and a CP of another cell on top of them.
+    state.x[1] = state.x[0] + 1e-3;
+    state.y[1] = state.y[0];
+    state.z[1] = state.z[0];
+    state.x[15] = state.x[0];
+    state.y[15] = state.y[0];
+    state.z[15] = state.z[0] + 1e-4;
+    let mut sim = Simulation::new(
+        state,
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        1,
+        0,
+    );
+    sim.run(5000, &never, 100).unwrap();
+    assert!(
+        sim.state
+            .x
+            .iter()
+            .chain(&sim.state.y)
+            .chain(&sim.state.z)
+            .all(|v| v.is_finite())
+    );
+    let d = ((sim.state.x[1] - sim.state.x[0]).powi(2) + (sim.state.y[1] - sim.state.y[0]).powi(2))
+        .sqrt();
+    assert!(d > 0.5, "overlap not resolved: {d}");
+}
+
+#[test]
+fn a_blow_up_names_step_particle_and_cause() {
+    let mut state = spherical_aggregate(10, 4);
+    state.x[3] = state.x[2] + 0.05;
+    state.y[3] = state.y[2];
+    state.z[3] = state.z[2];
+    let settings = IntegratorSettings {
+        startup_steps: 0,
+        ..IntegratorSettings::default()
+    };
+    let mut sim = Simulation::new(state, ModelParameters::default(), settings, 1, 0);
+    match sim.run(10, &never, 1) {
+        Err(RunError::BlowUp {
+            step,
+            particle,
+            cause,
+        }) => {
+            assert_eq!(step, 0);
+            assert!(particle == 2 || particle == 3, "particle {particle}");
+            assert!(cause.contains("sigma"), "{cause}");
+        }
+        other => panic!("expected a blow-up, got {other:?}"),
+    }
+}
+
+#[test]
+fn cancellation_stops_the_run() {
+    let mut sim = Simulation::new(
+        spherical_aggregate(10, 1),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        1,
+        0,
+    );
+    let yes = || true;
+    assert!(matches!(
+        sim.run(100, &yes, 10),
+        Err(RunError::Cancelled { step: 0 })
+    ));
+}
