@@ -30,11 +30,11 @@ fn with_live_progress(state: &AppState, mut job: JobRecord) -> JobRecord {
 }
 
 async fn load_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    let store = state.store.clone();
+    let st = state.clone();
     let key = id.to_string();
-    let job = blocking(move || Ok(store.get_job(&key)?)).await?;
-    job.map(|j| with_live_progress(state, j))
-        .ok_or_else(|| job_not_found(id))
+    let job =
+        blocking(move || Ok(st.store.get_job(&key)?.map(|j| with_live_progress(&st, j)))).await?;
+    job.ok_or_else(|| job_not_found(id))
 }
 
 /// Submit a job.
@@ -116,14 +116,22 @@ pub async fn list_jobs(
         limit,
         offset: params.offset.unwrap_or(0),
     };
-    let store = state.store.clone();
+    let st = state.clone();
     let q = query.clone();
-    let (items, total) = blocking(move || Ok(store.list_jobs(&q)?)).await?;
+    let (items, total) = blocking(move || {
+        let (items, total) = st.store.list_jobs(&q)?;
+        let items: Vec<JobRecord> = items
+            .into_iter()
+            .map(|j| with_live_progress(&st, j))
+            .collect();
+        Ok((items, total))
+    })
+    .await?;
     let n = items.len() as u64;
     let items = items
         .into_iter()
         .map(|j| {
-            let mut view = JobView::from_record(with_live_progress(&state, j));
+            let mut view = JobView::from_record(j);
             view.spec = None;
             view.summary = None;
             view
