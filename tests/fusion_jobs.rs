@@ -100,8 +100,10 @@ fn cancel_a_running_job() {
     let s = Server::start(dir.path());
     let id = s.submit(LONG_SWEEP);
     let running = s.wait_job(&id, Duration::from_secs(60), |j| {
-        j["status"] == "running" && j["progress"].as_f64().unwrap() > 0.0
+        j["status"] == "running" && j["progress"].as_f64().unwrap() > 0.0 && j["eta_s"].is_number()
     });
+    assert!(running["eta_s"].as_f64().unwrap() >= 0.0, "{running}");
+    assert!(running["elapsed_s"].as_f64().unwrap() >= 0.0, "{running}");
     let p = running["progress"].as_f64().unwrap();
     assert!(p > 0.0 && p < 1.0, "{running}");
 

@@ -56,8 +56,73 @@ impl utoipa::Modify for BearerAuth {
 )]
 struct ApiDoc;
 
-/// The complete document: the generated one plus a `spec.<kind>` schema per kind, and `JobSpec`
-/// replaced by a `oneOf` over them, discriminated by `kind`.
+/// Rewrites the local references of a standalone JSON schema (`#/$defs/X`, `#/definitions/X`)
+/// to the component names its definitions get in the OpenAPI document.
+fn rewrite_refs(value: &mut Value, names: &std::collections::HashMap<String, String>) {
+    match value {
+        Value::Object(map) => {
+            if let Some(Value::String(r)) = map.get_mut("$ref") {
+                let local = r
+                    .strip_prefix("#/$defs/")
+                    .or_else(|| r.strip_prefix("#/definitions/"));
+                if let Some(name) = local.and_then(|n| names.get(n)) {
+                    *r = format!("#/components/schemas/{name}");
+                }
+            }
+            for v in map.values_mut() {
+                rewrite_refs(v, names);
+            }
+        }
+        Value::Array(items) => {
+            for v in items {
+                rewrite_refs(v, names);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Moves the definitions of a kind's schema into `components.schemas` (keeping a name when the
+/// definition is the same as one there already, else prefixing it with the kind) and returns
+/// the schema with its references rewritten.
+fn hoist_definitions(doc: &mut Value, kind: &str, mut schema: Value) -> Value {
+    let mut defs = serde_json::Map::new();
+    if let Some(obj) = schema.as_object_mut() {
+        obj.remove("$schema");
+        for key in ["$defs", "definitions"] {
+            if let Some(Value::Object(d)) = obj.remove(key) {
+                defs.extend(d);
+            }
+        }
+    }
+    // Compare with what is there already as it would look once its references are rewritten.
+    let identity = defs.keys().map(|n| (n.clone(), n.clone())).collect();
+    let components = &doc["components"]["schemas"];
+    let mut names = std::collections::HashMap::new();
+    for (name, def) in &defs {
+        let mut rewritten = def.clone();
+        rewrite_refs(&mut rewritten, &identity);
+        let taken = components
+            .get(name)
+            .is_some_and(|existing| *existing != rewritten);
+        let component = if taken {
+            format!("{kind}.{name}")
+        } else {
+            name.clone()
+        };
+        names.insert(name.clone(), component);
+    }
+    for (name, mut def) in defs {
+        rewrite_refs(&mut def, &names);
+        doc["components"]["schemas"][&names[&name]] = def;
+    }
+    rewrite_refs(&mut schema, &names);
+    schema
+}
+
+/// The complete document: the generated one plus a `spec.<kind>` schema per kind (its
+/// definitions hoisted into the components), and `JobSpec` replaced by a `oneOf` over them,
+/// discriminated by `kind`.
 pub fn document(registry: &Registry) -> Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).unwrap_or_else(|_| json!({}));
     doc["info"]["version"] = json!(env!("CARGO_PKG_VERSION"));
@@ -67,9 +132,8 @@ pub fn document(registry: &Registry) -> Value {
     let mut refs = Vec::new();
     let mut mapping = serde_json::Map::new();
     for kind in registry.kinds() {
-        let mut schema = (kind.schema)();
+        let mut schema = hoist_definitions(&mut doc, kind.name, (kind.schema)());
         if let Some(obj) = schema.as_object_mut() {
-            obj.remove("$schema");
             obj.entry("description")
                 .or_insert_with(|| json!(kind.description));
         }
@@ -96,6 +160,70 @@ pub async fn openapi_json(State(state): State<AppState>) -> Json<Value> {
 mod tests {
     use super::*;
 
+    /// Every `$ref` of the document points at a schema that exists.
+    fn assert_refs_resolve(doc: &Value) {
+        fn walk(v: &Value, doc: &Value) {
+            match v {
+                Value::Object(map) => {
+                    if let Some(Value::String(r)) = map.get("$ref") {
+                        let name = r
+                            .strip_prefix("#/components/schemas/")
+                            .unwrap_or_else(|| panic!("non-component reference {r}"));
+                        assert!(
+                            doc["components"]["schemas"].get(name).is_some(),
+                            "dangling reference {r}"
+                        );
+                    }
+                    map.values().for_each(|x| walk(x, doc));
+                }
+                Value::Array(items) => items.iter().for_each(|x| walk(x, doc)),
+                _ => {}
+            }
+        }
+        walk(doc, doc);
+    }
+
+    #[test]
+    fn kind_definitions_are_hoisted() {
+        use crate::jobs::kind::{JobKind, Limits};
+        fn ok(_: &Value, _: &Limits) -> Result<(), crate::jobs::kind::FieldError> {
+            Ok(())
+        }
+        fn run(
+            _: &Value,
+            _: &mut crate::jobs::context::JobContext,
+        ) -> Result<Value, crate::jobs::kind::JobError> {
+            Ok(json!({}))
+        }
+        let a = JobKind {
+            name: "t.a",
+            description: "a",
+            validate: ok,
+            run,
+            schema: || {
+                json!({"$schema": "x", "type": "object",
+                "properties": {"m": {"$ref": "#/$defs/Model"}, "r": {"$ref": "#/$defs/Range"}},
+                "$defs": {"Model": {"type": "object", "properties": {"r": {"$ref": "#/$defs/Range"}}},
+                          "Range": {"type": "number"}}})
+            },
+        };
+        let b = JobKind {
+            name: "t.b",
+            schema: || {
+                json!({"type": "object", "properties": {"m": {"$ref": "#/definitions/Model"}},
+                "definitions": {"Model": {"type": "string"}}})
+            },
+            ..a
+        };
+        let doc = document(&Registry::new(vec![a, b], Vec::new()));
+        assert_refs_resolve(&doc);
+        let schemas = &doc["components"]["schemas"];
+        assert_eq!(schemas["Range"]["type"], "number");
+        assert_eq!(schemas["Model"]["type"], "object");
+        assert_eq!(schemas["t.b.Model"]["type"], "string");
+        assert!(schemas["spec.t.a"].get("$defs").is_none());
+    }
+
     #[test]
     fn document_lists_every_route() {
         let doc = document(&Registry::builtin());
@@ -118,5 +246,6 @@ mod tests {
         for k in Registry::builtin().kinds() {
             assert!(doc["components"]["schemas"][format!("spec.{}", k.name)].is_object());
         }
+        assert_refs_resolve(&doc);
     }
 }
