@@ -1,15 +1,21 @@
 //! Forces of Eq. 2.1 on every particle: the 45 intracellular pairs of each cell (fixed list) and
-//! the intercellular pairs of the Verlet list within r_c. Parallel over fixed chunks of particles;
-//! each particle sums its own force in a fixed order, so results are bitwise independent of the
-//! thread count. Energies are summed per chunk and then over chunks in order.
+//! the intercellular pairs of the Verlet list within r_c.
+//!
+//! Parallel over fixed chunks of particles; each particle sums its own force, so the force loop
+//! writes disjoint memory. The intercellular sum runs over the neighbour list in batches of four
+//! lanes with masks instead of branches, so that it vectorises; lane partial sums are reduced in
+//! a fixed order. Division and square root are exact IEEE operations and no multiply-add is
+//! contracted, so the AVX2 path (chosen at run time where the CPU has it) and the portable path
+//! give the same bits, on any number of threads. Energies are summed per chunk, then over chunks
+//! in order.
 
 use crate::neighbor::{CHUNK, VerletList};
 use crate::params::PARTICLES_PER_CELL;
-use crate::potential::Potentials;
-use crate::system::ParticleState;
+use crate::potential::{MIN_DISTANCE, Potentials};
+use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
 
-/// Forces (SoA) and the energy split of the last evaluation.
+/// Forces (SoA) of the last evaluation.
 #[derive(Debug, Default, Clone)]
 pub struct ForceField {
     pub fx: Vec<f64>,
@@ -25,6 +31,264 @@ pub struct Energies {
     pub intracellular: f64,
 }
 
+const LANES: usize = 4;
+
+/// What one chunk's kernel needs.
+struct Inputs<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    offsets: &'a [u32],
+    neighbors: &'a [u32],
+    bounds: SimulationBox,
+    pot: &'a Potentials,
+}
+
+#[inline(always)]
+fn delta<const PERIODIC: bool>(b: &SimulationBox, axis: usize, d: f64) -> f64 {
+    if PERIODIC { b.wrap_delta(axis, d) } else { d }
+}
+
+/// Intercellular force and energy on particle i (lanes of four, masked).
+#[inline(always)]
+fn intercellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
+    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
+    let pot = inp.pot;
+    let (mut ax, mut ay, mut az, mut ae) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    for batch in list.chunks(LANES) {
+        let mut dx = [0.0; LANES];
+        let mut dy = [0.0; LANES];
+        let mut dz = [0.0; LANES];
+        let mut r2 = [f64::INFINITY; LANES];
+        for (l, &j) in batch.iter().enumerate() {
+            let j = j as usize;
+            dx[l] = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
+            dy[l] = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
+            dz[l] = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
+            r2[l] = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
+        }
+        // Straight-line lane arithmetic (selects, no branches) so that it vectorises.
+        let inside: [bool; LANES] = std::array::from_fn(|l| r2[l] < pot.cutoff_inter_sq);
+        let safe: [f64; LANES] = std::array::from_fn(|l| if inside[l] { r2[l] } else { 1.0 });
+        let safe: [f64; LANES] = std::array::from_fn(|l| {
+            if safe[l] > MIN_DISTANCE * MIN_DISTANCE {
+                safe[l]
+            } else {
+                MIN_DISTANCE * MIN_DISTANCE
+            }
+        });
+        let r: [f64; LANES] = std::array::from_fn(|l| safe[l].sqrt());
+        let shifted: [f64; LANES] = std::array::from_fn(|l| r[l] + pot.delta);
+        let inv2: [f64; LANES] = std::array::from_fn(|l| 1.0 / (shifted[l] * shifted[l]));
+        let s6: [f64; LANES] =
+            std::array::from_fn(|l| pot.sigma6_inter * inv2[l] * inv2[l] * inv2[l]);
+        let f: [f64; LANES] = std::array::from_fn(|l| {
+            let v = pot.four_eps_inter * (12.0 * s6[l] * s6[l] - 6.0 * s6[l]) / (shifted[l] * r[l]);
+            if inside[l] { v } else { 0.0 }
+        });
+        for l in 0..LANES {
+            let e = pot.four_eps_inter * (s6[l] * s6[l] - s6[l]);
+            ax[l] += f[l] * dx[l];
+            ay[l] += f[l] * dy[l];
+            az[l] += f[l] * dz[l];
+            ae[l] += if inside[l] { e } else { 0.0 };
+        }
+    }
+    let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+    ([sum(ax), sum(ay), sum(az)], sum(ae))
+}
+
+/// Intracellular force and energy on particle i from the nine others of its cell.
+#[inline(always)]
+fn intracellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
+    let first = i - i % PARTICLES_PER_CELL;
+    let pot = inp.pot;
+    let (mut sx, mut sy, mut sz, mut se) = (0.0, 0.0, 0.0, 0.0);
+    for j in first..first + PARTICLES_PER_CELL {
+        let dx = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
+        let dy = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
+        let dz = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
+        let r2 = (dx * dx + dy * dy + dz * dz).max(MIN_DISTANCE * MIN_DISTANCE);
+        let inv2 = 1.0 / r2;
+        let s6 = pot.sigma6_intra * inv2 * inv2 * inv2;
+        let s12 = s6 * s6;
+        let r = r2.sqrt();
+        let stretch = (r - pot.cell_diameter).max(0.0);
+        let f = pot.four_eps_intra * (12.0 * s12 - 6.0 * s6) * inv2 - pot.spring * stretch / r;
+        let e = pot.four_eps_intra * (s12 - s6) + 0.5 * pot.spring * stretch * stretch;
+        let (f, e) = if j == i { (0.0, 0.0) } else { (f, e) };
+        sx += f * dx;
+        sy += f * dy;
+        sz += f * dz;
+        se += e;
+    }
+    ([sx, sy, sz], se)
+}
+
+/// One chunk: forces of particles `start..start + fx.len()`, returning [inter, intra] energies.
+#[inline(always)]
+fn chunk_kernel<const PERIODIC: bool>(
+    inp: &Inputs,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    let (mut e_inter, mut e_intra) = (0.0, 0.0);
+    for k in 0..fx.len() {
+        let i = start + k;
+        let (fa, ea) = intracellular::<PERIODIC>(inp, i);
+        let (fb, eb) = intercellular::<PERIODIC>(inp, i);
+        fx[k] = fa[0] + fb[0];
+        fy[k] = fa[1] + fb[1];
+        fz[k] = fa[2] + fb[2];
+        e_intra += 0.5 * ea;
+        e_inter += 0.5 * eb;
+    }
+    [e_inter, e_intra]
+}
+
+fn chunk_portable(
+    inp: &Inputs,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    if inp.bounds.periodic.iter().any(|&p| p) {
+        chunk_kernel::<true>(inp, start, fx, fy, fz)
+    } else {
+        chunk_kernel::<false>(inp, start, fx, fy, fz)
+    }
+}
+
+/// The intercellular sum of `intercellular` with AVX2 intrinsics: the same IEEE operations in
+/// the same order per lane, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
+    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
+    let pot = inp.pot;
+    let (cut2, one, zero) = (
+        _mm256_set1_pd(pot.cutoff_inter_sq),
+        _mm256_set1_pd(1.0),
+        _mm256_setzero_pd(),
+    );
+    let (min2, shift) = (
+        _mm256_set1_pd(MIN_DISTANCE * MIN_DISTANCE),
+        _mm256_set1_pd(pot.delta),
+    );
+    let (sig6, eps4) = (
+        _mm256_set1_pd(pot.sigma6_inter),
+        _mm256_set1_pd(pot.four_eps_inter),
+    );
+    let (twelve, six) = (_mm256_set1_pd(12.0), _mm256_set1_pd(6.0));
+    let (mut ax, mut ay, mut az, mut ae) = (zero, zero, zero, zero);
+    for batch in list.chunks(LANES) {
+        let mut dx = [0.0; LANES];
+        let mut dy = [0.0; LANES];
+        let mut dz = [0.0; LANES];
+        let mut r2 = [f64::INFINITY; LANES];
+        for (l, &j) in batch.iter().enumerate() {
+            let j = j as usize;
+            dx[l] = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
+            dy[l] = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
+            dz[l] = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
+            r2[l] = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
+        }
+        // SAFETY: unaligned loads of four f64 from arrays of four.
+        let (vdx, vdy, vdz, vr2) = unsafe {
+            (
+                _mm256_loadu_pd(dx.as_ptr()),
+                _mm256_loadu_pd(dy.as_ptr()),
+                _mm256_loadu_pd(dz.as_ptr()),
+                _mm256_loadu_pd(r2.as_ptr()),
+            )
+        };
+        let inside = _mm256_cmp_pd::<_CMP_LT_OQ>(vr2, cut2);
+        let safe = _mm256_max_pd(_mm256_blendv_pd(one, vr2, inside), min2);
+        let r = _mm256_sqrt_pd(safe);
+        let shifted = _mm256_add_pd(r, shift);
+        let inv2 = _mm256_div_pd(one, _mm256_mul_pd(shifted, shifted));
+        let s6 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(sig6, inv2), inv2), inv2);
+        let bracket = _mm256_sub_pd(
+            _mm256_mul_pd(_mm256_mul_pd(twelve, s6), s6),
+            _mm256_mul_pd(six, s6),
+        );
+        let f = _mm256_and_pd(
+            _mm256_div_pd(_mm256_mul_pd(eps4, bracket), _mm256_mul_pd(shifted, r)),
+            inside,
+        );
+        let e = _mm256_and_pd(
+            _mm256_mul_pd(eps4, _mm256_sub_pd(_mm256_mul_pd(s6, s6), s6)),
+            inside,
+        );
+        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, vdx));
+        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, vdy));
+        az = _mm256_add_pd(az, _mm256_mul_pd(f, vdz));
+        ae = _mm256_add_pd(ae, e);
+    }
+    let lanes = |v: __m256d| {
+        let mut a = [0.0; LANES];
+        // SAFETY: an unaligned store of four f64 into an array of four.
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+        (a[0] + a[1]) + (a[2] + a[3])
+    };
+    ([lanes(ax), lanes(ay), lanes(az)], lanes(ae))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_avx2_kernel<const PERIODIC: bool>(
+    inp: &Inputs,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    let (mut e_inter, mut e_intra) = (0.0, 0.0);
+    for k in 0..fx.len() {
+        let i = start + k;
+        let (fa, ea) = intracellular::<PERIODIC>(inp, i);
+        let (fb, eb) = intercellular_avx2::<PERIODIC>(inp, i);
+        fx[k] = fa[0] + fb[0];
+        fy[k] = fa[1] + fb[1];
+        fz[k] = fa[2] + fb[2];
+        e_intra += 0.5 * ea;
+        e_inter += 0.5 * eb;
+    }
+    [e_inter, e_intra]
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_avx2(
+    inp: &Inputs,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    if inp.bounds.periodic.iter().any(|&p| p) {
+        chunk_avx2_kernel::<true>(inp, start, fx, fy, fz)
+    } else {
+        chunk_avx2_kernel::<false>(inp, start, fx, fy, fz)
+    }
+}
+
+fn chunk(inp: &Inputs, start: usize, fx: &mut [f64], fy: &mut [f64], fz: &mut [f64]) -> [f64; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { chunk_avx2(inp, start, fx, fy, fz) };
+    }
+    chunk_portable(inp, start, fx, fy, fz)
+}
+
 impl ForceField {
     /// Evaluates all forces; returns the energies.
     pub fn compute(
@@ -37,10 +301,16 @@ impl ForceField {
         self.fx.resize(n, 0.0);
         self.fy.resize(n, 0.0);
         self.fz.resize(n, 0.0);
-        let chunks = n.div_ceil(CHUNK);
-        self.chunk_energy.resize(chunks, [0.0; 2]);
-        let b = state.bounds;
-        let (x, y, z) = (&state.x, &state.y, &state.z);
+        self.chunk_energy.resize(n.div_ceil(CHUNK), [0.0; 2]);
+        let inputs = Inputs {
+            x: &state.x,
+            y: &state.y,
+            z: &state.z,
+            offsets: &list.offsets,
+            neighbors: &list.neighbors,
+            bounds: state.bounds,
+            pot,
+        };
         self.fx
             .par_chunks_mut(CHUNK)
             .zip(self.fy.par_chunks_mut(CHUNK))
@@ -48,48 +318,45 @@ impl ForceField {
             .zip(self.chunk_energy.par_iter_mut())
             .enumerate()
             .for_each(|(c, (((fx, fy), fz), energy))| {
-                let (mut e_inter, mut e_intra) = (0.0, 0.0);
-                for (k, i) in (c * CHUNK..(c * CHUNK + fx.len())).enumerate() {
-                    let (xi, yi, zi) = (x[i], y[i], z[i]);
-                    let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
-                    let first = i - i % PARTICLES_PER_CELL;
-                    for j in first..first + PARTICLES_PER_CELL {
-                        if j == i {
-                            continue;
-                        }
-                        let dx = b.wrap_delta(0, xi - x[j]);
-                        let dy = b.wrap_delta(1, yi - y[j]);
-                        let dz = b.wrap_delta(2, zi - z[j]);
-                        let term = pot.intra(dx * dx + dy * dy + dz * dz);
-                        sx += term.force_over_r * dx;
-                        sy += term.force_over_r * dy;
-                        sz += term.force_over_r * dz;
-                        e_intra += 0.5 * term.energy;
-                    }
-                    let neighbours =
-                        &list.neighbors[list.offsets[i] as usize..list.offsets[i + 1] as usize];
-                    for &j in neighbours {
-                        let j = j as usize;
-                        let dx = b.wrap_delta(0, xi - x[j]);
-                        let dy = b.wrap_delta(1, yi - y[j]);
-                        let dz = b.wrap_delta(2, zi - z[j]);
-                        let r2 = dx * dx + dy * dy + dz * dz;
-                        if r2 < pot.cutoff_inter_sq {
-                            let term = pot.inter(r2);
-                            sx += term.force_over_r * dx;
-                            sy += term.force_over_r * dy;
-                            sz += term.force_over_r * dz;
-                            e_inter += 0.5 * term.energy;
-                        }
-                    }
-                    fx[k] = sx;
-                    fy[k] = sy;
-                    fz[k] = sz;
-                }
-                *energy = [e_inter, e_intra];
+                *energy = chunk(&inputs, c * CHUNK, fx, fy, fz)
             });
         let mut total = Energies::default();
         for e in &self.chunk_energy {
+            total.intercellular += e[0];
+            total.intracellular += e[1];
+        }
+        total
+    }
+
+    /// The portable path alone (for the test that both paths agree bitwise).
+    pub fn compute_portable(
+        &mut self,
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+    ) -> Energies {
+        let n = state.len();
+        self.fx.resize(n, 0.0);
+        self.fy.resize(n, 0.0);
+        self.fz.resize(n, 0.0);
+        let inputs = Inputs {
+            x: &state.x,
+            y: &state.y,
+            z: &state.z,
+            offsets: &list.offsets,
+            neighbors: &list.neighbors,
+            bounds: state.bounds,
+            pot,
+        };
+        let mut total = Energies::default();
+        for (c, ((fx, fy), fz)) in self
+            .fx
+            .chunks_mut(CHUNK)
+            .zip(self.fy.chunks_mut(CHUNK))
+            .zip(self.fz.chunks_mut(CHUNK))
+            .enumerate()
+        {
+            let e = chunk_portable(&inputs, c * CHUNK, fx, fy, fz);
             total.intercellular += e[0];
             total.intracellular += e[1];
         }

@@ -192,14 +192,12 @@ impl Simulation {
                     ];
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                     // NaN compares false: treat it as the worst.
-                    if !(d2 <= worst.0) {
+                    if d2.is_nan() || d2 > worst.0 {
                         *worst = (if d2.is_nan() { f64::INFINITY } else { d2 }, i);
                     }
-                    if let Some(cap) = cap {
-                        if d2 > cap * cap {
-                            let scale = cap / d2.sqrt();
-                            d = d.map(|v| v * scale);
-                        }
+                    if let Some(cap) = cap.filter(|cap| d2 > cap * cap) {
+                        let scale = cap / d2.sqrt();
+                        d = d.map(|v| v * scale);
                     }
                     let eta = NoiseStream::new(seed, i as u64, step).gaussian3();
                     x[k] = bounds.fold(0, x[k] + d[0] + noise_amplitude * eta[0]);
@@ -212,7 +210,8 @@ impl Simulation {
             .iter()
             .copied()
             .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
-        if cap.is_none() && !(worst_d2 <= self.settings.blowup_displacement.powi(2)) {
+        let limit = self.settings.blowup_displacement.powi(2);
+        if cap.is_none() && (worst_d2.is_nan() || worst_d2 > limit) {
             let cause = if worst_d2.is_finite() {
                 format!(
                     "force step {:.3} sigma exceeds {} sigma",

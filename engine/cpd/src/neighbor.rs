@@ -25,6 +25,8 @@ pub struct VerletList {
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
     bin_particles: Vec<u32>,
+    /// Positions in bin order, so that a bin's candidates are contiguous in memory.
+    binned: [Vec<f64>; 3],
     pub builds: usize,
     pub list_cutoff: f64,
     skin: f64,
@@ -141,11 +143,17 @@ impl VerletList {
             self.bin_particles[fill[bin as usize] as usize] = i as u32;
             fill[bin as usize] += 1;
         }
+        for (sorted, c) in self.binned.iter_mut().zip(coords) {
+            sorted.clear();
+            sorted.extend(self.bin_particles.iter().map(|&i| c[i as usize]));
+        }
         let chunks = n.div_ceil(CHUNK);
         self.chunk_lists.resize_with(chunks, Vec::new);
         self.chunk_counts.resize_with(chunks, Vec::new);
         let rc2 = rc * rc;
         let (bin_start, bin_particles) = (&self.bin_start, &self.bin_particles);
+        let [bx, by, bz] = &self.binned;
+        let periodic = b.periodic.iter().any(|&p| p);
         self.chunk_lists
             .par_iter_mut()
             .zip(self.chunk_counts.par_iter_mut())
@@ -183,18 +191,20 @@ impl VerletList {
                                     continue;
                                 }
                                 let k = grid.index(nb);
-                                for &j in
-                                    &bin_particles[bin_start[k] as usize..bin_start[k + 1] as usize]
-                                {
-                                    let j = j as usize;
-                                    if j / PARTICLES_PER_CELL == cell_i {
-                                        continue;
+                                let (xi, yi, zi) = (state.x[i], state.y[i], state.z[i]);
+                                for m in bin_start[k] as usize..bin_start[k + 1] as usize {
+                                    let (mut ddx, mut ddy, mut ddz) =
+                                        (xi - bx[m], yi - by[m], zi - bz[m]);
+                                    if periodic {
+                                        ddx = b.wrap_delta(0, ddx);
+                                        ddy = b.wrap_delta(1, ddy);
+                                        ddz = b.wrap_delta(2, ddz);
                                     }
-                                    let ddx = b.wrap_delta(0, state.x[i] - state.x[j]);
-                                    let ddy = b.wrap_delta(1, state.y[i] - state.y[j]);
-                                    let ddz = b.wrap_delta(2, state.z[i] - state.z[j]);
-                                    if ddx * ddx + ddy * ddy + ddz * ddz < rc2 {
-                                        scratch.push(j as u32);
+                                    let j = bin_particles[m];
+                                    if ddx * ddx + ddy * ddy + ddz * ddz < rc2
+                                        && j as usize / PARTICLES_PER_CELL != cell_i
+                                    {
+                                        scratch.push(j);
                                     }
                                 }
                             }

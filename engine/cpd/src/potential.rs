@@ -23,15 +23,15 @@ pub struct PairTerm {
 /// Precomputed constants of both potentials.
 #[derive(Debug, Clone, Copy)]
 pub struct Potentials {
-    four_eps_inter: f64,
-    sigma6_inter: f64,
-    delta: f64,
+    pub four_eps_inter: f64,
+    pub sigma6_inter: f64,
+    pub delta: f64,
     pub cutoff_inter: f64,
     pub cutoff_inter_sq: f64,
-    four_eps_intra: f64,
-    sigma6_intra: f64,
-    spring: f64,
-    cell_diameter: f64,
+    pub four_eps_intra: f64,
+    pub sigma6_intra: f64,
+    pub spring: f64,
+    pub cell_diameter: f64,
 }
 
 /// Distances below this are treated as this (the direction of a force at r = 0 is undefined).

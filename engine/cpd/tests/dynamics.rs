@@ -63,13 +63,13 @@ fn forces_are_minus_the_energy_gradient() {
     let forces = sim.forces();
     let h = 1e-6;
     for &i in &[0usize, 7, 133, 250, 399] {
-        for axis in 0..3 {
+        for (axis, component) in forces.iter().enumerate() {
             let mut plus = state.clone();
             let mut minus = state.clone();
             coordinate(&mut plus, axis)[i] += h;
             coordinate(&mut minus, axis)[i] -= h;
             let fd = -(total_energy(&plus) - total_energy(&minus)) / (2.0 * h);
-            let f = forces[axis][i];
+            let f = component[i];
             assert!(
                 (fd - f).abs() < 1e-4 * (1.0 + f.abs()),
                 "particle {i} axis {axis}: {f} vs {fd}"

@@ -138,6 +138,8 @@ impl ContractingCylinders {
             tolerance: Tolerance {
                 relative: tolerance,
                 absolute: tolerance,
+                first_step: 1e-2,
+                max_steps: 2_000_000,
             },
         })
     }
@@ -206,16 +208,7 @@ impl ContractingCylinders {
             Ok([rate, theta2])
         };
         let tol = self.tolerance;
-        ode::integrate(
-            rhs,
-            0.0,
-            [0.0, 0.0],
-            1e-2,
-            tol,
-            2_000_000,
-            |y| y[1] >= x_end,
-            steps,
-        )
+        ode::integrate(rhs, 0.0, [0.0, 0.0], tol, |y| y[1] >= x_end, steps)
     }
 }
 

@@ -72,11 +72,13 @@ impl DenseStep {
     }
 }
 
-/// Tolerances of the error control.
+/// Error control of an integration: tolerances, the first step and a step budget.
 #[derive(Debug, Clone, Copy)]
 pub struct Tolerance {
     pub relative: f64,
     pub absolute: f64,
+    pub first_step: f64,
+    pub max_steps: usize,
 }
 
 /// Integrates y' = f(x, y) from (x0, y0) until `stop(y)` holds, returning the accepted steps.
@@ -85,9 +87,7 @@ pub fn integrate<F, S>(
     mut f: F,
     x0: f64,
     y0: State,
-    first_step: f64,
     tol: Tolerance,
-    max_steps: usize,
     mut stop: S,
     steps: &mut Vec<DenseStep>,
 ) -> Result<()>
@@ -97,7 +97,8 @@ where
 {
     steps.clear();
     let (mut x, mut y) = (x0, y0);
-    let mut h = first_step;
+    let mut h = tol.first_step;
+    let max_steps = tol.max_steps;
     let mut k1 = f(x, &y)?;
     let mut rejected_in_a_row = 0;
     let comb = |y: &State, terms: &[(f64, &State)], h: f64| -> State {
@@ -192,14 +193,14 @@ mod tests {
         let tol = Tolerance {
             relative: 1e-11,
             absolute: 1e-11,
+            first_step: 0.01,
+            max_steps: 100_000,
         };
         integrate(
             |_, y| Ok([y[1], -y[0]]),
             0.0,
             [1.0, 0.0],
-            0.01,
             tol,
-            100_000,
             |y| y[1] > 0.99,
             &mut steps,
         )
@@ -220,9 +221,10 @@ mod tests {
             |_, y| Ok([y[1], -y[0]]),
             0.0,
             [1.0, 0.0],
-            0.01,
-            tol,
-            50,
+            Tolerance {
+                max_steps: 50,
+                ..tol
+            },
             |_| false,
             &mut steps,
         );

@@ -243,8 +243,7 @@ fn insert_law(map: &mut Map<String, Value>, unit: TimeUnit, prefix: &str, fit: &
 fn law_plot(
     ctx: &mut JobContext,
     name: &str,
-    title: &str,
-    y_label: &str,
+    (title, y_label): (&str, &str),
     data: &LawDataSpec,
     law: Relaxation,
     power: i32,
@@ -564,8 +563,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         law_plot(
             ctx,
             "volume",
-            "Volume against time (Eq. 2.19)",
-            "V/V₀",
+            ("Volume against time (Eq. 2.19)", "V/V₀"),
             d,
             volume,
             3,
@@ -576,8 +574,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         law_plot(
             ctx,
             "length",
-            "Length against time (Eq. 2.42)",
-            "L/L₀",
+            ("Length against time (Eq. 2.42)", "L/L₀"),
             d,
             length,
             1,

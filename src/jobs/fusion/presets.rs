@@ -28,8 +28,7 @@ fn preset(name: &str, description: &str, spec: Value) -> Preset {
 fn synthetic(
     model: &FusionModel,
     times: &[f64],
-    tau: f64,
-    t0: f64,
+    (tau, t0): (f64, f64),
     observable: Observable,
     larger: bool,
     noise: f64,
@@ -98,8 +97,7 @@ pub fn presets() -> Vec<Preset> {
     let y = synthetic(
         &spheres(1.0, Relaxation::NONE),
         &t,
-        640.0,
-        -190.0,
+        (640.0, -190.0),
         sin2,
         true,
         0.015,
@@ -116,7 +114,7 @@ pub fn presets() -> Vec<Preset> {
     let model = spheres(1.0, law);
     let t = range(10.0, 100.0, 5.0);
     let reps: Vec<Vec<f64>> = (0..3)
-        .map(|k| synthetic(&model, &t, 48.0, 9.3, sin2, true, 0.03, 10 + k))
+        .map(|k| synthetic(&model, &t, (48.0, 9.3), sin2, true, 0.03, 10 + k))
         .collect();
     let tv = range(0.0, 100.0, 10.0);
     let v = law_sample(law, &tv, 3, 0.01, 20);
@@ -129,8 +127,8 @@ pub fn presets() -> Vec<Preset> {
     // S2: uneven spheres b = 1.7, tau = 1120, t0 = -190.
     let model = spheres(1.7, Relaxation::NONE);
     let t = range(0.0, 4000.0, 160.0);
-    let y1 = synthetic(&model, &t, 1120.0, -190.0, sin2, true, 0.012, 30);
-    let y2 = synthetic(&model, &t, 1120.0, -190.0, sin2, false, 0.012, 31);
+    let y1 = synthetic(&model, &t, (1120.0, -190.0), sin2, true, 0.012, 30);
+    let y2 = synthetic(&model, &t, (1120.0, -190.0), sin2, false, 0.012, 31);
     out.push(preset(
         "spheres-S2",
         "Fit of the uneven sphere simulation S2 (Table 2.3: b = 1.7, R10 = 15.9, tau = 1120, t0 = -190 CPD units) to both contact angles. Series generated from the conserving uneven law with seeded noise (no raw data in the thesis).",
@@ -141,8 +139,8 @@ pub fn presets() -> Vec<Preset> {
     let law = volume(0.67, 52.6);
     let model = spheres(1.7, law);
     let t = range(0.0, 120.0, 6.0);
-    let y1 = synthetic(&model, &t, 48.9, -3.03, sin2, true, 0.02, 40);
-    let y2 = synthetic(&model, &t, 48.9, -3.03, sin2, false, 0.02, 41);
+    let y1 = synthetic(&model, &t, (48.9, -3.03), sin2, true, 0.02, 40);
+    let y2 = synthetic(&model, &t, (48.9, -3.03), sin2, false, 0.02, 41);
     out.push(preset(
         "spheres-E2-EHAM",
         "Fit of the uneven sphere experiment E2 with EHAM aggregates (Table 2.3: b = 1.7, R10 = 302 um, R20 = 178 um, tau = 48.9 h, t0 = -3.03 h, a0 = 0.67, 1/lambda_a = 52.6 h enforced). Series generated from the volume-loss law with seeded noise.",
@@ -154,7 +152,7 @@ pub fn presets() -> Vec<Preset> {
     let model = spheres(1.0, law);
     let t = range(8.0, 60.0, 4.0);
     let reps: Vec<Vec<f64>> = (0..3)
-        .map(|k| synthetic(&model, &t, 25.0, 6.9, sin2, true, 0.03, 50 + k))
+        .map(|k| synthetic(&model, &t, (25.0, 6.9), sin2, true, 0.03, 50 + k))
         .collect();
     out.push(preset(
         "spheres-E1-SM",
@@ -168,8 +166,7 @@ pub fn presets() -> Vec<Preset> {
     let y = synthetic(
         &model,
         &t,
-        540.0,
-        -30.0,
+        (540.0, -30.0),
         Observable::SinTheta,
         true,
         0.01,
@@ -194,8 +191,7 @@ pub fn presets() -> Vec<Preset> {
             synthetic(
                 &model,
                 &t,
-                19.0,
-                5.2,
+                (19.0, 5.2),
                 Observable::SinTheta,
                 true,
                 0.04,
