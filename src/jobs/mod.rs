@@ -1,6 +1,7 @@
 //! Jobs: the kind contract, the registry of kinds and presets, the run context and the worker pool.
 
 pub mod context;
+pub mod cpd;
 pub mod fusion;
 pub mod kind;
 pub mod registry;

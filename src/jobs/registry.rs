@@ -39,8 +39,10 @@ impl Registry {
     pub fn builtin() -> Registry {
         let mut kinds = Vec::new();
         kinds.extend(crate::jobs::fusion::kinds());
+        kinds.extend(crate::jobs::cpd::kinds());
         let mut presets = Vec::new();
         presets.extend(crate::jobs::fusion::presets());
+        presets.extend(crate::jobs::cpd::presets());
         Registry::new(kinds, presets)
     }
 

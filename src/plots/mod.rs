@@ -3,6 +3,7 @@
 
 pub mod contours;
 pub mod heatmap;
+pub mod snapshot;
 pub mod xy;
 
 use plotters::style::RGBColor;

@@ -3,10 +3,10 @@
 
 mod curve;
 mod fit;
-mod output;
+pub mod output;
 mod predict;
 mod presets;
-mod spec;
+pub mod spec;
 mod sweep;
 
 use crate::jobs::kind::{JobKind, Preset};

@@ -1,0 +1,331 @@
+//! `cpd.fusion`: two aggregates (spheres or cylinders periodic along their axis) equilibrated
+//! apart, placed one CP diameter apart and fused; every frame the two-cap contour is fitted
+//! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
+//! fusion engine's conserving law (section 2.4.2).
+
+use super::run::{advance_to, slab_projection, to_json};
+use super::spec::{ParametersSpec, check_cells, steps_for};
+use crate::jobs::context::JobContext;
+use crate::jobs::fusion::output::{self, check_cancel, linspace};
+use crate::jobs::fusion::spec::{GeometrySpec, check, check_positive, parse};
+use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::plots::snapshot::Snapshot;
+use crate::plots::xy::{Curve, Points, XyChart};
+use cpd::integrator::Simulation;
+use cpd::scene::{cylindrical_aggregate, equilibrate, fusion_pair, spherical_aggregate};
+use cpd::shape::{ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume};
+use cpd::system::ParticleState;
+use fusion::fit::{Aggregate, FitOptions, Observable, Series, fit_fusion};
+use fusion::model::Accuracy;
+use fusion::{FusionModel, Relaxation};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::time::Instant;
+
+fn one() -> u64 {
+    1
+}
+
+fn default_gap() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FusionSpec {
+    pub geometry: GeometrySpec,
+    /// Spheres: cells of the two aggregates [larger, smaller] (10..50000 each).
+    #[serde(default)]
+    pub cells: Option<[usize; 2]>,
+    /// Cylinders: radius of both cylinders (σ).
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Cylinders: periodic length along z (σ).
+    #[serde(default)]
+    pub length: Option<f64>,
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// Equilibration of each aggregate alone (CPD time units).
+    pub equilibration_time: f64,
+    /// Fusion run time (CPD time units).
+    pub time: f64,
+    /// Time between analysed frames.
+    pub frame_interval: f64,
+    /// Closest particle centres of the two aggregates at the start (σ; one CP diameter).
+    #[serde(default = "default_gap")]
+    pub gap: f64,
+    #[serde(default)]
+    pub parameters: ParametersSpec,
+}
+
+impl FusionSpec {
+    fn particles(&self) -> usize {
+        match (self.geometry, self.cells, self.radius, self.length) {
+            (GeometrySpec::Spheres, Some([a, b]), _, _) => 10 * (a + b),
+            (GeometrySpec::Cylinders, _, Some(r), Some(l)) => (2.0 * 10.0 * std::f64::consts::PI * r * r * l / cpd::scene::CELL_VOLUME) as usize,
+            _ => 0,
+        }
+    }
+}
+
+pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
+    let s: FusionSpec = parse(spec)?;
+    match s.geometry {
+        GeometrySpec::Spheres => {
+            let [a, b] = s.cells.ok_or_else(|| FieldError::new("cells", "required for spheres: [larger, smaller]"))?;
+            check_cells("cells[0]", a)?;
+            check_cells("cells[1]", b)?;
+            if b > a {
+                return Err(FieldError::new("cells[1]", "the second aggregate is the smaller one: cells[1] <= cells[0]"));
+            }
+        }
+        GeometrySpec::Cylinders => {
+            let r = s.radius.ok_or_else(|| FieldError::new("radius", "required for cylinders"))?;
+            check("radius", r, 2.0, 40.0)?;
+            let l = s.length.ok_or_else(|| FieldError::new("length", "required for cylinders"))?;
+            check("length", l, 4.0, 400.0)?;
+        }
+    }
+    s.parameters.validate("parameters")?;
+    let n = s.particles();
+    steps_for("equilibration_time", s.equilibration_time, s.parameters.time_step, n, limits.max_job_size)?;
+    steps_for("time", s.time, s.parameters.time_step, n, limits.max_job_size)?;
+    check_positive("frame_interval", s.frame_interval, s.time.max(1e-9))?;
+    if s.time / s.frame_interval > limits.max_series_points as f64 {
+        return Err(FieldError::new("frame_interval", "too many frames for the series limit"));
+    }
+    check("gap", s.gap, 0.0, 5.0)
+}
+
+/// One analysed frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct Frame {
+    t: f64,
+    theta1: f64,
+    theta2: f64,
+    radius1: f64,
+    radius2: f64,
+    neck: f64,
+    volume: f64,
+    mixing: f64,
+    energy_inter: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    spec: Value,
+    state: ParticleState,
+    step: u64,
+    initial_radii: [f64; 2],
+    initial_volume: f64,
+    frames: Vec<Frame>,
+}
+
+fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
+    match g {
+        GeometrySpec::Spheres => ShapeGeometry::Spheres,
+        GeometrySpec::Cylinders => ShapeGeometry::Cylinders { axis: 2 },
+    }
+}
+
+fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCapShape), JobError> {
+    let positions = sim.state.positions();
+    let labels = sim.state.particle_aggregates();
+    let shape = fit_two_caps(&positions, &labels, shape_geometry(geometry)).map_err(|e| JobError::Failed(format!("shape analysis at t = {}: {e:?}", sim.time())))?;
+    let energies = sim.energies();
+    Ok((
+        Frame {
+            t: sim.time(),
+            theta1: shape.theta1,
+            theta2: shape.theta2,
+            radius1: shape.radius1,
+            radius2: shape.radius2,
+            neck: shape.neck_radius,
+            volume: two_cap_volume(&shape),
+            mixing: mixing_index(&positions, &labels, &shape),
+            energy_inter: energies.intercellular,
+        },
+        shape,
+    ))
+}
+
+fn snapshot(sim: &Simulation, shape: &TwoCapShape, title: String) -> Result<String, crate::plots::PlotError> {
+    let positions = sim.state.positions();
+    let labels = sim.state.particle_aggregates();
+    let upper = shape.contour(80);
+    let mut outline: Vec<[f64; 2]> = upper.clone();
+    outline.extend(upper.iter().rev().map(|p| [p[0], -p[1]]));
+    crate::plots::snapshot::render(&Snapshot {
+        title,
+        particles: slab_projection(&positions, &labels, (shape.origin, shape.axis, shape.perp), 1.5),
+        contours: vec![outline],
+    })
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+    let params = s.parameters.model();
+    let settings = s.parameters.integrator();
+    let cancelled = || ctx.is_cancelled();
+    let resumed = ctx.load_checkpoint().and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok()).filter(|c| &c.spec == spec);
+    let started = Instant::now();
+    let (mut sim, initial_radii, mut initial_volume, mut frames) = match resumed {
+        Some(c) => (Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step), c.initial_radii, c.initial_volume, c.frames),
+        None => {
+            let (first, second) = match s.geometry {
+                GeometrySpec::Spheres => {
+                    let [a, b] = s.cells.unwrap_or([100, 100]);
+                    (spherical_aggregate(a, s.seed), spherical_aggregate(b, s.seed.wrapping_add(1)))
+                }
+                GeometrySpec::Cylinders => {
+                    let (r, l) = (s.radius.unwrap_or(5.0), s.length.unwrap_or(20.0));
+                    (cylindrical_aggregate(r, l, s.seed), cylindrical_aggregate(r, l, s.seed.wrapping_add(1)))
+                }
+            };
+            ctx.progress(0.01);
+            let first = equilibrate(first, params, settings, s.seed, s.equilibration_time, &cancelled)?;
+            ctx.progress(0.05);
+            let second = equilibrate(second, params, settings, s.seed.wrapping_add(1), s.equilibration_time, &cancelled)?;
+            ctx.progress(0.1);
+            let radii = match s.geometry {
+                GeometrySpec::Spheres => [single_aggregate_radius(&first.positions()).0, single_aggregate_radius(&second.positions()).0],
+                GeometrySpec::Cylinders => [0.0, 0.0],
+            };
+            let pair = fusion_pair(&first, &second, s.gap);
+            (Simulation::new(pair, params, settings, s.seed.wrapping_add(2), 0), radii, f64::NAN, Vec::new())
+        }
+    };
+    check_cancel(ctx)?;
+    let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
+    let total = (s.time / params.time_step).round() as u64;
+    if frames.is_empty() {
+        let (frame, shape) = analyse(&mut sim, s.geometry)?;
+        initial_volume = frame.volume;
+        frames.push(frame);
+        output::svg(ctx, "snapshot_start.svg", snapshot(&sim, &shape, "start: slab through the axis, fitted contour".into()))?;
+    }
+    let mut initial_radii = initial_radii;
+    if s.geometry == GeometrySpec::Cylinders && initial_radii[0] == 0.0 {
+        initial_radii = [frames[0].radius1, frames[0].radius2];
+    }
+    let mut last_checkpoint = Instant::now();
+    let start_step = sim.step;
+    let mut last_shape = None;
+    while sim.step < total {
+        let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
+        let frames_ref = &frames;
+        let mut save = |sim: &Simulation| -> Result<(), JobError> {
+            let c = Checkpoint { spec: spec.clone(), state: sim.state.clone(), step: sim.step, initial_radii, initial_volume, frames: frames_ref.clone() };
+            Ok(ctx.save_checkpoint(&to_json(&c)?)?)
+        };
+        advance_to(&mut sim, until, ctx, (0.1, 0.85, total), &mut last_checkpoint, &mut save)?;
+        let (frame, shape) = analyse(&mut sim, s.geometry)?;
+        frames.push(frame);
+        last_shape = Some(shape);
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let particle_steps_per_s = (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
+    // Fit τ, t0 with the conserving law of the fusion engine (b from the equilibrated radii).
+    let geometry = s.geometry;
+    let b = (initial_radii[0] / initial_radii[1]).clamp(1.0, 10.0);
+    let model = match geometry {
+        GeometrySpec::Spheres => FusionModel::spheres(if b.is_finite() { b } else { 1.0 }, Relaxation::NONE, Accuracy::default())?,
+        GeometrySpec::Cylinders => FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, Accuracy::default())?,
+    };
+    let observable = if geometry == GeometrySpec::Spheres { Observable::Sin2Theta } else { Observable::SinTheta };
+    let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
+    let mut series = vec![Series { t: t.clone(), y: frames.iter().map(|f| observable.of_angle(f.theta1)).collect(), sigma: None, observable, aggregate: Aggregate::Larger }];
+    if geometry == GeometrySpec::Spheres && b > 1.05 {
+        series.push(Series { t: t.clone(), y: frames.iter().map(|f| observable.of_angle(f.theta2)).collect(), sigma: None, observable, aggregate: Aggregate::Smaller });
+    }
+    let touching = frames.iter().filter(|f| f.theta1 > 0.0).count();
+    let fit = if touching >= 4 { fit_fusion(&model, &series, FitOptions::default()).ok() } else { None };
+    ctx.progress(0.97);
+    // Figures.
+    let q_label = if geometry == GeometrySpec::Spheres { "sin²θ" } else { "sin θ" };
+    let mut curves = Vec::new();
+    if let Some(f) = &fit {
+        let grid = linspace(f.t0_value, t.last().copied().unwrap_or(1.0), 300);
+        let states = model.states(&grid, f.tau.value, f.t0_value)?;
+        curves.push(Curve { label: format!("theory: τ = {:.1} ± {:.1}, t0 = {:.1}", f.tau.value, f.tau.error, f.t0_value), points: grid.iter().zip(&states).map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta1))).collect(), dashed: false });
+        if series.len() > 1 {
+            curves.push(Curve { label: "theory, smaller aggregate".into(), points: grid.iter().zip(&states).map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta2))).collect(), dashed: true });
+        }
+    }
+    let t0 = fit.as_ref().map_or(0.0, |f| f.t0_value);
+    let points = series.iter().map(|x| Points { label: format!("CPD {:?}", x.aggregate).to_lowercase(), points: x.t.iter().map(|t| t - t0).zip(x.y.iter().copied()).collect(), errors: None }).collect();
+    output::svg(ctx, "fusion.svg", crate::plots::xy::render(&XyChart { title: format!("CPD fusion: {q_label} against Δt"), x_label: "Δt = t − t0 / T".into(), y_label: q_label.into(), curves, points, y_range: None }))?;
+    // R/R0 against the conserving ρ0 of the same θ.
+    let rho0 = |theta: f64| match geometry {
+        GeometrySpec::Spheres => fusion::spherical_cap::radius_ratio(theta),
+        GeometrySpec::Cylinders => fusion::truncated_cylinder::radius_ratio(theta),
+    };
+    output::svg(
+        ctx,
+        "radius.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "R/R₀ against the volume-conserving ρ₀(θ)".into(),
+            x_label: "t / T".into(),
+            y_label: "R/R₀".into(),
+            curves: vec![Curve { label: "ρ₀(θ₁) (theory)".into(), points: frames.iter().map(|f| (f.t, rho0(f.theta1))).collect(), dashed: true }],
+            points: vec![
+                Points { label: "R₁/R₁₀".into(), points: frames.iter().map(|f| (f.t, f.radius1 / initial_radii[0])).collect(), errors: None },
+                Points { label: "R₂/R₂₀".into(), points: frames.iter().map(|f| (f.t, f.radius2 / initial_radii[1])).collect(), errors: None },
+            ],
+            y_range: None,
+        }),
+    )?;
+    output::svg(
+        ctx,
+        "volume.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "Volume of the fitted two-cap shape and cell mixing".into(),
+            x_label: "t / T".into(),
+            y_label: "V/V₀, mixing index".into(),
+            curves: vec![
+                Curve { label: "V/V₀".into(), points: frames.iter().map(|f| (f.t, f.volume / initial_volume)).collect(), dashed: false },
+                Curve { label: "mixing index".into(), points: frames.iter().map(|f| (f.t, f.mixing)).collect(), dashed: true },
+            ],
+            points: vec![],
+            y_range: None,
+        }),
+    )?;
+    if let Some(shape) = &last_shape {
+        output::svg(ctx, "snapshot_end.svg", snapshot(&sim, shape, format!("t = {:.1}: slab through the axis, fitted contour", sim.time())))?;
+    }
+    output::csv(
+        ctx,
+        "frames.csv",
+        &["t", "theta1_deg", "theta2_deg", "radius1", "radius2", "neck_radius", "volume", "mixing_index", "energy_intercellular"],
+        frames.iter().map(|f| vec![f.t, f.theta1.to_degrees(), f.theta2.to_degrees(), f.radius1, f.radius2, f.neck, f.volume, f.mixing, f.energy_inter]),
+    )?;
+    let last = frames.last().copied().ok_or_else(|| JobError::Failed("no frames".into()))?;
+    let mut summary = json!({
+        "geometry": geometry,
+        "particles": sim.state.len(),
+        "steps": sim.step,
+        "frames": frames.len(),
+        "r10": initial_radii[0],
+        "r20": initial_radii[1],
+        "b": b,
+        "final_theta1_deg": last.theta1.to_degrees(),
+        "final_theta2_deg": last.theta2.to_degrees(),
+        "final_mixing_index": last.mixing,
+        "volume_ratio_final": last.volume / initial_volume,
+        "particle_steps_per_s": particle_steps_per_s,
+        "compute_s": elapsed,
+    });
+    if let (Some(f), Some(map)) = (&fit, summary.as_object_mut()) {
+        map.insert("tau".into(), json!(f.tau.value));
+        map.insert("tau_err".into(), json!(f.tau.error));
+        if let Some(t0) = f.t0 {
+            map.insert("t0".into(), json!(t0.value));
+            map.insert("t0_err".into(), json!(t0.error));
+        }
+        map.insert("r_squared".into(), json!(f.goodness.r_squared));
+    }
+    output::json(ctx, "results.json", &json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}))?;
+    ctx.progress(1.0);
+    Ok(summary)
+}

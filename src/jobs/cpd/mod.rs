@@ -1,0 +1,78 @@
+//! The CPD job kinds: `cpd.aggregate` (build and equilibrate one aggregate) and `cpd.fusion`
+//! (two aggregates fusing, with the shape analysis and the τ, t0 fit).
+
+mod aggregate;
+mod fusion;
+mod run;
+mod spec;
+
+use crate::jobs::kind::{JobKind, Preset};
+use serde_json::{Value, json};
+
+pub fn kinds() -> Vec<JobKind> {
+    vec![
+        JobKind {
+            name: "cpd.aggregate",
+            description: "Builds a spherical aggregate of N cells (10 CPs each, Table 2.1 potentials) and equilibrates it by overdamped Langevin dynamics, reporting its radius, Rg and density.",
+            validate: aggregate::validate,
+            run: aggregate::run,
+            schema: || crate::jobs::fusion::spec::schema_with_kind::<aggregate::AggregateSpec>("cpd.aggregate"),
+        },
+        JobKind {
+            name: "cpd.fusion",
+            description: "CPD fusion of two spheres or two periodic cylinders one CP diameter apart: contact angles, radii, neck, volume and mixing per frame, and the fitted tau and t0.",
+            validate: fusion::validate,
+            run: fusion::run,
+            schema: || crate::jobs::fusion::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion"),
+        },
+    ]
+}
+
+fn preset(name: &str, description: &str, spec: Value) -> Preset {
+    Preset { name: name.into(), kind: spec["kind"].as_str().unwrap_or_default().into(), description: description.into(), spec }
+}
+
+pub fn presets() -> Vec<Preset> {
+    vec![
+        preset(
+            "cpd-aggregate-500",
+            "The thesis's 500-cell spherical aggregate (R0 = 10.2 in section 2.4.2), equilibrated for 50 T (500,000 steps of 1e-4).",
+            json!({"kind": "cpd.aggregate", "cells": 500, "seed": 1, "equilibration_time": 50.0, "record_interval": 2.0}),
+        ),
+        preset(
+            "cpd-aggregate-small",
+            "A 60-cell aggregate equilibrated for 2 T: finishes in seconds.",
+            json!({"kind": "cpd.aggregate", "cells": 60, "seed": 1, "equilibration_time": 2.0, "record_interval": 0.25}),
+        ),
+        preset(
+            "cpd-spheres-S1",
+            "S1 at the thesis's full length: two 500-cell spheres one CP diameter apart, 35 million steps (3500 T) after 50 T of equilibration each; frames every 25 T.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [500, 500], "seed": 1, "equilibration_time": 50.0, "time": 3500.0, "frame_interval": 25.0}),
+        ),
+        preset(
+            "cpd-spheres-S2",
+            "S2 (Table 2.3): uneven spheres R10 = 15.9, R20 = 9.4 (b = 1.7): 1900 and 390 cells at the thesis aggregates' density, 50 million steps (5000 T).",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [1900, 390], "seed": 1, "equilibration_time": 50.0, "time": 5000.0, "frame_interval": 25.0}),
+        ),
+        preset(
+            "cpd-cylinders-S2",
+            "S2 (Table 2.5): two cylinders of R0 = 10.2 and length about 4 R0 (periodic along z, about 1535 cells each), 3000 T.",
+            json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
+        ),
+        preset(
+            "cpd-spheres-S1-small",
+            "A small even pair (2 x 40 cells) for a quick look: 1 T of equilibration, 4 T of fusion (40,000 steps), frames every 0.25 T. The early neck growth only: too short to fix tau well.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [40, 40], "seed": 1, "equilibration_time": 1.0, "time": 4.0, "frame_interval": 0.25}),
+        ),
+        preset(
+            "cpd-spheres-S2-small",
+            "A small uneven pair (b about 1.7 in radius: 100 and 20 cells), 1 T equilibration and 4 T of fusion.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [100, 20], "seed": 1, "equilibration_time": 1.0, "time": 4.0, "frame_interval": 0.25}),
+        ),
+        preset(
+            "cpd-cylinders-S2-small",
+            "Two small periodic cylinders (R = 4, L = 12): 1 T equilibration, 3 T of fusion.",
+            json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 4.0, "length": 12.0, "seed": 1, "equilibration_time": 1.0, "time": 3.0, "frame_interval": 0.25}),
+        ),
+    ]
+}

@@ -1,0 +1,73 @@
+//! Running a CPD simulation inside a job: steps in blocks with progress, cancellation within a
+//! fraction of a second, and checkpoints at most every 30 s of wall time.
+
+use crate::jobs::context::JobContext;
+use crate::jobs::kind::JobError;
+use cpd::integrator::{RunError, Simulation};
+use std::time::{Duration, Instant};
+
+/// Steps per block between progress reports and cancellation checks.
+pub const BLOCK: u64 = 500;
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(30);
+
+impl From<RunError> for JobError {
+    fn from(err: RunError) -> Self {
+        match err {
+            RunError::Cancelled { .. } => JobError::Cancelled,
+            RunError::BlowUp { .. } => JobError::Failed(err.to_string()),
+        }
+    }
+}
+
+/// Advances `sim` to step `until`, reporting progress `from + span·(done/total)`, and calling
+/// `checkpoint` whenever `CHECKPOINT_EVERY` has passed.
+pub fn advance_to(
+    sim: &mut Simulation,
+    until: u64,
+    ctx: &JobContext,
+    (from, span, total): (f64, f64, u64),
+    last_checkpoint: &mut Instant,
+    checkpoint: &mut dyn FnMut(&Simulation) -> Result<(), JobError>,
+) -> Result<(), JobError> {
+    let start = sim.step;
+    let cancelled = || ctx.is_cancelled();
+    while sim.step < until {
+        let block = BLOCK.min(until - sim.step);
+        sim.run(block, &cancelled, 100)?;
+        let done = (sim.step - start) as f64 / total.max(1) as f64;
+        ctx.progress(from + span * done.min(1.0));
+        if last_checkpoint.elapsed() >= CHECKPOINT_EVERY {
+            checkpoint(sim)?;
+            *last_checkpoint = Instant::now();
+        }
+    }
+    Ok(())
+}
+
+/// Projects positions onto the plane spanned by `axis` and `perp` through `origin`, keeping the
+/// slab |w| < `half_width` along the third direction.
+pub fn slab_projection(
+    positions: &[[f64; 3]],
+    labels: &[u8],
+    (origin, axis, perp): ([f64; 3], [f64; 3], [f64; 3]),
+    half_width: f64,
+) -> Vec<([f64; 2], u8)> {
+    let normal = [
+        axis[1] * perp[2] - axis[2] * perp[1],
+        axis[2] * perp[0] - axis[0] * perp[2],
+        axis[0] * perp[1] - axis[1] * perp[0],
+    ];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    positions
+        .iter()
+        .zip(labels)
+        .filter_map(|(p, &l)| {
+            let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+            (dot(d, normal).abs() < half_width).then(|| ([dot(d, axis), dot(d, perp)], l))
+        })
+        .collect()
+}
+
+pub fn to_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, JobError> {
+    serde_json::to_vec(value).map_err(|e| JobError::Failed(format!("checkpoint: {e}")))
+}

@@ -1,0 +1,107 @@
+//! Specs of the CPD job kinds: Table 2.1 overrides, integration settings, scenes.
+
+use crate::jobs::fusion::spec::{check, check_count};
+use crate::jobs::kind::FieldError;
+use cpd::integrator::IntegratorSettings;
+use cpd::params::ModelParameters;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Table 2.1 and the time step; every field defaults to the thesis value.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParametersSpec {
+    /// ε_inter (40).
+    pub epsilon_inter: f64,
+    /// σ_inter (5).
+    pub sigma_inter: f64,
+    /// δ (4.5).
+    pub delta: f64,
+    /// r_c (1.5).
+    pub cutoff_inter: f64,
+    /// ε_intra (1.48).
+    pub epsilon_intra: f64,
+    /// σ_intra (1).
+    pub sigma_intra: f64,
+    /// k (10).
+    pub spring: f64,
+    /// ξ (2).
+    pub cell_diameter: f64,
+    /// D (1).
+    pub diffusion: f64,
+    /// μ (1).
+    pub friction: f64,
+    /// Δt (1e-4).
+    pub time_step: f64,
+    /// Verlet skin (0.4).
+    pub skin: f64,
+}
+
+impl Default for ParametersSpec {
+    fn default() -> Self {
+        let p = ModelParameters::default();
+        ParametersSpec {
+            epsilon_inter: p.epsilon_inter,
+            sigma_inter: p.sigma_inter,
+            delta: p.delta,
+            cutoff_inter: p.cutoff_inter,
+            epsilon_intra: p.epsilon_intra,
+            sigma_intra: p.sigma_intra,
+            spring: p.spring,
+            cell_diameter: p.cell_diameter,
+            diffusion: p.diffusion,
+            friction: p.friction,
+            time_step: p.time_step,
+            skin: IntegratorSettings::default().skin,
+        }
+    }
+}
+
+impl ParametersSpec {
+    pub fn model(&self) -> ModelParameters {
+        ModelParameters {
+            epsilon_inter: self.epsilon_inter,
+            sigma_inter: self.sigma_inter,
+            delta: self.delta,
+            cutoff_inter: self.cutoff_inter,
+            epsilon_intra: self.epsilon_intra,
+            sigma_intra: self.sigma_intra,
+            spring: self.spring,
+            cell_diameter: self.cell_diameter,
+            diffusion: self.diffusion,
+            friction: self.friction,
+            time_step: self.time_step,
+        }
+    }
+
+    pub fn integrator(&self) -> IntegratorSettings {
+        IntegratorSettings { skin: self.skin, ..IntegratorSettings::default() }
+    }
+
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        self.model().validate().map_err(|reason| {
+            let name = reason.split(' ').next().unwrap_or("").to_string();
+            FieldError::new(format!("{path}.{name}"), reason)
+        })?;
+        check(&format!("{path}.skin"), self.skin, 0.05, 2.0)
+    }
+}
+
+/// Number of integration steps for a time span, checked against the job size limit
+/// (particle-steps / 1e6 ≤ max_job_size).
+pub fn steps_for(path: &str, time: f64, dt: f64, particles: usize, max_job_size: usize) -> Result<u64, FieldError> {
+    check(path, time, 0.0, 1e7)?;
+    let steps = (time / dt).round();
+    let mega_particle_steps = steps * particles as f64 / 1e6;
+    if mega_particle_steps > max_job_size as f64 {
+        return Err(FieldError::new(
+            path,
+            format!("{steps} steps x {particles} particles = {mega_particle_steps:.0} M particle-steps exceed the job size limit {max_job_size} M"),
+        ));
+    }
+    Ok(steps as u64)
+}
+
+pub fn check_cells(path: &str, cells: usize) -> Result<(), FieldError> {
+    check_count(path, cells, 10, 50_000).map_err(|_| FieldError::new(path, format!("must be in [10, 50000] (got {cells})")))
+}

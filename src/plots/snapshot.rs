@@ -1,0 +1,58 @@
+//! Snapshots of CPD scenes as SVG projections (Figs 2.4, 2.6, 2.12): the particles of a slab
+//! through the axis, coloured by aggregate, with the fitted two-cap contour drawn over them.
+
+use super::{PALETTE, PlotError, plot_error};
+use plotters::prelude::*;
+
+pub struct Snapshot {
+    pub title: String,
+    /// Projected particle positions with their aggregate (0, 1, …).
+    pub particles: Vec<([f64; 2], u8)>,
+    /// Fitted contours (closed polylines) in the same projection.
+    pub contours: Vec<Vec<[f64; 2]>>,
+}
+
+pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
+    let points = snapshot.particles.iter().map(|p| p.0).chain(snapshot.contours.iter().flatten().copied());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        x0 = x0.min(p[0]);
+        x1 = x1.max(p[0]);
+        y0 = y0.min(p[1]);
+        y1 = y1.max(p[1]);
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (-1.0, 1.0, -1.0, 1.0);
+    }
+    let pad = 1.0;
+    let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+    let width = 820u32;
+    let height = (((width - 90) as f64 * (y1 - y0) / (x1 - x0)) as u32 + 100).clamp(240, 1400);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let mut plot = ChartBuilder::on(&root)
+            .caption(&snapshot.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(46)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(plot_error)?;
+        plot.configure_mesh().disable_mesh().x_desc("x / σ").y_desc("y / σ").draw().map_err(plot_error)?;
+        plot.draw_series(snapshot.particles.iter().map(|(p, a)| {
+            let color = PALETTE[*a as usize % PALETTE.len()];
+            Circle::new((p[0], p[1]), 3, color.mix(0.55).filled())
+        }))
+        .map_err(plot_error)?;
+        for contour in &snapshot.contours {
+            let mut closed: Vec<(f64, f64)> = contour.iter().map(|p| (p[0], p[1])).collect();
+            if let Some(&first) = closed.first() {
+                closed.push(first);
+            }
+            plot.draw_series(LineSeries::new(closed, BLACK.stroke_width(2))).map_err(plot_error)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
