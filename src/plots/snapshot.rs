@@ -13,8 +13,17 @@ pub struct Snapshot {
 }
 
 pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
-    let points = snapshot.particles.iter().map(|p| p.0).chain(snapshot.contours.iter().flatten().copied());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let points = snapshot
+        .particles
+        .iter()
+        .map(|p| p.0)
+        .chain(snapshot.contours.iter().flatten().copied());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for p in points {
         x0 = x0.min(p[0]);
         x1 = x1.max(p[0]);
@@ -39,7 +48,12 @@ pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
             .y_label_area_size(46)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(plot_error)?;
-        plot.configure_mesh().disable_mesh().x_desc("x / σ").y_desc("y / σ").draw().map_err(plot_error)?;
+        plot.configure_mesh()
+            .disable_mesh()
+            .x_desc("x / σ")
+            .y_desc("y / σ")
+            .draw()
+            .map_err(plot_error)?;
         plot.draw_series(snapshot.particles.iter().map(|(p, a)| {
             let color = PALETTE[*a as usize % PALETTE.len()];
             Circle::new((p[0], p[1]), 3, color.mix(0.55).filled())
@@ -50,7 +64,8 @@ pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
             if let Some(&first) = closed.first() {
                 closed.push(first);
             }
-            plot.draw_series(LineSeries::new(closed, BLACK.stroke_width(2))).map_err(plot_error)?;
+            plot.draw_series(LineSeries::new(closed, BLACK.stroke_width(2)))
+                .map_err(plot_error)?;
         }
         root.present().map_err(plot_error)?;
     }

@@ -183,13 +183,13 @@ impl ContractingCylinders {
                 )));
             }
             let a = volume.value(x);
-            let z = length.value(x);
-            let zeta = a.powf(1.5) / z.sqrt();
-            let h = length.slope(x) / z;
+            let (z, z_slope) = length.value_and_slope(x);
+            let zeta = a * a.sqrt() / z.sqrt();
+            let h = z_slope / z;
             // A = θ²α, B = θ²β, finite at θ = 0 through g_c/θ.
-            let g_over = tc::strain_factor_over_angle(theta);
-            let a_coef = tc::surface_ratio_slope(theta) / (2.0 * g_over * g_over * zeta);
-            let b_coef = tc::surface_ratio(theta) * h / (g_over * g_over * zeta);
+            let (surface, surface_slope, g_over) = tc::balance_terms(theta);
+            let a_coef = surface_slope / (2.0 * g_over * g_over * zeta);
+            let b_coef = surface * h / (g_over * g_over * zeta);
             let theta2 = theta * theta;
             let discriminant = a_coef * a_coef - theta2 * b_coef;
             if discriminant < 0.0 {
@@ -252,31 +252,34 @@ impl ContractingSolution {
         let Some(step) = self.steps.get(k) else {
             return self.steps.last().map_or(0.0, |s| s.end()[0]);
         };
-        // Solve t(σ) = x on [0, 1] by bisection-secant (Illinois); t is monotone in σ.
-        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
-        let (mut flo, mut fhi) = (step.start()[1] - x, step.end()[1] - x);
-        if flo >= 0.0 {
+        // Solve t(σ) = x on [0, 1] by safeguarded Newton on the dense output (t is monotone in σ
+        // and nearly linear within a step, so two or three iterations suffice).
+        let (t_start, t_end) = (step.start()[1], step.end()[1]);
+        if t_start >= x {
             return step.start()[0];
         }
-        let mut sigma = 0.5;
-        for _ in 0..60 {
-            sigma = (lo - flo * (hi - lo) / (fhi - flo)).clamp(lo, hi);
-            if !(sigma > lo && sigma < hi) {
-                sigma = 0.5 * (lo + hi);
-            }
-            let f = step.eval(sigma)[1] - x;
-            if f.abs() <= 1e-15 * x.max(1e-300) || hi - lo < 1e-15 {
-                break;
+        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+        let mut sigma = ((x - t_start) / (t_end - t_start)).clamp(0.0, 1.0);
+        for _ in 0..50 {
+            let (y, dy) = step.eval_with_slope(sigma);
+            let f = y[1] - x;
+            if f == 0.0 {
+                return y[0];
             }
             if f < 0.0 {
                 lo = sigma;
-                flo = f;
-                fhi *= 0.5;
             } else {
                 hi = sigma;
-                fhi = f;
-                flo *= 0.5;
             }
+            let delta = f / dy[1];
+            let mut next = sigma - delta;
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - sigma).abs() <= 1e-15 || hi - lo <= 1e-15 {
+                return step.eval(next)[0];
+            }
+            sigma = next;
         }
         step.eval(sigma)[0]
     }

@@ -289,6 +289,13 @@ pub fn fit_fusion(
         ))
     };
     // Start from the best point of a coarse grid over ln τ and t0, unless given.
+    // The grid only ranks starting points: an ODE law is solved there at a loose tolerance.
+    let coarse_model = model.with_ode_tolerance(1e-6)?;
+    let coarse_cache = CurveCache::new(&coarse_model, &refs);
+    let coarse = |tau: f64, t0: f64| -> Result<f64> {
+        let raw = coarse_cache.residuals(&refs, tau, t0)?;
+        Ok(raw.iter().zip(&w).map(|(r, w)| (r * w).powi(2)).sum())
+    };
     let (tau_start, t0_start) = match (options.initial_tau, options.initial_t0.or(options.fixed_t0))
     {
         (Some(tau), Some(t0)) => (tau, t0),
@@ -296,20 +303,19 @@ pub fn fit_fusion(
             let mut best = (f64::INFINITY, span, t_min);
             let taus: Vec<f64> = match tau_given {
                 Some(t) => vec![t],
-                None => (0..25)
-                    .map(|k| span * 10f64.powf(-2.0 + 3.0 * k as f64 / 24.0))
+                None => (0..13)
+                    .map(|k| span * 10f64.powf(-2.0 + 3.0 * k as f64 / 12.0))
                     .collect(),
             };
             let t0s: Vec<f64> = match t0_given {
                 Some(t) => vec![t],
-                None => (0..9)
-                    .map(|k| t_min - span * (k as f64 / 8.0 - 0.25))
+                None => (0..7)
+                    .map(|k| t_min - span * (k as f64 / 6.0 - 0.25))
                     .collect(),
             };
             for &tau in &taus {
                 for &t0 in &t0s {
-                    if let Ok(r) = weighted(tau, t0) {
-                        let ssr = r.norm_squared();
+                    if let Ok(ssr) = coarse(tau, t0) {
                         if ssr < best.0 {
                             best = (ssr, tau, t0);
                         }

@@ -139,6 +139,16 @@ impl FusionModel {
         }
     }
 
+    /// The same law with another ODE tolerance (only contracting cylinders integrate an ODE).
+    pub fn with_ode_tolerance(&self, tolerance: f64) -> Result<FusionModel> {
+        Ok(match self {
+            FusionModel::ContractingCylinders(law) => FusionModel::ContractingCylinders(
+                ContractingCylinders::new(law.volume_law(), law.length_law(), tolerance)?,
+            ),
+            other => other.clone(),
+        })
+    }
+
     /// The same geometry (same b) with volume and length conserved: the law behind τ* and τ_c*.
     pub fn conserving(&self, accuracy: Accuracy) -> Result<FusionModel> {
         match self {

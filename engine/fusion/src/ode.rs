@@ -63,6 +63,24 @@ impl DenseStep {
         })
     }
 
+    /// y(x0 + σh) and dy/dσ.
+    pub fn eval_with_slope(&self, sigma: f64) -> (State, State) {
+        let [r1, r2, r3, r4, r5] = &self.coefficients;
+        let s1 = 1.0 - sigma;
+        let mut y = [0.0; DIM];
+        let mut dy = [0.0; DIM];
+        for i in 0..DIM {
+            let a = r4[i] + s1 * r5[i];
+            let b = r3[i] + sigma * a;
+            let db = a - sigma * r5[i];
+            let c = r2[i] + s1 * b;
+            let dc = -b + s1 * db;
+            y[i] = r1[i] + sigma * c;
+            dy[i] = c + sigma * dc;
+        }
+        (y, dy)
+    }
+
     pub fn start(&self) -> State {
         self.coefficients[0]
     }
@@ -217,6 +235,11 @@ mod tests {
             }
         }
         assert!(worst < 1e-9, "dense output error {worst}");
+        let s = &steps[3];
+        let d = 1e-6;
+        let fd = (s.eval(0.4 + d)[0] - s.eval(0.4 - d)[0]) / (2.0 * d);
+        assert!((s.eval_with_slope(0.4).1[0] - fd).abs() < 1e-8);
+        assert_eq!(s.eval_with_slope(0.4).0, s.eval(0.4));
         let capped = integrate(
             |_, y| Ok([y[1], -y[0]]),
             0.0,

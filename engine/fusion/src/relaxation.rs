@@ -72,6 +72,15 @@ impl Relaxation {
         -self.rate * (1.0 - self.final_value) * (-self.rate * t).exp()
     }
 
+    /// (x(t), dx/dt) with one exponential.
+    pub fn value_and_slope(&self, t: f64) -> (f64, f64) {
+        if t <= 0.0 {
+            return (1.0, -self.rate * (1.0 - self.final_value));
+        }
+        let decay = (1.0 - self.final_value) * (-self.rate * t).exp();
+        (self.final_value + decay, -self.rate * decay)
+    }
+
     /// The volume-loss clock of Eq. 2.22, s(t) = ∫0^t dt'/a(t'), which equals Eq. 2.23,
     /// (λ a0)^{-1} ln[1 + a0(e^{λt} − 1)]. As printed, e^{λt} overflows for λt > 709; we use the
     /// identity ln[1 + a0(e^{λt} − 1)] = λt + ln a(t), exact and overflow-free, and the log1p/expm1

@@ -7,7 +7,7 @@
 //! I(θ) = K·L(θ) + J(θ),  L = −ln(1 − θ/θmax),  K = N(θmax)/D'(θmax),
 //!
 //! where J is the integral of the smooth remainder F − K/(θmax − θ). J is tabulated once per model
-//! on `cells` equal cells of [0, θmax] (Gauss–Legendre per cell, degree 6: exact to the Hermite interpolation's h⁴ and beyond) together with its
+//! on `cells` equal cells of [0, θmax] (Gauss–Legendre per cell, degree 4: its error, O(h⁹) per cell, stays far below the Hermite interpolation's O(h⁴)) together with its
 //! derivative, and interpolated by cubic Hermite polynomials (error ∝ cells⁻⁴: the knob the
 //! benchmark turns). Inversion solves K L + J(θmax(1 − e^{−L})) = x for L ≥ 0 by safeguarded Newton;
 //! the bracket [(x − Jmax)/K, (x − Jmin)/K] follows from the bounds of J, so every finite x ≥ 0
@@ -79,7 +79,7 @@ impl SeparableTable {
         }
         let smooth = |theta: f64| integrand.integrand(theta) - pole_strength / (theta_max - theta);
         let cell_width = theta_max / cells as f64;
-        let gauss = GaussLegendre::new(6.try_into().expect("nonzero degree"));
+        let gauss = GaussLegendre::new(4.try_into().expect("nonzero degree"));
         let mut remainder = Vec::with_capacity(cells + 1);
         let mut remainder_slope = Vec::with_capacity(cells + 1);
         let mut total = 0.0;
@@ -195,7 +195,8 @@ impl SeparableTable {
             }
             // dI/dL = K + J'(θ)(θmax − θ)
             let step = residual / (k + dj * (self.theta_max - theta));
-            if step.abs() <= 1e-15 * l {
+            // Quadratic convergence: after a step below 1e-9 L the next error is below 1e-17 L.
+            if step.abs() <= 1e-9 * l {
                 return theta_of(l - step);
             }
             let mut next = l - step;

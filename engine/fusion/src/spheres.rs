@@ -33,15 +33,22 @@ use std::f64::consts::{FRAC_PI_2, PI};
 struct UnevenIntegrand {
     b: f64,
     theta_max: f64,
+    /// The last (θ1, θ2, h) solved: the quadrature visits nearby angles in turn, so
+    /// θ2 + h Δθ1 is a warm start within a Newton step or two.
+    last_partner: std::cell::Cell<Option<(f64, f64, f64)>>,
 }
 
 impl UnevenIntegrand {
     fn partner_angle(&self, theta1: f64) -> f64 {
         if self.b == 1.0 {
-            theta1
-        } else {
-            cap::angle_for_neck(self.b * cap::neck_ratio(theta1))
+            return theta1;
         }
+        let neck = self.b * cap::neck_ratio(theta1);
+        let guess = self
+            .last_partner
+            .get()
+            .map(|(t1, t2, h)| t2 + h * (theta1 - t1));
+        cap::angle_for_neck_from(neck, guess)
     }
 
     fn partner_slope(&self, theta1: f64, theta2: f64) -> f64 {
@@ -69,18 +76,24 @@ impl SeparableIntegrand for UnevenIntegrand {
         self.theta_max
     }
 
-    /// −N/D with one partner-angle solve for both.
+    /// −N/D with one partner-angle solve and one `CapTerms` per aggregate.
     fn integrand(&self, theta1: f64) -> f64 {
         if theta1 <= 0.0 {
             return 0.0;
         }
         let b = self.b;
+        let one = cap::CapTerms::at(theta1);
         let theta2 = self.partner_angle(theta1);
-        let h = self.partner_slope(theta1, theta2);
-        let (g1, g2) = (cap::strain_factor(theta1), cap::strain_factor(theta2));
+        let two = if b == 1.0 {
+            one
+        } else {
+            cap::CapTerms::at(theta2)
+        };
+        let h = b * one.neck_slope() / two.neck_slope();
+        self.last_partner.set(Some((theta1, theta2, h)));
+        let (g1, g2) = (one.strain(), two.strain());
         let numerator = b * b * g1 * g1 + g2 * g2 * h * h / b;
-        let denominator =
-            b * b * cap::surface_ratio_slope(theta1) + cap::surface_ratio_slope(theta2) * h;
+        let denominator = b * b * one.surface_slope() + two.surface_slope() * h;
         -numerator / denominator
     }
 }
@@ -146,6 +159,7 @@ impl SpherePair {
         let integrand = UnevenIntegrand {
             b,
             theta_max: max_contact_angle(b),
+            last_partner: Default::default(),
         };
         let table = SeparableTable::build(&integrand, cells)?;
         let partner = (b != 1.0).then(|| {
@@ -156,8 +170,10 @@ impl SpherePair {
             for j in 0..=n {
                 let t1 = j as f64 * step;
                 let t2 = integrand.partner_angle(t1);
+                let h = integrand.partner_slope(t1, t2);
+                integrand.last_partner.set(Some((t1, t2, h)));
                 angle.push(t2);
-                slope.push(integrand.partner_slope(t1, t2));
+                slope.push(h);
             }
             PartnerTable { step, angle, slope }
         });

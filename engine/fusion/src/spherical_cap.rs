@@ -27,6 +27,52 @@ fn one_plus_cos(theta: f64) -> f64 {
     2.0 * c * c
 }
 
+/// Everything the fusion integrand needs at one angle, from one sin/cos pair and one cube root.
+#[derive(Debug, Clone, Copy)]
+pub struct CapTerms {
+    pub sin: f64,
+    pub cos: f64,
+    /// ρ0s(θ).
+    pub rho: f64,
+    one_plus_cos: f64,
+}
+
+impl CapTerms {
+    #[inline]
+    pub fn at(theta: f64) -> Self {
+        let (sin, cos) = theta.sin_cos();
+        let half = (0.5 * theta).cos();
+        let one_plus_cos = 2.0 * half * half;
+        let rho = (4.0 / (one_plus_cos * one_plus_cos * (2.0 - cos))).cbrt();
+        CapTerms {
+            sin,
+            cos,
+            rho,
+            one_plus_cos,
+        }
+    }
+
+    /// f'(θ).
+    pub fn surface_slope(&self) -> f64 {
+        -self.rho * self.rho * self.sin * self.cos / (2.0 * (2.0 - self.cos))
+    }
+
+    /// g(θ), Eq. 2.16.
+    pub fn strain(&self) -> f64 {
+        -2.0 * self.sin / (self.one_plus_cos * (2.0 - self.cos))
+    }
+
+    /// r/R0 = ρ0s sin θ.
+    pub fn neck(&self) -> f64 {
+        self.rho * self.sin
+    }
+
+    /// d(ρ0s sin θ)/dθ.
+    pub fn neck_slope(&self) -> f64 {
+        self.rho / (2.0 - self.cos)
+    }
+}
+
 /// ρ0s(θ) = R/R0 of a volume-conserving cap, Eq. 2.8.
 pub fn radius_ratio(theta: f64) -> f64 {
     let opc = one_plus_cos(theta);
@@ -64,19 +110,27 @@ pub fn neck_ratio_slope(theta: f64) -> f64 {
 /// The contact angle θ ∈ [0, π) whose cap has neck radius `neck` (in units of R0): the inverse of
 /// `neck_ratio`, by safeguarded Newton iteration on a strictly increasing function.
 pub fn angle_for_neck(neck: f64) -> f64 {
+    angle_for_neck_from(neck, None)
+}
+
+/// `angle_for_neck` started from `guess` (a nearby solution), when one is known.
+pub fn angle_for_neck_from(neck: f64, guess: Option<f64>) -> f64 {
     if neck <= 0.0 {
         return 0.0;
     }
     // Bracket: neck_ratio(0) = 0 and neck_ratio → ∞ as θ → π.
     let (mut lo, mut hi) = (0.0_f64, std::f64::consts::PI);
     // Start: r ≈ θ for small caps, and r ≈ (16/3)^{1/3} (π − θ)^{-1/3} near θ = π.
-    let mut theta = if neck < 1.2 {
+    let mut theta = if let Some(g) = guess.filter(|g| *g > 0.0 && *g < std::f64::consts::PI) {
+        g
+    } else if neck < 1.2 {
         neck.min(1.5)
     } else {
         std::f64::consts::PI - (1.7472 / neck).powi(3).min(1.0)
     };
     for _ in 0..100 {
-        let value = neck_ratio(theta) - neck;
+        let terms = CapTerms::at(theta);
+        let value = terms.neck() - neck;
         if value == 0.0 {
             return theta;
         }
@@ -85,7 +139,7 @@ pub fn angle_for_neck(neck: f64) -> f64 {
         } else {
             lo = theta;
         }
-        let step = value / neck_ratio_slope(theta);
+        let step = value / terms.neck_slope();
         if step.abs() <= 1e-15 * theta {
             return theta - step;
         }

@@ -51,6 +51,22 @@ pub fn strain_factor_over_angle(theta: f64) -> f64 {
     -sinc * (PI - theta) / (PI * area_fraction(theta))
 }
 
+/// (f_c, f_c', g_c/θ) together, sharing one sin, cos and P: the right-hand side of the
+/// contraction ODE needs all three at every stage.
+pub fn balance_terms(theta: f64) -> (f64, f64, f64) {
+    let (s, c) = theta.sin_cos();
+    let p = (PI - theta + s * c) / PI;
+    let rho = 1.0 / p.sqrt();
+    let surface = (1.0 - theta / PI) * rho;
+    let slope = -rho * c * ((PI - theta) * c + s) / (PI * PI * p);
+    let sinc = if theta.abs() < 1e-8 {
+        1.0 - theta * theta / 6.0
+    } else {
+        s / theta
+    };
+    (surface, slope, -sinc * (PI - theta) / (PI * p))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -72,6 +88,12 @@ mod tests {
             let g_fd = (rho_cos(theta + d) - rho_cos(theta - d)) / (2.0 * d) / radius_ratio(theta);
             assert!((g_fd - strain_factor(theta)).abs() < 1e-8);
             assert!((strain_factor_over_angle(theta) * theta - strain_factor(theta)).abs() < 1e-14);
+            let (f, fp, g) = balance_terms(theta);
+            assert!(
+                (f - surface_ratio(theta)).abs() < 1e-14
+                    && (fp - surface_ratio_slope(theta)).abs() < 1e-14
+            );
+            assert!((g - strain_factor_over_angle(theta)).abs() < 1e-14);
         }
     }
 

@@ -52,7 +52,13 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: AggregateSpec = parse(spec)?;
     check_cells("cells", s.cells)?;
     s.parameters.validate("parameters")?;
-    steps_for("equilibration_time", s.equilibration_time, s.parameters.time_step, s.cells * 10, limits.max_job_size)?;
+    steps_for(
+        "equilibration_time",
+        s.equilibration_time,
+        s.parameters.time_step,
+        s.cells * 10,
+        limits.max_job_size,
+    )?;
     crate::jobs::fusion::spec::check_positive("record_interval", s.record_interval, 1e6)
 }
 
@@ -70,7 +76,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let settings = s.parameters.integrator();
     let total = (s.equilibration_time / params.time_step).round() as u64;
     let record_steps = ((s.record_interval / params.time_step).round() as u64).max(1);
-    let resumed = ctx.load_checkpoint().and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok()).filter(|c| &c.spec == spec);
+    let resumed = ctx
+        .load_checkpoint()
+        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
+        .filter(|c| &c.spec == spec);
     let (state, step, mut records) = match resumed {
         Some(c) => (c.state, c.step, c.records),
         None => (spherical_aggregate(s.cells, s.seed), 0, Vec::new()),
@@ -84,10 +93,22 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let until = ((sim.step / record_steps + 1) * record_steps).min(total);
         let records_ref = &records;
         let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            let c = Checkpoint { spec: spec.clone(), state: sim.state.clone(), step: sim.step, records: records_ref.clone() };
+            let c = Checkpoint {
+                spec: spec.clone(),
+                state: sim.state.clone(),
+                step: sim.step,
+                records: records_ref.clone(),
+            };
             Ok(ctx.save_checkpoint(&to_json(&c)?)?)
         };
-        advance_to(&mut sim, until, ctx, (0.0, 0.95, total), &mut last_checkpoint, &mut save)?;
+        advance_to(
+            &mut sim,
+            until,
+            ctx,
+            (0.0, 0.95, total),
+            &mut last_checkpoint,
+            &mut save,
+        )?;
         let (radius, rg) = single_aggregate_radius(&sim.state.positions());
         records.push([sim.time(), radius, rg]);
     }
@@ -97,16 +118,27 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let energies = sim.energies();
     let labels = sim.state.particle_aggregates();
     let centre = cpd::scene::centre(&sim.state);
-    let circle: Vec<[f64; 2]> = (0..=120).map(|k| {
-        let a = std::f64::consts::TAU * k as f64 / 120.0;
-        [radius * a.cos(), radius * a.sin()]
-    }).collect();
+    let circle: Vec<[f64; 2]> = (0..=120)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / 120.0;
+            [radius * a.cos(), radius * a.sin()]
+        })
+        .collect();
     output::svg(
         ctx,
         "snapshot.svg",
         crate::plots::snapshot::render(&Snapshot {
-            title: format!("{} cells after t = {:.1}: slab |z| < 1.5 with the fitted radius {radius:.3}", s.cells, sim.time()),
-            particles: slab_projection(&positions, &labels, (centre, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), 1.5),
+            title: format!(
+                "{} cells after t = {:.1}: slab |z| < 1.5 with the fitted radius {radius:.3}",
+                s.cells,
+                sim.time()
+            ),
+            particles: slab_projection(
+                &positions,
+                &labels,
+                (centre, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+                1.5,
+            ),
             contours: vec![circle],
         }),
     )?;
@@ -118,19 +150,42 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             x_label: "t / T".into(),
             y_label: "radius / σ".into(),
             curves: vec![
-                Curve { label: "fitted surface radius".into(), points: records.iter().map(|r| (r[0], r[1])).collect(), dashed: false },
-                Curve { label: "√(5/3) Rg".into(), points: records.iter().map(|r| (r[0], uniform_ball_radius(r[2]))).collect(), dashed: true },
+                Curve {
+                    label: "fitted surface radius".into(),
+                    points: records.iter().map(|r| (r[0], r[1])).collect(),
+                    dashed: false,
+                },
+                Curve {
+                    label: "√(5/3) Rg".into(),
+                    points: records
+                        .iter()
+                        .map(|r| (r[0], uniform_ball_radius(r[2])))
+                        .collect(),
+                    dashed: true,
+                },
             ],
             points: vec![],
             y_range: None,
         }),
     )?;
-    output::csv(ctx, "radius.csv", &["t", "radius", "radius_of_gyration"], records.iter().map(|r| r.to_vec()))?;
+    output::csv(
+        ctx,
+        "radius.csv",
+        &["t", "radius", "radius_of_gyration"],
+        records.iter().map(|r| r.to_vec()),
+    )?;
     output::csv(
         ctx,
         "positions.csv",
         &["x", "y", "z", "cell"],
-        (0..sim.state.len()).map(|i| vec![sim.state.x[i], sim.state.y[i], sim.state.z[i], (i / 10) as f64]),
+        (0..sim.state.len()).map(|i| {
+            vec![
+                sim.state.x[i],
+                sim.state.y[i],
+                sim.state.z[i],
+                (i / 10) as f64,
+            ]
+        }),
     )?;
     let volume = 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
     let summary = json!({
@@ -147,7 +202,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particle_steps_per_s": (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9),
         "compute_s": elapsed,
     });
-    output::json(ctx, "results.json", &json!({"kind": "cpd.aggregate", "spec": spec, "summary": summary, "records": records}))?;
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "cpd.aggregate", "spec": spec, "summary": summary, "records": records}),
+    )?;
     ctx.progress(1.0);
     Ok(summary)
 }

@@ -13,7 +13,9 @@ use crate::plots::snapshot::Snapshot;
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
 use cpd::scene::{cylindrical_aggregate, equilibrate, fusion_pair, spherical_aggregate};
-use cpd::shape::{ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume};
+use cpd::shape::{
+    ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
+};
 use cpd::system::ParticleState;
 use fusion::fit::{Aggregate, FitOptions, Observable, Series, fit_fusion};
 use fusion::model::Accuracy;
@@ -63,7 +65,9 @@ impl FusionSpec {
     fn particles(&self) -> usize {
         match (self.geometry, self.cells, self.radius, self.length) {
             (GeometrySpec::Spheres, Some([a, b]), _, _) => 10 * (a + b),
-            (GeometrySpec::Cylinders, _, Some(r), Some(l)) => (2.0 * 10.0 * std::f64::consts::PI * r * r * l / cpd::scene::CELL_VOLUME) as usize,
+            (GeometrySpec::Cylinders, _, Some(r), Some(l)) => {
+                (2.0 * 10.0 * std::f64::consts::PI * r * r * l / cpd::scene::CELL_VOLUME) as usize
+            }
             _ => 0,
         }
     }
@@ -73,27 +77,51 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: FusionSpec = parse(spec)?;
     match s.geometry {
         GeometrySpec::Spheres => {
-            let [a, b] = s.cells.ok_or_else(|| FieldError::new("cells", "required for spheres: [larger, smaller]"))?;
+            let [a, b] = s.cells.ok_or_else(|| {
+                FieldError::new("cells", "required for spheres: [larger, smaller]")
+            })?;
             check_cells("cells[0]", a)?;
             check_cells("cells[1]", b)?;
             if b > a {
-                return Err(FieldError::new("cells[1]", "the second aggregate is the smaller one: cells[1] <= cells[0]"));
+                return Err(FieldError::new(
+                    "cells[1]",
+                    "the second aggregate is the smaller one: cells[1] <= cells[0]",
+                ));
             }
         }
         GeometrySpec::Cylinders => {
-            let r = s.radius.ok_or_else(|| FieldError::new("radius", "required for cylinders"))?;
+            let r = s
+                .radius
+                .ok_or_else(|| FieldError::new("radius", "required for cylinders"))?;
             check("radius", r, 2.0, 40.0)?;
-            let l = s.length.ok_or_else(|| FieldError::new("length", "required for cylinders"))?;
+            let l = s
+                .length
+                .ok_or_else(|| FieldError::new("length", "required for cylinders"))?;
             check("length", l, 4.0, 400.0)?;
         }
     }
     s.parameters.validate("parameters")?;
     let n = s.particles();
-    steps_for("equilibration_time", s.equilibration_time, s.parameters.time_step, n, limits.max_job_size)?;
-    steps_for("time", s.time, s.parameters.time_step, n, limits.max_job_size)?;
+    steps_for(
+        "equilibration_time",
+        s.equilibration_time,
+        s.parameters.time_step,
+        n,
+        limits.max_job_size,
+    )?;
+    steps_for(
+        "time",
+        s.time,
+        s.parameters.time_step,
+        n,
+        limits.max_job_size,
+    )?;
     check_positive("frame_interval", s.frame_interval, s.time.max(1e-9))?;
     if s.time / s.frame_interval > limits.max_series_points as f64 {
-        return Err(FieldError::new("frame_interval", "too many frames for the series limit"));
+        return Err(FieldError::new(
+            "frame_interval",
+            "too many frames for the series limit",
+        ));
     }
     check("gap", s.gap, 0.0, 5.0)
 }
@@ -132,7 +160,8 @@ fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
 fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCapShape), JobError> {
     let positions = sim.state.positions();
     let labels = sim.state.particle_aggregates();
-    let shape = fit_two_caps(&positions, &labels, shape_geometry(geometry)).map_err(|e| JobError::Failed(format!("shape analysis at t = {}: {e:?}", sim.time())))?;
+    let shape = fit_two_caps(&positions, &labels, shape_geometry(geometry))
+        .map_err(|e| JobError::Failed(format!("shape analysis at t = {}: {e:?}", sim.time())))?;
     let energies = sim.energies();
     Ok((
         Frame {
@@ -150,15 +179,41 @@ fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCa
     ))
 }
 
-fn snapshot(sim: &Simulation, shape: &TwoCapShape, title: String) -> Result<String, crate::plots::PlotError> {
+fn snapshot(
+    sim: &Simulation,
+    shape: &TwoCapShape,
+    title: String,
+) -> Result<String, crate::plots::PlotError> {
     let positions = sim.state.positions();
     let labels = sim.state.particle_aggregates();
-    let upper = shape.contour(80);
-    let mut outline: Vec<[f64; 2]> = upper.clone();
-    outline.extend(upper.iter().rev().map(|p| [p[0], -p[1]]));
+    let contours = if shape.touching {
+        let upper = shape.contour(80);
+        let mut outline: Vec<[f64; 2]> = upper.clone();
+        outline.extend(upper.iter().rev().map(|p| [p[0], -p[1]]));
+        vec![outline]
+    } else {
+        // Not yet touching: the two fitted circles apart.
+        let circle = |centre: f64, radius: f64| -> Vec<[f64; 2]> {
+            (0..=120)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / 120.0;
+                    [centre + radius * a.cos(), radius * a.sin()]
+                })
+                .collect()
+        };
+        vec![
+            circle(shape.centre1_x, shape.radius1),
+            circle(shape.centre2_x, shape.radius2),
+        ]
+    };
     crate::plots::snapshot::render(&Snapshot {
         title,
-        particles: slab_projection(&positions, &labels, (shape.origin, shape.axis, shape.perp), 1.5),
+        particles: slab_projection(
+            &positions,
+            &labels,
+            (shape.origin, shape.axis, shape.perp),
+            1.5,
+        ),
         contours: vec![outline],
     })
 }
@@ -168,32 +223,68 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
     let cancelled = || ctx.is_cancelled();
-    let resumed = ctx.load_checkpoint().and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok()).filter(|c| &c.spec == spec);
+    let resumed = ctx
+        .load_checkpoint()
+        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
+        .filter(|c| &c.spec == spec);
     let started = Instant::now();
     let (mut sim, initial_radii, mut initial_volume, mut frames) = match resumed {
-        Some(c) => (Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step), c.initial_radii, c.initial_volume, c.frames),
+        Some(c) => (
+            Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step),
+            c.initial_radii,
+            c.initial_volume,
+            c.frames,
+        ),
         None => {
             let (first, second) = match s.geometry {
                 GeometrySpec::Spheres => {
                     let [a, b] = s.cells.unwrap_or([100, 100]);
-                    (spherical_aggregate(a, s.seed), spherical_aggregate(b, s.seed.wrapping_add(1)))
+                    (
+                        spherical_aggregate(a, s.seed),
+                        spherical_aggregate(b, s.seed.wrapping_add(1)),
+                    )
                 }
                 GeometrySpec::Cylinders => {
                     let (r, l) = (s.radius.unwrap_or(5.0), s.length.unwrap_or(20.0));
-                    (cylindrical_aggregate(r, l, s.seed), cylindrical_aggregate(r, l, s.seed.wrapping_add(1)))
+                    (
+                        cylindrical_aggregate(r, l, s.seed),
+                        cylindrical_aggregate(r, l, s.seed.wrapping_add(1)),
+                    )
                 }
             };
             ctx.progress(0.01);
-            let first = equilibrate(first, params, settings, s.seed, s.equilibration_time, &cancelled)?;
+            let first = equilibrate(
+                first,
+                params,
+                settings,
+                s.seed,
+                s.equilibration_time,
+                &cancelled,
+            )?;
             ctx.progress(0.05);
-            let second = equilibrate(second, params, settings, s.seed.wrapping_add(1), s.equilibration_time, &cancelled)?;
+            let second = equilibrate(
+                second,
+                params,
+                settings,
+                s.seed.wrapping_add(1),
+                s.equilibration_time,
+                &cancelled,
+            )?;
             ctx.progress(0.1);
             let radii = match s.geometry {
-                GeometrySpec::Spheres => [single_aggregate_radius(&first.positions()).0, single_aggregate_radius(&second.positions()).0],
+                GeometrySpec::Spheres => [
+                    single_aggregate_radius(&first.positions()).0,
+                    single_aggregate_radius(&second.positions()).0,
+                ],
                 GeometrySpec::Cylinders => [0.0, 0.0],
             };
             let pair = fusion_pair(&first, &second, s.gap);
-            (Simulation::new(pair, params, settings, s.seed.wrapping_add(2), 0), radii, f64::NAN, Vec::new())
+            (
+                Simulation::new(pair, params, settings, s.seed.wrapping_add(2), 0),
+                radii,
+                f64::NAN,
+                Vec::new(),
+            )
         }
     };
     check_cancel(ctx)?;
@@ -203,7 +294,15 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         initial_volume = frame.volume;
         frames.push(frame);
-        output::svg(ctx, "snapshot_start.svg", snapshot(&sim, &shape, "start: slab through the axis, fitted contour".into()))?;
+        output::svg(
+            ctx,
+            "snapshot_start.svg",
+            snapshot(
+                &sim,
+                &shape,
+                "start: slab through the axis, fitted contour".into(),
+            ),
+        )?;
     }
     let mut initial_radii = initial_radii;
     if s.geometry == GeometrySpec::Cylinders && initial_radii[0] == 0.0 {
@@ -216,46 +315,139 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
         let frames_ref = &frames;
         let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            let c = Checkpoint { spec: spec.clone(), state: sim.state.clone(), step: sim.step, initial_radii, initial_volume, frames: frames_ref.clone() };
+            let c = Checkpoint {
+                spec: spec.clone(),
+                state: sim.state.clone(),
+                step: sim.step,
+                initial_radii,
+                initial_volume,
+                frames: frames_ref.clone(),
+            };
             Ok(ctx.save_checkpoint(&to_json(&c)?)?)
         };
-        advance_to(&mut sim, until, ctx, (0.1, 0.85, total), &mut last_checkpoint, &mut save)?;
+        advance_to(
+            &mut sim,
+            until,
+            ctx,
+            (0.1, 0.85, total),
+            &mut last_checkpoint,
+            &mut save,
+        )?;
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         frames.push(frame);
         last_shape = Some(shape);
     }
     let elapsed = started.elapsed().as_secs_f64();
-    let particle_steps_per_s = (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
+    let particle_steps_per_s =
+        (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
     // Fit τ, t0 with the conserving law of the fusion engine (b from the equilibrated radii).
     let geometry = s.geometry;
     let b = (initial_radii[0] / initial_radii[1]).clamp(1.0, 10.0);
     let model = match geometry {
-        GeometrySpec::Spheres => FusionModel::spheres(if b.is_finite() { b } else { 1.0 }, Relaxation::NONE, Accuracy::default())?,
-        GeometrySpec::Cylinders => FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, Accuracy::default())?,
+        GeometrySpec::Spheres => FusionModel::spheres(
+            if b.is_finite() { b } else { 1.0 },
+            Relaxation::NONE,
+            Accuracy::default(),
+        )?,
+        GeometrySpec::Cylinders => {
+            FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, Accuracy::default())?
+        }
     };
-    let observable = if geometry == GeometrySpec::Spheres { Observable::Sin2Theta } else { Observable::SinTheta };
+    let observable = if geometry == GeometrySpec::Spheres {
+        Observable::Sin2Theta
+    } else {
+        Observable::SinTheta
+    };
     let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
-    let mut series = vec![Series { t: t.clone(), y: frames.iter().map(|f| observable.of_angle(f.theta1)).collect(), sigma: None, observable, aggregate: Aggregate::Larger }];
+    let mut series = vec![Series {
+        t: t.clone(),
+        y: frames
+            .iter()
+            .map(|f| observable.of_angle(f.theta1))
+            .collect(),
+        sigma: None,
+        observable,
+        aggregate: Aggregate::Larger,
+    }];
     if geometry == GeometrySpec::Spheres && b > 1.05 {
-        series.push(Series { t: t.clone(), y: frames.iter().map(|f| observable.of_angle(f.theta2)).collect(), sigma: None, observable, aggregate: Aggregate::Smaller });
+        series.push(Series {
+            t: t.clone(),
+            y: frames
+                .iter()
+                .map(|f| observable.of_angle(f.theta2))
+                .collect(),
+            sigma: None,
+            observable,
+            aggregate: Aggregate::Smaller,
+        });
     }
     let touching = frames.iter().filter(|f| f.theta1 > 0.0).count();
-    let fit = if touching >= 4 { fit_fusion(&model, &series, FitOptions::default()).ok() } else { None };
+    let fit = if touching >= 4 {
+        fit_fusion(&model, &series, FitOptions::default()).ok()
+    } else {
+        None
+    };
     ctx.progress(0.97);
     // Figures.
-    let q_label = if geometry == GeometrySpec::Spheres { "sin²θ" } else { "sin θ" };
+    let q_label = if geometry == GeometrySpec::Spheres {
+        "sin²θ"
+    } else {
+        "sin θ"
+    };
     let mut curves = Vec::new();
     if let Some(f) = &fit {
         let grid = linspace(f.t0_value, t.last().copied().unwrap_or(1.0), 300);
         let states = model.states(&grid, f.tau.value, f.t0_value)?;
-        curves.push(Curve { label: format!("theory: τ = {:.1} ± {:.1}, t0 = {:.1}", f.tau.value, f.tau.error, f.t0_value), points: grid.iter().zip(&states).map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta1))).collect(), dashed: false });
+        curves.push(Curve {
+            label: format!(
+                "theory: τ = {:.1} ± {:.1}, t0 = {:.1}",
+                f.tau.value, f.tau.error, f.t0_value
+            ),
+            points: grid
+                .iter()
+                .zip(&states)
+                .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta1)))
+                .collect(),
+            dashed: false,
+        });
         if series.len() > 1 {
-            curves.push(Curve { label: "theory, smaller aggregate".into(), points: grid.iter().zip(&states).map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta2))).collect(), dashed: true });
+            curves.push(Curve {
+                label: "theory, smaller aggregate".into(),
+                points: grid
+                    .iter()
+                    .zip(&states)
+                    .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta2)))
+                    .collect(),
+                dashed: true,
+            });
         }
     }
     let t0 = fit.as_ref().map_or(0.0, |f| f.t0_value);
-    let points = series.iter().map(|x| Points { label: format!("CPD {:?}", x.aggregate).to_lowercase(), points: x.t.iter().map(|t| t - t0).zip(x.y.iter().copied()).collect(), errors: None }).collect();
-    output::svg(ctx, "fusion.svg", crate::plots::xy::render(&XyChart { title: format!("CPD fusion: {q_label} against Δt"), x_label: "Δt = t − t0 / T".into(), y_label: q_label.into(), curves, points, y_range: None }))?;
+    let points = series
+        .iter()
+        .map(|x| Points {
+            label: format!("CPD {:?}", x.aggregate).to_lowercase(),
+            points: x
+                .t
+                .iter()
+                .map(|t| t - t0)
+                .zip(x.y.iter().copied())
+                .collect(),
+            errors: None,
+        })
+        .collect();
+    output::svg(
+        ctx,
+        "fusion.svg",
+        crate::plots::xy::render(&XyChart {
+            title: format!("CPD fusion: {q_label} against Δt"),
+            x_label: "Δt = t − t0 / T".into(),
+            y_label: q_label.into(),
+            curves,
+            points,
+            y_range: None,
+        }),
+    )?;
     // R/R0 against the conserving ρ0 of the same θ.
     let rho0 = |theta: f64| match geometry {
         GeometrySpec::Spheres => fusion::spherical_cap::radius_ratio(theta),
@@ -268,10 +460,28 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             title: "R/R₀ against the volume-conserving ρ₀(θ)".into(),
             x_label: "t / T".into(),
             y_label: "R/R₀".into(),
-            curves: vec![Curve { label: "ρ₀(θ₁) (theory)".into(), points: frames.iter().map(|f| (f.t, rho0(f.theta1))).collect(), dashed: true }],
+            curves: vec![Curve {
+                label: "ρ₀(θ₁) (theory)".into(),
+                points: frames.iter().map(|f| (f.t, rho0(f.theta1))).collect(),
+                dashed: true,
+            }],
             points: vec![
-                Points { label: "R₁/R₁₀".into(), points: frames.iter().map(|f| (f.t, f.radius1 / initial_radii[0])).collect(), errors: None },
-                Points { label: "R₂/R₂₀".into(), points: frames.iter().map(|f| (f.t, f.radius2 / initial_radii[1])).collect(), errors: None },
+                Points {
+                    label: "R₁/R₁₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.radius1 / initial_radii[0]))
+                        .collect(),
+                    errors: None,
+                },
+                Points {
+                    label: "R₂/R₂₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.radius2 / initial_radii[1]))
+                        .collect(),
+                    errors: None,
+                },
             ],
             y_range: None,
         }),
@@ -284,23 +494,70 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             x_label: "t / T".into(),
             y_label: "V/V₀, mixing index".into(),
             curves: vec![
-                Curve { label: "V/V₀".into(), points: frames.iter().map(|f| (f.t, f.volume / initial_volume)).collect(), dashed: false },
-                Curve { label: "mixing index".into(), points: frames.iter().map(|f| (f.t, f.mixing)).collect(), dashed: true },
+                Curve {
+                    label: "V/V₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.volume / initial_volume))
+                        .collect(),
+                    dashed: false,
+                },
+                Curve {
+                    label: "mixing index".into(),
+                    points: frames.iter().map(|f| (f.t, f.mixing)).collect(),
+                    dashed: true,
+                },
             ],
             points: vec![],
             y_range: None,
         }),
     )?;
     if let Some(shape) = &last_shape {
-        output::svg(ctx, "snapshot_end.svg", snapshot(&sim, shape, format!("t = {:.1}: slab through the axis, fitted contour", sim.time())))?;
+        output::svg(
+            ctx,
+            "snapshot_end.svg",
+            snapshot(
+                &sim,
+                shape,
+                format!(
+                    "t = {:.1}: slab through the axis, fitted contour",
+                    sim.time()
+                ),
+            ),
+        )?;
     }
     output::csv(
         ctx,
         "frames.csv",
-        &["t", "theta1_deg", "theta2_deg", "radius1", "radius2", "neck_radius", "volume", "mixing_index", "energy_intercellular"],
-        frames.iter().map(|f| vec![f.t, f.theta1.to_degrees(), f.theta2.to_degrees(), f.radius1, f.radius2, f.neck, f.volume, f.mixing, f.energy_inter]),
+        &[
+            "t",
+            "theta1_deg",
+            "theta2_deg",
+            "radius1",
+            "radius2",
+            "neck_radius",
+            "volume",
+            "mixing_index",
+            "energy_intercellular",
+        ],
+        frames.iter().map(|f| {
+            vec![
+                f.t,
+                f.theta1.to_degrees(),
+                f.theta2.to_degrees(),
+                f.radius1,
+                f.radius2,
+                f.neck,
+                f.volume,
+                f.mixing,
+                f.energy_inter,
+            ]
+        }),
     )?;
-    let last = frames.last().copied().ok_or_else(|| JobError::Failed("no frames".into()))?;
+    let last = frames
+        .last()
+        .copied()
+        .ok_or_else(|| JobError::Failed("no frames".into()))?;
     let mut summary = json!({
         "geometry": geometry,
         "particles": sim.state.len(),
@@ -325,7 +582,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
         map.insert("r_squared".into(), json!(f.goodness.r_squared));
     }
-    output::json(ctx, "results.json", &json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}))?;
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
+    )?;
     ctx.progress(1.0);
     Ok(summary)
 }

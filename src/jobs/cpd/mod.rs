@@ -16,20 +16,31 @@ pub fn kinds() -> Vec<JobKind> {
             description: "Builds a spherical aggregate of N cells (10 CPs each, Table 2.1 potentials) and equilibrates it by overdamped Langevin dynamics, reporting its radius, Rg and density.",
             validate: aggregate::validate,
             run: aggregate::run,
-            schema: || crate::jobs::fusion::spec::schema_with_kind::<aggregate::AggregateSpec>("cpd.aggregate"),
+            schema: || {
+                crate::jobs::fusion::spec::schema_with_kind::<aggregate::AggregateSpec>(
+                    "cpd.aggregate",
+                )
+            },
         },
         JobKind {
             name: "cpd.fusion",
             description: "CPD fusion of two spheres or two periodic cylinders one CP diameter apart: contact angles, radii, neck, volume and mixing per frame, and the fitted tau and t0.",
             validate: fusion::validate,
             run: fusion::run,
-            schema: || crate::jobs::fusion::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion"),
+            schema: || {
+                crate::jobs::fusion::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion")
+            },
         },
     ]
 }
 
 fn preset(name: &str, description: &str, spec: Value) -> Preset {
-    Preset { name: name.into(), kind: spec["kind"].as_str().unwrap_or_default().into(), description: description.into(), spec }
+    Preset {
+        name: name.into(),
+        kind: spec["kind"].as_str().unwrap_or_default().into(),
+        description: description.into(),
+        spec,
+    }
 }
 
 pub fn presets() -> Vec<Preset> {
@@ -61,18 +72,18 @@ pub fn presets() -> Vec<Preset> {
         ),
         preset(
             "cpd-spheres-S1-small",
-            "A small even pair (2 x 40 cells) for a quick look: 1 T of equilibration, 4 T of fusion (40,000 steps), frames every 0.25 T. The early neck growth only: too short to fix tau well.",
-            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [40, 40], "seed": 1, "equilibration_time": 1.0, "time": 4.0, "frame_interval": 0.25}),
+            "A small even pair (2 x 20 cells, R0 about 3.5) that finishes in about a minute: 1 T of equilibration, 16 T of fusion (160,000 steps of 1e-4), frames every T, with the tau and t0 fit.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [20, 20], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
         ),
         preset(
             "cpd-spheres-S2-small",
-            "A small uneven pair (b about 1.7 in radius: 100 and 20 cells), 1 T equilibration and 4 T of fusion.",
-            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [100, 20], "seed": 1, "equilibration_time": 1.0, "time": 4.0, "frame_interval": 0.25}),
+            "A small uneven pair, 60 and 12 cells (radius ratio about 1.7 as in S2), 1 T of equilibration and 16 T of fusion.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 12], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
         ),
         preset(
             "cpd-cylinders-S2-small",
-            "Two small periodic cylinders (R = 4, L = 12): 1 T equilibration, 3 T of fusion.",
-            json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 4.0, "length": 12.0, "seed": 1, "equilibration_time": 1.0, "time": 3.0, "frame_interval": 0.25}),
+            "Two small cylinders (R = 3, periodic length 8 along z): 1 T of equilibration, 12 T of fusion.",
+            json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 3.0, "length": 8.0, "seed": 1, "equilibration_time": 1.0, "time": 12.0, "frame_interval": 1.0}),
         ),
     ]
 }

@@ -75,7 +75,10 @@ impl ParametersSpec {
     }
 
     pub fn integrator(&self) -> IntegratorSettings {
-        IntegratorSettings { skin: self.skin, ..IntegratorSettings::default() }
+        IntegratorSettings {
+            skin: self.skin,
+            ..IntegratorSettings::default()
+        }
     }
 
     pub fn validate(&self, path: &str) -> Result<(), FieldError> {
@@ -89,19 +92,28 @@ impl ParametersSpec {
 
 /// Number of integration steps for a time span, checked against the job size limit
 /// (particle-steps / 1e6 ≤ max_job_size).
-pub fn steps_for(path: &str, time: f64, dt: f64, particles: usize, max_job_size: usize) -> Result<u64, FieldError> {
+pub fn steps_for(
+    path: &str,
+    time: f64,
+    dt: f64,
+    particles: usize,
+    max_job_size: usize,
+) -> Result<u64, FieldError> {
     check(path, time, 0.0, 1e7)?;
     let steps = (time / dt).round();
     let mega_particle_steps = steps * particles as f64 / 1e6;
     if mega_particle_steps > max_job_size as f64 {
         return Err(FieldError::new(
             path,
-            format!("{steps} steps x {particles} particles = {mega_particle_steps:.0} M particle-steps exceed the job size limit {max_job_size} M"),
+            format!(
+                "{steps} steps x {particles} particles = {mega_particle_steps:.0} M particle-steps exceed the job size limit {max_job_size} M"
+            ),
         ));
     }
     Ok(steps as u64)
 }
 
 pub fn check_cells(path: &str, cells: usize) -> Result<(), FieldError> {
-    check_count(path, cells, 10, 50_000).map_err(|_| FieldError::new(path, format!("must be in [10, 50000] (got {cells})")))
+    check_count(path, cells, 10, 50_000)
+        .map_err(|_| FieldError::new(path, format!("must be in [10, 50000] (got {cells})")))
 }

@@ -1,0 +1,64 @@
+//! End-to-end CPD jobs through the real server: a small aggregate equilibrates and a small fusion
+//! pair gives its frames and plots; a bad CPD spec is a 422 naming the field.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+
+const AGGREGATE: &str = r#"{"kind": "cpd.aggregate", "cells": 30, "seed": 3, "equilibration_time": 0.5, "record_interval": 0.25}"#;
+const FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25}"#;
+
+#[test]
+fn aggregate_and_fusion_jobs_write_their_artifacts() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let aggregate = s.submit(AGGREGATE);
+    let fusion = s.submit(FUSION);
+    let job = s.wait_finished(&aggregate, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let radius = job["summary"]["radius"].as_f64().unwrap();
+    assert!(radius > 1.5 && radius < 6.0, "{job}");
+    assert_eq!(job["summary"]["particles"], 300);
+    let svg = s.get(&format!("/api/jobs/{aggregate}/artifacts/snapshot.svg"));
+    assert_eq!(svg.status, 200);
+    assert!(svg.text().starts_with("<svg"));
+
+    let job = s.wait_finished(&fusion, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["summary"]["frames"], 5, "{job}");
+    let list = s.get(&format!("/api/jobs/{fusion}/artifacts")).json();
+    let names: Vec<&str> = list["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    for want in [
+        "results.json",
+        "frames.csv",
+        "fusion.svg",
+        "radius.svg",
+        "volume.svg",
+        "snapshot_start.svg",
+        "snapshot_end.svg",
+    ] {
+        assert!(names.contains(&want), "{want} missing from {names:?}");
+    }
+}
+
+#[test]
+fn bad_cpd_specs_name_the_field() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let r = s.post("/api/jobs", r#"{"kind": "cpd.aggregate", "cells": 5}"#);
+    assert_eq!(r.problem(422)["field"], "cells");
+    let r = s.post(
+        "/api/jobs",
+        r#"{"kind": "cpd.aggregate", "cells": 50, "parameters": {"time_step": 1.0}}"#,
+    );
+    assert_eq!(r.problem(422)["field"], "parameters.time_step");
+    let r = s.post("/api/jobs", r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [10, 40], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
+    assert_eq!(r.problem(422)["field"], "cells[1]");
+}
