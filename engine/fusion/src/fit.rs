@@ -315,10 +315,10 @@ pub fn fit_fusion(
             };
             for &tau in &taus {
                 for &t0 in &t0s {
-                    if let Ok(ssr) = coarse(tau, t0) {
-                        if ssr < best.0 {
-                            best = (ssr, tau, t0);
-                        }
+                    if let Ok(ssr) = coarse(tau, t0)
+                        && ssr < best.0
+                    {
+                        best = (ssr, tau, t0);
                     }
                 }
             }

@@ -214,7 +214,7 @@ fn snapshot(
             (shape.origin, shape.axis, shape.perp),
             1.5,
         ),
-        contours: vec![outline],
+        contours,
     })
 }
 
