@@ -21,21 +21,7 @@ pub struct OutlineChart {
 
 pub fn render(chart: &OutlineChart) -> Result<String, PlotError> {
     let all = chart.outlines.iter().flat_map(|o| o.points.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in all {
-        x0 = x0.min(p[0]);
-        x1 = x1.max(p[0]);
-        y0 = y0.min(p[1]);
-        y1 = y1.max(p[1]);
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (-1.0, 1.0, -1.0, 1.0);
-    }
+    let [x0, x1, y0, y1] = super::plane_bounds(all.copied());
     let pad = 0.06 * (x1 - x0).max(y1 - y0).max(1e-9);
     let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
     // Equal aspect: the plot area keeps the data's width/height ratio.

@@ -35,6 +35,31 @@ fn plot_error(err: impl std::fmt::Display) -> PlotError {
     PlotError(err.to_string())
 }
 
+/// [x_min, x_max, y_min, y_max] of plane points ([-1, 1]² when there are none).
+fn plane_bounds(points: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
+    let b = points.fold(
+        [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].max(p[0]),
+                b[2].min(p[1]),
+                b[3].max(p[1]),
+            ]
+        },
+    );
+    if b[0].is_finite() {
+        b
+    } else {
+        [-1.0, 1.0, -1.0, 1.0]
+    }
+}
+
 /// The range covering `values` with 5 % padding (and a unit range for a single value).
 fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values

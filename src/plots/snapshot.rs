@@ -18,21 +18,7 @@ pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
         .iter()
         .map(|p| p.0)
         .chain(snapshot.contours.iter().flatten().copied());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in points {
-        x0 = x0.min(p[0]);
-        x1 = x1.max(p[0]);
-        y0 = y0.min(p[1]);
-        y1 = y1.max(p[1]);
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (-1.0, 1.0, -1.0, 1.0);
-    }
+    let [x0, x1, y0, y1] = super::plane_bounds(points);
     let pad = 1.0;
     let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
     let width = 820u32;

@@ -33,15 +33,21 @@ use std::f64::consts::{FRAC_PI_2, PI};
 struct UnevenIntegrand {
     b: f64,
     theta_max: f64,
-    /// The last (θ1, θ2, h) solved: the quadrature visits nearby angles in turn, so
-    /// θ2 + h Δθ1 is a warm start within a Newton step or two.
+    /// The last (θ1, θ2, h) solved: nearby angles are visited in turn, so θ2 + h Δθ1 is a warm
+    /// start within a Newton step or two.
     last_partner: std::cell::Cell<Option<(f64, f64, f64)>>,
+    /// θ2(θ1) tabulated at the table nodes from exact solves; inside [0, θmax] the quadrature
+    /// reads θ2 from it (cubic Hermite, error ∝ cells⁻⁴ like the table it feeds).
+    partner_table: Option<PartnerTable>,
 }
 
 impl UnevenIntegrand {
     fn partner_angle(&self, theta1: f64) -> f64 {
         if self.b == 1.0 {
             return theta1;
+        }
+        if let Some(table) = self.partner_table.as_ref().filter(|_| (0.0..=self.theta_max).contains(&theta1)) {
+            return table.value(theta1);
         }
         let neck = self.b * cap::neck_ratio(theta1);
         let guess = self
@@ -151,17 +157,32 @@ struct PartnerTable {
     slope: Vec<f64>,
 }
 
+impl PartnerTable {
+    /// θ2 at θ1 by cubic Hermite interpolation of the exact nodes.
+    fn value(&self, theta1: f64) -> f64 {
+        let n = self.angle.len() - 1;
+        let u = (theta1 / self.step).clamp(0.0, n as f64);
+        let j = (u as usize).min(n - 1);
+        let t = u - j as f64;
+        let (t2, t3) = (t * t, t * t * t);
+        (2.0 * t3 - 3.0 * t2 + 1.0) * self.angle[j]
+            + (t3 - 2.0 * t2 + t) * self.slope[j] * self.step
+            + (-2.0 * t3 + 3.0 * t2) * self.angle[j + 1]
+            + (t3 - t2) * self.slope[j + 1] * self.step
+    }
+}
+
 impl SpherePair {
     /// `b` = R10/R20 in [1, 10]; `volume` = a(t) (Relaxation::NONE to conserve volume);
     /// `cells` = table resolution (`separable::DEFAULT_CELLS`).
     pub fn new(b: f64, volume: Relaxation, cells: usize) -> Result<Self> {
         check_range("b", b, 1.0, 10.0, "1 <= b = R10/R20 <= 10")?;
-        let integrand = UnevenIntegrand {
+        let mut integrand = UnevenIntegrand {
             b,
             theta_max: max_contact_angle(b),
             last_partner: Default::default(),
+            partner_table: None,
         };
-        let table = SeparableTable::build(&integrand, cells)?;
         let partner = (b != 1.0).then(|| {
             let n = cells;
             let step = integrand.theta_max / n as f64;
@@ -177,6 +198,8 @@ impl SpherePair {
             }
             PartnerTable { step, angle, slope }
         });
+        integrand.partner_table = partner.clone();
+        let table = SeparableTable::build(&integrand, cells)?;
         Ok(SpherePair {
             b,
             volume,
@@ -201,17 +224,7 @@ impl SpherePair {
     pub fn partner_angle(&self, theta1: f64) -> f64 {
         match &self.partner {
             None => theta1,
-            Some(p) => {
-                let n = p.angle.len() - 1;
-                let u = (theta1 / p.step).clamp(0.0, n as f64);
-                let j = (u as usize).min(n - 1);
-                let t = u - j as f64;
-                let (t2, t3) = (t * t, t * t * t);
-                (2.0 * t3 - 3.0 * t2 + 1.0) * p.angle[j]
-                    + (t3 - 2.0 * t2 + t) * p.slope[j] * p.step
-                    + (-2.0 * t3 + 3.0 * t2) * p.angle[j + 1]
-                    + (t3 - t2) * p.slope[j + 1] * p.step
-            }
+            Some(p) => p.value(theta1),
         }
     }
 
