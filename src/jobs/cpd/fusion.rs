@@ -33,6 +33,10 @@ fn default_gap() -> f64 {
     1.0
 }
 
+fn default_trajectory_every() -> usize {
+    4
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FusionSpec {
@@ -57,6 +61,9 @@ pub struct FusionSpec {
     /// Closest particle centres of the two aggregates at the start (σ; one CP diameter).
     #[serde(default = "default_gap")]
     pub gap: f64,
+    /// Store every n-th analysed frame in trajectory.mcap (0: no trajectory; default 4).
+    #[serde(default = "default_trajectory_every")]
+    pub trajectory_every: usize,
     #[serde(default)]
     pub parameters: ParametersSpec,
 }
@@ -148,6 +155,45 @@ struct Checkpoint {
     initial_radii: [f64; 2],
     initial_volume: f64,
     frames: Vec<Frame>,
+}
+
+/// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
+const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
+
+fn topology(state: &ParticleState) -> traj::Topology {
+    let n = state.len();
+    traj::Topology {
+        description: "CPD particles; positions in sigma_intra, time in T".into(),
+        particle: (0..n as u32).collect(),
+        labels: std::collections::BTreeMap::from([
+            ("cell".to_string(), (0..n as u32).map(|i| i / 10).collect()),
+            (
+                "aggregate".to_string(),
+                state
+                    .particle_aggregates()
+                    .iter()
+                    .map(|&a| a as u32)
+                    .collect(),
+            ),
+        ]),
+    }
+}
+
+fn trajectory_frame(sim: &Simulation) -> traj::Frame {
+    let st = &sim.state;
+    let positions = (0..st.len())
+        .flat_map(|i| [st.x[i] as f32, st.y[i] as f32, st.z[i] as f32])
+        .collect();
+    traj::Frame {
+        time: sim.time(),
+        step: sim.step,
+        positions,
+    }
+}
+
+fn encode_trajectory(state: &ParticleState, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
+    traj::write_trajectory(&topology(state), frames, &std::collections::BTreeMap::new())
+        .map_err(|e| JobError::Failed(e.to_string()))
 }
 
 fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
@@ -288,12 +334,25 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     };
     check_cancel(ctx)?;
+    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
+    let mut trajectory: Vec<traj::Frame> = if frames.is_empty() {
+        Vec::new()
+    } else {
+        std::fs::read(&partial_path)
+            .ok()
+            .and_then(|b| traj::read_trajectory(&b).ok())
+            .map(|t| t.1)
+            .unwrap_or_default()
+    };
     let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
     let total = (s.time / params.time_step).round() as u64;
     if frames.is_empty() {
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         initial_volume = frame.volume;
         frames.push(frame);
+        if s.trajectory_every > 0 {
+            trajectory.push(trajectory_frame(&sim));
+        }
         output::svg(
             ctx,
             "snapshot_start.svg",
@@ -335,6 +394,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         )?;
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         frames.push(frame);
+        if s.trajectory_every > 0 && (frames.len() - 1) % s.trajectory_every == 0 {
+            trajectory.push(trajectory_frame(&sim));
+        }
         last_shape = Some(shape);
     }
     let elapsed = started.elapsed().as_secs_f64();
@@ -526,6 +588,14 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ),
         )?;
     }
+    if !trajectory.is_empty() {
+        ctx.write_artifact(
+            "trajectory.mcap",
+            "application/x-mcap",
+            &encode_trajectory(&sim.state, &trajectory)?,
+        )?;
+        let _ = std::fs::remove_file(&partial_path);
+    }
     output::csv(
         ctx,
         "frames.csv",
@@ -563,6 +633,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particles": sim.state.len(),
         "steps": sim.step,
         "frames": frames.len(),
+        "trajectory_frames": trajectory.len(),
         "r10": initial_radii[0],
         "r20": initial_radii[1],
         "b": b,
