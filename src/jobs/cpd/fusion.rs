@@ -3,6 +3,7 @@
 //! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
 //! fusion engine's conserving law (section 2.4.2).
 
+use super::cache::{AggregateKey, equilibrated};
 use super::run::{advance_to, slab_projection, to_json};
 use super::spec::{ParametersSpec, check_cells, steps_for};
 use crate::jobs::context::JobContext;
@@ -12,7 +13,7 @@ use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::plots::snapshot::Snapshot;
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
-use cpd::scene::{cylindrical_aggregate, equilibrate, fusion_pair, spherical_aggregate};
+use cpd::scene::{cylindrical_aggregate, fusion_pair, spherical_aggregate};
 use cpd::shape::{
     ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
 };
@@ -268,7 +269,6 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
-    let cancelled = || ctx.is_cancelled();
     let resumed = ctx
         .load_checkpoint()
         .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
@@ -282,40 +282,44 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             c.frames,
         ),
         None => {
+            let key = |scene: String, seed: u64| AggregateKey {
+                scene,
+                seed,
+                time: s.equilibration_time,
+                params: &params,
+                settings: &settings,
+            };
             let (first, second) = match s.geometry {
                 GeometrySpec::Spheres => {
                     let [a, b] = s.cells.unwrap_or([100, 100]);
+                    let first = equilibrated(ctx, key(format!("sphere:{a}"), s.seed), || {
+                        spherical_aggregate(a, s.seed)
+                    })?;
+                    ctx.progress(0.05);
+                    let seed2 = s.seed.wrapping_add(1);
                     (
-                        spherical_aggregate(a, s.seed),
-                        spherical_aggregate(b, s.seed.wrapping_add(1)),
+                        first,
+                        equilibrated(ctx, key(format!("sphere:{b}"), seed2), || {
+                            spherical_aggregate(b, seed2)
+                        })?,
                     )
                 }
                 GeometrySpec::Cylinders => {
                     let (r, l) = (s.radius.unwrap_or(5.0), s.length.unwrap_or(20.0));
+                    let scene = format!("cylinder:{r:e}x{l:e}");
+                    let first = equilibrated(ctx, key(scene.clone(), s.seed), || {
+                        cylindrical_aggregate(r, l, s.seed)
+                    })?;
+                    ctx.progress(0.05);
+                    let seed2 = s.seed.wrapping_add(1);
                     (
-                        cylindrical_aggregate(r, l, s.seed),
-                        cylindrical_aggregate(r, l, s.seed.wrapping_add(1)),
+                        first,
+                        equilibrated(ctx, key(scene, seed2), || {
+                            cylindrical_aggregate(r, l, seed2)
+                        })?,
                     )
                 }
             };
-            ctx.progress(0.01);
-            let first = equilibrate(
-                first,
-                params,
-                settings,
-                s.seed,
-                s.equilibration_time,
-                &cancelled,
-            )?;
-            ctx.progress(0.05);
-            let second = equilibrate(
-                second,
-                params,
-                settings,
-                s.seed.wrapping_add(1),
-                s.equilibration_time,
-                &cancelled,
-            )?;
             ctx.progress(0.1);
             let radii = match s.geometry {
                 GeometrySpec::Spheres => [

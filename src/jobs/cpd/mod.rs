@@ -2,6 +2,7 @@
 //! (two aggregates fusing, with the shape analysis and the τ, t0 fit).
 
 mod aggregate;
+mod cache;
 mod fusion;
 mod run;
 mod spec;
