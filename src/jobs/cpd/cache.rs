@@ -78,10 +78,10 @@ pub fn equilibrated(
             let _ = std::fs::create_dir_all(dir);
         }
         let temp = path.with_extension("tmp");
-        if let Ok(bytes) = serde_json::to_vec(&state) {
-            if std::fs::write(&temp, bytes).is_ok() {
-                let _ = std::fs::rename(&temp, &path);
-            }
+        if let Ok(bytes) = serde_json::to_vec(&state)
+            && std::fs::write(&temp, bytes).is_ok()
+        {
+            let _ = std::fs::rename(&temp, &path);
         }
     }
     Ok(state)
