@@ -90,8 +90,8 @@ impl ParametersSpec {
     }
 }
 
-/// Number of integration steps for a time span, checked against the job size limit
-/// (particle-steps / 1e6 ≤ max_job_size).
+/// Number of integration steps for a time span, checked against the job size limit, counted
+/// for CPD in units of 10⁹ particle-steps (the full-length S2 is about 1,150 of them).
 pub fn steps_for(
     path: &str,
     time: f64,
@@ -101,12 +101,12 @@ pub fn steps_for(
 ) -> Result<u64, FieldError> {
     check(path, time, 0.0, 1e7)?;
     let steps = (time / dt).round();
-    let mega_particle_steps = steps * particles as f64 / 1e6;
-    if mega_particle_steps > max_job_size as f64 {
+    let giga_particle_steps = steps * particles as f64 / 1e9;
+    if giga_particle_steps > max_job_size as f64 {
         return Err(FieldError::new(
             path,
             format!(
-                "{steps} steps x {particles} particles = {mega_particle_steps:.0} M particle-steps exceed the job size limit {max_job_size} M"
+                "{steps} steps x {particles} particles = {giga_particle_steps:.0} G particle-steps exceed the job size limit {max_job_size} G"
             ),
         ));
     }
