@@ -46,7 +46,11 @@ impl UnevenIntegrand {
         if self.b == 1.0 {
             return theta1;
         }
-        if let Some(table) = self.partner_table.as_ref().filter(|_| (0.0..=self.theta_max).contains(&theta1)) {
+        if let Some(table) = self
+            .partner_table
+            .as_ref()
+            .filter(|_| (0.0..=self.theta_max).contains(&theta1))
+        {
             return table.value(theta1);
         }
         let neck = self.b * cap::neck_ratio(theta1);
