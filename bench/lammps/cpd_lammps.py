@@ -76,8 +76,13 @@ def lmp_path():
     sys.exit("lmp not found: run bench/lammps/setup.sh first (or set LMP=/path/to/lmp)")
 
 
+OMP_WAIT_POLICY = "passive"
+
+
 def lmp_env(threads=1):
     env = dict(os.environ)
+    if OMP_WAIT_POLICY != "default":
+        env["OMP_WAIT_POLICY"] = OMP_WAIT_POLICY
     lib = os.path.join(VENV, "lib")
     env["LD_LIBRARY_PATH"] = lib + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
     env["OMP_NUM_THREADS"] = str(threads)
@@ -146,7 +151,7 @@ def write_data(path, pos, cells, with_bonds=True, pad=2.0):
     return len(bonds)
 
 
-def deck_header(skin=0.4):
+def deck_header(skin=0.4, comm_cutoff=4.5):
     return f"""units lj
 atom_style bond
 boundary m m m
@@ -160,7 +165,7 @@ bond_coeff * intra.table CPD_INTRA
 special_bonds lj 1.0 1.0 1.0
 neighbor {skin} bin
 neigh_modify every 1 delay 0 check yes exclude molecule/intra all
-comm_modify cutoff 6.5
+comm_modify cutoff {comm_cutoff}
 timestep {DT}
 """
 
@@ -385,11 +390,12 @@ def cmd_throughput(args):
         if has_omp:
             for threads in args.threads:
                 configs.append((skin, 1, threads, True))
-    print(f"scene: {len(cells)} cells ({'+'.join(map(str, sizes))}), {n} particles; {args.steps} steps of fix brownian, dt {DT}")
-    print(f"{'skin':>5} {'ranks':>5} {'omp':>4} {'loop_s':>9} {'particle-steps/s':>17} {'neigh builds':>12} {'pair%':>6} {'bond%':>6} {'neigh%':>6} {'comm%':>6}")
+    print(f"scene: {len(cells)} cells ({'+'.join(map(str, sizes))}), {n} particles; {args.steps} steps of fix brownian, dt {DT}; "
+          f"{os.cpu_count()} CPUs; OMP_WAIT_POLICY={OMP_WAIT_POLICY}; best of {args.repeat}")
+    print(f"{'skin':>5} {'ranks':>5} {'omp':>4} {'loop_s':>9} {'particle-steps/s':>17} {'neigh builds':>12} {'pair%':>6} {'bond%':>6} {'neigh%':>6} {'comm%':>6} {'load1':>5}")
     results = []
     for skin, ranks, threads, omp in configs:
-        deck = deck_header(skin) + f"""thermo_style custom step pe evdwl ebond
+        deck = deck_header(skin, args.comm_cutoff) + f"""thermo_style custom step pe evdwl ebond
 thermo_modify norm no
 thermo {max(args.steps // 4, 1)}
 fix bd all brownian 1.0 {args.seed} gamma_t 1.0 rng gaussian
@@ -398,9 +404,12 @@ run {args.steps}
         name = f"bd_skin{skin}_np{ranks}_omp{threads if omp else 0}"
         with open(os.path.join(wd, name + ".in"), "w") as f:
             f.write(deck)
-        logtext, wall = run_lmp(wd, name + ".in", ranks=ranks, threads=threads, omp=omp, log=name + ".log")
-        m = re.search(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", logtext)
-        loop = float(m.group(1))
+        loop, load = float("inf"), os.getloadavg()[0]
+        for _ in range(args.repeat):  # best of --repeat (the machine may be shared)
+            text, _wall = run_lmp(wd, name + ".in", ranks=ranks, threads=threads, omp=omp, log=name + ".log")
+            m = re.search(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", text)
+            if float(m.group(1)) < loop:
+                loop, logtext = float(m.group(1)), text
         builds = re.search(r"Neighbor list builds = (\d+)", logtext)
         share = {}
         for sec in ("Pair", "Bond", "Neigh", "Comm"):
@@ -409,8 +418,8 @@ run {args.steps}
         rate = n * args.steps / loop
         results.append((skin, ranks, threads if omp else 0, loop, rate))
         print(f"{skin:5.2f} {ranks:5d} {threads if omp else '-':>4} {loop:9.3f} {rate:17.4g} {builds.group(1) if builds else '?':>12} "
-              f"{share['Pair']:6.1f} {share['Bond']:6.1f} {share['Neigh']:6.1f} {share['Comm']:6.1f}", flush=True)
-    print(f"LAMMPS {lammps_version(logtext)}; logs in {wd}")
+              f"{share['Pair']:6.1f} {share['Bond']:6.1f} {share['Neigh']:6.1f} {share['Comm']:6.1f} {load:5.2f}", flush=True)
+    print(f"LAMMPS {lammps_version(logtext)}; logs in {wd}; load1 = 1-minute load average before each configuration")
 
 
 def main():
@@ -431,11 +440,19 @@ def main():
         else:
             p.add_argument("--steps", type=int, default=2000)
             p.add_argument("--seed", type=int, default=12345)
+            p.add_argument("--comm-cutoff", type=float, default=4.5,
+                           help="ghost cutoff: must exceed the longest bond (intracellular pair), else LAMMPS stops with 'Bond atoms missing'")
+            p.add_argument("--omp-wait-policy", default="passive", choices=["passive", "active", "default"],
+                           help="OMP_WAIT_POLICY for the OpenMP runs; spinning threads (active, libgomp's default) "
+                                "collapse when another process shares the cores")
+            p.add_argument("--repeat", type=int, default=1, help="runs per configuration; the fastest is reported")
             p.add_argument("--ranks", type=int, nargs="*", default=[1, 2])
             p.add_argument("--threads", type=int, nargs="*", default=[1, 2])
             p.add_argument("--skins", type=float, nargs="*", default=[0.8, 0.4])
     args = ap.parse_args()
     args.second_centre = second_centre_default
+    global OMP_WAIT_POLICY
+    OMP_WAIT_POLICY = getattr(args, "omp_wait_policy", OMP_WAIT_POLICY)
     os.makedirs(args.workdir, exist_ok=True)
     {"pair-check": cmd_pair_check, "forces": cmd_forces, "throughput": cmd_throughput}[args.cmd](args)
 

@@ -249,7 +249,10 @@ fn the_formulas_of_this_test_match_hand_values() {
     let (f1, e1) = intra(1.0);
     assert!((f1 - 35.52).abs() < 1e-12 && e1 == 0.0, "{f1} {e1}");
     let (f3, e3) = intra(3.0);
-    let lj = (5.92 * (12.0 * 3f64.powi(-12) - 6.0 * 3f64.powi(-6)) / 3.0, 5.92 * (3f64.powi(-12) - 3f64.powi(-6)));
+    let lj = (
+        5.92 * (12.0 * 3f64.powi(-12) - 6.0 * 3f64.powi(-6)) / 3.0,
+        5.92 * (3f64.powi(-12) - 3f64.powi(-6)),
+    );
     assert!((f3 - (lj.0 - 10.0)).abs() < 1e-12 && (e3 - (lj.1 + 5.0)).abs() < 1e-12);
 }
 
@@ -263,7 +266,12 @@ fn our_forces_equal_the_brute_force_formulas_to_round_off() {
         for a in 0..3 {
             let d = (f[a][i] - b.force[i][a]).abs();
             worst = worst.max(d / (1.0 + b.abs_sum[i]));
-            assert!(d <= 1e-12 * (1.0 + b.abs_sum[i]), "particle {i} axis {a}: {} vs {}", f[a][i], b.force[i][a]);
+            assert!(
+                d <= 1e-12 * (1.0 + b.abs_sum[i]),
+                "particle {i} axis {a}: {} vs {}",
+                f[a][i],
+                b.force[i][a]
+            );
         }
     }
     eprintln!("ours vs brute force: worst |ΔF|/(1 + Σ|f_ij|) = {worst:.2e}");
@@ -273,7 +281,8 @@ fn our_forces_equal_the_brute_force_formulas_to_round_off() {
 
 fn compare(label: &str, r: &Reference, b: &Brute, got: &[[f64; 3]], e_inter: f64, e_intra: f64) {
     let n = r.pos.len();
-    let (mut max_d, mut sum_d2, mut sum_f2, mut max_ratio, mut worst) = (0.0f64, 0.0, 0.0, 0.0f64, 0);
+    let (mut max_d, mut sum_d2, mut sum_f2, mut max_ratio, mut worst) =
+        (0.0f64, 0.0, 0.0, 0.0f64, 0);
     for i in 0..n {
         let d = dist(got[i], r.force[i]);
         let tol = b.table_force_bound[i] + 1e-10 * (1.0 + b.abs_sum[i]);
@@ -296,9 +305,20 @@ fn compare(label: &str, r: &Reference, b: &Brute, got: &[[f64; 3]], e_inter: f64
         e_inter - r.e_inter,
         e_intra - r.e_intra
     );
-    assert!(max_ratio <= 1.0, "{label}: particle {worst} differs from LAMMPS beyond the table bound");
-    assert!((e_inter - r.e_inter).abs() <= tol_e_inter, "{label}: intercellular energy {e_inter} vs LAMMPS {}", r.e_inter);
-    assert!((e_intra - r.e_intra).abs() <= tol_e_intra, "{label}: intracellular energy {e_intra} vs LAMMPS {}", r.e_intra);
+    assert!(
+        max_ratio <= 1.0,
+        "{label}: particle {worst} differs from LAMMPS beyond the table bound"
+    );
+    assert!(
+        (e_inter - r.e_inter).abs() <= tol_e_inter,
+        "{label}: intercellular energy {e_inter} vs LAMMPS {}",
+        r.e_inter
+    );
+    assert!(
+        (e_intra - r.e_intra).abs() <= tol_e_intra,
+        "{label}: intracellular energy {e_intra} vs LAMMPS {}",
+        r.e_intra
+    );
 }
 
 #[test]
@@ -313,6 +333,8 @@ fn our_forces_and_energies_equal_lammps_within_its_table_error() {
     let r = load();
     let b = brute_force(&r);
     let (f, e) = ours(&r);
-    let got: Vec<[f64; 3]> = (0..r.pos.len()).map(|i| [f[0][i], f[1][i], f[2][i]]).collect();
+    let got: Vec<[f64; 3]> = (0..r.pos.len())
+        .map(|i| [f[0][i], f[1][i], f[2][i]])
+        .collect();
     compare("engine", &r, &b, &got, e.intercellular, e.intracellular);
 }
