@@ -49,26 +49,55 @@ fn delta<const PERIODIC: bool>(b: &SimulationBox, axis: usize, d: f64) -> f64 {
     if PERIODIC { b.wrap_delta(axis, d) } else { d }
 }
 
+/// The intercellular pairs of particle i that lie within r_c, in list order, handed to `process`
+/// in batches of four (the last padded with r² = ∞). Only in-range pairs take lanes, so the lane
+/// and order of every pair — and so every bit of the sum — do not depend on which out-of-range
+/// pairs the list happens to hold (a list rebuilt at another step holds others).
+#[inline(always)]
+fn for_each_batch<const PERIODIC: bool>(
+    inp: &Inputs,
+    i: usize,
+    mut process: impl FnMut(&[f64; LANES], &[f64; LANES], &[f64; LANES], &[f64; LANES]),
+) {
+    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
+    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
+    let cut2 = inp.pot.cutoff_inter_sq;
+    let (mut dx, mut dy, mut dz, mut r2) = (
+        [0.0; LANES],
+        [0.0; LANES],
+        [0.0; LANES],
+        [f64::INFINITY; LANES],
+    );
+    let mut n = 0;
+    for &j in list {
+        let j = j as usize;
+        let ex = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
+        let ey = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
+        let ez = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
+        let rr = ex * ex + ey * ey + ez * ez;
+        if rr < cut2 {
+            (dx[n], dy[n], dz[n], r2[n]) = (ex, ey, ez, rr);
+            n += 1;
+            if n == LANES {
+                process(&dx, &dy, &dz, &r2);
+                n = 0;
+            }
+        }
+    }
+    if n > 0 {
+        for l in n..LANES {
+            (dx[l], dy[l], dz[l], r2[l]) = (0.0, 0.0, 0.0, f64::INFINITY);
+        }
+        process(&dx, &dy, &dz, &r2);
+    }
+}
+
 /// Intercellular force and energy on particle i (lanes of four, masked).
 #[inline(always)]
 fn intercellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
-    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
-    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
     let pot = inp.pot;
     let (mut ax, mut ay, mut az, mut ae) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
-    for batch in list.chunks(LANES) {
-        let mut dx = [0.0; LANES];
-        let mut dy = [0.0; LANES];
-        let mut dz = [0.0; LANES];
-        let mut r2 = [f64::INFINITY; LANES];
-        for (l, &j) in batch.iter().enumerate() {
-            let j = j as usize;
-            dx[l] = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
-            dy[l] = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
-            dz[l] = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
-            r2[l] = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
-        }
-        // Straight-line lane arithmetic (selects, no branches) so that it vectorises.
+    for_each_batch::<PERIODIC>(inp, i, |dx, dy, dz, r2| {
         let inside: [bool; LANES] = std::array::from_fn(|l| r2[l] < pot.cutoff_inter_sq);
         let safe: [f64; LANES] = std::array::from_fn(|l| if inside[l] { r2[l] } else { 1.0 });
         let safe: [f64; LANES] = std::array::from_fn(|l| {
@@ -78,23 +107,20 @@ fn intercellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64
                 MIN_DISTANCE * MIN_DISTANCE
             }
         });
-        let r: [f64; LANES] = std::array::from_fn(|l| safe[l].sqrt());
-        let shifted: [f64; LANES] = std::array::from_fn(|l| r[l] + pot.delta);
-        let inv2: [f64; LANES] = std::array::from_fn(|l| 1.0 / (shifted[l] * shifted[l]));
-        let s6: [f64; LANES] =
-            std::array::from_fn(|l| pot.sigma6_inter * inv2[l] * inv2[l] * inv2[l]);
-        let f: [f64; LANES] = std::array::from_fn(|l| {
-            let v = pot.four_eps_inter * (12.0 * s6[l] * s6[l] - 6.0 * s6[l]) / (shifted[l] * r[l]);
-            if inside[l] { v } else { 0.0 }
-        });
         for l in 0..LANES {
-            let e = pot.four_eps_inter * (s6[l] * s6[l] - s6[l]);
-            ax[l] += f[l] * dx[l];
-            ay[l] += f[l] * dy[l];
-            az[l] += f[l] * dz[l];
-            ae[l] += if inside[l] { e } else { 0.0 };
+            let r = safe[l].sqrt();
+            let shifted = r + pot.delta;
+            let inv2 = 1.0 / (shifted * shifted);
+            let s6 = pot.sigma6_inter * inv2 * inv2 * inv2;
+            let f = pot.four_eps_inter * (12.0 * s6 * s6 - 6.0 * s6) / (shifted * r);
+            let e = pot.four_eps_inter * (s6 * s6 - s6);
+            let (f, e) = if inside[l] { (f, e) } else { (0.0, 0.0) };
+            ax[l] += f * dx[l];
+            ay[l] += f * dy[l];
+            az[l] += f * dz[l];
+            ae[l] += e;
         }
-    }
+    });
     let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
     ([sum(ax), sum(ay), sum(az)], sum(ae))
 }
@@ -170,8 +196,6 @@ fn chunk_portable(
 #[target_feature(enable = "avx2")]
 fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
     use std::arch::x86_64::*;
-    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
-    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
     let pot = inp.pot;
     let (cut2, one, zero) = (
         _mm256_set1_pd(pot.cutoff_inter_sq),
@@ -188,18 +212,7 @@ fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
     );
     let (twelve, six) = (_mm256_set1_pd(12.0), _mm256_set1_pd(6.0));
     let (mut ax, mut ay, mut az, mut ae) = (zero, zero, zero, zero);
-    for batch in list.chunks(LANES) {
-        let mut dx = [0.0; LANES];
-        let mut dy = [0.0; LANES];
-        let mut dz = [0.0; LANES];
-        let mut r2 = [f64::INFINITY; LANES];
-        for (l, &j) in batch.iter().enumerate() {
-            let j = j as usize;
-            dx[l] = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
-            dy[l] = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
-            dz[l] = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
-            r2[l] = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
-        }
+    for_each_batch::<PERIODIC>(inp, i, |dx, dy, dz, r2| {
         // SAFETY: unaligned loads of four f64 from arrays of four.
         let (vdx, vdy, vdz, vr2) = unsafe {
             (
@@ -231,7 +244,7 @@ fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
         ay = _mm256_add_pd(ay, _mm256_mul_pd(f, vdy));
         az = _mm256_add_pd(az, _mm256_mul_pd(f, vdz));
         ae = _mm256_add_pd(ae, e);
-    }
+    });
     let lanes = |v: __m256d| {
         let mut a = [0.0; LANES];
         // SAFETY: an unaligned store of four f64 into an array of four.

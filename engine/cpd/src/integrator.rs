@@ -61,7 +61,8 @@ impl std::error::Error for RunError {}
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IntegratorSettings {
-    /// Verlet skin (σ): 0.4.
+    /// Verlet skin (σ): 0.6, the fastest of 0.2–0.6 in the throughput bench (the Brownian steps
+    /// trigger rebuilds every ~27 steps at 0.6, ~11 at 0.4).
     pub skin: f64,
     pub startup_steps: u64,
     pub startup_max_displacement: f64,
@@ -71,7 +72,7 @@ pub struct IntegratorSettings {
 impl Default for IntegratorSettings {
     fn default() -> Self {
         IntegratorSettings {
-            skin: 0.4,
+            skin: 0.6,
             startup_steps: 2000,
             startup_max_displacement: 0.02,
             blowup_displacement: 0.5,

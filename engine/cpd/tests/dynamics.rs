@@ -216,3 +216,24 @@ fn cancellation_stops_the_run() {
         Err(RunError::Cancelled { step: 0 })
     ));
 }
+
+/// The AVX2 kernel (where the CPU has it) and the portable kernel give the same bits.
+#[test]
+fn vector_and_portable_kernels_agree_bitwise() {
+    use cpd::forces::ForceField;
+    use cpd::neighbor::VerletList;
+    use cpd::potential::Potentials;
+    let state = relaxed(small_pair(), 2000);
+    let params = ModelParameters::default();
+    let pot = Potentials::new(&params);
+    let mut list = VerletList::new(params.cutoff_inter, 0.4);
+    list.build(&state);
+    let (mut fast, mut portable) = (ForceField::default(), ForceField::default());
+    let e_fast = fast.compute(&state, &list, &pot);
+    let e_portable = portable.compute_portable(&state, &list, &pot);
+    assert_eq!(e_fast, e_portable);
+    assert_eq!(
+        (fast.fx, fast.fy, fast.fz),
+        (portable.fx, portable.fy, portable.fz)
+    );
+}

@@ -33,7 +33,7 @@ pub struct ParametersSpec {
     pub friction: f64,
     /// Δt (1e-4).
     pub time_step: f64,
-    /// Verlet skin (0.4).
+    /// Verlet skin (0.6).
     pub skin: f64,
 }
 
