@@ -262,15 +262,15 @@ fn our_forces_equal_the_brute_force_formulas_to_round_off() {
     let b = brute_force(&r);
     let (f, e) = ours(&r);
     let mut worst = 0.0f64;
-    for i in 0..r.pos.len() {
-        for a in 0..3 {
-            let d = (f[a][i] - b.force[i][a]).abs();
+    for (i, reference) in b.force.iter().enumerate() {
+        for (a, component) in f.iter().enumerate() {
+            let d = (component[i] - reference[a]).abs();
             worst = worst.max(d / (1.0 + b.abs_sum[i]));
             assert!(
                 d <= 1e-12 * (1.0 + b.abs_sum[i]),
                 "particle {i} axis {a}: {} vs {}",
-                f[a][i],
-                b.force[i][a]
+                component[i],
+                reference[a]
             );
         }
     }
@@ -283,8 +283,8 @@ fn compare(label: &str, r: &Reference, b: &Brute, got: &[[f64; 3]], e_inter: f64
     let n = r.pos.len();
     let (mut max_d, mut sum_d2, mut sum_f2, mut max_ratio, mut worst) =
         (0.0f64, 0.0, 0.0, 0.0f64, 0);
-    for i in 0..n {
-        let d = dist(got[i], r.force[i]);
+    for (i, (&mine, &theirs)) in got.iter().zip(&r.force).enumerate() {
+        let d = dist(mine, theirs);
         let tol = b.table_force_bound[i] + 1e-10 * (1.0 + b.abs_sum[i]);
         sum_d2 += d * d;
         sum_f2 += r.force[i].iter().map(|v| v * v).sum::<f64>();
