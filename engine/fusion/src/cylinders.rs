@@ -81,10 +81,6 @@ impl ConservingCylinders {
         })
     }
 
-    pub fn fusion_integral(&self, theta: f64) -> f64 {
-        self.table.integral(theta)
-    }
-
     pub fn contact_angle(&self, dt: f64, tau: f64) -> f64 {
         self.table.angle(dt.max(0.0) / tau)
     }

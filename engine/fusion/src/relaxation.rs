@@ -64,14 +64,6 @@ impl Relaxation {
         self.final_value + (1.0 - self.final_value) * (-self.rate * t).exp()
     }
 
-    /// dx/dt.
-    pub fn slope(&self, t: f64) -> f64 {
-        if t <= 0.0 {
-            return -self.rate * (1.0 - self.final_value);
-        }
-        -self.rate * (1.0 - self.final_value) * (-self.rate * t).exp()
-    }
-
     /// (x(t), dx/dt) with one exponential.
     pub fn value_and_slope(&self, t: f64) -> (f64, f64) {
         if t <= 0.0 {
