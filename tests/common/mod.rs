@@ -13,8 +13,9 @@ use serde_json::Value;
 pub const BIN: &str = env!("CARGO_BIN_EXE_cpdmd");
 
 /// The long job of the issue (progress and a checkpoint per grid row). The issue's 24 x 24 grid
-/// runs in 1.5-3 s here, too short to cancel or kill reliably mid-run, so the grid is 64 x 64.
-pub const LONG_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":64},"lambda_a_tau":{"min":0.1,"max":10.0,"n":64}}"#;
+/// runs in well under a second now, too short to cancel or kill reliably mid-run, so the grid is
+/// 96 x 96 (about 11 s on 2 cores).
+pub const LONG_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":96},"lambda_a_tau":{"min":0.1,"max":10.0,"n":96}}"#;
 /// A small sweep (3 x 3).
 pub const SMALL_SWEEP: &str = r#"{"kind":"fusion.sweep","geometry":"spheres","a0":{"min":0.3,"max":1.0,"n":3},"lambda_a_tau":{"min":0.1,"max":10.0,"n":3}}"#;
 /// A quick job that writes results.json, curve.csv and curve.svg.

@@ -230,8 +230,8 @@ pub fn presets() -> Vec<Preset> {
 
     out.push(preset(
         "sweep-spheres",
-        "tau*/tau of even spheres over a0 in [0.2, 1] x lambda_a tau in [0.05, 20] (96 x 96 grid) under the effective-time protocol: the full map behind Eq. 2.26; about half a minute on 2 cores.",
-        json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.2, "max": 1.0, "n": 96}, "lambda_a_tau": {"min": 0.05, "max": 20.0, "n": 96}}),
+        "tau*/tau of even spheres over a0 in [0.2, 1] x lambda_a tau in [0.05, 20] (160 x 160 grid) under the effective-time protocol: the full map behind Eq. 2.26; 32 s on 2 cores (cpdmd run, dev build).",
+        json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.2, "max": 1.0, "n": 160}, "lambda_a_tau": {"min": 0.05, "max": 20.0, "n": 160}}),
     ));
     out.push(preset(
         "sweep-spheres-small",
