@@ -125,32 +125,138 @@ fn intercellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64
     ([sum(ax), sum(ay), sum(az)], sum(ae))
 }
 
-/// Intracellular force and energy on particle i from the nine others of its cell.
+/// The nine cell mates of particle i in three batches of four lanes (the particle itself and
+/// the two padding lanes carry r² = ∞ and are masked out).
 #[inline(always)]
-fn intracellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+fn for_each_mate_batch<const PERIODIC: bool>(
+    inp: &Inputs,
+    i: usize,
+    mut process: impl FnMut(&[f64; LANES], &[f64; LANES], &[f64; LANES], &[f64; LANES]),
+) {
     let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
     let first = i - i % PARTICLES_PER_CELL;
-    let pot = inp.pot;
-    let (mut sx, mut sy, mut sz, mut se) = (0.0, 0.0, 0.0, 0.0);
-    for j in first..first + PARTICLES_PER_CELL {
-        let dx = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
-        let dy = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
-        let dz = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
-        let r2 = (dx * dx + dy * dy + dz * dz).max(MIN_DISTANCE * MIN_DISTANCE);
-        let inv2 = 1.0 / r2;
-        let s6 = pot.sigma6_intra * inv2 * inv2 * inv2;
-        let s12 = s6 * s6;
-        let r = r2.sqrt();
-        let stretch = (r - pot.cell_diameter).max(0.0);
-        let f = pot.four_eps_intra * (12.0 * s12 - 6.0 * s6) * inv2 - pot.spring * stretch / r;
-        let e = pot.four_eps_intra * (s12 - s6) + 0.5 * pot.spring * stretch * stretch;
-        let (f, e) = if j == i { (0.0, 0.0) } else { (f, e) };
-        sx += f * dx;
-        sy += f * dy;
-        sz += f * dz;
-        se += e;
+    for batch in 0..PARTICLES_PER_CELL.div_ceil(LANES) {
+        let (mut dx, mut dy, mut dz, mut r2) = (
+            [0.0; LANES],
+            [0.0; LANES],
+            [0.0; LANES],
+            [f64::INFINITY; LANES],
+        );
+        for l in 0..LANES {
+            let j = first + batch * LANES + l;
+            if j < first + PARTICLES_PER_CELL && j != i {
+                dx[l] = delta::<PERIODIC>(&inp.bounds, 0, xi - inp.x[j]);
+                dy[l] = delta::<PERIODIC>(&inp.bounds, 1, yi - inp.y[j]);
+                dz[l] = delta::<PERIODIC>(&inp.bounds, 2, zi - inp.z[j]);
+                r2[l] = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
+            }
+        }
+        process(&dx, &dy, &dz, &r2);
     }
-    ([sx, sy, sz], se)
+}
+
+/// Intracellular force and energy on particle i from the nine others of its cell (Eq. 2.1b).
+#[inline(always)]
+fn intracellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+    let pot = inp.pot;
+    let (mut ax, mut ay, mut az, mut ae) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    for_each_mate_batch::<PERIODIC>(inp, i, |dx, dy, dz, r2| {
+        for l in 0..LANES {
+            let mate = r2[l] < f64::INFINITY;
+            let rr = if mate { r2[l] } else { 1.0 };
+            let rr = if rr > MIN_DISTANCE * MIN_DISTANCE {
+                rr
+            } else {
+                MIN_DISTANCE * MIN_DISTANCE
+            };
+            let inv2 = 1.0 / rr;
+            let s6 = pot.sigma6_intra * inv2 * inv2 * inv2;
+            let s12 = s6 * s6;
+            let r = rr.sqrt();
+            let stretch = r - pot.cell_diameter;
+            let stretch = if stretch > 0.0 { stretch } else { 0.0 };
+            let f = pot.four_eps_intra * (12.0 * s12 - 6.0 * s6) * inv2 - pot.spring * stretch / r;
+            let e = pot.four_eps_intra * (s12 - s6) + 0.5 * pot.spring * stretch * stretch;
+            let (f, e) = if mate { (f, e) } else { (0.0, 0.0) };
+            ax[l] += f * dx[l];
+            ay[l] += f * dy[l];
+            az[l] += f * dz[l];
+            ae[l] += e;
+        }
+    });
+    let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+    ([sum(ax), sum(ay), sum(az)], sum(ae))
+}
+
+/// `intracellular` with AVX2 intrinsics: the same operations in the same order per lane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn intracellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let pot = inp.pot;
+    let (inf, one, zero) = (
+        _mm256_set1_pd(f64::INFINITY),
+        _mm256_set1_pd(1.0),
+        _mm256_setzero_pd(),
+    );
+    let min2 = _mm256_set1_pd(MIN_DISTANCE * MIN_DISTANCE);
+    let (sig6, eps4) = (
+        _mm256_set1_pd(pot.sigma6_intra),
+        _mm256_set1_pd(pot.four_eps_intra),
+    );
+    let (twelve, six, half) = (
+        _mm256_set1_pd(12.0),
+        _mm256_set1_pd(6.0),
+        _mm256_set1_pd(0.5),
+    );
+    let (xi_cell, spring) = (
+        _mm256_set1_pd(pot.cell_diameter),
+        _mm256_set1_pd(pot.spring),
+    );
+    let (mut ax, mut ay, mut az, mut ae) = (zero, zero, zero, zero);
+    for_each_mate_batch::<PERIODIC>(inp, i, |dx, dy, dz, r2| {
+        // SAFETY: unaligned loads of four f64 from arrays of four.
+        let (vdx, vdy, vdz, vr2) = unsafe {
+            (
+                _mm256_loadu_pd(dx.as_ptr()),
+                _mm256_loadu_pd(dy.as_ptr()),
+                _mm256_loadu_pd(dz.as_ptr()),
+                _mm256_loadu_pd(r2.as_ptr()),
+            )
+        };
+        let mate = _mm256_cmp_pd::<_CMP_LT_OQ>(vr2, inf);
+        let rr = _mm256_max_pd(_mm256_blendv_pd(one, vr2, mate), min2);
+        let inv2 = _mm256_div_pd(one, rr);
+        let s6 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(sig6, inv2), inv2), inv2);
+        let s12 = _mm256_mul_pd(s6, s6);
+        let r = _mm256_sqrt_pd(rr);
+        let stretch = _mm256_max_pd(_mm256_sub_pd(r, xi_cell), zero);
+        let lj = _mm256_mul_pd(
+            _mm256_mul_pd(
+                eps4,
+                _mm256_sub_pd(_mm256_mul_pd(twelve, s12), _mm256_mul_pd(six, s6)),
+            ),
+            inv2,
+        );
+        let f = _mm256_and_pd(
+            _mm256_sub_pd(lj, _mm256_div_pd(_mm256_mul_pd(spring, stretch), r)),
+            mate,
+        );
+        let e_lj = _mm256_mul_pd(eps4, _mm256_sub_pd(s12, s6));
+        let e_spring = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, spring), stretch), stretch);
+        let e = _mm256_and_pd(_mm256_add_pd(e_lj, e_spring), mate);
+        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, vdx));
+        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, vdy));
+        az = _mm256_add_pd(az, _mm256_mul_pd(f, vdz));
+        ae = _mm256_add_pd(ae, e);
+    });
+    let lanes = |v: __m256d| {
+        let mut a = [0.0; LANES];
+        // SAFETY: an unaligned store of four f64 into an array of four.
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+        (a[0] + a[1]) + (a[2] + a[3])
+    };
+    ([lanes(ax), lanes(ay), lanes(az)], lanes(ae))
 }
 
 /// One chunk: forces of particles `start..start + fx.len()`, returning [inter, intra] energies.
@@ -266,7 +372,7 @@ fn chunk_avx2_kernel<const PERIODIC: bool>(
     let (mut e_inter, mut e_intra) = (0.0, 0.0);
     for k in 0..fx.len() {
         let i = start + k;
-        let (fa, ea) = intracellular::<PERIODIC>(inp, i);
+        let (fa, ea) = intracellular_avx2::<PERIODIC>(inp, i);
         let (fb, eb) = intercellular_avx2::<PERIODIC>(inp, i);
         fx[k] = fa[0] + fb[0];
         fy[k] = fa[1] + fb[1];
