@@ -2,9 +2,9 @@
 //! the intercellular pairs of the Verlet list within r_c.
 //!
 //! Parallel over fixed chunks of particles; each particle sums its own force, so the force loop
-//! writes disjoint memory. The intercellular sum runs over the neighbour list in batches of four
-//! lanes with masks instead of branches, so that it vectorises; lane partial sums are reduced in
-//! a fixed order. Division and square root are exact IEEE operations and no multiply-add is
+//! writes disjoint memory. Both sums — the in-range pairs of the neighbour list and the nine cell
+//! mates — run in batches of four lanes with masks instead of branches; lane partial sums are
+//! reduced in a fixed order. Division and square root are exact IEEE operations and no multiply-add is
 //! contracted, so the AVX2 path (chosen at run time where the CPU has it) and the portable path
 //! give the same bits, on any number of threads. Energies are summed per chunk, then over chunks
 //! in order.
