@@ -259,20 +259,19 @@ fn intracellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
     ([lanes(ax), lanes(ay), lanes(az)], lanes(ae))
 }
 
-/// One chunk: forces of particles `start..start + fx.len()`, returning [inter, intra] energies.
+/// One chunk: forces of particles `start..start + fx.len()` from the per-particle
+/// (intracellular, intercellular) sums, returning [inter, intra] energies.
 #[inline(always)]
-fn chunk_kernel<const PERIODIC: bool>(
-    inp: &Inputs,
+fn chunk_sums(
     start: usize,
     fx: &mut [f64],
     fy: &mut [f64],
     fz: &mut [f64],
+    mut sums: impl FnMut(usize) -> (([f64; 3], f64), ([f64; 3], f64)),
 ) -> [f64; 2] {
     let (mut e_inter, mut e_intra) = (0.0, 0.0);
     for k in 0..fx.len() {
-        let i = start + k;
-        let (fa, ea) = intracellular::<PERIODIC>(inp, i);
-        let (fb, eb) = intercellular::<PERIODIC>(inp, i);
+        let ((fa, ea), (fb, eb)) = sums(start + k);
         fx[k] = fa[0] + fb[0];
         fy[k] = fa[1] + fb[1];
         fz[k] = fa[2] + fb[2];
@@ -290,9 +289,16 @@ fn chunk_portable(
     fz: &mut [f64],
 ) -> [f64; 2] {
     if inp.bounds.periodic.iter().any(|&p| p) {
-        chunk_kernel::<true>(inp, start, fx, fy, fz)
+        chunk_sums(start, fx, fy, fz, |i| {
+            (intracellular::<true>(inp, i), intercellular::<true>(inp, i))
+        })
     } else {
-        chunk_kernel::<false>(inp, start, fx, fy, fz)
+        chunk_sums(start, fx, fy, fz, |i| {
+            (
+                intracellular::<false>(inp, i),
+                intercellular::<false>(inp, i),
+            )
+        })
     }
 }
 
@@ -362,29 +368,6 @@ fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn chunk_avx2_kernel<const PERIODIC: bool>(
-    inp: &Inputs,
-    start: usize,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    fz: &mut [f64],
-) -> [f64; 2] {
-    let (mut e_inter, mut e_intra) = (0.0, 0.0);
-    for k in 0..fx.len() {
-        let i = start + k;
-        let (fa, ea) = intracellular_avx2::<PERIODIC>(inp, i);
-        let (fb, eb) = intercellular_avx2::<PERIODIC>(inp, i);
-        fx[k] = fa[0] + fb[0];
-        fy[k] = fa[1] + fb[1];
-        fz[k] = fa[2] + fb[2];
-        e_intra += 0.5 * ea;
-        e_inter += 0.5 * eb;
-    }
-    [e_inter, e_intra]
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
 fn chunk_avx2(
     inp: &Inputs,
     start: usize,
@@ -393,9 +376,19 @@ fn chunk_avx2(
     fz: &mut [f64],
 ) -> [f64; 2] {
     if inp.bounds.periodic.iter().any(|&p| p) {
-        chunk_avx2_kernel::<true>(inp, start, fx, fy, fz)
+        chunk_sums(start, fx, fy, fz, |i| {
+            (
+                intracellular_avx2::<true>(inp, i),
+                intercellular_avx2::<true>(inp, i),
+            )
+        })
     } else {
-        chunk_avx2_kernel::<false>(inp, start, fx, fy, fz)
+        chunk_sums(start, fx, fy, fz, |i| {
+            (
+                intracellular_avx2::<false>(inp, i),
+                intercellular_avx2::<false>(inp, i),
+            )
+        })
     }
 }
 
