@@ -33,6 +33,13 @@ pub struct Energies {
 
 const LANES: usize = 4;
 
+/// Lane partial sums reduced in one fixed order, shared by every kernel so that all paths give
+/// the same bits.
+#[inline(always)]
+fn sum_lanes(a: [f64; LANES]) -> f64 {
+    (a[0] + a[1]) + (a[2] + a[3])
+}
+
 /// What one chunk's kernel needs.
 struct Inputs<'a> {
     x: &'a [f64],
@@ -121,8 +128,7 @@ fn intercellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64
             ae[l] += e;
         }
     });
-    let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
-    ([sum(ax), sum(ay), sum(az)], sum(ae))
+    ([sum_lanes(ax), sum_lanes(ay), sum_lanes(az)], sum_lanes(ae))
 }
 
 /// The nine cell mates of particle i in three batches of four lanes (the particle itself and
@@ -184,8 +190,7 @@ fn intracellular<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3], f64
             ae[l] += e;
         }
     });
-    let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
-    ([sum(ax), sum(ay), sum(az)], sum(ae))
+    ([sum_lanes(ax), sum_lanes(ay), sum_lanes(az)], sum_lanes(ae))
 }
 
 /// `intracellular` with AVX2 intrinsics: the same operations in the same order per lane.
@@ -254,7 +259,7 @@ fn intracellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
         let mut a = [0.0; LANES];
         // SAFETY: an unaligned store of four f64 into an array of four.
         unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
-        (a[0] + a[1]) + (a[2] + a[3])
+        sum_lanes(a)
     };
     ([lanes(ax), lanes(ay), lanes(az)], lanes(ae))
 }
@@ -361,7 +366,7 @@ fn intercellular_avx2<const PERIODIC: bool>(inp: &Inputs, i: usize) -> ([f64; 3]
         let mut a = [0.0; LANES];
         // SAFETY: an unaligned store of four f64 into an array of four.
         unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
-        (a[0] + a[1]) + (a[2] + a[3])
+        sum_lanes(a)
     };
     ([lanes(ax), lanes(ay), lanes(az)], lanes(ae))
 }

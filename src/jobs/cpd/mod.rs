@@ -68,7 +68,7 @@ pub fn presets() -> Vec<Preset> {
         ),
         preset(
             "cpd-cylinders-S2",
-            "S2 (Table 2.5): two cylinders of R0 = 10.2 and length about 4 R0 (periodic along z, about 1535 cells each), 3000 T.",
+            "S2 (Table 2.5): two cylinders of R0 = 10.2 and length about 4 R0 (periodic along z; the lattice builder gives 1380 cells each where the thesis has 1535), 3000 T.",
             json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
         ),
         preset(
