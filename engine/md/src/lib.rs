@@ -1,0 +1,8 @@
+//! All-atom molecular dynamics of DMPC bilayers in TIP3P water (thesis chapter 3, section 3.2.1):
+//! CHARMM36 terms, Lennard-Jones with a potential switch, smooth PME electrostatics.
+//!
+//! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
+
+pub mod pdb;
+pub mod system;
+pub mod units;
