@@ -4,5 +4,6 @@
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
 pub mod pdb;
+pub mod system_xml;
 pub mod system;
 pub mod units;
