@@ -135,7 +135,12 @@ impl PdbStructure {
                     let mut to = Vec::new();
                     for start in [11, 16, 21, 26] {
                         if !field(line, start..start + 5).is_empty() {
-                            to.push(number(line, start..start + 5, "CONECT partner", line_number)?);
+                            to.push(number(
+                                line,
+                                start..start + 5,
+                                "CONECT partner",
+                                line_number,
+                            )?);
                         }
                     }
                     conect.push((line_number, std::iter::once(from).chain(to).collect()));
@@ -143,8 +148,11 @@ impl PdbStructure {
                 _ => {}
             }
         }
-        let by_serial: HashMap<i64, usize> =
-            atoms.iter().enumerate().map(|(i, a)| (a.serial, i)).collect();
+        let by_serial: HashMap<i64, usize> = atoms
+            .iter()
+            .enumerate()
+            .map(|(i, a)| (a.serial, i))
+            .collect();
         let mut bonds = Vec::new();
         for (line_number, serials) in conect {
             let index = |serial: &i64| {

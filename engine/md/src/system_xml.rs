@@ -215,7 +215,12 @@ pub fn parse_system_xml(text: &str) -> Result<System, SystemXmlError> {
                         k_kj_per_mol_rad2: a.f64("k")?,
                     }),
                     b"Torsion" => {
-                        let atoms = [a.index("p1")?, a.index("p2")?, a.index("p3")?, a.index("p4")?];
+                        let atoms = [
+                            a.index("p1")?,
+                            a.index("p2")?,
+                            a.index("p3")?,
+                            a.index("p4")?,
+                        ];
                         match section {
                             Section::Torsions => state.torsions.push(PeriodicTorsion {
                                 atoms,

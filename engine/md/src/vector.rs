@@ -1,0 +1,50 @@
+//! Small 3-vector helpers on `[f64; 3]`, the layout positions and forces are stored in.
+
+pub type Vec3 = [f64; 3];
+
+#[inline]
+pub fn add(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+#[inline]
+pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline]
+pub fn scale(a: Vec3, s: f64) -> Vec3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+#[inline]
+pub fn dot(a: Vec3, b: Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline]
+pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline]
+pub fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// 3 × 3 tensors (the virial), row-major.
+pub type Tensor3 = [[f64; 3]; 3];
+
+/// a += b for tensors.
+#[inline]
+pub fn add_tensor(a: &mut Tensor3, b: &Tensor3) {
+    for (row_a, row_b) in a.iter_mut().zip(b) {
+        for (x, y) in row_a.iter_mut().zip(row_b) {
+            *x += y;
+        }
+    }
+}
