@@ -3,7 +3,11 @@
 //!
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
+pub mod bonded;
+pub mod nonbonded;
+pub mod pairlist;
 pub mod pdb;
-pub mod system_xml;
 pub mod system;
+pub mod system_xml;
 pub mod units;
+pub mod vector;
