@@ -4,9 +4,11 @@
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
 pub mod bonded;
+pub mod ewald;
 pub mod nonbonded;
 pub mod pairlist;
 pub mod pdb;
+pub mod pme;
 pub mod system;
 pub mod system_xml;
 pub mod units;

@@ -1,0 +1,290 @@
+//! The whole force field on one configuration: every term's energy, the total forces and the
+//! virial, by force group so that multiple time stepping can evaluate the groups at different
+//! intervals.
+//!
+//! Groups (the thesis scheme of section 3.2.1 evaluates them every 1, 2 and 4 fs):
+//! - [`ForceGroup::Bonded`]: bonds, Urey–Bradley, angles, dihedrals, impropers;
+//! - [`ForceGroup::ShortRange`]: cutoff Lennard-Jones, real-space Coulomb, 1-4 pairs;
+//! - [`ForceGroup::LongRange`]: PME reciprocal sum, self energy and the excluded-pair correction
+//!   (the smooth, slowly varying part of the electrostatics).
+//!
+//! A system without charges gets no PME at all.
+
+use serde::Serialize;
+
+use crate::bonded;
+use crate::nonbonded::{self, CutoffPairs, CutoffSettings, LennardJonesSwitch};
+use crate::pairlist::{ExclusionTable, PairList};
+use crate::pme::{self, PmeSettings, ReciprocalPme};
+use crate::system::System;
+use crate::vector::{Tensor3, Vec3, add_tensor};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Electrostatics {
+    /// Smooth PME with the real-space part truncated at the cutoff.
+    Pme {
+        /// Grid points per axis.
+        grid: [usize; 3],
+        /// B-spline order (4 or 5 usual).
+        order: usize,
+        /// erfc(α r_c) = tolerance fixes α (NAMD's PMETolerance convention).
+        ewald_tolerance: f64,
+    },
+    /// No electrostatics (uncharged systems).
+    None,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceSettings {
+    pub cutoff_nm: f64,
+    pub switch: LennardJonesSwitch,
+    /// Verlet buffer of the pair list, nm.
+    pub pair_buffer_nm: f64,
+    pub electrostatics: Electrostatics,
+}
+
+impl ForceSettings {
+    /// The thesis's settings (section 3.2.1): 12 Å cutoff, switch from 10 Å, PME with ~1 Å grid
+    /// spacing, order 4, tolerance 1e-6.
+    pub fn thesis(box_nm: Vec3) -> Self {
+        Self {
+            cutoff_nm: 1.2,
+            switch: LennardJonesSwitch::Potential { switch_nm: 1.0 },
+            pair_buffer_nm: 0.1,
+            electrostatics: Electrostatics::Pme {
+                grid: pme::grid_for_spacing(box_nm, 0.1),
+                order: 4,
+                ewald_tolerance: 1e-6,
+            },
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForceGroup {
+    Bonded,
+    ShortRange,
+    LongRange,
+}
+
+impl ForceGroup {
+    pub const ALL: [ForceGroup; 3] = [Self::Bonded, Self::ShortRange, Self::LongRange];
+}
+
+/// Energy of every term, kJ/mol. Terms of groups not evaluated are zero.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct EnergyTerms {
+    pub bond: f64,
+    pub urey_bradley: f64,
+    pub angle: f64,
+    pub dihedral: f64,
+    pub improper: f64,
+    pub lennard_jones: f64,
+    pub lennard_jones_14: f64,
+    pub coulomb_real_space: f64,
+    pub coulomb_14: f64,
+    pub coulomb_exclusion_correction: f64,
+    pub coulomb_reciprocal_sum: f64,
+    pub coulomb_self: f64,
+}
+
+impl EnergyTerms {
+    /// OpenMM's `coulomb_direct` group: real space + exclusion correction + 1-4 Coulomb.
+    pub fn coulomb_direct(&self) -> f64 {
+        self.coulomb_real_space + self.coulomb_exclusion_correction + self.coulomb_14
+    }
+
+    /// OpenMM's `coulomb_reciprocal` group: reciprocal sum + self energy.
+    pub fn coulomb_reciprocal(&self) -> f64 {
+        self.coulomb_reciprocal_sum + self.coulomb_self
+    }
+
+    pub fn total(&self) -> f64 {
+        self.named().iter().map(|(_, e)| e).sum()
+    }
+
+    /// Every term with its name, in a fixed order.
+    pub fn named(&self) -> [(&'static str, f64); 12] {
+        [
+            ("bond", self.bond),
+            ("urey_bradley", self.urey_bradley),
+            ("angle", self.angle),
+            ("dihedral", self.dihedral),
+            ("improper", self.improper),
+            ("lennard_jones", self.lennard_jones),
+            ("lennard_jones_14", self.lennard_jones_14),
+            ("coulomb_real_space", self.coulomb_real_space),
+            ("coulomb_14", self.coulomb_14),
+            (
+                "coulomb_exclusion_correction",
+                self.coulomb_exclusion_correction,
+            ),
+            ("coulomb_reciprocal_sum", self.coulomb_reciprocal_sum),
+            ("coulomb_self", self.coulomb_self),
+        ]
+    }
+}
+
+/// Forces (kJ/mol/nm), virial (kJ/mol) and energies of one evaluation.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    pub energies: EnergyTerms,
+    pub forces: Vec<Vec3>,
+    pub virial: Tensor3,
+}
+
+impl Evaluation {
+    pub fn new(n_atoms: usize) -> Self {
+        Self {
+            energies: EnergyTerms::default(),
+            forces: vec![[0.0; 3]; n_atoms],
+            virial: [[0.0; 3]; 3],
+        }
+    }
+
+    fn clear(&mut self) {
+        self.energies = EnergyTerms::default();
+        self.forces.iter_mut().for_each(|f| *f = [0.0; 3]);
+        self.virial = [[0.0; 3]; 3];
+    }
+}
+
+/// The parameterised system with its pair list, PME grids and scratch space.
+pub struct ForceEvaluator {
+    pub system: System,
+    pub settings: ForceSettings,
+    exclusions: ExclusionTable,
+    pair_list: Option<PairList>,
+    pairs: CutoffPairs,
+    pme: Option<ReciprocalPme>,
+    alpha_per_nm: f64,
+    pair_list_builds: usize,
+}
+
+impl ForceEvaluator {
+    pub fn new(system: System, settings: ForceSettings) -> Result<Self, String> {
+        let n = system.n_atoms();
+        let charged = system.charges_e.iter().any(|&q| q != 0.0);
+        let (pme, alpha_per_nm) = match settings.electrostatics {
+            Electrostatics::Pme {
+                grid,
+                order,
+                ewald_tolerance,
+            } if charged => {
+                if !(ewald_tolerance > 0.0 && ewald_tolerance < 1.0) {
+                    return Err(format!(
+                        "Ewald tolerance {ewald_tolerance} must lie in (0, 1)"
+                    ));
+                }
+                let alpha = pme::ewald_alpha_per_nm(settings.cutoff_nm, ewald_tolerance);
+                let pme = ReciprocalPme::new(
+                    system.box_nm,
+                    PmeSettings {
+                        grid,
+                        order,
+                        alpha_per_nm: alpha,
+                    },
+                )?;
+                (Some(pme), alpha)
+            }
+            Electrostatics::None if charged => {
+                return Err("the system is charged: electrostatics must be PME".into());
+            }
+            _ => (None, 0.0),
+        };
+        if let LennardJonesSwitch::Potential { switch_nm } | LennardJonesSwitch::Namd { switch_nm } =
+            settings.switch
+            && !(switch_nm > 0.0 && switch_nm < settings.cutoff_nm)
+        {
+            return Err(format!(
+                "switch distance {switch_nm} nm must lie between 0 and the cutoff {} nm",
+                settings.cutoff_nm
+            ));
+        }
+        let cutoff = CutoffSettings {
+            cutoff_nm: settings.cutoff_nm,
+            switch: settings.switch,
+            ewald_alpha_per_nm: alpha_per_nm,
+        };
+        Ok(Self {
+            exclusions: ExclusionTable::new(n, &system.exclusions),
+            pairs: CutoffPairs::new(cutoff, n),
+            system,
+            settings,
+            pair_list: None,
+            pme,
+            alpha_per_nm,
+            pair_list_builds: 0,
+        })
+    }
+
+    pub fn ewald_alpha_per_nm(&self) -> f64 {
+        self.alpha_per_nm
+    }
+
+    /// How many times the pair list has been built.
+    pub fn pair_list_builds(&self) -> usize {
+        self.pair_list_builds
+    }
+
+    /// Evaluates the given groups into `out` (cleared first).
+    pub fn evaluate(
+        &mut self,
+        positions: &[Vec3],
+        groups: &[ForceGroup],
+        out: &mut Evaluation,
+    ) -> Result<(), String> {
+        out.clear();
+        let s = &self.system;
+        let e = &mut out.energies;
+        let (f, w) = (&mut out.forces[..], &mut out.virial);
+        if groups.contains(&ForceGroup::Bonded) {
+            e.bond = bonded::harmonic_bonds(&s.bonds, positions, f, w);
+            e.urey_bradley = bonded::harmonic_bonds(&s.urey_bradley, positions, f, w);
+            e.angle = bonded::harmonic_angles(&s.angles, positions, f, w);
+            e.dihedral = bonded::periodic_torsions(&s.torsions, positions, f, w);
+            e.improper = bonded::harmonic_impropers(&s.impropers, positions, f, w);
+        }
+        if groups.contains(&ForceGroup::ShortRange) {
+            let stale = self
+                .pair_list
+                .as_ref()
+                .is_none_or(|list| list.needs_rebuild(positions));
+            if stale {
+                self.pair_list = Some(PairList::build(
+                    positions,
+                    s.box_nm,
+                    self.settings.cutoff_nm,
+                    self.settings.pair_buffer_nm,
+                    &self.exclusions,
+                )?);
+                self.pair_list_builds += 1;
+            }
+            let list = self.pair_list.as_ref().expect("pair list just built");
+            let pair = self.pairs.compute(list, s, positions, f, w);
+            e.lennard_jones = pair.lennard_jones;
+            e.coulomb_real_space = pair.coulomb_real_space;
+            let p14 = nonbonded::pairs14(&s.pairs14, positions, f, w);
+            e.lennard_jones_14 = p14.lennard_jones;
+            e.coulomb_14 = p14.coulomb;
+        }
+        if groups.contains(&ForceGroup::LongRange)
+            && let Some(pme) = self.pme.as_mut()
+        {
+            let mut recip_virial = [[0.0; 3]; 3];
+            e.coulomb_reciprocal_sum = pme.compute(positions, &s.charges_e, f, &mut recip_virial);
+            add_tensor(w, &recip_virial);
+            e.coulomb_self = pme::self_energy_kj(&s.charges_e, self.alpha_per_nm);
+            e.coulomb_exclusion_correction = nonbonded::exclusion_correction(
+                &s.exclusions,
+                self.alpha_per_nm,
+                &s.charges_e,
+                positions,
+                s.box_nm,
+                f,
+                w,
+            );
+        }
+        Ok(())
+    }
+}
