@@ -16,7 +16,7 @@
 
 use crate::forces::{Energies, ForceField};
 use crate::neighbor::{CHUNK, VerletList};
-use crate::noise::NoiseStream;
+use counter_noise::NoiseStream;
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
 use crate::system::ParticleState;

@@ -11,7 +11,6 @@
 pub mod forces;
 pub mod integrator;
 pub mod neighbor;
-pub mod noise;
 pub mod params;
 pub mod potential;
 pub mod scene;

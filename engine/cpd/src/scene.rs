@@ -32,7 +32,7 @@ fn cell_template() -> [[f64; 3]; PARTICLES_PER_CELL] {
 
 /// A uniformly random rotation matrix from a counter-based stream (unit quaternion).
 fn random_rotation(seed: u64, cell: u64) -> [[f64; 3]; 3] {
-    let mut stream = crate::noise::NoiseStream::new(seed, cell, u64::MAX);
+    let mut stream = counter_noise::NoiseStream::new(seed, cell, u64::MAX);
     let q: [f64; 4] = loop {
         let v: [f64; 4] = std::array::from_fn(|_| {
             let u = stream.try_next_u64().unwrap_or_default();
