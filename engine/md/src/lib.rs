@@ -4,6 +4,7 @@
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
 pub mod bonded;
+pub mod evaluator;
 pub mod ewald;
 pub mod nonbonded;
 pub mod pairlist;
