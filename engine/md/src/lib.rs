@@ -6,6 +6,7 @@
 pub mod bonded;
 pub mod evaluator;
 pub mod ewald;
+pub mod forcefield;
 pub mod nonbonded;
 pub mod pairlist;
 pub mod pdb;
