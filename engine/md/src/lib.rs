@@ -11,6 +11,7 @@ pub mod nonbonded;
 pub mod pairlist;
 pub mod pdb;
 pub mod pme;
+pub mod structures;
 pub mod system;
 pub mod system_xml;
 pub mod units;
