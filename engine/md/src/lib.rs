@@ -8,6 +8,7 @@ pub mod evaluator;
 pub mod ewald;
 pub mod forcefield;
 pub mod nonbonded;
+pub mod npy;
 pub mod pairlist;
 pub mod pdb;
 pub mod pme;
