@@ -44,19 +44,23 @@ fn error(message: impl Into<String>) -> SystemXmlError {
     SystemXmlError(message.into())
 }
 
-/// Reads a System XML file; a name ending in `.gz` is decompressed.
+/// Reads a System XML file, plain or gzip-compressed.
 pub fn read_system_xml(path: &Path) -> Result<System, SystemXmlError> {
     let bytes = std::fs::read(path).map_err(|e| error(format!("{}: {e}", path.display())))?;
-    let text = if path.extension().is_some_and(|e| e == "gz") {
+    parse_system_xml_bytes(&bytes)
+}
+
+/// Parses System XML bytes, decompressing them first when they start with the gzip magic.
+pub fn parse_system_xml_bytes(bytes: &[u8]) -> Result<System, SystemXmlError> {
+    if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut text = String::new();
-        flate2::read::GzDecoder::new(&bytes[..])
+        flate2::read::GzDecoder::new(bytes)
             .read_to_string(&mut text)
-            .map_err(|e| error(format!("{}: {e}", path.display())))?;
-        text
+            .map_err(|e| error(format!("gzip: {e}")))?;
+        parse_system_xml(&text)
     } else {
-        String::from_utf8(bytes).map_err(|e| error(format!("{}: {e}", path.display())))?
-    };
-    parse_system_xml(&text)
+        parse_system_xml(std::str::from_utf8(bytes).map_err(|e| error(format!("not UTF-8: {e}")))?)
+    }
 }
 
 /// The force being read, and what its child elements mean.
