@@ -71,6 +71,9 @@ struct ServeArgs {
     /// Largest request body, in bytes.
     #[arg(long, env = "CPDMD_MAX_BODY_BYTES", default_value = "1048576", value_parser = parse_count)]
     max_body_bytes: usize,
+    /// Largest uploaded structure (body of POST /api/structures), in bytes.
+    #[arg(long, env = "CPDMD_MAX_STRUCTURE_BYTES", default_value = "67108864", value_parser = parse_count)]
+    max_structure_bytes: usize,
     #[command(flatten)]
     limits: LimitArgs,
 }
@@ -83,6 +86,9 @@ struct RunArgs {
     /// resumes from the checkpoint a kind saved there.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Data directory whose `structures/` holds the uploaded structures a spec names.
+    #[arg(long, env = "CPDMD_DATA", default_value = "./var")]
+    data: PathBuf,
     #[command(flatten)]
     limits: LimitArgs,
 }
@@ -190,6 +196,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         queue: queue.clone(),
         limits: args.limits.limits(),
         max_body_bytes: args.max_body_bytes,
+        max_structure_bytes: args.max_structure_bytes,
         token: token.map(Arc::from),
         workers: args.workers as usize,
         openapi: Arc::new(api::openapi::document(&registry)),
@@ -261,7 +268,14 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         PathBuf::from(format!("run-{kind}-{secs}"))
     });
     let pool = args.limits.compute_pool()?;
-    let summary = jobs::run_local(&registry, &args.limits.limits(), &spec, &out, &pool)?;
+    let summary = jobs::run_local(
+        &registry,
+        &args.limits.limits(),
+        &spec,
+        &out,
+        &args.data,
+        &pool,
+    )?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
 }

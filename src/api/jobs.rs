@@ -68,6 +68,8 @@ pub async fn submit_job(
     let job = blocking(move || {
         let spec: serde_json::Value =
             serde_json::from_slice(&body).map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+        // Before the kind's validation, so that a missing upload is named for every kind.
+        super::structures::check_references(&st.store, &spec)?;
         let kind = st.registry.validate(&spec, &st.limits)?;
         let id = uuid::Uuid::new_v4().to_string();
         Ok(st.store.insert_job(&id, kind.name, &spec)?)

@@ -7,6 +7,7 @@ pub mod catalog;
 pub mod error;
 pub mod jobs;
 pub mod openapi;
+pub mod structures;
 pub mod views;
 pub mod web;
 
@@ -35,6 +36,9 @@ pub struct AppState {
     pub queue: Arc<Queue>,
     pub limits: Limits,
     pub max_body_bytes: usize,
+    /// Largest body of `POST /api/structures` (its own limit; the other routes keep
+    /// `max_body_bytes`).
+    pub max_structure_bytes: usize,
     /// When set, POST and DELETE need `Authorization: Bearer <token>`.
     pub token: Option<Arc<str>>,
     pub workers: usize,
@@ -53,6 +57,7 @@ where
 
 pub fn router(state: AppState) -> Router {
     let max_body = state.max_body_bytes;
+    let max_structure = state.max_structure_bytes;
     Router::new()
         .route("/api/health", get(catalog::health))
         .route("/api/kinds", get(catalog::list_kinds))
@@ -67,6 +72,20 @@ pub fn router(state: AppState) -> Router {
         .route("/api/jobs/{id}/cancel", post(jobs::cancel_job))
         .route("/api/jobs/{id}/artifacts", get(jobs::list_artifacts))
         .route("/api/jobs/{id}/artifacts/{name}", get(jobs::get_artifact))
+        .route(
+            "/api/structures",
+            post(structures::upload_structure)
+                .layer(DefaultBodyLimit::max(max_structure))
+                .get(structures::list_structures),
+        )
+        .route(
+            "/api/structures/{id}",
+            get(structures::get_structure).delete(structures::delete_structure),
+        )
+        .route(
+            "/api/structures/{id}/file",
+            get(structures::get_structure_file),
+        )
         .route("/", get(web::index))
         .route("/index.html", get(web::index))
         .route("/app.js", get(web::app_js))
@@ -184,6 +203,7 @@ mod tests {
                 max_job_size: 10,
             },
             max_body_bytes: 200,
+            max_structure_bytes: 1000,
             token: token.map(Arc::from),
             workers: 1,
         })

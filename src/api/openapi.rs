@@ -9,6 +9,7 @@ use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 
 use super::AppState;
 use super::error::Problem;
+use super::structures::{StructureFormatName, StructurePage, StructureView};
 use super::views::{
     ArtifactList, ArtifactView, Health, JobPage, JobSpec, JobStatus, JobView, KindView, PresetView,
 };
@@ -45,14 +46,20 @@ impl utoipa::Modify for BearerAuth {
         super::catalog::list_presets,
         super::catalog::get_preset,
         super::catalog::health,
+        super::structures::upload_structure,
+        super::structures::list_structures,
+        super::structures::get_structure,
+        super::structures::get_structure_file,
+        super::structures::delete_structure,
     ),
     components(schemas(
         JobSpec, JobView, JobStatus, JobPage, ArtifactView, ArtifactList, KindView, PresetView,
-        Health, Problem
+        Health, Problem, StructureView, StructurePage, StructureFormatName
     )),
     modifiers(&BearerAuth),
     tags((name = "jobs", description = "Submit and follow jobs"),
-         (name = "catalog", description = "Job kinds, presets, health"))
+         (name = "catalog", description = "Job kinds, presets, health"),
+         (name = "structures", description = "Uploaded structures (PDB, OpenMM System XML) for MD jobs"))
 )]
 struct ApiDoc;
 
@@ -238,6 +245,9 @@ mod tests {
             "/api/presets",
             "/api/presets/{name}",
             "/api/health",
+            "/api/structures",
+            "/api/structures/{id}",
+            "/api/structures/{id}/file",
         ] {
             assert!(paths.contains_key(p), "missing {p}");
         }

@@ -11,8 +11,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::jobs::kind::JobError;
 use crate::store::Store;
 use crate::store::files::{is_valid_artifact_name, write_atomic};
+use crate::store::structures::{canonical_structure_id, find_structure_file};
+
+pub use crate::store::structures::StructureFormat;
 
 /// File name of the checkpoint inside a job directory. Artifact names cannot start with a dot.
 pub const CHECKPOINT_FILE: &str = ".checkpoint";
@@ -103,6 +107,8 @@ pub struct JobContext {
     state: Arc<RunState>,
     sink: Sink,
     artifacts: Vec<String>,
+    /// `cpdmd run`: the data directory whose `structures/` holds uploaded structures.
+    data_dir: Option<PathBuf>,
 }
 
 const PRINT_EVERY: Duration = Duration::from_millis(250);
@@ -118,6 +124,7 @@ impl JobContext {
             state,
             sink: Sink::Store { store },
             artifacts: Vec::new(),
+            data_dir: None,
         }
     }
 
@@ -131,6 +138,60 @@ impl JobContext {
                 last_print: Mutex::new(None),
             },
             artifacts: Vec::new(),
+            data_dir: None,
+        }
+    }
+
+    /// For `cpdmd run`: where [`JobContext::structure_file`] finds uploaded structures
+    /// (`<data>/structures/`). A server context uses its store's data directory.
+    pub fn with_data_dir(mut self, data_dir: PathBuf) -> Self {
+        self.data_dir = Some(data_dir);
+        self
+    }
+
+    /// The file and format of the uploaded structure `id` (what a spec names as
+    /// `{"upload": "<id>"}`). Fails with a message naming the id when it is not a UUID or no
+    /// such structure exists (it may have been deleted since the job was submitted).
+    #[allow(dead_code)] // part of the API offered to job kinds (md.run, md.energy)
+    pub fn structure_file(&self, id: &str) -> Result<(PathBuf, StructureFormat), JobError> {
+        let Some(canonical) = canonical_structure_id(id) else {
+            return Err(JobError::Failed(format!(
+                "structure id {id:?} is not a UUID (use the id POST /api/structures returned)"
+            )));
+        };
+        match &self.sink {
+            Sink::Store { store } => {
+                let record = store.get_structure(&canonical).map_err(|e| {
+                    JobError::Failed(format!("looking up structure {canonical}: {e}"))
+                })?;
+                let Some(record) = record else {
+                    return Err(JobError::Failed(format!(
+                        "no uploaded structure with id {canonical} (it may have been deleted)"
+                    )));
+                };
+                let path = store.structure_path(&record);
+                if !path.is_file() {
+                    return Err(JobError::Failed(format!(
+                        "the file of structure {canonical} is missing: {}",
+                        path.display()
+                    )));
+                }
+                Ok((path, record.format))
+            }
+            Sink::Terminal { .. } => {
+                let Some(data) = &self.data_dir else {
+                    return Err(JobError::Failed(format!(
+                        "no uploaded structure with id {canonical}: this run has no data directory"
+                    )));
+                };
+                find_structure_file(data, &canonical).ok_or_else(|| {
+                    JobError::Failed(format!(
+                        "no uploaded structure with id {canonical} in {} (set --data or \
+                         CPDMD_DATA to the data directory of the server it was uploaded to)",
+                        crate::store::structures::structures_dir(data).display()
+                    ))
+                })
+            }
         }
     }
 
@@ -274,6 +335,40 @@ mod tests {
         assert!(!ctx.is_cancelled());
         state.cancel();
         assert!(ctx.is_cancelled());
+    }
+
+    #[test]
+    fn structures_are_resolved_by_id() {
+        use crate::store::structures::new_structure_record;
+        let data = tempfile::tempdir().unwrap();
+        let store = Arc::new(Store::open(data.path()).unwrap());
+        let record = new_structure_record(StructureFormat::Pdb, None, b"ATOM", Some(1), None);
+        store.add_structure(&record, b"ATOM").unwrap();
+        let expected = (
+            data.path().join(format!("structures/{}.pdb", record.id)),
+            StructureFormat::Pdb,
+        );
+        let state = Arc::new(RunState::default());
+        let server = JobContext::for_store("j", data.path().join("jobs/j"), state.clone(), store);
+        assert_eq!(server.structure_file(&record.id).unwrap(), expected);
+        let out = tempfile::tempdir().unwrap();
+        let local = JobContext::for_terminal("run", out.path().to_path_buf(), state.clone());
+        assert!(local.structure_file(&record.id).is_err());
+        let local = local.with_data_dir(data.path().to_path_buf());
+        assert_eq!(
+            local.structure_file(&record.id.to_uppercase()).unwrap(),
+            expected
+        );
+        for ctx in [&server, &local] {
+            let missing = uuid::Uuid::new_v4().to_string();
+            let err = ctx.structure_file(&missing).unwrap_err().to_string();
+            assert!(
+                err.contains("no uploaded structure") && err.contains(&missing),
+                "{err}"
+            );
+            let err = ctx.structure_file("../../etc/passwd").unwrap_err();
+            assert!(err.to_string().contains("not a UUID"), "{err}");
+        }
     }
 
     #[test]

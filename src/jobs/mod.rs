@@ -17,7 +17,8 @@ use kind::{JobError, Limits};
 use registry::{Registry, SpecError};
 
 /// Runs one job without a server (`cpdmd run`): validates `spec`, runs it on `pool` and writes
-/// its artifacts into `out`. Progress goes to stderr. Returns the summary.
+/// its artifacts into `out`. Progress goes to stderr. Returns the summary. Uploaded structures
+/// the spec names (`{"upload": "<id>"}`) are looked up in `<data>/structures/`.
 ///
 /// Running again with the same `out` resumes from the checkpoint the kind saved there.
 pub fn run_local(
@@ -25,8 +26,18 @@ pub fn run_local(
     limits: &Limits,
     spec: &serde_json::Value,
     out: &Path,
+    data: &Path,
     pool: &rayon::ThreadPool,
 ) -> anyhow::Result<serde_json::Value> {
+    for (path, id) in crate::store::structures::referenced_structures(spec) {
+        if crate::store::structures::find_structure_file(data, &id).is_none() {
+            anyhow::bail!(
+                "invalid job spec: field `{path}`: no uploaded structure with id {id:?} in {} \
+                 (set --data or CPDMD_DATA to the data directory it was uploaded to)",
+                crate::store::structures::structures_dir(data).display()
+            );
+        }
+    }
     let kind = match registry.validate(spec, limits) {
         Ok(kind) => kind,
         Err(SpecError::Invalid(e)) => {
@@ -36,7 +47,8 @@ pub fn run_local(
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let state = Arc::new(RunState::default());
-    let mut ctx = JobContext::for_terminal("run", out.to_path_buf(), state);
+    let mut ctx =
+        JobContext::for_terminal("run", out.to_path_buf(), state).with_data_dir(data.to_path_buf());
     eprintln!("running {} into {}", kind.name, out.display());
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         pool.install(|| (kind.run)(spec, &mut ctx))

@@ -6,6 +6,7 @@
 //! the async executor directly.
 
 pub mod files;
+pub mod structures;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -17,7 +18,10 @@ use rusqlite_migration::{M, Migrations};
 
 /// The numbered migrations, applied in order at start.
 fn migrations() -> Migrations<'static> {
-    Migrations::new(vec![M::up(include_str!("../../migrations/0001_jobs.sql"))])
+    Migrations::new(vec![
+        M::up(include_str!("../../migrations/0001_jobs.sql")),
+        M::up(include_str!("../../migrations/0002_structures.sql")),
+    ])
 }
 
 /// Milliseconds since the Unix epoch.
