@@ -4,9 +4,12 @@
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
 pub mod bonded;
+pub mod constraints;
 pub mod evaluator;
 pub mod ewald;
 pub mod forcefield;
+pub mod integrator;
+pub mod minimize;
 pub mod nonbonded;
 pub mod npy;
 pub mod pairlist;
@@ -17,3 +20,4 @@ pub mod system;
 pub mod system_xml;
 pub mod units;
 pub mod vector;
+pub mod velocities;

@@ -1,0 +1,537 @@
+//! Time integration: velocity Verlet (NVE) and Langevin dynamics in the BAOAB splitting (NVT),
+//! with holonomic constraints and impulse multiple time stepping (MTS).
+//!
+//! **Impulse MTS** (Verlet-I / r-RESPA, as NAMD's `nonbondedFreq` and `fullElectFrequency`): a
+//! force group evaluated every k steps is applied as an impulse of weight k at the steps where it
+//! is evaluated, so every velocity kick of a step of length dt uses
+//! F_eff(x_n) = F_bonded + [n mod k_s = 0] k_s F_short + [n mod k_l = 0] k_l F_long.
+//! The thesis scheme (section 3.2.1) is dt = 1 fs, k_s = 2, k_l = 4; plain dynamics has k = 1.
+//!
+//! **Velocity Verlet** (NVE), one step from (x_n, v_n) with a = F_eff(x_n)/m: v += a dt/2 →
+//! x += v dt (positions constrained, the correction folded into v) → forces at x_{n+1} →
+//! v += a dt/2 → velocities constrained (RATTLE/SETTLE). Velocities are full-step velocities.
+//!
+//! **Langevin** (NVT) is OpenMM's `LangevinMiddleIntegrator` (the BAOAB splitting of Leimkuhler &
+//! Matthews 2013 in leapfrog form, Zhang et al. 2019), the peer this engine is compared with:
+//! v += a dt, velocities constrained → x' = x + v dt/2 → O: v ← e^{−γ dt} v +
+//! √((1 − e^{−2γ dt}) k_B T/m) ξ → x' += v dt/2 → x' constrained → v = (x' − x)/dt. Velocities
+//! are those of the half steps, and the kinetic energy from them samples k_B T/2 per degree of
+//! freedom without the O(dt²) deficit of full-step BAOAB velocities (1–2 % at 2 fs in water,
+//! measured). The Gaussian ξ of atom i at step n is a pure function of (seed, i, n)
+//! (counter-based), so a trajectory is bitwise the same on any number of threads and after a
+//! resume from a checkpoint.
+//!
+//! Centre-of-mass motion is removed every `remove_com_every` steps. Every step checks for a
+//! blow-up: a non-finite or excessive force or a displacement beyond 0.1 nm ends the run with the
+//! step, atom, force group and value.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::constraints::{ConstraintError, Constraints};
+use crate::evaluator::{EnergyTerms, Evaluation, ForceEvaluator, ForceGroup};
+use crate::units::BOLTZMANN_KJ_PER_MOL_K;
+use crate::vector::{Tensor3, Vec3, add_tensor};
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Thermostat {
+    /// Constant energy (velocity Verlet).
+    None,
+    /// Langevin dynamics, BAOAB splitting.
+    Langevin {
+        temperature_k: f64,
+        friction_per_ps: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IntegratorSettings {
+    pub dt_ps: f64,
+    pub thermostat: Thermostat,
+    /// Short-range forces every this many steps (impulse MTS; 1 = every step).
+    pub short_range_every: u64,
+    /// Long-range (PME) forces every this many steps; a multiple of `short_range_every`.
+    pub long_range_every: u64,
+    /// Remove centre-of-mass motion every this many steps (0 = never).
+    pub remove_com_every: u64,
+    pub seed: u64,
+}
+
+/// Why a run stopped early.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlowUp {
+    pub step: u64,
+    pub atom: usize,
+    pub cause: String,
+}
+
+impl std::fmt::Display for BlowUp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "step {}: atom {}: {}", self.step, self.atom, self.cause)
+    }
+}
+
+impl std::error::Error for BlowUp {}
+
+/// Largest force accepted, kJ/mol/nm: 100 times the largest force on any atom of a minimised
+/// bilayer (about 1e4). Beyond it the step is surely unstable.
+pub const MAX_FORCE_KJ_PER_MOL_NM: f64 = 1e6;
+/// Largest displacement of an atom in one step, nm.
+pub const MAX_STEP_DISPLACEMENT_NM: f64 = 0.1;
+
+/// Positions, velocities and the step counter: everything a checkpoint needs (the noise is a
+/// function of the seed and step, and forces are recomputed bitwise-identically on resume).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DynamicsState {
+    pub step: u64,
+    pub positions_nm: Vec<Vec3>,
+    pub velocities_nm_per_ps: Vec<Vec3>,
+}
+
+/// Instantaneous observables at a full step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Observables {
+    pub step: u64,
+    pub time_ps: f64,
+    pub potential_kj: f64,
+    pub kinetic_kj: f64,
+    pub temperature_k: f64,
+    /// Pressure tensor (kinetic + virial of every term, PME and constraints included), bar.
+    pub pressure_bar: Tensor3,
+    pub energies: EnergyTerms,
+}
+
+/// kJ/mol/nm³ in bar.
+pub const BAR_PER_KJ_MOL_NM3: f64 = 16.605_390_671_738_466;
+
+pub struct Dynamics {
+    pub evaluator: ForceEvaluator,
+    pub constraints: Constraints,
+    pub settings: IntegratorSettings,
+    pub state: DynamicsState,
+    inverse_masses: Vec<f64>,
+    groups: [Evaluation; 3],
+    reference: Vec<Vec3>,
+    constraint_virial: Tensor3,
+    degrees_of_freedom: usize,
+}
+
+impl Dynamics {
+    /// Starts a new run: the state's positions and velocities are made to satisfy the
+    /// constraints, then the forces of step `state.step` are evaluated.
+    pub fn start(
+        evaluator: ForceEvaluator,
+        constraints: Constraints,
+        settings: IntegratorSettings,
+        mut state: DynamicsState,
+    ) -> Result<Self, String> {
+        let reference = state.positions_nm.clone();
+        constraints
+            .apply_positions(
+                &reference,
+                &mut state.positions_nm,
+                None,
+                settings.dt_ps,
+                None,
+            )
+            .map_err(|e| e.to_string())?;
+        constraints
+            .apply_velocities(
+                &state.positions_nm,
+                &mut state.velocities_nm_per_ps,
+                settings.dt_ps,
+                None,
+            )
+            .map_err(|e| e.to_string())?;
+        Self::resume(evaluator, constraints, settings, state)
+    }
+
+    /// Continues from a state exactly as saved (a checkpoint): nothing in it is changed, and the
+    /// forces of step `state.step` are recomputed, bitwise the same as before the stop.
+    pub fn resume(
+        evaluator: ForceEvaluator,
+        constraints: Constraints,
+        settings: IntegratorSettings,
+        state: DynamicsState,
+    ) -> Result<Self, String> {
+        let n = evaluator.system.n_atoms();
+        if state.positions_nm.len() != n || state.velocities_nm_per_ps.len() != n {
+            return Err(format!(
+                "state has {} positions and {} velocities for {n} atoms",
+                state.positions_nm.len(),
+                state.velocities_nm_per_ps.len()
+            ));
+        }
+        if !(settings.dt_ps > 0.0 && settings.dt_ps.is_finite()) {
+            return Err(format!("time step {} ps must be positive", settings.dt_ps));
+        }
+        if settings.short_range_every == 0
+            || settings.long_range_every == 0
+            || !settings
+                .long_range_every
+                .is_multiple_of(settings.short_range_every)
+        {
+            return Err(format!(
+                "MTS intervals {} (short range) and {} (long range) must be positive, the second a multiple of the first",
+                settings.short_range_every, settings.long_range_every
+            ));
+        }
+        if let Thermostat::Langevin {
+            temperature_k,
+            friction_per_ps,
+        } = settings.thermostat
+            && !(temperature_k >= 0.0 && friction_per_ps >= 0.0)
+        {
+            return Err("Langevin temperature and friction must not be negative".into());
+        }
+        let masses = &evaluator.system.masses_amu;
+        if let Some(i) = masses.iter().position(|&m| m.is_nan() || m <= 0.0) {
+            return Err(format!(
+                "atom {i} has mass {} amu: massless (virtual) sites are not supported",
+                masses[i]
+            ));
+        }
+        let inverse_masses = masses.iter().map(|m| 1.0 / m).collect();
+        let degrees_of_freedom = constraints.degrees_of_freedom(n, settings.remove_com_every > 0);
+        let mut dynamics = Self {
+            groups: std::array::from_fn(|_| Evaluation::new(n)),
+            reference: vec![[0.0; 3]; n],
+            evaluator,
+            constraints,
+            settings,
+            state,
+            inverse_masses,
+            constraint_virial: [[0.0; 3]; 3],
+            degrees_of_freedom,
+        };
+        dynamics
+            .evaluate_due(dynamics.state.step, true)
+            .map_err(|e| e.to_string())?;
+        Ok(dynamics)
+    }
+
+    pub fn degrees_of_freedom(&self) -> usize {
+        self.degrees_of_freedom
+    }
+
+    /// Whether `group` is evaluated at step n, and its impulse weight.
+    fn weight(&self, group: ForceGroup, step: u64) -> Option<f64> {
+        let every = match group {
+            ForceGroup::Bonded => 1,
+            ForceGroup::ShortRange => self.settings.short_range_every,
+            ForceGroup::LongRange => self.settings.long_range_every,
+        };
+        step.is_multiple_of(every).then_some(every as f64)
+    }
+
+    /// Evaluates the groups due at `step` (all of them when `all`), checking for blow-ups.
+    fn evaluate_due(&mut self, step: u64, all: bool) -> Result<(), BlowUp> {
+        for (index, group) in ForceGroup::ALL.into_iter().enumerate() {
+            if !all && self.weight(group, step).is_none() {
+                continue;
+            }
+            let positions = &self.state.positions_nm;
+            self.evaluator
+                .evaluate(positions, &[group], &mut self.groups[index])
+                .map_err(|cause| BlowUp {
+                    step,
+                    atom: 0,
+                    cause,
+                })?;
+            check_forces(&self.groups[index].forces, step, group)?;
+        }
+        Ok(())
+    }
+
+    /// v += (fraction · dt) F_eff/m with the impulse weights of the current step.
+    fn kick(&mut self, fraction: f64) {
+        let step = self.state.step;
+        let kick_dt = fraction * self.settings.dt_ps;
+        let weights: [Option<f64>; 3] =
+            ForceGroup::ALL.map(|group| self.weight(group, step).map(|w| w * kick_dt));
+        let groups = &self.groups;
+        let inverse_masses = &self.inverse_masses;
+        self.state
+            .velocities_nm_per_ps
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| {
+                for (weight, evaluation) in weights.iter().zip(groups) {
+                    if let Some(w) = weight {
+                        let s = w * inverse_masses[i];
+                        for (component, force) in v.iter_mut().zip(evaluation.forces[i]) {
+                            *component += s * force;
+                        }
+                    }
+                }
+            });
+    }
+
+    fn drift(&mut self, fraction: f64) {
+        let dt = fraction * self.settings.dt_ps;
+        let velocities = &self.state.velocities_nm_per_ps;
+        self.state
+            .positions_nm
+            .par_iter_mut()
+            .zip(velocities)
+            .for_each(|(x, v)| {
+                for a in 0..3 {
+                    x[a] += dt * v[a];
+                }
+            });
+    }
+
+    /// The exact Ornstein–Uhlenbeck velocity update of the O step.
+    fn thermalise(&mut self, temperature_k: f64, friction_per_ps: f64) {
+        let dt = self.settings.dt_ps;
+        let damping = (-friction_per_ps * dt).exp();
+        let spread = ((1.0 - damping * damping) * BOLTZMANN_KJ_PER_MOL_K * temperature_k).sqrt();
+        let (seed, step) = (self.settings.seed, self.state.step);
+        let inverse_masses = &self.inverse_masses;
+        self.state
+            .velocities_nm_per_ps
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| {
+                let xi = counter_noise::NoiseStream::new(seed, i as u64, step).gaussian3();
+                let s = spread * inverse_masses[i].sqrt();
+                for a in 0..3 {
+                    v[a] = damping * v[a] + s * xi[a];
+                }
+            });
+    }
+
+    /// Advances one step.
+    pub fn step(&mut self) -> Result<(), BlowUp> {
+        self.constraint_virial = [[0.0; 3]; 3];
+        match self.settings.thermostat {
+            Thermostat::None => self.velocity_verlet_step()?,
+            Thermostat::Langevin {
+                temperature_k,
+                friction_per_ps,
+            } => self.langevin_middle_step(temperature_k, friction_per_ps)?,
+        }
+        let every = self.settings.remove_com_every;
+        if every > 0 && self.state.step.is_multiple_of(every) {
+            self.remove_com_motion();
+        }
+        Ok(())
+    }
+
+    fn blow_up(&self, atom: usize, cause: String) -> BlowUp {
+        BlowUp {
+            step: self.state.step + 1,
+            atom,
+            cause,
+        }
+    }
+
+    /// Constrains the drifted positions against `reference`, folding the correction into the
+    /// velocities, and checks the displacement.
+    fn constrain_drift(&mut self) -> Result<(), BlowUp> {
+        self.constraints
+            .apply_positions(
+                &self.reference,
+                &mut self.state.positions_nm,
+                Some(&mut self.state.velocities_nm_per_ps),
+                self.settings.dt_ps,
+                Some(&mut self.constraint_virial),
+            )
+            .map_err(|e| self.blow_up(constraint_atom(&e), e.to_string()))?;
+        if let Some((atom, moved)) = largest_displacement(&self.reference, &self.state.positions_nm)
+            && (moved.is_nan() || moved > MAX_STEP_DISPLACEMENT_NM)
+        {
+            return Err(self.blow_up(
+                atom,
+                format!(
+                    "moved {moved:.3e} nm in one step (limit {MAX_STEP_DISPLACEMENT_NM} nm): the time step is too large or the structure overlaps"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn constrain_velocities(&mut self, impulse_time_ps: f64) -> Result<(), BlowUp> {
+        self.constraints
+            .apply_velocities(
+                &self.state.positions_nm,
+                &mut self.state.velocities_nm_per_ps,
+                impulse_time_ps,
+                Some(&mut self.constraint_virial),
+            )
+            .map_err(|e| self.blow_up(constraint_atom(&e), e.to_string()))
+    }
+
+    fn velocity_verlet_step(&mut self) -> Result<(), BlowUp> {
+        self.kick(0.5);
+        self.reference.clone_from(&self.state.positions_nm);
+        self.drift(1.0);
+        self.constrain_drift()?;
+        self.state.step += 1;
+        self.evaluate_due(self.state.step, false)?;
+        self.kick(0.5);
+        self.constrain_velocities(0.5 * self.settings.dt_ps)
+    }
+
+    fn langevin_middle_step(
+        &mut self,
+        temperature_k: f64,
+        friction_per_ps: f64,
+    ) -> Result<(), BlowUp> {
+        self.kick(1.0);
+        self.constrain_velocities(self.settings.dt_ps)?;
+        self.reference.clone_from(&self.state.positions_nm);
+        self.drift(0.5);
+        self.thermalise(temperature_k, friction_per_ps);
+        self.drift(0.5);
+        // Constraining the positions and setting v = (x' − x)/dt are one operation: the
+        // correction divided by dt is added to the velocities that made the drift.
+        self.constrain_drift()?;
+        self.state.step += 1;
+        self.evaluate_due(self.state.step, false)
+    }
+
+    /// Subtracts the centre-of-mass velocity.
+    pub fn remove_com_motion(&mut self) {
+        let masses = &self.evaluator.system.masses_amu;
+        let mut momentum = [0.0; 3];
+        let mut total_mass = 0.0;
+        for (v, m) in self.state.velocities_nm_per_ps.iter().zip(masses) {
+            for a in 0..3 {
+                momentum[a] += m * v[a];
+            }
+            total_mass += m;
+        }
+        let drift = momentum.map(|p| p / total_mass);
+        for v in &mut self.state.velocities_nm_per_ps {
+            for a in 0..3 {
+                v[a] -= drift[a];
+            }
+        }
+    }
+
+    /// Kinetic energy (kJ/mol) and its tensor Σ m v v.
+    fn kinetic(&self) -> (f64, Tensor3) {
+        let masses = &self.evaluator.system.masses_amu;
+        let mut tensor = [[0.0; 3]; 3];
+        for (v, m) in self.state.velocities_nm_per_ps.iter().zip(masses) {
+            for a in 0..3 {
+                for b in 0..3 {
+                    tensor[a][b] += m * v[a] * v[b];
+                }
+            }
+        }
+        (0.5 * (tensor[0][0] + tensor[1][1] + tensor[2][2]), tensor)
+    }
+
+    /// Observables at the current full step. The potential energy sums the latest evaluation of
+    /// each group (under MTS the slow groups are those of their last evaluation).
+    pub fn observables(&self) -> Observables {
+        let mut energies = EnergyTerms::default();
+        let mut virial = self.constraint_virial;
+        for evaluation in &self.groups {
+            add_energies(&mut energies, &evaluation.energies);
+            add_tensor(&mut virial, &evaluation.virial);
+        }
+        let (kinetic_kj, kinetic_tensor) = self.kinetic();
+        let box_nm = self.evaluator.system.box_nm;
+        let volume = box_nm[0] * box_nm[1] * box_nm[2];
+        let pressure_bar = std::array::from_fn(|a| {
+            std::array::from_fn(|b| {
+                BAR_PER_KJ_MOL_NM3 * (kinetic_tensor[a][b] + virial[a][b]) / volume
+            })
+        });
+        Observables {
+            step: self.state.step,
+            time_ps: self.state.step as f64 * self.settings.dt_ps,
+            potential_kj: energies.total(),
+            kinetic_kj,
+            temperature_k: 2.0 * kinetic_kj
+                / (self.degrees_of_freedom as f64 * BOLTZMANN_KJ_PER_MOL_K),
+            pressure_bar,
+            energies,
+        }
+    }
+}
+
+fn add_energies(total: &mut EnergyTerms, part: &EnergyTerms) {
+    total.bond += part.bond;
+    total.urey_bradley += part.urey_bradley;
+    total.angle += part.angle;
+    total.dihedral += part.dihedral;
+    total.improper += part.improper;
+    total.lennard_jones += part.lennard_jones;
+    total.lennard_jones_14 += part.lennard_jones_14;
+    total.coulomb_real_space += part.coulomb_real_space;
+    total.coulomb_14 += part.coulomb_14;
+    total.coulomb_exclusion_correction += part.coulomb_exclusion_correction;
+    total.coulomb_reciprocal_sum += part.coulomb_reciprocal_sum;
+    total.coulomb_self += part.coulomb_self;
+}
+
+fn check_forces(forces: &[Vec3], step: u64, group: ForceGroup) -> Result<(), BlowUp> {
+    let worst = forces
+        .par_iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let magnitude = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+            (
+                if magnitude.is_nan() {
+                    f64::INFINITY
+                } else {
+                    magnitude
+                },
+                i,
+            )
+        })
+        .reduce(
+            || (0.0, 0),
+            |a, b| {
+                if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                    b
+                } else {
+                    a
+                }
+            },
+        );
+    if worst.0 > MAX_FORCE_KJ_PER_MOL_NM {
+        return Err(BlowUp {
+            step,
+            atom: worst.1,
+            cause: format!(
+                "{group:?} force {:.3e} kJ/mol/nm exceeds {MAX_FORCE_KJ_PER_MOL_NM:.0e} (overlapping atoms, a hot start or too large a time step)",
+                worst.0
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn largest_displacement(before: &[Vec3], after: &[Vec3]) -> Option<(usize, f64)> {
+    before
+        .par_iter()
+        .zip(after)
+        .enumerate()
+        .map(|(i, (p, q))| {
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            (i, if d.is_nan() { f64::INFINITY } else { d })
+        })
+        .reduce_with(|a, b| {
+            if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+                b
+            } else {
+                a
+            }
+        })
+}
+
+/// The first atom a constraint failure names.
+fn constraint_atom(error: &ConstraintError) -> usize {
+    match error {
+        ConstraintError::Settle { atoms, .. } => atoms[0],
+        ConstraintError::Shake { atoms, .. } | ConstraintError::NotConverged { atoms, .. } => {
+            atoms[0]
+        }
+        ConstraintError::WrongLength { .. } | ConstraintError::InvalidTimeStep { .. } => 0,
+    }
+}

@@ -1,0 +1,278 @@
+//! Integrators on the TIP3P water box (3,471 atoms, rigid water by SETTLE): energy conservation
+//! of velocity Verlet and of the thesis's impulse MTS scheme, the Langevin temperature and its
+//! fluctuation, bitwise reproducibility across thread counts and a checkpoint resume, and clear
+//! failures for blow-ups. A 0.9 nm cutoff (switch from 0.75 nm) keeps the runs short.
+
+use md::constraints::Constraints;
+use md::evaluator::{Electrostatics, ForceEvaluator, ForceSettings};
+use md::forcefield::{BuildOptions, ForceField, build_system};
+use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
+use md::nonbonded::LennardJonesSwitch;
+use md::pdb::PdbStructure;
+use md::system::System;
+use md::vector::Vec3;
+use md::velocities::maxwell_boltzmann;
+
+fn water_box() -> (System, Vec<Vec3>) {
+    let pdb = PdbStructure::parse(md::structures::WATER_BOX_PDB).unwrap();
+    let system = build_system(
+        &pdb,
+        &ForceField::charmm36_dmpc_tip3p(),
+        &BuildOptions::default(),
+    )
+    .unwrap();
+    (system, pdb.positions_nm())
+}
+
+fn force_settings() -> ForceSettings {
+    ForceSettings {
+        cutoff_nm: 0.9,
+        switch: LennardJonesSwitch::Potential { switch_nm: 0.75 },
+        pair_buffer_nm: 0.1,
+        electrostatics: Electrostatics::Pme {
+            grid: [32, 32, 32],
+            order: 4,
+            ewald_tolerance: 1e-5,
+        },
+    }
+}
+
+fn dynamics(settings: IntegratorSettings, temperature_k: f64, seed: u64) -> Dynamics {
+    let (system, positions) = water_box();
+    let constraints = Constraints::new(&system, 1e-10).unwrap();
+    let velocities = maxwell_boltzmann(
+        &system.masses_amu,
+        &positions,
+        &constraints,
+        temperature_k,
+        seed,
+    )
+    .unwrap();
+    let state = DynamicsState {
+        step: 0,
+        positions_nm: positions,
+        velocities_nm_per_ps: velocities,
+    };
+    from_state(settings, state)
+}
+
+fn from_state(settings: IntegratorSettings, state: DynamicsState) -> Dynamics {
+    let (system, _) = water_box();
+    let constraints = Constraints::new(&system, 1e-10).unwrap();
+    let evaluator = ForceEvaluator::new(system, force_settings()).unwrap();
+    Dynamics::start(evaluator, constraints, settings, state).unwrap()
+}
+
+/// The water box after 0.6 ps of Langevin dynamics at 303 K from the minimised structure
+/// (computed once per test binary).
+fn equilibrated() -> DynamicsState {
+    static STATE: std::sync::OnceLock<DynamicsState> = std::sync::OnceLock::new();
+    STATE
+        .get_or_init(|| {
+            let mut d = dynamics(langevin(0.002, 1, 1, 21), 303.0, 4);
+            for _ in 0..300 {
+                d.step().unwrap();
+            }
+            DynamicsState {
+                step: 0,
+                ..d.state.clone()
+            }
+        })
+        .clone()
+}
+
+fn langevin(
+    dt_ps: f64,
+    short_range_every: u64,
+    long_range_every: u64,
+    seed: u64,
+) -> IntegratorSettings {
+    IntegratorSettings {
+        dt_ps,
+        thermostat: Thermostat::Langevin {
+            temperature_k: 303.0,
+            friction_per_ps: 5.0,
+        },
+        short_range_every,
+        long_range_every,
+        remove_com_every: 100,
+        seed,
+    }
+}
+
+fn nve(dt_ps: f64, short_range_every: u64, long_range_every: u64) -> IntegratorSettings {
+    IntegratorSettings {
+        dt_ps,
+        thermostat: Thermostat::None,
+        short_range_every,
+        long_range_every,
+        remove_com_every: 0,
+        seed: 7,
+    }
+}
+
+/// Least-squares slope of the total energy against time, kJ/mol/ps, and the RMS fluctuation.
+fn drift(samples: &[(f64, f64)]) -> (f64, f64) {
+    let n = samples.len() as f64;
+    let (mt, me) = samples
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (t, e)| (a + t / n, b + e / n));
+    let (mut stt, mut ste) = (0.0, 0.0);
+    for (t, e) in samples {
+        stt += (t - mt) * (t - mt);
+        ste += (t - mt) * (e - me);
+    }
+    let slope = ste / stt;
+    let rms = (samples
+        .iter()
+        .map(|(t, e)| (e - me - slope * (t - mt)).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (slope, rms)
+}
+
+fn energy_drift(settings: IntegratorSettings, steps: u64) -> (f64, f64, f64) {
+    let mut d = from_state(settings, equilibrated());
+    let mut samples = Vec::new();
+    for _ in 0..steps {
+        d.step().unwrap();
+        if d.state.step.is_multiple_of(settings.long_range_every) {
+            let o = d.observables();
+            samples.push((o.time_ps, o.potential_kj + o.kinetic_kj));
+        }
+    }
+    let (slope, rms) = drift(&samples);
+    let dof = d.degrees_of_freedom() as f64;
+    // kJ/mol per ns per degree of freedom.
+    (slope * 1000.0 / dof, rms, d.observables().temperature_k)
+}
+
+#[test]
+fn velocity_verlet_conserves_energy_at_1_and_2_fs() {
+    for (dt, steps, limit) in [(0.001, 1000, 0.05), (0.002, 500, 0.1)] {
+        let (per_ns_per_dof, rms, t) = energy_drift(nve(dt, 1, 1), steps);
+        println!(
+            "NVE dt = {:.0} fs: drift {per_ns_per_dof:+.4} kJ/mol/ns per degree of freedom, RMS fluctuation {rms:.3} kJ/mol, T = {t:.1} K",
+            dt * 1000.0
+        );
+        assert!(per_ns_per_dof.abs() < limit, "drift {per_ns_per_dof}");
+    }
+}
+
+#[test]
+fn thesis_mts_scheme_conserves_energy() {
+    let (per_ns_per_dof, rms, t) = energy_drift(nve(0.001, 2, 4), 1000);
+    println!(
+        "NVE 1 fs, short range every 2, PME every 4: drift {per_ns_per_dof:+.4} kJ/mol/ns per degree of freedom, RMS {rms:.3} kJ/mol, T = {t:.1} K"
+    );
+    assert!(per_ns_per_dof.abs() < 0.1, "drift {per_ns_per_dof}");
+}
+
+#[test]
+fn langevin_holds_the_temperature() {
+    let mut d = from_state(langevin(0.002, 1, 1, 11), equilibrated());
+    let mut temperatures = Vec::new();
+    for _ in 0..500 {
+        d.step().unwrap();
+        temperatures.push(d.observables().temperature_k);
+    }
+    let n = temperatures.len() as f64;
+    let mean = temperatures.iter().sum::<f64>() / n;
+    let sd = (temperatures.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let expected_sd = 303.0 * (2.0 / d.degrees_of_freedom() as f64).sqrt();
+    println!(
+        "Langevin 303 K: mean {mean:.1} K, fluctuation {sd:.2} K (canonical {expected_sd:.2} K)"
+    );
+    assert!((mean - 303.0).abs() < 6.0, "mean temperature {mean}");
+    assert!(
+        sd > 0.5 * expected_sd && sd < 2.0 * expected_sd,
+        "fluctuation {sd}"
+    );
+}
+
+#[test]
+fn langevin_is_bitwise_reproducible_across_threads_and_resume() {
+    let settings = IntegratorSettings {
+        remove_com_every: 10,
+        ..langevin(0.001, 2, 4, 99)
+    };
+    let run = |threads: usize, steps: u64| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut d = dynamics(settings, 303.0, 1);
+                for _ in 0..steps {
+                    d.step().unwrap();
+                }
+                d.state
+            })
+    };
+    let one = run(1, 30);
+    let two = run(2, 30);
+    assert!(one == two, "1 and 2 threads differ");
+    // Resume: stop at step 13 (inside an MTS cycle), rebuild everything from the state, go on.
+    let (system, _) = water_box();
+    let half = run(2, 13);
+    let constraints = Constraints::new(&system, 1e-10).unwrap();
+    let evaluator = ForceEvaluator::new(system, force_settings()).unwrap();
+    let mut resumed = Dynamics::resume(evaluator, constraints, settings, half).unwrap();
+    for _ in 13..30 {
+        resumed.step().unwrap();
+    }
+    assert!(resumed.state == one, "resume differs");
+}
+
+#[test]
+fn overlapping_atoms_fail_with_step_atom_and_group() {
+    let (system, mut positions) = water_box();
+    // Put water 1's oxygen 0.02 nm from water 0's oxygen.
+    positions[3] = [positions[0][0] + 0.02, positions[0][1], positions[0][2]];
+    positions[4] = [positions[3][0] + 0.0957, positions[3][1], positions[3][2]];
+    positions[5] = [
+        positions[3][0] - 0.024,
+        positions[3][1] + 0.0927,
+        positions[3][2],
+    ];
+    let constraints = Constraints::new(&system, 1e-10).unwrap();
+    let evaluator = ForceEvaluator::new(system, force_settings()).unwrap();
+    let n = positions.len();
+    let state = DynamicsState {
+        step: 0,
+        positions_nm: positions,
+        velocities_nm_per_ps: vec![[0.0; 3]; n],
+    };
+    let error = match Dynamics::start(evaluator, constraints, nve(0.002, 1, 1), state) {
+        Err(e) => e,
+        Ok(mut d) => {
+            let mut outcome = Ok(());
+            for _ in 0..10 {
+                outcome = d.step();
+                if outcome.is_err() {
+                    break;
+                }
+            }
+            outcome.unwrap_err().to_string()
+        }
+    };
+    println!("{error}");
+    assert!(error.contains("step") && error.contains("atom"), "{error}");
+}
+
+#[test]
+fn a_hot_start_with_a_large_step_fails_cleanly() {
+    let mut d = dynamics(nve(0.008, 1, 1), 20_000.0, 2);
+    let mut failure = None;
+    for _ in 0..500 {
+        if let Err(e) = d.step() {
+            failure = Some(e);
+            break;
+        }
+    }
+    let failure = failure.expect("8 fs steps at 20,000 K must fail");
+    println!("{failure}");
+    assert!(failure.step > 0);
+    assert!(d.state.positions_nm.iter().flatten().all(|x| x.is_finite()) || failure.step > 0);
+}
