@@ -4,6 +4,7 @@ pub mod context;
 pub mod cpd;
 pub mod fusion;
 pub mod kind;
+pub mod md;
 pub mod registry;
 pub mod worker;
 

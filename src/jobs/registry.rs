@@ -40,9 +40,11 @@ impl Registry {
         let mut kinds = Vec::new();
         kinds.extend(crate::jobs::fusion::kinds());
         kinds.extend(crate::jobs::cpd::kinds());
+        kinds.extend(crate::jobs::md::kinds());
         let mut presets = Vec::new();
         presets.extend(crate::jobs::fusion::presets());
         presets.extend(crate::jobs::cpd::presets());
+        presets.extend(crate::jobs::md::presets());
         Registry::new(kinds, presets)
     }
 

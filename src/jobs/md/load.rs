@@ -1,0 +1,88 @@
+//! Resolving a job's structure and parameters into an engine `System` with positions.
+
+use super::spec::{ConstraintsSpec, ParametersSpec, StructurePreset, StructureSpec};
+use crate::jobs::context::JobContext;
+use crate::jobs::kind::JobError;
+use md::forcefield::{ForceField, build_system};
+use md::pdb::PdbStructure;
+use md::system::System;
+use md::vector::Vec3;
+
+pub struct Loaded {
+    pub pdb: PdbStructure,
+    pub system: System,
+    pub positions: Vec<Vec3>,
+    /// Where the structure and parameters came from, for the summary.
+    pub source: String,
+}
+
+fn failed(message: impl Into<String>) -> JobError {
+    JobError::Failed(message.into())
+}
+
+fn read_upload(ctx: &JobContext, id: &str, what: &str) -> Result<Vec<u8>, JobError> {
+    let (path, _format) = ctx.structure_file(id)?;
+    std::fs::read(&path).map_err(|e| failed(format!("reading the uploaded {what} {id}: {e}")))
+}
+
+pub fn load(
+    structure: &StructureSpec,
+    parameters: &ParametersSpec,
+    constraints: &ConstraintsSpec,
+    ctx: &JobContext,
+) -> Result<Loaded, JobError> {
+    let (text, structure_name) = match structure {
+        StructureSpec::Preset(StructurePreset::FsBilayer) => (
+            md::structures::FS_BILAYER_PDB.to_string(),
+            "preset fs-bilayer".to_string(),
+        ),
+        StructureSpec::Preset(StructurePreset::WaterBox) => (
+            md::structures::WATER_BOX_PDB.to_string(),
+            "preset water-box".to_string(),
+        ),
+        StructureSpec::Upload(id) => {
+            let bytes = read_upload(ctx, id, "structure")?;
+            let text = String::from_utf8(bytes)
+                .map_err(|_| failed(format!("uploaded structure {id} is not UTF-8 text")))?;
+            (text, format!("upload {id}"))
+        }
+    };
+    let pdb = PdbStructure::parse(&text).map_err(|e| failed(format!("structure: {e}")))?;
+    if pdb.atoms.is_empty() {
+        return Err(failed("structure: the PDB has no atoms"));
+    }
+    let (system, parameters_name) = match parameters {
+        ParametersSpec::ForceField(_) => {
+            let ff = ForceField::charmm36_dmpc_tip3p();
+            let system = build_system(&pdb, &ff, &constraints.build_options())
+                .map_err(|e| failed(format!("force field: {e}")))?;
+            (
+                system,
+                "CHARMM36 (DMPC, TIP3P) from OpenMM 8.6.1".to_string(),
+            )
+        }
+        ParametersSpec::SystemXml(upload) => {
+            let bytes = read_upload(ctx, &upload.upload, "System XML")?;
+            let system = md::system_xml::parse_system_xml_bytes(&bytes)
+                .map_err(|e| failed(e.to_string()))?;
+            if system.n_atoms() != pdb.atoms.len() {
+                return Err(failed(format!(
+                    "the System XML has {} particles but the structure {} atoms",
+                    system.n_atoms(),
+                    pdb.atoms.len()
+                )));
+            }
+            (
+                system,
+                format!("OpenMM System XML upload {}", upload.upload),
+            )
+        }
+    };
+    let positions = pdb.positions_nm();
+    Ok(Loaded {
+        pdb,
+        system,
+        positions,
+        source: format!("{structure_name}; {parameters_name}"),
+    })
+}

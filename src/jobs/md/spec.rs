@@ -1,0 +1,255 @@
+//! Specs shared by the MD job kinds. Lengths are in Å (as NAMD and the thesis state them) and
+//! converted to the engine's nm here; energies are reported in kJ/mol and kcal/mol.
+
+use crate::jobs::fusion::spec::{check, check_count};
+use crate::jobs::kind::FieldError;
+use md::evaluator::{Electrostatics, ForceSettings};
+use md::forcefield::BuildOptions;
+use md::nonbonded::LennardJonesSwitch;
+use md::units::NM_PER_ANGSTROM;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// A structure vendored with the service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum StructurePreset {
+    /// The free-standing DMPC bilayer of thesis section 3.3.1: 128 DMPC + 7,299 TIP3P,
+    /// 37,001 atoms, 62 × 62 × 91 Å.
+    FsBilayer,
+    /// 1,157 TIP3P waters in a 32.6 Å cube.
+    WaterBox,
+}
+
+/// Where the coordinates come from: `{"preset": "fs-bilayer"}` or `{"upload": "<id>"}` (an id
+/// returned by `POST /api/structures`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum StructureSpec {
+    Preset(StructurePreset),
+    Upload(String),
+}
+
+/// An uploaded file: `{"upload": "<id>"}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UploadRef {
+    pub upload: String,
+}
+
+/// The force fields compiled in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ForceFieldName {
+    /// CHARMM36 lipids (DMPC) with CHARMM TIP3P water, from OpenMM 8.6.1's charmm36.xml.
+    #[default]
+    Charmm36,
+}
+
+/// Where the parameters come from: `{"force_field": "charmm36"}` (residue templates matched to
+/// the structure) or `{"system_xml": {"upload": "<id>"}}` (an OpenMM System XML uploaded with
+/// `format=openmm-system-xml`, atoms in the structure's order).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ParametersSpec {
+    ForceField(ForceFieldName),
+    SystemXml(UploadRef),
+}
+
+impl Default for ParametersSpec {
+    fn default() -> Self {
+        Self::ForceField(ForceFieldName::Charmm36)
+    }
+}
+
+/// How the Lennard-Jones energy is brought to zero at the cutoff.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SwitchKind {
+    /// OpenMM's potential switch S(x) = 1 − 10x³ + 15x⁴ − 6x⁵.
+    #[default]
+    Potential,
+    /// NAMD's (CHARMM's) switch in r².
+    Namd,
+    /// Plain truncation.
+    None,
+}
+
+fn cutoff() -> f64 {
+    12.0
+}
+fn switch_distance() -> f64 {
+    10.0
+}
+fn spacing() -> f64 {
+    1.0
+}
+fn order() -> usize {
+    4
+}
+fn tolerance() -> f64 {
+    1e-6
+}
+fn buffer() -> f64 {
+    1.0
+}
+
+/// Smooth PME: the grid from a spacing (or given), B-spline order, Ewald tolerance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PmeSpec {
+    /// Largest grid spacing, Å (default 1, the thesis's); the grid is the smallest with factors
+    /// 2, 3, 5, 7 that reaches it. Ignored when `grid` is given.
+    #[serde(default = "spacing")]
+    pub spacing_angstrom: f64,
+    /// Grid points per axis, overriding the spacing.
+    #[serde(default)]
+    pub grid: Option<[usize; 3]>,
+    /// B-spline interpolation order, 3–8 (default 4; OpenMM's is 5).
+    #[serde(default = "order")]
+    pub order: usize,
+    /// erfc(α r_c) = tolerance fixes the Ewald α (NAMD's PMETolerance; default 1e-6).
+    #[serde(default = "tolerance")]
+    pub ewald_tolerance: f64,
+}
+
+impl Default for PmeSpec {
+    fn default() -> Self {
+        Self {
+            spacing_angstrom: spacing(),
+            grid: None,
+            order: order(),
+            ewald_tolerance: tolerance(),
+        }
+    }
+}
+
+/// Nonbonded settings, thesis defaults (section 3.2.1): 12 Å cutoff, switch from 10 Å, PME.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NonbondedSpec {
+    #[serde(default = "cutoff")]
+    pub cutoff_angstrom: f64,
+    #[serde(default = "switch_distance")]
+    pub switch_angstrom: f64,
+    #[serde(default)]
+    pub switch: SwitchKind,
+    #[serde(default)]
+    pub pme: PmeSpec,
+    /// Verlet buffer of the pair list, Å (default 1).
+    #[serde(default = "buffer")]
+    pub pair_buffer_angstrom: f64,
+}
+
+impl Default for NonbondedSpec {
+    fn default() -> Self {
+        Self {
+            cutoff_angstrom: cutoff(),
+            switch_angstrom: switch_distance(),
+            switch: SwitchKind::default(),
+            pme: PmeSpec::default(),
+            pair_buffer_angstrom: buffer(),
+        }
+    }
+}
+
+impl NonbondedSpec {
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        check(
+            &format!("{path}.cutoff_angstrom"),
+            self.cutoff_angstrom,
+            4.0,
+            30.0,
+        )?;
+        if self.switch != SwitchKind::None {
+            check(
+                &format!("{path}.switch_angstrom"),
+                self.switch_angstrom,
+                1.0,
+                self.cutoff_angstrom - 0.1,
+            )?;
+        }
+        check(
+            &format!("{path}.pair_buffer_angstrom"),
+            self.pair_buffer_angstrom,
+            0.0,
+            5.0,
+        )?;
+        let pme = &self.pme;
+        check(
+            &format!("{path}.pme.spacing_angstrom"),
+            pme.spacing_angstrom,
+            0.2,
+            5.0,
+        )?;
+        check_count(&format!("{path}.pme.order"), pme.order, 3, 8)?;
+        check(
+            &format!("{path}.pme.ewald_tolerance"),
+            pme.ewald_tolerance,
+            1e-14,
+            1e-2,
+        )?;
+        if let Some(grid) = pme.grid {
+            for (a, &n) in grid.iter().enumerate() {
+                check_count(&format!("{path}.pme.grid[{a}]"), n, 2 * pme.order, 1024)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The engine's settings for a box.
+    pub fn settings(&self, box_nm: [f64; 3]) -> ForceSettings {
+        let switch_nm = self.switch_angstrom * NM_PER_ANGSTROM;
+        ForceSettings {
+            cutoff_nm: self.cutoff_angstrom * NM_PER_ANGSTROM,
+            switch: match self.switch {
+                SwitchKind::Potential => LennardJonesSwitch::Potential { switch_nm },
+                SwitchKind::Namd => LennardJonesSwitch::Namd { switch_nm },
+                SwitchKind::None => LennardJonesSwitch::None,
+            },
+            pair_buffer_nm: self.pair_buffer_angstrom * NM_PER_ANGSTROM,
+            electrostatics: Electrostatics::Pme {
+                grid: self.pme.grid.unwrap_or_else(|| {
+                    md::pme::grid_for_spacing(box_nm, self.pme.spacing_angstrom * NM_PER_ANGSTROM)
+                }),
+                order: self.pme.order,
+                ewald_tolerance: self.pme.ewald_tolerance,
+            },
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Holonomic constraints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintsSpec {
+    /// Rigid TIP3P water by SETTLE (default true, as CHARMM TIP3P is parameterised).
+    #[serde(default = "yes")]
+    pub rigid_water: bool,
+    /// Constrain bonds to hydrogen by SHAKE/RATTLE (needed for 2 fs steps; default false, the
+    /// thesis's 1 fs scheme).
+    #[serde(default)]
+    pub hydrogen_bonds: bool,
+}
+
+impl Default for ConstraintsSpec {
+    fn default() -> Self {
+        Self {
+            rigid_water: true,
+            hydrogen_bonds: false,
+        }
+    }
+}
+
+impl ConstraintsSpec {
+    pub fn build_options(&self) -> BuildOptions {
+        BuildOptions {
+            rigid_water: self.rigid_water,
+            constrain_bonds_to_hydrogen: self.hydrogen_bonds,
+        }
+    }
+}
