@@ -92,7 +92,9 @@ pub fn steepest_descent(
             step *= 1.2;
         } else {
             step *= 0.5;
-            if step < 1e-9 {
+            // Below 1e-6 nm the energy change is smaller than the noise of pairs crossing the
+            // truncated real-space cutoff: no further descent can be measured.
+            if step < 1e-6 {
                 if !energy.is_finite() {
                     return Err("minimisation: the energy is not finite".into());
                 }
