@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""MD throughput on the FS bilayer (37,001 atoms): cpdmd, OpenMM (CPU platform) and GROMACS,
+side by side in one run on the same machine.
+
+    bash bench/md/setup.sh            # OpenMM 8.6.1 in bench/md/.venv, Debian's gromacs
+    bench/md/.venv/bin/python bench/md/peers.py --steps 200 --threads 2
+
+Every engine runs the same model: CHARMM36 + TIP3P, PME (12 A real-space cutoff, 64 x 64 x 96
+grid, erfc(alpha rc) = 1e-6), LJ potential-switched 10 -> 12 A, Langevin 303 K at 5/ps, from the
+structure in ../shared/reference/md. Peers use their own decks from ../shared/reference/md/peers
+(OpenMM: the folded-LJ System, H-bond constraints and rigid water; GROMACS: bench.mdp, sd 2 fs,
+H-bond LINCS, PME order 4). Prints a Markdown table of ns/day.
+"""
+import argparse
+import gzip
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
+REFERENCE = os.path.abspath(os.path.join(ROOT, "..", "shared", "reference", "md"))
+
+
+def openmm_ns_per_day(steps, threads, dt_fs):
+    import openmm
+    import openmm.app as app
+    import openmm.unit as u
+
+    with gzip.open(os.path.join(REFERENCE, "peers", "openmm", "fs_system_fast.xml.gz"), "rt") as f:
+        system = openmm.XmlSerializer.deserialize(f.read())
+    pdb = app.PDBFile(os.path.join(REFERENCE, "fs_system.pdb"))
+    integrator = openmm.LangevinMiddleIntegrator(303 * u.kelvin, 5 / u.picosecond, dt_fs * u.femtosecond)
+    platform = openmm.Platform.getPlatformByName("CPU")
+    context = openmm.Context(system, integrator, platform, {"Threads": str(threads)})
+    context.setPositions(pdb.positions)
+    context.setVelocitiesToTemperature(303 * u.kelvin, 1)
+    integrator.step(10)
+    context.getState(getEnergy=True)
+    start = time.perf_counter()
+    integrator.step(steps)
+    context.getState(getEnergy=True)
+    wall = time.perf_counter() - start
+    return steps * dt_fs * 1e-6 / wall * 86400.0
+
+
+def gromacs_ns_per_day(steps, threads):
+    gmx = shutil.which("gmx")
+    if gmx is None:
+        raise RuntimeError("gmx not found: run bench/md/setup.sh")
+    work = tempfile.mkdtemp(prefix="cpdmd-gmx-")
+    deck = os.path.join(REFERENCE, "peers", "gromacs")
+    for name in ("fs.top", "fs.gro", "bench.mdp"):
+        shutil.copy(os.path.join(deck, name), work)
+    run = lambda *a: subprocess.run([gmx, *a], cwd=work, check=True, capture_output=True, text=True)
+    run("grompp", "-f", "bench.mdp", "-c", "fs.gro", "-p", "fs.top", "-o", "bench.tpr", "-maxwarn", "2")
+    run("mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
+        "-resethway", "-nsteps", str(steps), "-g", "md.log")
+    log = open(os.path.join(work, "md.log")).read()
+    match = re.search(r"Performance:\s+([0-9.]+)", log)
+    shutil.rmtree(work, ignore_errors=True)
+    return float(match.group(1))
+
+
+def cpdmd_ns_per_day(steps, threads, variant):
+    binary = os.path.join(ROOT, "target", "release", "cpdmd")
+    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    dt_fs, constraints, short, long_, precision = variant
+    spec = {
+        "kind": "md.run",
+        "structure": {"preset": "fs-bilayer"},
+        "nonbonded": {"pme": {"grid": [64, 64, 96], "order": 4}},
+        "constraints": {"rigid_water": True, "hydrogen_bonds": constraints == "h-bonds"},
+        "integrator": {"time_step_fs": dt_fs, "short_range_every": short, "long_range_every": long_},
+        "duration_ps": steps * dt_fs / 1000.0,
+        "report_interval_ps": steps * dt_fs / 1000.0,
+        "trajectory": {"interval_ps": 0},
+    }
+    if precision is not None:
+        spec["nonbonded"]["precision"] = precision
+    work = tempfile.mkdtemp(prefix="cpdmd-md-")
+    path = os.path.join(work, "spec.json")
+    json.dump(spec, open(path, "w"))
+    out = subprocess.run([binary, "run", path, "--out", os.path.join(work, "out"), "--threads", str(threads)],
+                         cwd=work, check=True, capture_output=True, text=True)
+    summary = json.loads(out.stdout)
+    shutil.rmtree(work, ignore_errors=True)
+    return summary["ns_per_day"]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--engines", default="cpdmd,openmm,gromacs")
+    parser.add_argument("--precision", default="mixed", help="cpdmd pair-kernel precision")
+    args = parser.parse_args()
+    engines = args.engines.split(",")
+    rows = []
+    load = os.getloadavg()[0]
+    if "cpdmd" in engines:
+        for label, variant in [
+            ("2 fs, H-bond constraints, all forces every step", (2.0, "h-bonds", 1, 1, args.precision)),
+            ("1 fs, rigid water, short range every 2 fs, PME every 4 fs (thesis)", (1.0, "water", 2, 4, args.precision)),
+        ]:
+            rows.append(("cpdmd", label, cpdmd_ns_per_day(args.steps, args.threads, variant)))
+    if "openmm" in engines:
+        rows.append(("OpenMM 8.6.1 CPU", "2 fs, H-bond constraints, LangevinMiddle", openmm_ns_per_day(args.steps, args.threads, 2.0)))
+        rows.append(("OpenMM 8.6.1 CPU", "1 fs, same System", openmm_ns_per_day(args.steps, args.threads, 1.0)))
+    if "gromacs" in engines:
+        rows.append(("GROMACS (Debian, mixed)", "2 fs, sd, H-bond LINCS (bench.mdp)", gromacs_ns_per_day(max(args.steps, 200), args.threads)))
+    print(f"FS bilayer, 37,001 atoms, {args.threads} threads, {args.steps} steps; load average at start {load:.2f}\n")
+    print("| engine | scheme | ns/day |\n|---|---|---|")
+    for engine, label, rate in rows:
+        print(f"| {engine} | {label} | {rate:.3f} |")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
