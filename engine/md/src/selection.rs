@@ -1,0 +1,838 @@
+//! Atom selections: one text grammar for restraints, constant forces and trajectory output.
+//!
+//! The language follows VMD (and MDAnalysis where they agree): clauses that test an atom's
+//! names, numbers or coordinates, combined with `and`, `or`, `not` and parentheses.
+//!
+//! # Grammar
+//!
+//! ```text
+//! selection := or
+//! or        := and ("or" and)*
+//! and       := unary ("and" unary)*
+//! unary     := "not" unary | "same" "residue" "as" unary | "byres" unary | primary
+//! primary   := "(" or ")" | "all" | "none" | "water"
+//!            | ("name" | "resname" | "element" | "chain") PATTERN+
+//!            | ("index" | "resindex" | "resid") RANGE+
+//!            | ("x" | "y" | "z") ("<" | "<=" | ">" | ">=") NUMBER
+//!            | ("x" | "y" | "z") NUMBER "to" NUMBER
+//! ```
+//!
+//! Precedence is `not` (and the other prefix operators) > `and` > `or`, so
+//! `not water and name P or name N` reads `((not water) and name P) or name N`. Keywords and
+//! the operators `and`, `or`, `not`, `to` are case-insensitive. Juxtaposed clauses without an
+//! operator are an error (VMD would read them so, MDAnalysis would not: say which one you mean).
+//!
+//! | clause | matches an atom whose … |
+//! |---|---|
+//! | `all`, `none` | — every atom / no atom |
+//! | `name P N C21` | atom name (PDB columns 13–16, trimmed) is one of the patterns |
+//! | `resname DMP POPC` | residue name (PDB columns 18–21, trimmed) is one of the patterns |
+//! | `element O H` | element (columns 77–78, or guessed from the name) is one of them; case-insensitive |
+//! | `chain A` | chain identifier (column 22) is one of them |
+//! | `index 0-99 200 300:310` | 0-based atom index (the order of the PDB's atoms) is in a range |
+//! | `resindex 0-127` | 0-based residue index (the order of [`PdbStructure::residues`]) is in a range |
+//! | `resid 1-128` | PDB residue number (columns 23–26) is in a range |
+//! | `water` | residue name is one of [`WATER_RESIDUE_NAMES`] |
+//! | `z < 2.5`, `z >= -1`, `x 1.0 to 3.5` | coordinate in Å (as VMD and NAMD users write them) |
+//! | `same residue as S`, `byres S` | residue contains an atom that S matches |
+//!
+//! Patterns are literal names or globs: `*` matches any run of characters, `?` exactly one
+//! (`name H*` selects every atom whose name starts with H). Names, residue names and chains are
+//! case-sensitive, as in VMD and in the PDB file; elements are compared case-insensitively.
+//! Ranges are inclusive: `a-b`, `a:b` or `a to b`; a lone number is a range of one. A value
+//! list ends at `and`, `or`, `not`, `)` or another clause keyword, so `name P resname DMP` is
+//! an error (a missing `and`), not a name list containing "resname".
+//!
+//! Residue names are the PDB file's, as written: OpenMM truncates "DMPC" to "DMP" in the
+//! vendored FS bilayer, so `resname DMPC` matches nothing there (`resname DMP*` matches both).
+//! PDB residue numbers restart per chain and repeat in large systems; `resindex` is unique.
+//!
+//! Coordinate clauses compare the positions handed to [`Selection::atoms`] (nm, converted to Å
+//! for the comparison) as they are, not wrapped into the box: an atom that has diffused through
+//! a periodic boundary keeps its unwrapped coordinate. `same residue as` takes whole residues, so
+//! `same residue as (water and name O and z > 40)` selects complete water molecules by the
+//! height of their oxygen — what a force on rigid (SETTLE) waters needs. The prefix operators
+//! bind as tightly as `not`: write the parentheses.
+//!
+//! # Examples
+//!
+//! ```
+//! use md::pdb::PdbStructure;
+//! use md::selection::Selection;
+//!
+//! let pdb = PdbStructure::parse(md::structures::FS_BILAYER_PDB).unwrap();
+//! let positions = pdb.positions_nm();
+//! let phosphates = Selection::parse("resname DMP and name P").unwrap();
+//! assert_eq!(phosphates.atoms(&pdb, &positions).len(), 128);
+//! let upper = Selection::parse("resname DMP and name P and z > 45.5").unwrap();
+//! assert!(upper.uses_coordinates());
+//! assert_eq!(upper.atoms(&pdb, &positions).len(), 64);
+//! let oxygens = Selection::parse("water and element O").unwrap();
+//! assert_eq!(oxygens.atoms(&pdb, &positions).len(), 7_299);
+//! let error = Selection::parse("name P and (z < 40").unwrap_err();
+//! assert_eq!(error.position, 11); // the unclosed (
+//! ```
+
+use std::fmt;
+
+use crate::pdb::PdbStructure;
+use crate::units::NM_PER_ANGSTROM;
+use crate::vector::Vec3;
+
+/// Residue names `water` matches: VMD's list (HOH from PDB/OpenMM, WAT from Amber, TIP3 from
+/// CHARMM, SOL from GROMACS, and the rarer ones).
+pub const WATER_RESIDUE_NAMES: [&str; 11] = [
+    "H2O", "HHO", "OHH", "HOH", "OH2", "SOL", "WAT", "TIP", "TIP2", "TIP3", "TIP4",
+];
+
+/// A parsed selection; evaluate it on a structure with [`Selection::atoms`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Selection {
+    text: String,
+    root: Node,
+}
+
+/// Why a text is not a selection: the 0-based character position of the offending token (the
+/// text's length when the text ended too early) and what the parser expected there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SelectionError {
+    pub position: usize,
+    pub message: String,
+}
+
+impl fmt::Display for SelectionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "selection, character {}: {}",
+            self.position + 1,
+            self.message
+        )
+    }
+}
+
+impl std::error::Error for SelectionError {}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum TextField {
+    Name,
+    ResidueName,
+    Element,
+    Chain,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum NumberField {
+    Index,
+    ResidueIndex,
+    ResidueNumber,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Comparison {
+    Less,
+    LessOrEqual,
+    Greater,
+    GreaterOrEqual,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum Node {
+    All,
+    None,
+    Water,
+    Text(TextField, Vec<String>),
+    Number(NumberField, Vec<[i64; 2]>),
+    /// Axis 0..3, value in Å.
+    Compare(usize, Comparison, f64),
+    /// Axis, inclusive [low, high] in Å.
+    Between(usize, f64, f64),
+    Not(Box<Node>),
+    SameResidue(Box<Node>),
+    And(Box<Node>, Box<Node>),
+    Or(Box<Node>, Box<Node>),
+}
+
+impl Node {
+    fn uses_coordinates(&self) -> bool {
+        match self {
+            Node::Compare(..) | Node::Between(..) => true,
+            Node::Not(a) | Node::SameResidue(a) => a.uses_coordinates(),
+            Node::And(a, b) | Node::Or(a, b) => a.uses_coordinates() || b.uses_coordinates(),
+            _ => false,
+        }
+    }
+}
+
+impl Selection {
+    /// Parses `text` by the grammar in the module documentation.
+    pub fn parse(text: &str) -> Result<Self, SelectionError> {
+        let tokens = tokenize(text)?;
+        let mut parser = Parser {
+            tokens: &tokens,
+            next: 0,
+            end: text.chars().count(),
+        };
+        if tokens.is_empty() {
+            return Err(SelectionError {
+                position: 0,
+                message: "empty selection: expected a clause such as 'all' or 'name P'".into(),
+            });
+        }
+        let root = parser.or()?;
+        if let Some(token) = parser.peek() {
+            let message = if token.kind == TokenKind::RightParen {
+                "unmatched ')'".to_string()
+            } else {
+                format!(
+                    "expected 'and', 'or' or the end of the selection, found {}",
+                    token.describe()
+                )
+            };
+            return Err(SelectionError {
+                position: token.position,
+                message,
+            });
+        }
+        Ok(Selection {
+            text: text.to_string(),
+            root,
+        })
+    }
+
+    /// The text this selection was parsed from.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// Whether the selection has x/y/z clauses, so that it must be re-evaluated when atoms move.
+    pub fn uses_coordinates(&self) -> bool {
+        self.root.uses_coordinates()
+    }
+
+    /// The matching atoms' indices, sorted. Coordinate clauses test `positions_nm` (one per atom
+    /// of `structure`, nm); without coordinate clauses `positions_nm` is not read and may be
+    /// empty.
+    ///
+    /// # Panics
+    /// If the selection uses coordinates and `positions_nm` does not have one position per atom.
+    pub fn atoms(&self, structure: &PdbStructure, positions_nm: &[Vec3]) -> Vec<usize> {
+        if self.uses_coordinates() {
+            assert_eq!(
+                positions_nm.len(),
+                structure.atoms.len(),
+                "selection {:?} tests coordinates: one position per atom is needed",
+                self.text
+            );
+        }
+        let context = Context::new(structure, positions_nm);
+        context
+            .evaluate(&self.root)
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &selected)| selected.then_some(i))
+            .collect()
+    }
+}
+
+impl fmt::Display for Selection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.text)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Evaluation: one boolean mask per node, atoms in structure order.
+
+struct Context<'a> {
+    structure: &'a PdbStructure,
+    positions_nm: &'a [Vec3],
+    residue_of_atom: Vec<usize>,
+}
+
+impl<'a> Context<'a> {
+    fn new(structure: &'a PdbStructure, positions_nm: &'a [Vec3]) -> Self {
+        let mut residue_of_atom = vec![0; structure.atoms.len()];
+        for (r, residue) in structure.residues.iter().enumerate() {
+            for atom in residue.atoms.clone() {
+                residue_of_atom[atom] = r;
+            }
+        }
+        Context {
+            structure,
+            positions_nm,
+            residue_of_atom,
+        }
+    }
+
+    fn mask(&self, test: impl Fn(usize) -> bool) -> Vec<bool> {
+        (0..self.structure.atoms.len()).map(test).collect()
+    }
+
+    fn evaluate(&self, node: &Node) -> Vec<bool> {
+        let atoms = &self.structure.atoms;
+        match node {
+            Node::All => vec![true; atoms.len()],
+            Node::None => vec![false; atoms.len()],
+            Node::Water => self.mask(|i| WATER_RESIDUE_NAMES.contains(&&*atoms[i].residue_name)),
+            Node::Text(field, patterns) => self.mask(|i| {
+                let atom = &atoms[i];
+                let (value, ignore_case) = match field {
+                    TextField::Name => (&atom.name, false),
+                    TextField::ResidueName => (&atom.residue_name, false),
+                    TextField::Element => (&atom.element, true),
+                    TextField::Chain => (&atom.chain, false),
+                };
+                patterns.iter().any(|p| glob_match(p, value, ignore_case))
+            }),
+            Node::Number(field, ranges) => self.mask(|i| {
+                let value = match field {
+                    NumberField::Index => i as i64,
+                    NumberField::ResidueIndex => self.residue_of_atom[i] as i64,
+                    NumberField::ResidueNumber => atoms[i].residue_number,
+                };
+                ranges.iter().any(|&[lo, hi]| lo <= value && value <= hi)
+            }),
+            Node::Compare(axis, comparison, angstrom) => {
+                let threshold_nm = angstrom * NM_PER_ANGSTROM;
+                self.mask(|i| {
+                    let x = self.positions_nm[i][*axis];
+                    match comparison {
+                        Comparison::Less => x < threshold_nm,
+                        Comparison::LessOrEqual => x <= threshold_nm,
+                        Comparison::Greater => x > threshold_nm,
+                        Comparison::GreaterOrEqual => x >= threshold_nm,
+                    }
+                })
+            }
+            Node::Between(axis, low, high) => {
+                let (low_nm, high_nm) = (low * NM_PER_ANGSTROM, high * NM_PER_ANGSTROM);
+                self.mask(|i| {
+                    let x = self.positions_nm[i][*axis];
+                    low_nm <= x && x <= high_nm
+                })
+            }
+            Node::Not(a) => self.evaluate(a).into_iter().map(|s| !s).collect(),
+            Node::SameResidue(a) => {
+                let inner = self.evaluate(a);
+                let mut residue_selected = vec![false; self.structure.residues.len()];
+                for (i, &s) in inner.iter().enumerate() {
+                    if s {
+                        residue_selected[self.residue_of_atom[i]] = true;
+                    }
+                }
+                self.mask(|i| residue_selected[self.residue_of_atom[i]])
+            }
+            Node::And(a, b) => {
+                let mut left = self.evaluate(a);
+                for (l, r) in left.iter_mut().zip(self.evaluate(b)) {
+                    *l &= r;
+                }
+                left
+            }
+            Node::Or(a, b) => {
+                let mut left = self.evaluate(a);
+                for (l, r) in left.iter_mut().zip(self.evaluate(b)) {
+                    *l |= r;
+                }
+                left
+            }
+        }
+    }
+}
+
+/// Glob match with `*` (any run, possibly empty) and `?` (one character), by the classic
+/// backtracking to the last star: linear for one star, fine for atom names.
+fn glob_match(pattern: &str, value: &str, ignore_case: bool) -> bool {
+    let same = |a: char, b: char| {
+        if ignore_case {
+            a.eq_ignore_ascii_case(&b)
+        } else {
+            a == b
+        }
+    };
+    let p: Vec<char> = pattern.chars().collect();
+    let v: Vec<char> = value.chars().collect();
+    let (mut pi, mut vi) = (0, 0);
+    let mut star: Option<(usize, usize)> = None;
+    while vi < v.len() {
+        if pi < p.len() && (p[pi] == '?' || (p[pi] != '*' && same(p[pi], v[vi]))) {
+            pi += 1;
+            vi += 1;
+        } else if pi < p.len() && p[pi] == '*' {
+            star = Some((pi, vi));
+            pi += 1;
+        } else if let Some((star_p, star_v)) = star {
+            pi = star_p + 1;
+            vi = star_v + 1;
+            star = Some((star_p, star_v + 1));
+        } else {
+            return false;
+        }
+    }
+    p[pi..].iter().all(|&c| c == '*')
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tokens: words (anything but white space, parentheses and comparison signs), parentheses and
+// comparison operators, each with its 0-based character position.
+
+#[derive(Clone, Debug, PartialEq)]
+enum TokenKind {
+    Word(String),
+    LeftParen,
+    RightParen,
+    Compare(Comparison),
+}
+
+#[derive(Clone, Debug)]
+struct Token {
+    kind: TokenKind,
+    position: usize,
+}
+
+impl Token {
+    fn describe(&self) -> String {
+        match &self.kind {
+            TokenKind::Word(w) => format!("'{w}'"),
+            TokenKind::LeftParen => "'('".into(),
+            TokenKind::RightParen => "')'".into(),
+            TokenKind::Compare(c) => format!("'{}'", comparison_text(*c)),
+        }
+    }
+
+    fn word(&self) -> Option<&str> {
+        match &self.kind {
+            TokenKind::Word(w) => Some(w),
+            _ => None,
+        }
+    }
+
+    /// A word that is one of the operators `and`, `or`, `not`.
+    fn is_operator(&self) -> bool {
+        self.word().is_some_and(|w| {
+            ["and", "or", "not"]
+                .iter()
+                .any(|op| w.eq_ignore_ascii_case(op))
+        })
+    }
+
+    /// A word that ends a value list: an operator or a clause keyword other than x, y, z
+    /// (which are also chain identifiers).
+    fn ends_values(&self) -> bool {
+        self.is_operator()
+            || self.word().is_some_and(|w| {
+                VALUE_LIST_TERMINATORS
+                    .iter()
+                    .any(|k| w.eq_ignore_ascii_case(k))
+            })
+    }
+}
+
+const VALUE_LIST_TERMINATORS: [&str; 12] = [
+    "all", "none", "water", "name", "resname", "element", "chain", "index", "resindex", "resid",
+    "same", "byres",
+];
+
+fn comparison_text(c: Comparison) -> &'static str {
+    match c {
+        Comparison::Less => "<",
+        Comparison::LessOrEqual => "<=",
+        Comparison::Greater => ">",
+        Comparison::GreaterOrEqual => ">=",
+    }
+}
+
+fn tokenize(text: &str) -> Result<Vec<Token>, SelectionError> {
+    let chars: Vec<char> = text.chars().collect();
+    let mut tokens = Vec::new();
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        let position = i;
+        let kind = match c {
+            c if c.is_whitespace() => {
+                i += 1;
+                continue;
+            }
+            '(' => {
+                i += 1;
+                TokenKind::LeftParen
+            }
+            ')' => {
+                i += 1;
+                TokenKind::RightParen
+            }
+            '<' | '>' => {
+                let or_equal = chars.get(i + 1) == Some(&'=');
+                i += if or_equal { 2 } else { 1 };
+                TokenKind::Compare(match (c, or_equal) {
+                    ('<', false) => Comparison::Less,
+                    ('<', true) => Comparison::LessOrEqual,
+                    ('>', false) => Comparison::Greater,
+                    _ => Comparison::GreaterOrEqual,
+                })
+            }
+            '=' | '!' => {
+                return Err(SelectionError {
+                    position,
+                    message: format!(
+                        "'{c}' is not an operator here: compare coordinates with <, <=, > or >=, \
+                         or give a range 'z 1.0 to 3.5'; negate with 'not'"
+                    ),
+                });
+            }
+            _ => {
+                let start = i;
+                while i < chars.len()
+                    && !chars[i].is_whitespace()
+                    && !matches!(chars[i], '(' | ')' | '<' | '>' | '=' | '!')
+                {
+                    i += 1;
+                }
+                TokenKind::Word(chars[start..i].iter().collect())
+            }
+        };
+        tokens.push(Token { kind, position });
+    }
+    Ok(tokens)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Recursive descent.
+
+struct Parser<'a> {
+    tokens: &'a [Token],
+    next: usize,
+    /// Character count of the text: the position reported when it ends too early.
+    end: usize,
+}
+
+impl Parser<'_> {
+    fn peek(&self) -> Option<&Token> {
+        self.tokens.get(self.next)
+    }
+
+    fn peek_keyword(&self, keyword: &str) -> bool {
+        self.peek()
+            .and_then(Token::word)
+            .is_some_and(|w| w.eq_ignore_ascii_case(keyword))
+    }
+
+    fn error_here(&self, expected: &str) -> SelectionError {
+        match self.peek() {
+            Some(token) => SelectionError {
+                position: token.position,
+                message: format!("expected {expected}, found {}", token.describe()),
+            },
+            None => SelectionError {
+                position: self.end,
+                message: format!("expected {expected}, found the end of the selection"),
+            },
+        }
+    }
+
+    fn or(&mut self) -> Result<Node, SelectionError> {
+        let mut left = self.and()?;
+        while self.peek_keyword("or") {
+            self.next += 1;
+            let right = self.and()?;
+            left = Node::Or(Box::new(left), Box::new(right));
+        }
+        Ok(left)
+    }
+
+    fn and(&mut self) -> Result<Node, SelectionError> {
+        let mut left = self.unary()?;
+        while self.peek_keyword("and") {
+            self.next += 1;
+            let right = self.unary()?;
+            left = Node::And(Box::new(left), Box::new(right));
+        }
+        Ok(left)
+    }
+
+    fn unary(&mut self) -> Result<Node, SelectionError> {
+        if self.peek_keyword("not") {
+            self.next += 1;
+            return Ok(Node::Not(Box::new(self.unary()?)));
+        }
+        if self.peek_keyword("byres") {
+            self.next += 1;
+            return Ok(Node::SameResidue(Box::new(self.unary()?)));
+        }
+        if self.peek_keyword("same") {
+            self.next += 1;
+            for word in ["residue", "as"] {
+                if !self.peek_keyword(word) {
+                    return Err(self.error_here(&format!(
+                        "'{word}' in 'same residue as' (the only 'same' form supported)"
+                    )));
+                }
+                self.next += 1;
+            }
+            return Ok(Node::SameResidue(Box::new(self.unary()?)));
+        }
+        self.primary()
+    }
+
+    fn primary(&mut self) -> Result<Node, SelectionError> {
+        const CLAUSE: &str = "a clause (all, none, water, name, resname, element, chain, \
+                              index, resindex, resid, x, y, z, not, same residue as, byres) \
+                              or '('";
+        let Some(token) = self.peek() else {
+            return Err(self.error_here(CLAUSE));
+        };
+        let position = token.position;
+        let keyword = match &token.kind {
+            TokenKind::LeftParen => {
+                self.next += 1;
+                let inner = self.or()?;
+                match self.peek() {
+                    Some(t) if t.kind == TokenKind::RightParen => {
+                        self.next += 1;
+                        return Ok(inner);
+                    }
+                    Some(_) => return Err(self.error_here("'and', 'or' or ')'")),
+                    None => {
+                        return Err(SelectionError {
+                            position,
+                            message: "'(' is never closed: expected ')'".into(),
+                        });
+                    }
+                }
+            }
+            TokenKind::Word(w) => w.to_ascii_lowercase(),
+            _ => return Err(self.error_here(CLAUSE)),
+        };
+        let text_field = match keyword.as_str() {
+            "name" => Some(TextField::Name),
+            "resname" => Some(TextField::ResidueName),
+            "element" => Some(TextField::Element),
+            "chain" => Some(TextField::Chain),
+            _ => None,
+        };
+        let number_field = match keyword.as_str() {
+            "index" => Some(NumberField::Index),
+            "resindex" => Some(NumberField::ResidueIndex),
+            "resid" => Some(NumberField::ResidueNumber),
+            _ => None,
+        };
+        let axis = match keyword.as_str() {
+            "x" => Some(0),
+            "y" => Some(1),
+            "z" => Some(2),
+            _ => None,
+        };
+        self.next += 1;
+        match keyword.as_str() {
+            "all" => return Ok(Node::All),
+            "none" => return Ok(Node::None),
+            "water" => return Ok(Node::Water),
+            _ => {}
+        }
+        if let Some(field) = text_field {
+            let patterns = self.values(&keyword, "a name or pattern")?;
+            return Ok(Node::Text(
+                field,
+                patterns.into_iter().map(|(w, _)| w).collect(),
+            ));
+        }
+        if let Some(field) = number_field {
+            return self.ranges(field, &keyword);
+        }
+        if let Some(axis) = axis {
+            return self.coordinate(axis, &keyword);
+        }
+        self.next -= 1;
+        Err(self.error_here(CLAUSE))
+    }
+
+    /// Words up to the next operator, ')' or the end; at least one.
+    fn values(
+        &mut self,
+        keyword: &str,
+        what: &str,
+    ) -> Result<Vec<(String, usize)>, SelectionError> {
+        let mut values = Vec::new();
+        while let Some(token) = self.peek() {
+            if token.ends_values() {
+                break;
+            }
+            match token.word() {
+                Some(w) => values.push((w.to_string(), token.position)),
+                None => break,
+            }
+            self.next += 1;
+        }
+        if values.is_empty() {
+            return Err(self.error_here(&format!("{what} after '{keyword}'")));
+        }
+        // `name P z > 40`: the axis was read as a value; say what is missing.
+        if let (
+            Some(Token {
+                kind: TokenKind::Compare(_),
+                ..
+            }),
+            Some((last, position)),
+        ) = (self.peek(), values.last())
+            && ["x", "y", "z"].iter().any(|a| last.eq_ignore_ascii_case(a))
+        {
+            return Err(SelectionError {
+                position: *position,
+                message: format!("expected 'and' or 'or' before the coordinate clause '{last} …'"),
+            });
+        }
+        Ok(values)
+    }
+
+    fn ranges(&mut self, field: NumberField, keyword: &str) -> Result<Node, SelectionError> {
+        let non_negative = field != NumberField::ResidueNumber;
+        let what = if non_negative {
+            "a 0-based index or range such as 0-99"
+        } else {
+            "a residue number or range such as 1-128"
+        };
+        let words = self.values(keyword, what)?;
+        let mut ranges = Vec::new();
+        let mut k = 0;
+        while k < words.len() {
+            let (word, position) = (&words[k].0, words[k].1);
+            let range = if k + 2 < words.len() && words[k + 1].0.eq_ignore_ascii_case("to") {
+                let low = parse_integer(word, position, non_negative, what)?;
+                let high = parse_integer(&words[k + 2].0, words[k + 2].1, non_negative, what)?;
+                k += 3;
+                [low, high]
+            } else {
+                k += 1;
+                parse_range(word, position, non_negative, what)?
+            };
+            if range[0] > range[1] {
+                return Err(SelectionError {
+                    position,
+                    message: format!(
+                        "range {}-{} is empty: give the lower end first",
+                        range[0], range[1]
+                    ),
+                });
+            }
+            ranges.push(range);
+        }
+        Ok(Node::Number(field, ranges))
+    }
+
+    fn coordinate(&mut self, axis: usize, keyword: &str) -> Result<Node, SelectionError> {
+        let expected = format!("'<', '<=', '>', '>=' or a range 'a to b' (Å) after '{keyword}'");
+        match self.peek().map(|t| t.kind.clone()) {
+            Some(TokenKind::Compare(comparison)) => {
+                self.next += 1;
+                let value = self.number(&format!(
+                    "a coordinate in Å after '{keyword} {}'",
+                    comparison_text(comparison)
+                ))?;
+                Ok(Node::Compare(axis, comparison, value))
+            }
+            Some(TokenKind::Word(w)) if !self.peek().unwrap().is_operator() => {
+                if w.parse::<f64>().is_err() {
+                    return Err(self.error_here(&expected));
+                }
+                let low = self.number(&expected)?;
+                if !self.peek_keyword("to") {
+                    return Err(self.error_here(&format!("'to' in '{keyword} {w} to …'")));
+                }
+                self.next += 1;
+                let position = self.peek().map_or(self.end, |t| t.position);
+                let high = self.number(&format!("the upper end in Å of '{keyword} {w} to …'"))?;
+                if low > high {
+                    return Err(SelectionError {
+                        position,
+                        message: format!(
+                            "range {keyword} {low} to {high} is empty: give the lower end first"
+                        ),
+                    });
+                }
+                Ok(Node::Between(axis, low, high))
+            }
+            _ => Err(self.error_here(&expected)),
+        }
+    }
+
+    fn number(&mut self, expected: &str) -> Result<f64, SelectionError> {
+        let value = self
+            .peek()
+            .and_then(Token::word)
+            .and_then(|w| w.parse::<f64>().ok())
+            .filter(|v| v.is_finite());
+        match value {
+            Some(v) => {
+                self.next += 1;
+                Ok(v)
+            }
+            None => Err(self.error_here(expected)),
+        }
+    }
+}
+
+fn parse_integer(
+    text: &str,
+    position: usize,
+    non_negative: bool,
+    what: &str,
+) -> Result<i64, SelectionError> {
+    match text.parse::<i64>() {
+        Ok(v) if !(non_negative && v < 0) => Ok(v),
+        _ => Err(SelectionError {
+            position,
+            message: format!("expected {what}, found '{text}'"),
+        }),
+    }
+}
+
+/// `n`, `a-b` or `a:b`; a leading minus belongs to the first number (`-5-3` is −5 to 3).
+fn parse_range(
+    text: &str,
+    position: usize,
+    non_negative: bool,
+    what: &str,
+) -> Result<[i64; 2], SelectionError> {
+    let separator = text
+        .char_indices()
+        .skip(1)
+        .find(|&(_, c)| c == '-' || c == ':')
+        .map(|(i, _)| i);
+    match separator {
+        None => {
+            let v = parse_integer(text, position, non_negative, what)?;
+            Ok([v, v])
+        }
+        Some(s) => {
+            let bad = || SelectionError {
+                position,
+                message: format!("expected {what}, found '{text}'"),
+            };
+            let low = parse_integer(&text[..s], position, non_negative, what).map_err(|_| bad())?;
+            let high =
+                parse_integer(&text[s + 1..], position, non_negative, what).map_err(|_| bad())?;
+            Ok([low, high])
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::glob_match;
+
+    #[test]
+    fn globs() {
+        assert!(glob_match("H*", "H13A", false));
+        assert!(glob_match("H*", "H", false));
+        assert!(!glob_match("H*", "OH2", false));
+        assert!(glob_match("*2*", "OH2", false));
+        assert!(glob_match("C2?", "C21", false));
+        assert!(!glob_match("C2?", "C2", false));
+        assert!(glob_match("c*", "CL", true));
+        assert!(!glob_match("c*", "CL", false));
+        assert!(glob_match("*A*B", "xxAyyAzzB", false));
+        assert!(glob_match("**", "", false));
+    }
+}

@@ -1,0 +1,349 @@
+//! The selection grammar on the vendored FS bilayer (128 DMPC, written "DMP" by OpenMM, and
+//! 7,299 TIP3P waters "HOH"; 37,001 atoms): every keyword against a direct count over the
+//! parsed PDB, precedence, coordinate clauses and parse errors with their positions.
+
+use std::sync::OnceLock;
+
+use md::pdb::PdbStructure;
+use md::selection::Selection;
+use md::structures::FS_BILAYER_PDB;
+use md::vector::Vec3;
+
+fn fs() -> &'static (PdbStructure, Vec<Vec3>) {
+    static FS: OnceLock<(PdbStructure, Vec<Vec3>)> = OnceLock::new();
+    FS.get_or_init(|| {
+        let pdb = PdbStructure::parse(FS_BILAYER_PDB).unwrap();
+        let positions = pdb.positions_nm();
+        (pdb, positions)
+    })
+}
+
+fn select(text: &str) -> Vec<usize> {
+    let (pdb, positions) = fs();
+    Selection::parse(text)
+        .unwrap_or_else(|e| panic!("{text:?}: {e}"))
+        .atoms(pdb, positions)
+}
+
+fn count(text: &str) -> usize {
+    select(text).len()
+}
+
+/// Atom indices for which `keep` holds, by a direct loop over the structure.
+fn direct(keep: impl Fn(usize, &md::pdb::PdbAtom) -> bool) -> Vec<usize> {
+    let (pdb, _) = fs();
+    pdb.atoms
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| keep(*i, a))
+        .map(|(i, _)| i)
+        .collect()
+}
+
+const N_ATOMS: usize = 37_001;
+const N_LIPIDS: usize = 128;
+const N_WATERS: usize = 7_299;
+const ATOMS_PER_DMPC: usize = 118;
+
+#[test]
+fn all_none_and_residue_names() {
+    assert_eq!(count("all"), N_ATOMS);
+    assert_eq!(count("none"), 0);
+    assert_eq!(count("resname DMP"), N_LIPIDS * ATOMS_PER_DMPC);
+    assert_eq!(count("resname HOH"), 3 * N_WATERS);
+    assert_eq!(count("resname DMP HOH"), N_ATOMS);
+    // The PDB's name, as written: OpenMM truncated DMPC to DMP.
+    assert_eq!(count("resname DMPC"), 0);
+    assert_eq!(count("resname DMP DMPC"), N_LIPIDS * ATOMS_PER_DMPC);
+    assert_eq!(count("resname DM*"), N_LIPIDS * ATOMS_PER_DMPC);
+    // Residue names are case-sensitive (as in VMD), keywords are not.
+    assert_eq!(count("resname dmp"), 0);
+    assert_eq!(count("RESNAME DMP"), N_LIPIDS * ATOMS_PER_DMPC);
+}
+
+#[test]
+fn atom_names_and_wildcards() {
+    assert_eq!(count("name P"), N_LIPIDS);
+    assert_eq!(count("name P N"), 2 * N_LIPIDS);
+    assert_eq!(count("name P N C21"), 3 * N_LIPIDS);
+    assert_eq!(select("name H*"), direct(|_, a| a.name.starts_with('H')));
+    assert_eq!(
+        select("name C2?"),
+        direct(|_, a| a.name.len() == 3 && a.name.starts_with("C2"))
+    );
+    assert_eq!(select("name *A"), direct(|_, a| a.name.ends_with('A')));
+    assert_eq!(count("name OH2"), 0, "OpenMM writes water oxygens as O");
+    assert_eq!(count("water and name O"), N_WATERS);
+}
+
+#[test]
+fn elements_water_and_chains() {
+    assert_eq!(count("water and element O"), N_WATERS);
+    assert_eq!(
+        count("water and element o"),
+        N_WATERS,
+        "elements ignore case"
+    );
+    assert_eq!(count("water"), 3 * N_WATERS);
+    assert_eq!(select("water"), select("resname HOH"));
+    assert_eq!(count("element P"), N_LIPIDS);
+    assert_eq!(count("element N P"), 2 * N_LIPIDS);
+    assert_eq!(select("element H"), direct(|_, a| a.element == "H"));
+    assert_eq!(
+        count("element C H N O P"),
+        N_ATOMS,
+        "every atom is C, H, N, O or P"
+    );
+    assert_eq!(select("chain B"), direct(|_, a| a.chain == "B"));
+    assert_eq!(
+        select("chain A B"),
+        direct(|_, a| a.chain == "A" || a.chain == "B")
+    );
+    assert!(count("chain B") > 3 * 3000);
+}
+
+#[test]
+fn index_ranges() {
+    let expected: Vec<usize> = (0..=99).chain([200]).chain(300..=310).collect();
+    assert_eq!(select("index 0-99 200 300-310"), expected);
+    assert_eq!(select("index 0:99 200 300:310"), expected);
+    assert_eq!(select("index 0 to 99 200 300 to 310"), expected);
+    assert_eq!(
+        select("index 300-310 0-99 200 50-60"),
+        expected,
+        "overlaps and order"
+    );
+    assert_eq!(select("index 37000"), vec![37_000]);
+    assert_eq!(
+        count("index 36990-40000"),
+        11,
+        "ranges past the end are clipped"
+    );
+    assert_eq!(select("not index 1-37000"), vec![0]);
+}
+
+#[test]
+fn residue_numbers_and_residue_indices() {
+    let (pdb, _) = fs();
+    // PDB residue numbers repeat: OpenMM gave the first 26 lipids chains A..Z, residue 1 each.
+    assert_eq!(select("resid 1"), direct(|_, a| a.residue_number == 1));
+    assert_eq!(
+        select("resid 1-128"),
+        direct(|_, a| (1..=128).contains(&a.residue_number))
+    );
+    assert_eq!(
+        select("resid 5 10-12"),
+        direct(|_, a| [5, 10, 11, 12].contains(&a.residue_number))
+    );
+    // Residue indices are unique: the lipids are the first 128 residues.
+    assert_eq!(pdb.residues.len(), N_LIPIDS + N_WATERS);
+    assert_eq!(select("resindex 0-127"), select("resname DMP"));
+    assert_eq!(count("resindex 0"), ATOMS_PER_DMPC);
+    assert_eq!(
+        select("resindex 128"),
+        vec![
+            128 * ATOMS_PER_DMPC,
+            128 * ATOMS_PER_DMPC + 1,
+            128 * ATOMS_PER_DMPC + 2
+        ]
+    );
+}
+
+#[test]
+fn coordinates_in_angstrom() {
+    let (pdb, positions) = fs();
+    // The bilayer midplane: the mean z of the 128 phosphorus atoms.
+    let p = select("name P");
+    let mid_angstrom = p.iter().map(|&i| positions[i][2]).sum::<f64>() / p.len() as f64 * 10.0;
+    assert!(
+        (mid_angstrom - 45.5).abs() < 0.1,
+        "midplane at {mid_angstrom} Å"
+    );
+    // One leaflet each side (P at 22.8–33.3 Å and 58.3–68.4 Å), a wide gap between them.
+    for cut in [40.0, 45.5, 50.0] {
+        assert_eq!(
+            count(&format!("resname DMP and name P and z > {cut}")),
+            64,
+            "z > {cut}"
+        );
+        assert_eq!(
+            count(&format!("resname DMP and name P and z < {cut}")),
+            64,
+            "z < {cut}"
+        );
+    }
+    assert_eq!(count("name P and z 20 to 35"), 64);
+    assert_eq!(count("name P and z 20 to 70"), 128);
+    let upper = direct(|i, a| a.name == "P" && positions[i][2] * 10.0 > 45.5);
+    assert_eq!(select("name P and z > 45.5"), upper);
+    assert_eq!(
+        select("name P and z>45.5"),
+        upper,
+        "no spaces needed around operators"
+    );
+    assert_eq!(select("name P and not z <= 45.5"), upper);
+    assert_eq!(
+        select("x < 10 and y >= 20.5 and z 0 to 30"),
+        direct(|i, _| {
+            let r = positions[i].map(|v| v * 10.0);
+            r[0] < 10.0 && r[1] >= 20.5 && (0.0..=30.0).contains(&r[2])
+        })
+    );
+    assert_eq!(
+        count("z > -1"),
+        direct(|i, _| positions[i][2] > -0.1).len(),
+        "negative numbers"
+    );
+    assert!(
+        count("z > -1") < N_ATOMS,
+        "a few atoms stick out below z = 0"
+    );
+    // Evaluated on the positions given, not the PDB's.
+    let shifted: Vec<Vec3> = positions.iter().map(|r| [r[0], r[1], r[2] + 3.0]).collect();
+    let selection = Selection::parse("name P and z > 75.5").unwrap();
+    assert_eq!(selection.atoms(pdb, &shifted), upper);
+    assert_eq!(selection.atoms(pdb, positions).len(), 0);
+}
+
+#[test]
+fn uses_coordinates() {
+    let (pdb, _) = fs();
+    for (text, uses) in [
+        ("all", false),
+        ("name P and resname DMP", false),
+        ("z < 3", true),
+        ("not (name P or x 1 to 2)", true),
+        ("same residue as (water and z > 60)", true),
+    ] {
+        assert_eq!(
+            Selection::parse(text).unwrap().uses_coordinates(),
+            uses,
+            "{text}"
+        );
+    }
+    // Without coordinate clauses the positions are not needed.
+    let names = Selection::parse("name P").unwrap();
+    assert_eq!(names.atoms(pdb, &[]).len(), N_LIPIDS);
+}
+
+#[test]
+#[should_panic(expected = "tests coordinates")]
+fn coordinates_need_positions() {
+    let (pdb, _) = fs();
+    Selection::parse("z < 3").unwrap().atoms(pdb, &[]);
+}
+
+#[test]
+fn precedence_not_and_or() {
+    // not > and > or.
+    assert_eq!(count("not water and name P or name N"), 2 * N_LIPIDS);
+    assert_eq!(count("name P or name N and water"), N_LIPIDS);
+    assert_eq!(count("(name P or name N) and water"), 0);
+    assert_eq!(count("name P or (name N and water)"), N_LIPIDS);
+    assert_eq!(
+        count("not water and name O"),
+        0,
+        "lipid oxygens are O11..O32"
+    );
+    assert_eq!(count("not (water and name O)"), N_ATOMS - N_WATERS);
+    assert_eq!(count("not not all"), N_ATOMS);
+    assert_eq!(count("not name P and not name N"), N_ATOMS - 2 * N_LIPIDS);
+    assert_eq!(count("name P and name N"), 0);
+    assert_eq!(
+        count("water and element O or resname DMP and name P"),
+        N_WATERS + N_LIPIDS
+    );
+    assert_eq!(count("((((name P))))"), N_LIPIDS);
+    assert_eq!(
+        count("NAME P AND NOT WATER"),
+        N_LIPIDS,
+        "keywords ignore case"
+    );
+}
+
+#[test]
+fn same_residue_as() {
+    let (pdb, positions) = fs();
+    let high_oxygens =
+        direct(|i, a| a.residue_name == "HOH" && a.name == "O" && positions[i][2] > 6.0);
+    assert!(high_oxygens.len() > 500);
+    let molecules = select("same residue as (water and name O and z > 60)");
+    assert_eq!(molecules.len(), 3 * high_oxygens.len());
+    for &o in &high_oxygens {
+        for k in 0..3 {
+            assert!(molecules.binary_search(&(o + k)).is_ok());
+        }
+    }
+    assert_eq!(molecules, select("byres (water and name O and z > 60)"));
+    // Whole lipids from their phosphorus.
+    assert_eq!(
+        count("same residue as (name P and z > 45.5)"),
+        64 * ATOMS_PER_DMPC
+    );
+    assert_eq!(count("same residue as name P"), N_LIPIDS * ATOMS_PER_DMPC);
+    // Binds like not: byres applies to the first clause only.
+    assert_eq!(count("byres name P and name N"), N_LIPIDS);
+    let _ = pdb;
+}
+
+#[test]
+fn display_keeps_the_text() {
+    let selection = Selection::parse("water and z > 60").unwrap();
+    assert_eq!(selection.to_string(), "water and z > 60");
+    assert_eq!(selection.text(), "water and z > 60");
+}
+
+#[test]
+fn parse_errors_name_the_position() {
+    // (text, 0-based character position, a fragment of the message)
+    let cases: &[(&str, usize, &str)] = &[
+        ("", 0, "empty selection"),
+        ("   ", 0, "empty selection"),
+        ("name", 4, "a name or pattern after 'name'"),
+        ("name P and", 10, "expected a clause"),
+        ("name P or or name N", 10, "expected a clause"),
+        ("(name P", 0, "never closed"),
+        ("name P)", 6, "unmatched ')'"),
+        ("name P (name N)", 7, "expected 'and', 'or'"),
+        ("name P resname DMP", 7, "expected 'and', 'or'"),
+        ("name P z > 40", 7, "before the coordinate clause"),
+        ("resname", 7, "after 'resname'"),
+        ("index", 5, "index or range"),
+        ("index 5-3", 6, "is empty"),
+        ("index 1 to", 8, "found 'to'"),
+        ("index -1", 6, "0-based index"),
+        ("index 1.5", 6, "0-based index"),
+        ("index a-b", 6, "0-based index"),
+        ("resid x", 6, "residue number"),
+        ("z", 1, "'<', '<=', '>', '>='"),
+        ("z = 3", 2, "not an operator"),
+        ("z != 3", 2, "not an operator"),
+        ("z < abc", 4, "coordinate in Å after 'z <'"),
+        ("z <", 3, "found the end"),
+        ("z 1", 3, "'to'"),
+        ("z 3 to 1", 7, "is empty"),
+        ("z 1 to", 6, "upper end"),
+        ("protein", 0, "expected a clause"),
+        ("name P and foo", 11, "expected a clause"),
+        ("not", 3, "expected a clause"),
+        ("same residue name P", 13, "'as'"),
+        ("same atom as name P", 5, "'residue'"),
+        (")", 0, "expected a clause"),
+        ("< 3", 0, "expected a clause"),
+        ("name P and (z > 40 or", 21, "expected a clause"),
+    ];
+    for &(text, position, fragment) in cases {
+        let error = Selection::parse(text).expect_err(text);
+        assert_eq!(error.position, position, "{text:?}: {error}");
+        assert!(error.message.contains(fragment), "{text:?}: {error}");
+    }
+    // Positions count characters, not bytes.
+    let error = Selection::parse("name Å and").unwrap_err();
+    assert_eq!(error.position, 10);
+    assert_eq!(
+        Selection::parse("name P and").unwrap_err().to_string(),
+        "selection, character 11: expected a clause (all, none, water, name, resname, element, \
+         chain, index, resindex, resid, x, y, z, not, same residue as, byres) or '(', found the \
+         end of the selection"
+    );
+}
