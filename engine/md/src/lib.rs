@@ -15,6 +15,7 @@ pub mod npy;
 pub mod pairlist;
 pub mod pdb;
 pub mod pme;
+pub mod restraints;
 pub mod selection;
 pub mod structures;
 pub mod system;
