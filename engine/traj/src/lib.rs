@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
+pub mod dcd;
+
 pub const TOPOLOGY_TOPIC: &str = "topology";
 pub const FRAMES_TOPIC: &str = "frames";
 
