@@ -112,7 +112,6 @@ pub struct Dynamics {
     inverse_masses: Vec<f64>,
     groups: [Evaluation; 3],
     reference: Vec<Vec3>,
-    constraint_virial: Tensor3,
     degrees_of_freedom: usize,
 }
 
@@ -201,7 +200,6 @@ impl Dynamics {
             settings,
             state,
             inverse_masses,
-            constraint_virial: [[0.0; 3]; 3],
             degrees_of_freedom,
         };
         dynamics
@@ -303,7 +301,6 @@ impl Dynamics {
 
     /// Advances one step.
     pub fn step(&mut self) -> Result<(), BlowUp> {
-        self.constraint_virial = [[0.0; 3]; 3];
         match self.settings.thermostat {
             Thermostat::None => self.velocity_verlet_step()?,
             Thermostat::Langevin {
@@ -335,7 +332,7 @@ impl Dynamics {
                 &mut self.state.positions_nm,
                 Some(&mut self.state.velocities_nm_per_ps),
                 self.settings.dt_ps,
-                Some(&mut self.constraint_virial),
+                None,
             )
             .map_err(|e| self.blow_up(constraint_atom(&e), e.to_string()))?;
         if let Some((atom, moved)) = largest_displacement(&self.reference, &self.state.positions_nm)
@@ -357,7 +354,7 @@ impl Dynamics {
                 &self.state.positions_nm,
                 &mut self.state.velocities_nm_per_ps,
                 impulse_time_ps,
-                Some(&mut self.constraint_virial),
+                None,
             )
             .map_err(|e| self.blow_up(constraint_atom(&e), e.to_string()))
     }
@@ -424,14 +421,51 @@ impl Dynamics {
         (0.5 * (tensor[0][0] + tensor[1][1] + tensor[2][2]), tensor)
     }
 
-    /// Observables at the current full step. The potential energy sums the latest evaluation of
-    /// each group (under MTS the slow groups are those of their last evaluation).
+    /// The virial of the constraint forces that go with the current forces and velocities:
+    /// the static part (the forces' components that the constraints cancel, from projecting
+    /// F h/m onto the constraint manifold) plus the centrifugal part (from constraining a drift
+    /// x + v h), each as W = Σ F_c ⊗ r with F_c = m Δv/h or m Δx/h². Computed this way the
+    /// pressure does not depend on the integrator's splitting or on the MTS phase, where the
+    /// constraint impulses of a step carry the weighted slow forces.
+    fn constraint_virial(&self, forces: &[Vec3]) -> Result<Tensor3, ConstraintError> {
+        let h = self.settings.dt_ps;
+        let positions = &self.state.positions_nm;
+        let mut virial = [[0.0; 3]; 3];
+        let mut kicks: Vec<Vec3> = forces
+            .iter()
+            .zip(&self.inverse_masses)
+            .map(|(f, w)| f.map(|x| x * h * w))
+            .collect();
+        self.constraints
+            .apply_velocities(positions, &mut kicks, h, Some(&mut virial))?;
+        let mut drifted: Vec<Vec3> = positions
+            .iter()
+            .zip(&self.state.velocities_nm_per_ps)
+            .map(|(x, v)| std::array::from_fn(|a| x[a] + v[a] * h))
+            .collect();
+        self.constraints
+            .apply_positions(positions, &mut drifted, None, h, Some(&mut virial))?;
+        Ok(virial)
+    }
+
+    /// Observables at the current step. The potential energy and virial sum the latest
+    /// evaluation of each group (under MTS the slow groups are those of their last evaluation).
     pub fn observables(&self) -> Observables {
         let mut energies = EnergyTerms::default();
-        let mut virial = self.constraint_virial;
+        let mut virial = [[0.0; 3]; 3];
+        let mut forces = vec![[0.0; 3]; self.state.positions_nm.len()];
         for evaluation in &self.groups {
             add_energies(&mut energies, &evaluation.energies);
             add_tensor(&mut virial, &evaluation.virial);
+            for (total, f) in forces.iter_mut().zip(&evaluation.forces) {
+                for a in 0..3 {
+                    total[a] += f[a];
+                }
+            }
+        }
+        // A constraint failure here would already have stopped the step that led here.
+        if let Ok(constraint) = self.constraint_virial(&forces) {
+            add_tensor(&mut virial, &constraint);
         }
         let (kinetic_kj, kinetic_tensor) = self.kinetic();
         let box_nm = self.evaluator.system.box_nm;

@@ -173,10 +173,18 @@ fn thesis_mts_scheme_conserves_energy() {
 fn langevin_holds_the_temperature() {
     let mut d = from_state(langevin(0.002, 1, 1, 11), equilibrated());
     let mut temperatures = Vec::new();
+    let mut pressures = Vec::new();
     for _ in 0..500 {
         d.step().unwrap();
-        temperatures.push(d.observables().temperature_k);
+        let o = d.observables();
+        temperatures.push(o.temperature_k);
+        pressures.push((o.pressure_bar[0][0] + o.pressure_bar[1][1] + o.pressure_bar[2][2]) / 3.0);
     }
+    let pressure = pressures.iter().sum::<f64>() / pressures.len() as f64;
+    println!("Langevin 303 K: mean pressure {pressure:.0} bar");
+    // TIP3P at 0.996 g/cm³ with a 0.9 nm cutoff and no dispersion correction sits within a few
+    // hundred bar of zero; a missing constraint virial would give +2e4 bar.
+    assert!(pressure.abs() < 1500.0, "pressure {pressure} bar");
     let n = temperatures.len() as f64;
     let mean = temperatures.iter().sum::<f64>() / n;
     let sd = (temperatures.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / n).sqrt();
