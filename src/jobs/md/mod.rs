@@ -1,20 +1,33 @@
-//! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy).
+//! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy) and
+//! `md.run` (dynamics with the thesis's settings, trajectories, series and checkpoints).
 
 mod energy;
 mod load;
+mod run;
 mod spec;
 
 use crate::jobs::kind::{JobKind, Preset};
 use serde_json::{Value, json};
 
 pub fn kinds() -> Vec<JobKind> {
-    vec![JobKind {
-        name: "md.energy",
-        description: "Single-point CHARMM36 evaluation of a structure (preset, uploaded PDB, or PDB + OpenMM System XML): every term's energy in kJ/mol and kcal/mol, the virial, and the forces as .npy.",
-        validate: energy::validate,
-        run: energy::run,
-        schema: || crate::jobs::fusion::spec::schema_with_kind::<energy::EnergySpec>("md.energy"),
-    }]
+    vec![
+        JobKind {
+            name: "md.energy",
+            description: "Single-point CHARMM36 evaluation of a structure (preset, uploaded PDB, or PDB + OpenMM System XML): every term's energy in kJ/mol and kcal/mol, the virial, and the forces as .npy.",
+            validate: energy::validate,
+            run: energy::run,
+            schema: || {
+                crate::jobs::fusion::spec::schema_with_kind::<energy::EnergySpec>("md.energy")
+            },
+        },
+        JobKind {
+            name: "md.run",
+            description: "All-atom MD (CHARMM36, TIP3P, PME, switched LJ) with the thesis's defaults: Langevin 303 K, 5/ps, 1 fs steps with short-range forces every 2 fs and PME every 4 fs; energy, temperature and pressure series, an MCAP and DCD trajectory of an atom selection, checkpoints with exact resume.",
+            validate: run::validate,
+            run: run::run,
+            schema: || crate::jobs::fusion::spec::schema_with_kind::<run::RunSpec>("md.run"),
+        },
+    ]
 }
 
 fn preset(name: &str, description: &str, spec: Value) -> Preset {
@@ -33,6 +46,25 @@ pub fn presets() -> Vec<Preset> {
             "Single point of the free-standing DMPC bilayer (thesis 3.3.1, 37,001 atoms) at the settings of the OpenMM reference: PME order 5 on a 64 x 64 x 96 grid, erfc(alpha rc) = 1e-6, LJ switched 10 -> 12 A.",
             json!({"kind": "md.energy", "structure": {"preset": "fs-bilayer"},
                    "nonbonded": {"pme": {"grid": [64, 64, 96], "order": 5}}}),
+        ),
+        preset(
+            "md-FS",
+            "The free-standing DMPC bilayer production run of thesis 3.2.1/3.3.1 at full length: 150 ns NVT, Langevin 303 K and 5/ps, 1 fs steps, LJ and real space every 2 fs, PME every 4 fs, 12/10 A switched LJ, PME at 1 A; phosphorus and nitrogen positions every 5 ps.",
+            json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 150000.0,
+                   "report_interval_ps": 5.0,
+                   "trajectory": {"interval_ps": 5.0, "selection": "name P N"}}),
+        ),
+        preset(
+            "md-FS-short",
+            "10 ps of the FS bilayer at the thesis settings, every atom stored each picosecond.",
+            json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 10.0,
+                   "trajectory": {"interval_ps": 1.0}}),
+        ),
+        preset(
+            "md-water-box-small",
+            "1 ps of the TIP3P water box at the thesis settings (303 K, 1 fs with MTS 2/4 fs): finishes in about a minute.",
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
+                   "report_interval_ps": 0.02, "trajectory": {"interval_ps": 0.1}}),
         ),
         preset(
             "md-energy-water-box",

@@ -1,0 +1,691 @@
+//! `md.run`: molecular dynamics of a structure (thesis section 3.2.1 defaults: Langevin 303 K,
+//! 5/ps, 1 fs steps with short-range forces every 2 fs and PME every 4 fs, 12/10 Å LJ, PME at
+//! 1 Å), with progress in ns/day, cancel, checkpoints with exact resume, a trajectory of an atom
+//! selection as MCAP and DCD, and energy, temperature and pressure series as CSV and SVG.
+
+use super::load::{Loaded, load};
+use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
+use crate::jobs::context::JobContext;
+use crate::jobs::fusion::output::{self, check_cancel};
+use crate::jobs::fusion::spec::{check, check_count, parse};
+use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::plots::xy::{Curve, XyChart};
+use md::constraints::Constraints;
+use md::evaluator::ForceEvaluator;
+use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Observables, Thermostat};
+use md::minimize::{MinimizeSettings, steepest_descent};
+use md::selection::Selection;
+use md::units::KJ_PER_KCAL;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::time::{Duration, Instant};
+
+/// The most coordinates (atoms × frames × 3) a trajectory may hold in memory.
+const MAX_TRAJECTORY_FLOATS: f64 = 6e7;
+/// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
+const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    /// OpenMM's LangevinMiddle (BAOAB) at `temperature_k` and `friction_per_ps`: NVT.
+    #[default]
+    Langevin,
+    /// Velocity Verlet: NVE.
+    Verlet,
+}
+
+fn thesis_dt() -> f64 {
+    1.0
+}
+fn thesis_temperature() -> f64 {
+    303.0
+}
+fn thesis_friction() -> f64 {
+    5.0
+}
+fn two() -> u64 {
+    2
+}
+fn four() -> u64 {
+    4
+}
+fn hundred() -> u64 {
+    100
+}
+fn one() -> u64 {
+    1
+}
+
+/// Integrator settings; the defaults are the thesis's (section 3.2.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSpec {
+    #[serde(default)]
+    pub scheme: Scheme,
+    /// Time step, fs (default 1).
+    #[serde(default = "thesis_dt")]
+    pub time_step_fs: f64,
+    /// Thermostat temperature and initial-velocity temperature, K (default 303).
+    #[serde(default = "thesis_temperature")]
+    pub temperature_k: f64,
+    /// Langevin friction γ, 1/ps (default 5).
+    #[serde(default = "thesis_friction")]
+    pub friction_per_ps: f64,
+    /// Short-range (LJ + real-space) forces every this many steps (default 2: every 2 fs).
+    #[serde(default = "two")]
+    pub short_range_every: u64,
+    /// PME every this many steps, a multiple of `short_range_every` (default 4: every 4 fs).
+    #[serde(default = "four")]
+    pub long_range_every: u64,
+    /// Remove centre-of-mass motion every this many steps (0: never; default 100).
+    #[serde(default = "hundred")]
+    pub remove_com_every: u64,
+    /// Seed of the initial velocities and the Langevin noise.
+    #[serde(default = "one")]
+    pub seed: u64,
+}
+
+impl Default for IntegratorSpec {
+    fn default() -> Self {
+        parse(&json!({})).expect("defaults parse")
+    }
+}
+
+fn minimize_tolerance() -> f64 {
+    1000.0
+}
+
+/// Steepest descent before the dynamics (default: none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MinimizeSpec {
+    /// Iterations (0: no minimisation).
+    #[serde(default)]
+    pub max_iterations: usize,
+    /// Stop when the largest force is below this, kJ/mol/nm (default 1000).
+    #[serde(default = "minimize_tolerance")]
+    pub force_tolerance_kj_mol_nm: f64,
+}
+
+impl Default for MinimizeSpec {
+    fn default() -> Self {
+        Self {
+            max_iterations: 0,
+            force_tolerance_kj_mol_nm: minimize_tolerance(),
+        }
+    }
+}
+
+fn thesis_frame_interval() -> f64 {
+    5.0
+}
+fn all() -> String {
+    "all".into()
+}
+fn yes() -> bool {
+    true
+}
+
+/// Trajectory output: frames of an atom selection (grammar in `md::selection`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectorySpec {
+    /// Interval between frames, ps (default 5, the thesis's); 0 writes no trajectory.
+    #[serde(default = "thesis_frame_interval")]
+    pub interval_ps: f64,
+    /// Which atoms to store, e.g. `"all"`, `"not water"`, `"resname DMP and name P N"`.
+    #[serde(default = "all")]
+    pub selection: String,
+    /// Also write the frames as a CHARMM/NAMD DCD file (default true).
+    #[serde(default = "yes")]
+    pub dcd: bool,
+}
+
+impl Default for TrajectorySpec {
+    fn default() -> Self {
+        Self {
+            interval_ps: thesis_frame_interval(),
+            selection: all(),
+            dcd: true,
+        }
+    }
+}
+
+fn report_interval() -> f64 {
+    0.1
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub structure: StructureSpec,
+    #[serde(default)]
+    pub parameters: ParametersSpec,
+    #[serde(default)]
+    pub nonbonded: NonbondedSpec,
+    #[serde(default)]
+    pub constraints: ConstraintsSpec,
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+    #[serde(default)]
+    pub minimize: MinimizeSpec,
+    /// Simulated time, ps.
+    pub duration_ps: f64,
+    /// Interval of the energy, temperature and pressure series, ps (default 0.1).
+    #[serde(default = "report_interval")]
+    pub report_interval_ps: f64,
+    #[serde(default)]
+    pub trajectory: TrajectorySpec,
+    /// Wall-clock seconds between checkpoints (default 120).
+    #[serde(default = "checkpoint_interval")]
+    pub checkpoint_interval_s: f64,
+}
+
+fn checkpoint_interval() -> f64 {
+    120.0
+}
+
+fn steps(path: &str, interval_ps: f64, dt_ps: f64) -> Result<u64, FieldError> {
+    let steps = (interval_ps / dt_ps).round();
+    if (steps * dt_ps - interval_ps).abs() > 1e-6 * interval_ps.max(dt_ps) {
+        return Err(FieldError::new(
+            path,
+            format!("{interval_ps} ps is not a whole number of {dt_ps} ps steps"),
+        ));
+    }
+    Ok(steps as u64)
+}
+
+struct Plan {
+    total_steps: u64,
+    report_steps: u64,
+    frame_steps: u64,
+    settings: IntegratorSettings,
+}
+
+fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
+    let i = &s.integrator;
+    check("integrator.time_step_fs", i.time_step_fs, 0.05, 8.0)?;
+    check("integrator.temperature_k", i.temperature_k, 0.0, 20_000.0)?;
+    check("integrator.friction_per_ps", i.friction_per_ps, 0.0, 1000.0)?;
+    check_count(
+        "integrator.short_range_every",
+        i.short_range_every as usize,
+        1,
+        16,
+    )?;
+    check_count(
+        "integrator.long_range_every",
+        i.long_range_every as usize,
+        1,
+        64,
+    )?;
+    if !i.long_range_every.is_multiple_of(i.short_range_every) {
+        return Err(FieldError::new(
+            "integrator.long_range_every",
+            "must be a multiple of short_range_every",
+        ));
+    }
+    let dt_ps = i.time_step_fs * 1e-3;
+    check("duration_ps", s.duration_ps, dt_ps, 1e6)?;
+    let total_steps = steps("duration_ps", s.duration_ps, dt_ps)?;
+    check(
+        "report_interval_ps",
+        s.report_interval_ps,
+        dt_ps,
+        s.duration_ps,
+    )?;
+    let report_steps = steps("report_interval_ps", s.report_interval_ps, dt_ps)?;
+    let frame_steps = if s.trajectory.interval_ps == 0.0 {
+        0
+    } else {
+        check(
+            "trajectory.interval_ps",
+            s.trajectory.interval_ps,
+            dt_ps,
+            1e6,
+        )?;
+        steps("trajectory.interval_ps", s.trajectory.interval_ps, dt_ps)?
+    };
+    Ok(Plan {
+        total_steps,
+        report_steps,
+        frame_steps,
+        settings: IntegratorSettings {
+            dt_ps,
+            thermostat: match i.scheme {
+                Scheme::Langevin => Thermostat::Langevin {
+                    temperature_k: i.temperature_k,
+                    friction_per_ps: i.friction_per_ps,
+                },
+                Scheme::Verlet => Thermostat::None,
+            },
+            short_range_every: i.short_range_every,
+            long_range_every: i.long_range_every,
+            remove_com_every: i.remove_com_every,
+            seed: i.seed,
+        },
+    })
+}
+
+pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
+    let s: RunSpec = parse(spec)?;
+    s.nonbonded.validate("nonbonded")?;
+    check_count(
+        "minimize.max_iterations",
+        s.minimize.max_iterations,
+        0,
+        100_000,
+    )?;
+    check(
+        "minimize.force_tolerance_kj_mol_nm",
+        s.minimize.force_tolerance_kj_mol_nm,
+        1e-3,
+        1e7,
+    )?;
+    let plan = plan(&s)?;
+    check(
+        "checkpoint_interval_s",
+        s.checkpoint_interval_s,
+        1.0,
+        86_400.0,
+    )?;
+    Selection::parse(&s.trajectory.selection)
+        .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
+    // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
+    let atoms = match &s.structure {
+        StructureSpec::Preset(super::spec::StructurePreset::FsBilayer) => Some(37_001.0),
+        StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => Some(3_471.0),
+        StructureSpec::Upload(_) => None,
+    };
+    if let Some(atoms) = atoms {
+        let size = atoms * plan.total_steps as f64 / 1e9;
+        if size > limits.max_job_size as f64 {
+            return Err(FieldError::new(
+                "duration_ps",
+                format!(
+                    "{size:.0} × 1e9 atom-steps exceeds this server's limit of {}",
+                    limits.max_job_size
+                ),
+            ));
+        }
+        if let Some(frames) = plan.total_steps.checked_div(plan.frame_steps) {
+            let floats = atoms * 3.0 * (frames + 1) as f64;
+            if floats > MAX_TRAJECTORY_FLOATS {
+                return Err(FieldError::new(
+                    "trajectory.interval_ps",
+                    format!(
+                        "{floats:.1e} stored coordinates exceed {MAX_TRAJECTORY_FLOATS:.0e}: store fewer atoms or fewer frames"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One row of the energy, temperature and pressure series.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Report {
+    time_ps: f64,
+    potential_kj: f64,
+    kinetic_kj: f64,
+    temperature_k: f64,
+    pressure_bar: f64,
+    /// P_xx, P_yy, P_zz (bar).
+    pressure_diagonal_bar: [f64; 3],
+}
+
+impl From<&Observables> for Report {
+    fn from(o: &Observables) -> Self {
+        let p = o.pressure_bar;
+        Report {
+            time_ps: o.time_ps,
+            potential_kj: o.potential_kj,
+            kinetic_kj: o.kinetic_kj,
+            temperature_k: o.temperature_k,
+            pressure_bar: (p[0][0] + p[1][1] + p[2][2]) / 3.0,
+            pressure_diagonal_bar: [p[0][0], p[1][1], p[2][2]],
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    spec: Value,
+    state: DynamicsState,
+    reports: Vec<Report>,
+    frames: usize,
+    minimisation: Option<Value>,
+}
+
+fn failed(message: impl Into<String>) -> JobError {
+    JobError::Failed(message.into())
+}
+
+/// "atom 1234 (DMP 12 C21)".
+fn describe_atom(loaded: &Loaded, atom: usize) -> String {
+    match loaded.pdb.atoms.get(atom) {
+        Some(a) => format!(
+            "atom {atom} ({} {} {})",
+            a.residue_name, a.residue_number, a.name
+        ),
+        None => format!("atom {atom}"),
+    }
+}
+
+fn frame(dynamics: &Dynamics, atoms: &[usize]) -> traj::Frame {
+    let positions = &dynamics.state.positions_nm;
+    traj::Frame {
+        time: dynamics.state.step as f64 * dynamics.settings.dt_ps,
+        step: dynamics.state.step,
+        positions: atoms
+            .iter()
+            .flat_map(|&i| positions[i].map(|x| x as f32))
+            .collect(),
+    }
+}
+
+fn topology(loaded: &Loaded, atoms: &[usize], selection: &str) -> traj::Topology {
+    let mut labels = std::collections::BTreeMap::new();
+    let residue_of: Vec<u32> = {
+        let mut r = vec![0u32; loaded.pdb.atoms.len()];
+        for (index, residue) in loaded.pdb.residues.iter().enumerate() {
+            for atom in residue.atoms.clone() {
+                r[atom] = index as u32;
+            }
+        }
+        r
+    };
+    labels.insert(
+        "residue".to_string(),
+        atoms.iter().map(|&i| residue_of[i]).collect(),
+    );
+    traj::Topology {
+        description: format!(
+            "MD atoms (selection {selection:?}); positions in nm; labels.residue indexes the structure's residues"
+        ),
+        particle: atoms.iter().map(|&i| i as u32).collect(),
+        labels,
+    }
+}
+
+fn mcap(topology: &traj::Topology, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
+    traj::write_trajectory(topology, frames, &Default::default())
+        .map_err(|e| failed(format!("writing the trajectory: {e}")))
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: RunSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
+    let plan = plan(&s).map_err(|e| failed(e.to_string()))?;
+    let loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
+    let n = loaded.system.n_atoms();
+    let selection = Selection::parse(&s.trajectory.selection)
+        .map_err(|e| failed(format!("trajectory.selection: {e}")))?;
+    let stored_atoms = selection.atoms(&loaded.pdb, &loaded.positions);
+    if plan.frame_steps > 0 && stored_atoms.is_empty() {
+        return Err(failed(format!(
+            "trajectory.selection {:?} selects no atom of this structure",
+            s.trajectory.selection
+        )));
+    }
+    let settings = s.nonbonded.settings(loaded.system.box_nm);
+    let box_nm = loaded.system.box_nm;
+    let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
+    let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings).map_err(failed)?;
+    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
+    let resumed = ctx
+        .load_checkpoint()
+        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
+        .filter(|c| &c.spec == spec);
+    let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
+    let describe = |message: String| failed(message);
+    let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
+    let (mut dynamics, mut reports, mut frames, minimisation) = match resumed {
+        Some(c) => {
+            let mut frames: Vec<traj::Frame> = std::fs::read(&partial_path)
+                .ok()
+                .and_then(|b| traj::read_trajectory(&b).ok())
+                .map(|t| t.1)
+                .unwrap_or_default();
+            frames.truncate(c.frames);
+            let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, c.state)
+                .map_err(describe)?;
+            (dynamics, c.reports, frames, c.minimisation)
+        }
+        None => {
+            let mut positions = loaded.positions.clone();
+            let minimisation = if s.minimize.max_iterations > 0 {
+                let report = steepest_descent(
+                    &mut evaluator,
+                    &constraints,
+                    &mut positions,
+                    &MinimizeSettings {
+                        force_tolerance: s.minimize.force_tolerance_kj_mol_nm,
+                        max_iterations: s.minimize.max_iterations,
+                        initial_step_nm: 0.01,
+                    },
+                )
+                .map_err(describe)?;
+                Some(json!({
+                    "iterations": report.iterations,
+                    "initial_energy_kJ_mol": report.initial_energy_kj,
+                    "final_energy_kJ_mol": report.final_energy_kj,
+                    "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
+                    "converged": report.converged,
+                }))
+            } else {
+                None
+            };
+            let velocities = md::velocities::maxwell_boltzmann(
+                &loaded.system.masses_amu,
+                &positions,
+                &constraints,
+                s.integrator.temperature_k,
+                s.integrator.seed,
+            )
+            .map_err(describe)?;
+            let state = DynamicsState {
+                step: 0,
+                positions_nm: positions,
+                velocities_nm_per_ps: velocities,
+            };
+            let dynamics =
+                Dynamics::start(evaluator, constraints, plan.settings, state).map_err(describe)?;
+            (dynamics, Vec::new(), Vec::new(), minimisation)
+        }
+    };
+    if reports.is_empty() {
+        reports.push(Report::from(&dynamics.observables()));
+        if plan.frame_steps > 0 {
+            frames.push(frame(&dynamics, &stored_atoms));
+        }
+    }
+    let started = Instant::now();
+    let start_step = dynamics.state.step;
+    let checkpoint_every = Duration::from_secs_f64(s.checkpoint_interval_s);
+    let mut last_checkpoint = Instant::now();
+    while dynamics.state.step < plan.total_steps {
+        if dynamics.state.step.is_multiple_of(10) {
+            check_cancel(ctx)?;
+            ctx.progress(dynamics.state.step as f64 / plan.total_steps as f64);
+        }
+        dynamics.step().map_err(|b| {
+            failed(format!(
+                "blow-up at step {}: {}: {}",
+                b.step,
+                describe_atom(&loaded, b.atom),
+                b.cause
+            ))
+        })?;
+        let step = dynamics.state.step;
+        if step.is_multiple_of(plan.report_steps) {
+            reports.push(Report::from(&dynamics.observables()));
+        }
+        if plan.frame_steps > 0 && step.is_multiple_of(plan.frame_steps) {
+            frames.push(frame(&dynamics, &stored_atoms));
+        }
+        if last_checkpoint.elapsed() >= checkpoint_every && step < plan.total_steps {
+            std::fs::write(&partial_path, mcap(&topology, &frames)?)?;
+            let checkpoint = Checkpoint {
+                spec: spec.clone(),
+                state: dynamics.state.clone(),
+                reports: reports.clone(),
+                frames: frames.len(),
+                minimisation: minimisation.clone(),
+            };
+            let bytes =
+                serde_json::to_vec(&checkpoint).map_err(|e| failed(format!("checkpoint: {e}")))?;
+            ctx.save_checkpoint(&bytes)?;
+            last_checkpoint = Instant::now();
+        }
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let simulated_ns = (dynamics.state.step - start_step) as f64 * plan.settings.dt_ps * 1e-3;
+    let ns_per_day = if wall_s > 0.0 {
+        simulated_ns / wall_s * 86_400.0
+    } else {
+        0.0
+    };
+    write_series(ctx, &reports)?;
+    if plan.frame_steps > 0 {
+        let bytes = mcap(&topology, &frames)?;
+        ctx.write_artifact("trajectory.mcap", "application/octet-stream", &bytes)?;
+        if s.trajectory.dcd {
+            let mut cursor = std::io::Cursor::new(Vec::new());
+            let mut dcd = traj::dcd::DcdWriter::new(
+                &mut cursor,
+                stored_atoms.len(),
+                plan.settings.dt_ps,
+                plan.frame_steps,
+                0,
+            )
+            .map_err(|e| failed(format!("DCD: {e}")))?;
+            for f in &frames {
+                dcd.write_frame_f32(&f.positions, box_nm)
+                    .map_err(|e| failed(format!("DCD: {e}")))?;
+            }
+            dcd.finish().map_err(|e| failed(format!("DCD: {e}")))?;
+            ctx.write_artifact(
+                "trajectory.dcd",
+                "application/octet-stream",
+                &cursor.into_inner(),
+            )?;
+        }
+    }
+    let _ = std::fs::remove_file(&partial_path);
+    let last = dynamics.observables();
+    let tail = &reports[reports.len() / 2..];
+    let mean = |f: fn(&Report) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
+    ctx.progress(1.0);
+    Ok(json!({
+        "atoms": n,
+        "source": loaded.source,
+        "steps": dynamics.state.step,
+        "resumed_from_step": resumed_from_step,
+        "simulated_ps": dynamics.state.step as f64 * plan.settings.dt_ps,
+        "ns_per_day": ns_per_day,
+        "wall_seconds": wall_s,
+        "degrees_of_freedom": dynamics.degrees_of_freedom(),
+        "pair_list_builds": dynamics.evaluator.pair_list_builds(),
+        "final": {
+            "potential_kJ_mol": last.potential_kj,
+            "potential_kcal_mol": last.potential_kj / KJ_PER_KCAL,
+            "kinetic_kJ_mol": last.kinetic_kj,
+            "temperature_K": last.temperature_k,
+        },
+        "second_half_means": {
+            "temperature_K": mean(|r| r.temperature_k),
+            "pressure_bar": mean(|r| r.pressure_bar),
+            "potential_kJ_mol": mean(|r| r.potential_kj),
+        },
+        "minimisation": minimisation,
+        "trajectory": {
+            "frames": frames.len(),
+            "atoms": stored_atoms.len(),
+            "selection": s.trajectory.selection,
+        },
+    }))
+}
+
+fn write_series(ctx: &mut JobContext, reports: &[Report]) -> Result<(), JobError> {
+    output::csv(
+        ctx,
+        "series.csv",
+        &[
+            "time_ps",
+            "potential_kJ_mol",
+            "kinetic_kJ_mol",
+            "total_kJ_mol",
+            "temperature_K",
+            "pressure_bar",
+            "pressure_xx_bar",
+            "pressure_yy_bar",
+            "pressure_zz_bar",
+        ],
+        reports.iter().map(|r| {
+            vec![
+                r.time_ps,
+                r.potential_kj,
+                r.kinetic_kj,
+                r.potential_kj + r.kinetic_kj,
+                r.temperature_k,
+                r.pressure_bar,
+                r.pressure_diagonal_bar[0],
+                r.pressure_diagonal_bar[1],
+                r.pressure_diagonal_bar[2],
+            ]
+        }),
+    )?;
+    let series = |label: &str, f: &dyn Fn(&Report) -> f64| Curve {
+        label: label.into(),
+        points: reports.iter().map(|r| (r.time_ps, f(r))).collect(),
+        dashed: false,
+    };
+    let chart = |title: &str, y_label: &str, curves: Vec<Curve>| XyChart {
+        title: title.into(),
+        x_label: "t / ps".into(),
+        y_label: y_label.into(),
+        curves,
+        points: vec![],
+        y_range: None,
+    };
+    output::svg(
+        ctx,
+        "energy.svg",
+        crate::plots::xy::render(&chart(
+            "Energy",
+            "E / (kJ/mol)",
+            vec![
+                series("potential", &|r| r.potential_kj),
+                series("total", &|r| r.potential_kj + r.kinetic_kj),
+            ],
+        )),
+    )?;
+    output::svg(
+        ctx,
+        "temperature.svg",
+        crate::plots::xy::render(&chart(
+            "Temperature",
+            "T / K",
+            vec![series("kinetic temperature", &|r| r.temperature_k)],
+        )),
+    )?;
+    output::svg(
+        ctx,
+        "pressure.svg",
+        crate::plots::xy::render(&chart(
+            "Pressure (virial of every term, PME and constraints included)",
+            "P / bar",
+            vec![
+                series("P", &|r| r.pressure_bar),
+                series("P_xx", &|r| r.pressure_diagonal_bar[0]),
+                series("P_yy", &|r| r.pressure_diagonal_bar[1]),
+                series("P_zz", &|r| r.pressure_diagonal_bar[2]),
+            ],
+        )),
+    )?;
+    Ok(())
+}

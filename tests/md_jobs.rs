@@ -1,0 +1,216 @@
+//! The MD job kinds through the real server: md.energy on a preset and on an uploaded PDB with
+//! its OpenMM System XML (both against OpenMM's Reference numbers), md.run on the water box with
+//! its series and trajectories, bad specs, and a kill -9 in the middle of a run that resumes from
+//! its checkpoint to the same bits as an uninterrupted `cpdmd run`.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use common::*;
+use serde_json::{Value, json};
+
+fn reference(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/reference/md")
+        .join(name)
+}
+
+fn reference_total() -> f64 {
+    let text = std::fs::read_to_string(reference("fs_reference.json")).unwrap();
+    let json: Value = serde_json::from_str(&text).unwrap();
+    json["energies"]["total"]["kJ_mol"].as_f64().unwrap()
+}
+
+fn npy_rows(bytes: &[u8]) -> Vec<f64> {
+    npyz::NpyFile::new(bytes)
+        .unwrap()
+        .into_vec::<f64>()
+        .unwrap()
+}
+
+fn upload(s: &Server, query: &str, file: &Path) -> String {
+    let body = format!("@{}", file.display());
+    let url = s.url(&format!("/api/structures?{query}"));
+    let r = curl(&[
+        "-X",
+        "POST",
+        "-H",
+        "Content-Type: application/octet-stream",
+        "--data-binary",
+        &body,
+        &url,
+    ]);
+    assert_eq!(r.status, 201, "{}", r.text());
+    r.json()["id"].as_str().unwrap().to_string()
+}
+
+fn artifact(s: &Server, id: &str, name: &str) -> Vec<u8> {
+    let r = s.get(&format!("/api/jobs/{id}/artifacts/{name}"));
+    assert_eq!(r.status, 200, "{name}: {}", r.text());
+    r.body.clone()
+}
+
+#[test]
+fn md_energy_matches_openmm_on_the_preset_and_on_an_upload() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let preset = s.get("/api/presets/md-energy-FS").json();
+    let id = s.submit(&preset["spec"].to_string());
+    let pdb = upload(&s, "format=pdb", &reference("fs_system.pdb"));
+    let xml = upload(
+        &s,
+        "format=openmm-system-xml",
+        &reference("fs_system_openmm.xml.gz"),
+    );
+    let spec = json!({"kind": "md.energy", "structure": {"upload": pdb},
+                      "parameters": {"system_xml": {"upload": xml}},
+                      "nonbonded": {"pme": {"grid": [64, 64, 96], "order": 5}}});
+    let uploaded = s.submit(&spec.to_string());
+    let expected = reference_total();
+    let forces = npy_rows(&std::fs::read(reference("fs_forces.npy")).unwrap());
+    let rms = (forces.iter().map(|f| f * f).sum::<f64>() / (forces.len() / 3) as f64).sqrt();
+    for job in [&id, &uploaded] {
+        let done = s.wait_finished(job, Duration::from_secs(120));
+        assert_eq!(done["status"], "succeeded", "{done}");
+        let total = done["summary"]["total_kJ_mol"].as_f64().unwrap();
+        assert!((total - expected).abs() < 0.02, "{total} vs {expected}");
+        let energies: Value = serde_json::from_slice(&artifact(&s, job, "energies.json")).unwrap();
+        let kcal = energies["total"]["kcal_mol"].as_f64().unwrap();
+        assert!((kcal * 4.184 - total).abs() < 1e-6);
+        let ours = npy_rows(&artifact(&s, job, "forces.npy"));
+        assert_eq!(ours.len(), forces.len());
+        let worst = ours
+            .chunks(3)
+            .zip(forces.chunks(3))
+            .map(|(a, b)| {
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-4 * rms, "force error {worst}");
+    }
+}
+
+/// 0.4 ps of the water box at 2 fs: short enough for a test, long enough to checkpoint.
+fn water_run(checkpoint_interval_s: f64) -> Value {
+    json!({"kind": "md.run", "structure": {"preset": "water-box"},
+           "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1, "seed": 5},
+           "duration_ps": 0.4, "report_interval_ps": 0.02,
+           "trajectory": {"interval_ps": 0.1, "selection": "element O"},
+           "checkpoint_interval_s": checkpoint_interval_s})
+}
+
+#[test]
+fn md_run_writes_series_plots_and_trajectories() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let id = s.submit(&water_run(120.0).to_string());
+    let done = s.wait_finished(&id, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let summary = &done["summary"];
+    assert_eq!(summary["steps"], 200);
+    assert!(summary["ns_per_day"].as_f64().unwrap() > 0.0);
+    assert_eq!(summary["trajectory"]["frames"], 5);
+    assert_eq!(summary["trajectory"]["atoms"], 1157);
+    let t = summary["final"]["temperature_K"].as_f64().unwrap();
+    assert!(t > 250.0 && t < 350.0, "temperature {t}");
+    let csv = String::from_utf8(artifact(&s, &id, "series.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 21, "{csv}");
+    for plot in ["energy.svg", "temperature.svg", "pressure.svg"] {
+        assert!(
+            String::from_utf8(artifact(&s, &id, plot))
+                .unwrap()
+                .contains("<svg")
+        );
+    }
+    let mcap = artifact(&s, &id, "trajectory.mcap");
+    assert_eq!(&mcap[..8], b"\x89MCAP0\r\n");
+    let dcd = artifact(&s, &id, "trajectory.dcd");
+    assert_eq!(&dcd[4..8], b"CORD");
+}
+
+#[test]
+fn bad_md_specs_name_the_field() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    for (spec, field) in [
+        (
+            json!({"kind": "md.energy", "structure": {"preset": "water-box"},
+                "nonbonded": {"cutoff_angstrom": 50}}),
+            "nonbonded.cutoff_angstrom",
+        ),
+        (
+            json!({"kind": "md.energy", "structure": {"preset": "fs"}}),
+            "structure",
+        ),
+        (
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
+                "integrator": {"short_range_every": 2, "long_range_every": 3}}),
+            "integrator.long_range_every",
+        ),
+        (
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
+                "trajectory": {"selection": "name P and ("}}),
+            "trajectory.selection",
+        ),
+        (
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 0.0015}),
+            "duration_ps",
+        ),
+    ] {
+        let r = s.post("/api/jobs", &spec.to_string());
+        let problem = r.problem(422);
+        assert!(
+            problem["field"].as_str().unwrap().starts_with(field),
+            "{spec}: {problem}"
+        );
+    }
+}
+
+#[test]
+fn md_run_resumes_after_kill_to_the_same_bits() {
+    let spec = water_run(1.0);
+    // The uninterrupted run, by `cpdmd run`.
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+    let out = Command::new(BIN)
+        .args(["run", spec_path.to_str().unwrap(), "--out"])
+        .arg(dir.path().join("out"))
+        .args(["--data"])
+        .arg(dir.path().join("var"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let straight: Value = serde_json::from_slice(&out.stdout).unwrap();
+
+    let data = dir.path().join("server");
+    let opts = Options {
+        workers: 1,
+        ..Options::default()
+    };
+    let s = Server::start_with(&data, &opts);
+    let id = s.submit(&spec.to_string());
+    let checkpoint = data.join("jobs").join(&id).join(".checkpoint");
+    let waited = std::time::Instant::now();
+    while !checkpoint.exists() {
+        assert!(waited.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    s.kill();
+    let s = Server::start_with(&data, &opts);
+    let done = s.wait_finished(&id, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let summary = &done["summary"];
+    assert!(
+        summary["resumed_from_step"].as_u64().unwrap() > 0,
+        "{summary}"
+    );
+    assert_eq!(summary["final"], straight["final"], "resumed run differs");
+}
