@@ -99,6 +99,8 @@ fn water_run(checkpoint_interval_s: f64) -> Value {
            "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1, "seed": 5},
            "duration_ps": 0.4, "report_interval_ps": 0.02,
            "trajectory": {"interval_ps": 0.1, "selection": "element O"},
+           "restraints": [{"selection": "element O and z < 0", "axes": "z"}],
+           "forces": [{"selection": "water and element O and z > 10", "force_kcal_mol_angstrom": [0.0, 0.0, -0.5]}],
            "checkpoint_interval_s": checkpoint_interval_s})
 }
 
@@ -114,6 +116,12 @@ fn md_run_writes_series_plots_and_trajectories() {
     assert!(summary["ns_per_day"].as_f64().unwrap() > 0.0);
     assert_eq!(summary["trajectory"]["frames"], 5);
     assert_eq!(summary["trajectory"]["atoms"], 1157);
+    let energies = &summary["final"]["energies_kJ_mol"];
+    assert!(energies["restraint"].as_f64().unwrap() > 0.0, "{energies}");
+    assert!(
+        energies["constant_force"].as_f64().unwrap() != 0.0,
+        "{energies}"
+    );
     let t = summary["final"]["temperature_K"].as_f64().unwrap();
     assert!(t > 250.0 && t < 350.0, "temperature {t}");
     let csv = String::from_utf8(artifact(&s, &id, "series.csv")).unwrap();

@@ -3,7 +3,8 @@
 //! intervals.
 //!
 //! Groups (the thesis scheme of section 3.2.1 evaluates them every 1, 2 and 4 fs):
-//! - [`ForceGroup::Bonded`]: bonds, Urey–Bradley, angles, dihedrals, impropers;
+//! - [`ForceGroup::Bonded`]: bonds, Urey–Bradley, angles, dihedrals, impropers, and the external
+//!   terms (position restraints, constant forces) added with [`ForceEvaluator::with_external`];
 //! - [`ForceGroup::ShortRange`]: cutoff Lennard-Jones, real-space Coulomb, 1-4 pairs;
 //! - [`ForceGroup::LongRange`]: PME reciprocal sum, self energy and the excluded-pair correction
 //!   (the smooth, slowly varying part of the electrostatics).
@@ -16,6 +17,7 @@ use crate::bonded;
 use crate::nonbonded::{self, CutoffPairs, CutoffSettings, LennardJonesSwitch};
 use crate::pairlist::{ExclusionTable, PairList};
 use crate::pme::{self, PmeSettings, ReciprocalPme};
+use crate::restraints::{ConstantForce, PositionRestraints};
 use crate::system::System;
 use crate::vector::{Tensor3, Vec3, add_tensor};
 
@@ -86,6 +88,29 @@ pub struct EnergyTerms {
     pub coulomb_exclusion_correction: f64,
     pub coulomb_reciprocal_sum: f64,
     pub coulomb_self: f64,
+    /// Harmonic position restraints.
+    pub restraint: f64,
+    /// Constant external forces (E = −F·Σr, defined up to a constant).
+    pub constant_force: f64,
+}
+
+impl std::ops::AddAssign for EnergyTerms {
+    fn add_assign(&mut self, other: Self) {
+        self.bond += other.bond;
+        self.urey_bradley += other.urey_bradley;
+        self.angle += other.angle;
+        self.dihedral += other.dihedral;
+        self.improper += other.improper;
+        self.lennard_jones += other.lennard_jones;
+        self.lennard_jones_14 += other.lennard_jones_14;
+        self.coulomb_real_space += other.coulomb_real_space;
+        self.coulomb_14 += other.coulomb_14;
+        self.coulomb_exclusion_correction += other.coulomb_exclusion_correction;
+        self.coulomb_reciprocal_sum += other.coulomb_reciprocal_sum;
+        self.coulomb_self += other.coulomb_self;
+        self.restraint += other.restraint;
+        self.constant_force += other.constant_force;
+    }
 }
 
 impl EnergyTerms {
@@ -104,7 +129,7 @@ impl EnergyTerms {
     }
 
     /// Every term with its name, in a fixed order.
-    pub fn named(&self) -> [(&'static str, f64); 12] {
+    pub fn named(&self) -> [(&'static str, f64); 14] {
         [
             ("bond", self.bond),
             ("urey_bradley", self.urey_bradley),
@@ -121,6 +146,8 @@ impl EnergyTerms {
             ),
             ("coulomb_reciprocal_sum", self.coulomb_reciprocal_sum),
             ("coulomb_self", self.coulomb_self),
+            ("restraint", self.restraint),
+            ("constant_force", self.constant_force),
         ]
     }
 }
@@ -159,6 +186,8 @@ pub struct ForceEvaluator {
     pme: Option<ReciprocalPme>,
     alpha_per_nm: f64,
     pair_list_builds: usize,
+    restraints: Vec<PositionRestraints>,
+    constant_forces: Vec<ConstantForce>,
 }
 
 impl ForceEvaluator {
@@ -215,7 +244,27 @@ impl ForceEvaluator {
             pme,
             alpha_per_nm,
             pair_list_builds: 0,
+            restraints: Vec::new(),
+            constant_forces: Vec::new(),
         })
+    }
+
+    /// Adds position restraints and constant forces (evaluated with the bonded group).
+    pub fn with_external(
+        mut self,
+        restraints: Vec<PositionRestraints>,
+        constant_forces: Vec<ConstantForce>,
+    ) -> Result<Self, String> {
+        let n = self.system.n_atoms();
+        for r in &restraints {
+            r.validate(n).map_err(|e| e.to_string())?;
+        }
+        for f in &constant_forces {
+            f.validate(n).map_err(|e| e.to_string())?;
+        }
+        self.restraints = restraints;
+        self.constant_forces = constant_forces;
+        Ok(self)
     }
 
     pub fn ewald_alpha_per_nm(&self) -> f64 {
@@ -244,6 +293,12 @@ impl ForceEvaluator {
             e.angle = bonded::harmonic_angles(&s.angles, positions, f, w);
             e.dihedral = bonded::periodic_torsions(&s.torsions, positions, f, w);
             e.improper = bonded::harmonic_impropers(&s.impropers, positions, f, w);
+            for r in &self.restraints {
+                e.restraint += r.compute(positions, s.box_nm, f, w);
+            }
+            for c in &self.constant_forces {
+                e.constant_force += c.compute(positions, s.box_nm, f, w);
+            }
         }
         if groups.contains(&ForceGroup::ShortRange) {
             let stale = self

@@ -455,7 +455,7 @@ impl Dynamics {
         let mut virial = [[0.0; 3]; 3];
         let mut forces = vec![[0.0; 3]; self.state.positions_nm.len()];
         for evaluation in &self.groups {
-            add_energies(&mut energies, &evaluation.energies);
+            energies += evaluation.energies;
             add_tensor(&mut virial, &evaluation.virial);
             for (total, f) in forces.iter_mut().zip(&evaluation.forces) {
                 for a in 0..3 {
@@ -486,21 +486,6 @@ impl Dynamics {
             energies,
         }
     }
-}
-
-fn add_energies(total: &mut EnergyTerms, part: &EnergyTerms) {
-    total.bond += part.bond;
-    total.urey_bradley += part.urey_bradley;
-    total.angle += part.angle;
-    total.dihedral += part.dihedral;
-    total.improper += part.improper;
-    total.lennard_jones += part.lennard_jones;
-    total.lennard_jones_14 += part.lennard_jones_14;
-    total.coulomb_real_space += part.coulomb_real_space;
-    total.coulomb_14 += part.coulomb_14;
-    total.coulomb_exclusion_correction += part.coulomb_exclusion_correction;
-    total.coulomb_reciprocal_sum += part.coulomb_reciprocal_sum;
-    total.coulomb_self += part.coulomb_self;
 }
 
 fn check_forces(forces: &[Vec3], step: u64, group: ForceGroup) -> Result<(), BlowUp> {

@@ -14,6 +14,7 @@ use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Observables, Thermostat};
 use md::minimize::{MinimizeSettings, steepest_descent};
+use md::restraints::{ConstantForce, PositionRestraints};
 use md::selection::Selection;
 use md::units::KJ_PER_KCAL;
 use schemars::JsonSchema;
@@ -153,6 +154,37 @@ impl Default for TrajectorySpec {
     }
 }
 
+fn thesis_restraint() -> f64 {
+    20.0
+}
+fn xyz() -> String {
+    "xyz".into()
+}
+
+/// Harmonic restraints of a selection to its positions in the input structure (thesis 3.2.2:
+/// the silica at 20 kcal/mol/Å²).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RestraintSpec {
+    /// Atoms (grammar of `md::selection`).
+    pub selection: String,
+    /// Force constant, kcal/mol/Å² (default 20, the thesis's).
+    #[serde(default = "thesis_restraint")]
+    pub k_kcal_mol_angstrom2: f64,
+    /// Restrained axes: any of "x", "y", "z" (default "xyz").
+    #[serde(default = "xyz")]
+    pub axes: String,
+}
+
+/// A constant force on every atom of a selection (the steered drain of thesis chapter 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ForceSpec {
+    pub selection: String,
+    /// Force on each selected atom, kcal/mol/Å.
+    pub force_kcal_mol_angstrom: [f64; 3],
+}
+
 fn report_interval() -> f64 {
     0.1
 }
@@ -178,6 +210,12 @@ pub struct RunSpec {
     pub report_interval_ps: f64,
     #[serde(default)]
     pub trajectory: TrajectorySpec,
+    /// Harmonic position restraints (default none).
+    #[serde(default)]
+    pub restraints: Vec<RestraintSpec>,
+    /// Constant forces (default none).
+    #[serde(default)]
+    pub forces: Vec<ForceSpec>,
     /// Wall-clock seconds between checkpoints (default 120).
     #[serde(default = "checkpoint_interval")]
     pub checkpoint_interval_s: f64,
@@ -361,6 +399,65 @@ struct Checkpoint {
     minimisation: Option<Value>,
 }
 
+/// "xz" → [true, false, true].
+fn axes(text: &str) -> Result<[bool; 3], String> {
+    let mut axes = [false; 3];
+    for c in text.chars() {
+        match c {
+            'x' => axes[0] = true,
+            'y' => axes[1] = true,
+            'z' => axes[2] = true,
+            _ => return Err(format!("{c:?} is not an axis: use letters of \"xyz\"")),
+        }
+    }
+    if axes == [false; 3] {
+        return Err("name at least one of x, y, z".into());
+    }
+    Ok(axes)
+}
+
+/// kJ/mol/nm² per kcal/mol/Å², and kJ/mol/nm per kcal/mol/Å.
+const KJ_NM2_PER_KCAL_A2: f64 = KJ_PER_KCAL * 100.0;
+const KJ_NM_PER_KCAL_A: f64 = KJ_PER_KCAL * 10.0;
+
+/// The restraints and forces of the spec on this structure (references: its input positions).
+fn external(
+    s: &RunSpec,
+    loaded: &Loaded,
+) -> Result<(Vec<PositionRestraints>, Vec<ConstantForce>), JobError> {
+    let select = |path: String, text: &str| -> Result<Vec<usize>, JobError> {
+        let selection = Selection::parse(text).map_err(|e| failed(format!("{path}: {e}")))?;
+        let atoms = selection.atoms(&loaded.pdb, &loaded.positions);
+        if atoms.is_empty() {
+            return Err(failed(format!(
+                "{path} {text:?} selects no atom of this structure"
+            )));
+        }
+        Ok(atoms)
+    };
+    let mut restraints = Vec::new();
+    for (i, r) in s.restraints.iter().enumerate() {
+        let atoms = select(format!("restraints[{i}].selection"), &r.selection)?;
+        let axes = axes(&r.axes).map_err(failed)?;
+        restraints.push(
+            PositionRestraints::at_current_positions(
+                atoms,
+                &loaded.positions,
+                r.k_kcal_mol_angstrom2 * KJ_NM2_PER_KCAL_A2,
+            )
+            .with_axes(axes),
+        );
+    }
+    let mut forces = Vec::new();
+    for (i, f) in s.forces.iter().enumerate() {
+        forces.push(ConstantForce {
+            atoms: select(format!("forces[{i}].selection"), &f.selection)?,
+            force_kj_per_mol_nm: f.force_kcal_mol_angstrom.map(|x| x * KJ_NM_PER_KCAL_A),
+        });
+    }
+    Ok((restraints, forces))
+}
+
 fn failed(message: impl Into<String>) -> JobError {
     JobError::Failed(message.into())
 }
@@ -434,7 +531,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let settings = s.nonbonded.settings(loaded.system.box_nm);
     let box_nm = loaded.system.box_nm;
     let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
-    let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings).map_err(failed)?;
+    let (restraints, forces) = external(&s, &loaded)?;
+    let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
+        .and_then(|e| e.with_external(restraints, forces))
+        .map_err(failed)?;
     let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
     let resumed = ctx
         .load_checkpoint()
@@ -595,6 +695,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             "potential_kcal_mol": last.potential_kj / KJ_PER_KCAL,
             "kinetic_kJ_mol": last.kinetic_kj,
             "temperature_K": last.temperature_k,
+            "energies_kJ_mol": last.energies.named().iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
         },
         "second_half_means": {
             "temperature_K": mean(|r| r.temperature_k),
