@@ -98,7 +98,7 @@ def main():
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--engines", default="cpdmd,openmm,gromacs")
-    parser.add_argument("--precision", default="mixed", help="cpdmd pair-kernel precision")
+    parser.add_argument("--precision", default=None, help="cpdmd pair-kernel precision (double or mixed)")
     args = parser.parse_args()
     engines = args.engines.split(",")
     rows = []
