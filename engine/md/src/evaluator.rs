@@ -14,6 +14,7 @@
 use serde::Serialize;
 
 use crate::bonded;
+pub use crate::nonbonded::Precision;
 use crate::nonbonded::{self, CutoffPairs, CutoffSettings, LennardJonesSwitch};
 use crate::pairlist::{ExclusionTable, PairList};
 use crate::pme::{self, PmeSettings, ReciprocalPme};
@@ -43,11 +44,15 @@ pub struct ForceSettings {
     /// Verlet buffer of the pair list, nm.
     pub pair_buffer_nm: f64,
     pub electrostatics: Electrostatics,
+    /// Arithmetic of the cutoff pair sum: [`Precision::Double`] (the default) reproduces OpenMM's
+    /// Reference platform, [`Precision::Mixed`] runs f32 SIMD kernels with f64 sums.
+    pub precision: Precision,
 }
 
 impl ForceSettings {
     /// The thesis's settings (section 3.2.1): 12 Å cutoff, switch from 10 Å, PME with ~1 Å grid
-    /// spacing, order 4, tolerance 1e-6.
+    /// spacing, order 4, tolerance 1e-6; the pair sum in mixed precision, as production MD runs
+    /// on OpenMM's CPU platform.
     pub fn thesis(box_nm: Vec3) -> Self {
         Self {
             cutoff_nm: 1.2,
@@ -58,6 +63,7 @@ impl ForceSettings {
                 order: 4,
                 ewald_tolerance: 1e-6,
             },
+            precision: Precision::Mixed,
         }
     }
 }
@@ -237,7 +243,7 @@ impl ForceEvaluator {
         };
         Ok(Self {
             exclusions: ExclusionTable::new(n, &system.exclusions),
-            pairs: CutoffPairs::new(cutoff, n),
+            pairs: CutoffPairs::with_precision(cutoff, n, settings.precision),
             system,
             settings,
             pair_list: None,
@@ -276,6 +282,51 @@ impl ForceEvaluator {
         self.pair_list_builds
     }
 
+    /// The positions the pair list was last built from (None before the first short-range
+    /// evaluation). In double precision the forces do not depend on them; in mixed precision the
+    /// summation order does (clusters are sorted from these positions), so a checkpoint that
+    /// stores them and a resume that calls [`ForceEvaluator::restore_pair_list`] continue a
+    /// trajectory bitwise.
+    pub fn pair_list_reference(&self) -> Option<&[Vec3]> {
+        self.pair_list.as_ref().map(PairList::reference_positions)
+    }
+
+    /// Builds the pair list from `reference` (positions of an earlier build, see
+    /// [`ForceEvaluator::pair_list_reference`]): evaluations then proceed exactly as after that
+    /// build, until some atom has moved more than half the buffer from it.
+    pub fn restore_pair_list(&mut self, reference: &[Vec3]) -> Result<(), String> {
+        if reference.len() != self.system.n_atoms() {
+            return Err(format!(
+                "pair-list reference has {} positions for {} atoms",
+                reference.len(),
+                self.system.n_atoms()
+            ));
+        }
+        self.build_pair_list(reference)
+    }
+
+    /// (Re)builds the pair list in place (it keeps its buffers from one build to the next);
+    /// double precision needs its per-atom lists too.
+    fn build_pair_list(&mut self, positions: &[Vec3]) -> Result<(), String> {
+        let atom_lists = self.settings.precision == Precision::Double;
+        let list = self
+            .pair_list
+            .get_or_insert_with(|| PairList::new(atom_lists));
+        let built = list.rebuild(
+            positions,
+            self.system.box_nm,
+            self.settings.cutoff_nm,
+            self.settings.pair_buffer_nm,
+            &self.exclusions,
+        );
+        if built.is_err() {
+            self.pair_list = None;
+        } else {
+            self.pair_list_builds += 1;
+        }
+        built
+    }
+
     /// Evaluates the given groups into `out` (cleared first).
     pub fn evaluate(
         &mut self,
@@ -284,6 +335,14 @@ impl ForceEvaluator {
         out: &mut Evaluation,
     ) -> Result<(), String> {
         out.clear();
+        if groups.contains(&ForceGroup::ShortRange)
+            && self
+                .pair_list
+                .as_ref()
+                .is_none_or(|list| list.needs_rebuild(positions))
+        {
+            self.build_pair_list(positions)?;
+        }
         let s = &self.system;
         let e = &mut out.energies;
         let (f, w) = (&mut out.forces[..], &mut out.virial);
@@ -301,20 +360,6 @@ impl ForceEvaluator {
             }
         }
         if groups.contains(&ForceGroup::ShortRange) {
-            let stale = self
-                .pair_list
-                .as_ref()
-                .is_none_or(|list| list.needs_rebuild(positions));
-            if stale {
-                self.pair_list = Some(PairList::build(
-                    positions,
-                    s.box_nm,
-                    self.settings.cutoff_nm,
-                    self.settings.pair_buffer_nm,
-                    &self.exclusions,
-                )?);
-                self.pair_list_builds += 1;
-            }
             let list = self.pair_list.as_ref().expect("pair list just built");
             let pair = self.pairs.compute(list, s, positions, f, w);
             e.lennard_jones = pair.lennard_jones;

@@ -12,6 +12,7 @@ pub mod integrator;
 pub mod minimize;
 pub mod nonbonded;
 pub mod npy;
+pub mod pair_kernels;
 pub mod pairlist;
 pub mod pdb;
 pub mod pme;

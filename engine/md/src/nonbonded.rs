@@ -10,15 +10,20 @@
 //! in full. This is OpenMM's bookkeeping (../shared/reference/README.md): its `coulomb_direct` is the
 //! real-space sum + the exclusion correction + the 1-4 Coulomb.
 //!
-//! Forces are accumulated per fixed block of atoms into that block's own buffer and the buffers are
-//! summed in block order, so the result does not depend on the number of threads.
+//! The pair sum runs over the cluster pair list of [`crate::pairlist`] with the kernels of
+//! [`crate::pair_kernels`], in f64 or in mixed precision ([`Precision`]). Forces are accumulated
+//! per fixed chunk of the list into that chunk's own buffer and the buffers are summed in chunk
+//! order, so the result does not depend on the number of threads.
 
 use rayon::prelude::*;
 
-use crate::pairlist::{PairList, minimum_image};
+use crate::pair_kernels::{self, ChunkForces, PairParams, SlotArrays};
+use crate::pairlist::{
+    CLUSTER_SIZE, ListChunk, NO_ATOM, PAGE_SLOTS, PairList, minimum_image, shift_vectors,
+};
 use crate::system::{Pair14, System};
 use crate::units::COULOMB_KJ_NM_PER_MOL_E2;
-use crate::vector::{Vec3, add, add_tensor, dot, sub};
+use crate::vector::{Tensor3, Vec3, add, add_tensor, dot, sub};
 
 /// How the Lennard-Jones energy goes to zero between the switch distance r_s and the cutoff r_c.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,14 +71,42 @@ pub struct CutoffSettings {
     pub ewald_alpha_per_nm: f64,
 }
 
-/// Energies of the cutoff pair sum, kJ/mol.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PairEnergies {
-    pub lennard_jones: f64,
-    pub coulomb_real_space: f64,
+/// Arithmetic of the cutoff pair sum.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Precision {
+    /// Everything in f64 with libm's erfc: matches OpenMM's Reference platform (1e-8 kJ/mol on
+    /// the FS bilayer). The default.
+    #[default]
+    Double,
+    /// Pair arithmetic in f32 (positions relative to cluster origins, a polynomial erfc) in
+    /// 8-lane SIMD, with energies, forces and virial accumulated in f64: OpenMM's CPU-platform
+    /// trade, ~10× faster. On the FS bilayer it differs from `Double` by ~0.05 kJ/mol in the
+    /// real-space Coulomb energy (of 4e5) and by < 1e-5 × the force RMS in any force.
+    Mixed,
 }
 
-/// Number of fixed force blocks: the parallel grain, independent of the thread count.
+/// The code path of the mixed-precision kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MixedKernel {
+    /// AVX2 + FMA intrinsics, 8 lanes (x86-64, detected at run time).
+    Avx2Fma,
+    /// Plain Rust, any target; the same arithmetic up to rounding.
+    Portable,
+}
+
+impl MixedKernel {
+    /// The fastest path this CPU runs.
+    pub fn detect() -> Self {
+        if pair_kernels::avx2_available() {
+            Self::Avx2Fma
+        } else {
+            Self::Portable
+        }
+    }
+}
+
+/// Number of fixed force blocks of the double-precision sum: the parallel grain, independent of
+/// the thread count.
 const FORCE_BLOCKS: usize = 16;
 
 /// One block's private force buffer and partial sums.
@@ -84,24 +117,91 @@ struct BlockScratch {
     virial: [[f64; 3]; 3],
 }
 
-/// The Lennard-Jones and real-space Coulomb sum over a pair list, with its scratch buffers
-/// (allocated once: nothing is allocated per evaluation).
+/// The minimum-image displacement d − L round(d/L) of [`minimum_image`], with the same result
+/// for every pair closer than half a box edge and no call to `round` (which is a libm call on
+/// baseline x86-64): round(x) as (x + 1.5·2⁵²) − 1.5·2⁵², exact for |x| < 2⁵¹; d/L as d · (1/L),
+/// which can move the rounding only where d/L is within an ulp of k + ½, far beyond the cutoff.
+#[inline(always)]
+fn nearest_image(d: Vec3, box_nm: Vec3, inverse_box: Vec3) -> Vec3 {
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    std::array::from_fn(|a| d[a] - box_nm[a] * ((d[a] * inverse_box[a] + ROUND) - ROUND))
+}
+
+/// Energies of the cutoff pair sum, kJ/mol.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairEnergies {
+    pub lennard_jones: f64,
+    pub coulomb_real_space: f64,
+}
+
+/// The Lennard-Jones and real-space Coulomb sum over a cluster pair list, with its scratch
+/// buffers (allocated on the first evaluation and on growth only).
+///
+/// Every evaluation copies positions (wrapped by the list's build images, and in f32 relative to
+/// the cluster origins), scaled charges and types into slot order, runs the kernel on every chunk
+/// of the list in parallel into the chunk's own f64 force buffer, and adds the buffers page by
+/// page in chunk order: the result is bitwise the same on any thread count.
+///
+/// The virial W_ab = Σ_pairs F_a d_b (d = r_i − r_j − S, S the pair's image shift) is computed as
+/// Σ_atoms F_a p_b − Σ_S F^S_a S_b, with p the wrapped positions and F^S the force on the i atoms
+/// of the tiles at shift S: the kernels need no per-pair tensor.
 pub struct CutoffPairs {
     pub settings: CutoffSettings,
+    precision: Precision,
+    kernel: MixedKernel,
+    /// Double precision: one force buffer per fixed block of atoms.
     blocks: Vec<BlockScratch>,
+    slots: SlotArrays,
+    chunks: Vec<ChunkForces>,
+    /// Total force by slot, and the virial of each force page.
+    total: Vec<Vec3>,
+    page_virial: Vec<Tensor3>,
+    a32: Vec<f32>,
+    b32: Vec<f32>,
 }
 
 impl CutoffPairs {
+    /// The double-precision sum (the reference arithmetic).
     pub fn new(settings: CutoffSettings, n_atoms: usize) -> Self {
-        let scratch = BlockScratch {
-            forces: vec![[0.0; 3]; n_atoms],
-            energies: PairEnergies::default(),
-            virial: [[0.0; 3]; 3],
-        };
+        Self::with_precision(settings, n_atoms, Precision::Double)
+    }
+
+    pub fn with_precision(settings: CutoffSettings, n_atoms: usize, precision: Precision) -> Self {
+        let _ = n_atoms;
         Self {
             settings,
-            blocks: vec![scratch; FORCE_BLOCKS.min(n_atoms.max(1))],
+            precision,
+            kernel: MixedKernel::detect(),
+            blocks: Vec::new(),
+            slots: SlotArrays::default(),
+            chunks: Vec::new(),
+            total: Vec::new(),
+            page_virial: Vec::new(),
+            a32: Vec::new(),
+            b32: Vec::new(),
         }
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.precision = precision;
+    }
+
+    /// The code path of the mixed kernel.
+    pub fn mixed_kernel(&self) -> MixedKernel {
+        self.kernel
+    }
+
+    /// Chooses the mixed kernel's code path; fails for AVX2 on a CPU without it.
+    pub fn set_mixed_kernel(&mut self, kernel: MixedKernel) -> Result<(), String> {
+        if kernel == MixedKernel::Avx2Fma && !pair_kernels::avx2_available() {
+            return Err("this CPU lacks AVX2 and FMA".into());
+        }
+        self.kernel = kernel;
+        Ok(())
     }
 
     /// Adds forces and virial, returns the energies.
@@ -113,14 +213,149 @@ impl CutoffPairs {
         forces: &mut [Vec3],
         virial: &mut [[f64; 3]; 3],
     ) -> PairEnergies {
+        if self.precision == Precision::Double {
+            return self.compute_double(list, system, positions, forces, virial);
+        }
+        let box_nm = system.box_nm;
+        let n_slots = list.n_slots();
+        let list_chunks = list.chunks();
+        self.refresh_slots(list, system, positions);
+        self.chunks
+            .resize_with(list_chunks.len(), ChunkForces::default);
+        for chunk in &mut self.chunks {
+            for v in [&mut chunk.fx, &mut chunk.fy, &mut chunk.fz] {
+                if v.len() < n_slots {
+                    v.resize(n_slots, 0.0);
+                }
+            }
+        }
+        let lj = &system.lennard_jones;
+        // f32 tables with rows of 16 when the types fit (the AVX2 kernel then selects with two
+        // in-register permutes instead of gathers).
+        let stride32 = if lj.n_types <= 16 { 16 } else { lj.n_types };
+        for (table32, table) in [
+            (&mut self.a32, &lj.a_kj_nm12),
+            (&mut self.b32, &lj.b_kj_nm6),
+        ] {
+            table32.clear();
+            table32.resize(lj.n_types * stride32, 0.0);
+            for (row32, row) in table32.chunks_mut(stride32).zip(table.chunks(lj.n_types)) {
+                for (x32, x) in row32.iter_mut().zip(row) {
+                    *x32 = *x as f32;
+                }
+            }
+        }
+        let params = PairParams {
+            cutoff_nm: self.settings.cutoff_nm,
+            switch: self.settings.switch,
+            alpha_per_nm: self.settings.ewald_alpha_per_nm,
+            shifts: shift_vectors(box_nm),
+            origin: list.cluster_origin(),
+            a32: &self.a32,
+            b32: &self.b32,
+            stride32,
+        };
+        type Kernel = fn(&ListChunk, &SlotArrays, &PairParams, &mut ChunkForces);
+        let kernel: Kernel = match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            MixedKernel::Avx2Fma => pair_kernels::mixed_chunk_avx2,
+            _ => pair_kernels::mixed_chunk_portable,
+        };
+        let slots = &self.slots;
+        self.chunks
+            .par_iter_mut()
+            .zip(list_chunks)
+            .for_each(|(out, chunk)| kernel(chunk, slots, &params, out));
+        // Sum the chunk buffers page by page, in chunk order; the virial Σ F ⊗ p per page.
+        self.total.resize(n_slots, [0.0; 3]);
+        let n_pages = n_slots.div_ceil(PAGE_SLOTS);
+        self.page_virial.resize(n_pages, [[0.0; 3]; 3]);
+        let chunks = &self.chunks;
+        self.total
+            .par_chunks_mut(PAGE_SLOTS)
+            .zip(self.page_virial.par_iter_mut())
+            .enumerate()
+            .for_each(|(page, (total, w))| {
+                let first = page * PAGE_SLOTS;
+                total.iter_mut().for_each(|f| *f = [0.0; 3]);
+                for (out, chunk) in chunks.iter().zip(list_chunks) {
+                    if chunk.touches_page(page) {
+                        for (s, f) in total.iter_mut().enumerate() {
+                            f[0] += out.fx[first + s];
+                            f[1] += out.fy[first + s];
+                            f[2] += out.fz[first + s];
+                        }
+                    }
+                }
+                *w = [[0.0; 3]; 3];
+                for (s, f) in total.iter().enumerate() {
+                    let p = [slots.x[first + s], slots.y[first + s], slots.z[first + s]];
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            w[a][b] += f[a] * p[b];
+                        }
+                    }
+                }
+            });
+        let mut w = [[0.0; 3]; 3];
+        for page in &self.page_virial {
+            add_tensor(&mut w, page);
+        }
+        let mut total = PairEnergies::default();
+        for out in &self.chunks {
+            total.lennard_jones += out.lennard_jones;
+            total.coulomb_real_space += out.coulomb;
+            for (s, f) in params.shifts.iter().zip(&out.shift_force) {
+                for a in 0..3 {
+                    for b in 0..3 {
+                        w[a][b] -= f[a] * s[b];
+                    }
+                }
+            }
+        }
+        add_tensor(virial, &w);
+        for (&atom, f) in list.slot_atom().iter().zip(&self.total) {
+            if atom != NO_ATOM {
+                let out = &mut forces[atom as usize];
+                *out = add(*out, *f);
+            }
+        }
+        total
+    }
+
+    /// The double-precision sum over the per-atom lists, one pair at a time in their canonical
+    /// order (atom blocks, partners ascending): the arithmetic of OpenMM's Reference platform,
+    /// and a result that does not depend on when the list was built.
+    fn compute_double(
+        &mut self,
+        list: &PairList,
+        system: &System,
+        positions: &[Vec3],
+        forces: &mut [Vec3],
+        virial: &mut [[f64; 3]; 3],
+    ) -> PairEnergies {
+        assert!(
+            list.has_atom_lists(),
+            "double precision needs the pair list's per-atom lists (PairList::new(true))"
+        );
         let (lennard_jones, charges_e, box_nm) =
             (&system.lennard_jones, &system.charges_e[..], system.box_nm);
         let n = positions.len();
-        let block = n.div_ceil(self.blocks.len()).max(1);
+        let n_blocks = FORCE_BLOCKS.min(n.max(1));
+        if self.blocks.len() != n_blocks || self.blocks[0].forces.len() != n {
+            let scratch = BlockScratch {
+                forces: vec![[0.0; 3]; n],
+                energies: PairEnergies::default(),
+                virial: [[0.0; 3]; 3],
+            };
+            self.blocks = vec![scratch; n_blocks];
+        }
+        let block = n.div_ceil(n_blocks).max(1);
         let settings = self.settings;
         let rc2 = settings.cutoff_nm * settings.cutoff_nm;
         let alpha = settings.ewald_alpha_per_nm;
         let two_alpha_over_sqrt_pi = 2.0 * alpha / std::f64::consts::PI.sqrt();
+        let inverse_box = box_nm.map(|edge| 1.0 / edge);
         self.blocks
             .par_iter_mut()
             .enumerate()
@@ -135,7 +370,7 @@ impl CutoffPairs {
                     let mut fi = [0.0; 3];
                     for &j in &list.partners[list.start[i]..list.start[i + 1]] {
                         let j = j as usize;
-                        let d = minimum_image(sub(pi, positions[j]), box_nm);
+                        let d = nearest_image(sub(pi, positions[j]), box_nm, inverse_box);
                         let r2 = dot(d, d);
                         if r2 >= rc2 {
                             continue;
@@ -192,6 +427,59 @@ impl CutoffPairs {
             }
         });
         total
+    }
+
+    /// Positions, scaled charges and types in slot order.
+    fn refresh_slots(&mut self, list: &PairList, system: &System, positions: &[Vec3]) {
+        let n_slots = list.n_slots();
+        let s = &mut self.slots;
+        for v in [&mut s.x, &mut s.y, &mut s.z] {
+            v.resize(n_slots, 0.0);
+        }
+        for v in [&mut s.x32, &mut s.y32, &mut s.z32, &mut s.q32] {
+            v.resize(n_slots, 0.0);
+        }
+        s.types.resize(n_slots, 0);
+        let box_nm = system.box_nm;
+        let (slot_atom, image, origin) =
+            (list.slot_atom(), list.atom_image(), list.cluster_origin());
+        let (charges, types) = (&system.charges_e, &system.lennard_jones.type_of_atom);
+        (
+            (
+                s.x.par_chunks_mut(CLUSTER_SIZE),
+                s.y.par_chunks_mut(CLUSTER_SIZE),
+                s.z.par_chunks_mut(CLUSTER_SIZE),
+            ),
+            (
+                s.x32.par_chunks_mut(CLUSTER_SIZE),
+                s.y32.par_chunks_mut(CLUSTER_SIZE),
+                s.z32.par_chunks_mut(CLUSTER_SIZE),
+                s.q32.par_chunks_mut(CLUSTER_SIZE),
+            ),
+            s.types.par_chunks_mut(CLUSTER_SIZE),
+            slot_atom.par_chunks(CLUSTER_SIZE),
+            origin.par_iter(),
+        )
+            .into_par_iter()
+            .for_each(|((x, y, z), (x32, y32, z32, q32), t, atoms, o)| {
+                for b in 0..CLUSTER_SIZE {
+                    let (p, charge, kind) = match atoms[b] {
+                        NO_ATOM => (*o, 0.0, 0),
+                        atom => {
+                            let atom = atom as usize;
+                            let (r, k) = (positions[atom], image[atom]);
+                            let p: Vec3 = std::array::from_fn(|a| r[a] - k[a] as f64 * box_nm[a]);
+                            (p, charges[atom], types[atom] as i32)
+                        }
+                    };
+                    (x[b], y[b], z[b]) = (p[0], p[1], p[2]);
+                    x32[b] = (p[0] - o[0]) as f32;
+                    y32[b] = (p[1] - o[1]) as f32;
+                    z32[b] = (p[2] - o[2]) as f32;
+                    q32[b] = (charge * COULOMB_KJ_NM_PER_MOL_E2.sqrt()) as f32;
+                    t[b] = kind;
+                }
+            });
     }
 }
 

@@ -34,6 +34,7 @@ fn force_settings() -> ForceSettings {
             order: 4,
             ewald_tolerance: 1e-5,
         },
+        precision: md::evaluator::Precision::Double,
     }
 }
 

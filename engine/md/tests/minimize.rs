@@ -31,6 +31,7 @@ fn steepest_descent_removes_an_overlap() {
             order: 4,
             ewald_tolerance: 1e-5,
         },
+        precision: md::evaluator::Precision::Double,
     };
     let constraints = Constraints::new(&system, 1e-10).unwrap();
     let mut evaluator = ForceEvaluator::new(system, settings).unwrap();

@@ -4,7 +4,9 @@
 mod common;
 
 use common::*;
-use md::evaluator::{Electrostatics, Evaluation, ForceEvaluator, ForceGroup, ForceSettings};
+use md::evaluator::{
+    Electrostatics, Evaluation, ForceEvaluator, ForceGroup, ForceSettings, Precision,
+};
 use md::nonbonded::LennardJonesSwitch;
 use md::system_xml::read_system_xml;
 
@@ -22,6 +24,7 @@ fn every_group_and_the_total_match_openmm() {
             order: 5,
             ewald_tolerance: 1e-6,
         },
+        precision: Precision::Double,
     };
     let mut evaluator = ForceEvaluator::new(system, settings).unwrap();
     assert!((evaluator.ewald_alpha_per_nm() - 2.882425614399584).abs() < 1e-9);

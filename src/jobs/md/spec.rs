@@ -215,6 +215,7 @@ impl NonbondedSpec {
                 order: self.pme.order,
                 ewald_tolerance: self.pme.ewald_tolerance,
             },
+            precision: md::evaluator::Precision::default(),
         }
     }
 }
