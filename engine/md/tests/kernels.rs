@@ -669,3 +669,57 @@ fn double_ignores_the_build_positions_and_mixed_resumes_from_them() {
         "the restored list gives other forces"
     );
 }
+
+/// More than 16 Lennard-Jones types: the AVX2 kernel gathers from the table instead of
+/// permuting a 16-wide row.
+#[test]
+fn many_lennard_jones_types() {
+    let box_nm = [3.2, 3.3, 3.1];
+    let (mut system, positions) = random_box(box_nm, 900, 31);
+    let n_types = 23;
+    let sigma: Vec<f64> = (0..n_types).map(|t| 0.2 + 0.01 * t as f64).collect();
+    let epsilon: Vec<f64> = (0..n_types).map(|t| 0.1 + 0.03 * t as f64).collect();
+    system.lennard_jones = LennardJonesTable::lorentz_berthelot(
+        (0..900).map(|i| ((i * 7) % n_types) as u16).collect(),
+        &sigma,
+        &epsilon,
+    );
+    let exclusions = ExclusionTable::new(900, &system.exclusions);
+    let list = PairList::build(&positions, box_nm, 1.2, 0.1, &exclusions).unwrap();
+    let settings = CutoffSettings {
+        cutoff_nm: 1.2,
+        switch: LennardJonesSwitch::Potential { switch_nm: 1.0 },
+        ewald_alpha_per_nm: 2.9,
+    };
+    let (lj, coulomb) = brute_force_energy(&system, &positions, settings, &exclusions);
+    let double = pair_sum(
+        &list,
+        &system,
+        &positions,
+        settings,
+        Precision::Double,
+        MixedKernel::Portable,
+    );
+    assert!((double.lennard_jones - lj).abs() < 1e-9 * lj.abs().max(1.0));
+    let force_rms = rms(&double.forces);
+    for kernel in kernels() {
+        let mixed = pair_sum(
+            &list,
+            &system,
+            &positions,
+            settings,
+            Precision::Mixed,
+            kernel,
+        );
+        let (max, _) = force_errors(&mixed.forces, &double.forces);
+        println!(
+            "{n_types} types, {kernel:?}: ΔLJ {:+.2e} of {lj:.3}, ΔCoulomb {:+.2e} kJ/mol, max force error {:.1e} × RMS",
+            mixed.lennard_jones - lj,
+            mixed.coulomb - coulomb,
+            max / force_rms
+        );
+        assert!((mixed.lennard_jones - lj).abs() < 1e-5 * lj.abs().max(1.0));
+        assert!((mixed.coulomb - coulomb).abs() < 1e-5 * coulomb.abs().max(1.0));
+        assert!(max < 5e-5 * force_rms);
+    }
+}
