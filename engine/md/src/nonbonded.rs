@@ -18,9 +18,7 @@
 use rayon::prelude::*;
 
 use crate::pair_kernels::{self, ChunkForces, PairParams, SlotArrays};
-use crate::pairlist::{
-    CLUSTER_SIZE, ListChunk, NO_ATOM, PAGE_SLOTS, PairList, minimum_image, shift_vectors,
-};
+use crate::pairlist::{CLUSTER_SIZE, ListChunk, NO_ATOM, PAGE_SLOTS, PairList, shift_vectors};
 use crate::system::{Pair14, System};
 use crate::units::COULOMB_KJ_NM_PER_MOL_E2;
 use crate::vector::{Tensor3, Vec3, add, add_tensor, dot, sub};
@@ -117,10 +115,11 @@ struct BlockScratch {
     virial: [[f64; 3]; 3],
 }
 
-/// The minimum-image displacement d − L round(d/L) of [`minimum_image`], with the same result
-/// for every pair closer than half a box edge and no call to `round` (which is a libm call on
-/// baseline x86-64): round(x) as (x + 1.5·2⁵²) − 1.5·2⁵², exact for |x| < 2⁵¹; d/L as d · (1/L),
-/// which can move the rounding only where d/L is within an ulp of k + ½, far beyond the cutoff.
+/// The minimum-image displacement d − L round(d/L) of [`crate::pairlist::minimum_image`], with
+/// the same result for every pair closer than half a box edge and no call to `round` (a libm
+/// call on baseline x86-64): round(x) as (x + 1.5·2⁵²) − 1.5·2⁵², exact for |x| < 2⁵¹; d/L as
+/// d · (1/L), which can move the rounding only where d/L is within an ulp of k + ½, far beyond
+/// the cutoff.
 #[inline(always)]
 fn nearest_image(d: Vec3, box_nm: Vec3, inverse_box: Vec3) -> Vec3 {
     const ROUND: f64 = 6_755_399_441_055_744.0;
@@ -514,13 +513,16 @@ pub fn exclusion_correction(
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
     let two_alpha_over_sqrt_pi = 2.0 * alpha_per_nm / std::f64::consts::PI.sqrt();
+    let inverse_box = box_nm.map(|edge| 1.0 / edge);
     let mut energy = 0.0;
     for &[i, j] in exclusions {
         let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
         if qq == 0.0 {
             continue;
         }
-        let d = minimum_image(sub(positions[i], positions[j]), box_nm);
+        // Excluded pairs are bonded neighbours, far closer than half a box edge: the same bits
+        // as `minimum_image`.
+        let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
         let r2 = dot(d, d);
         let r = r2.sqrt();
         let erf = libm::erf(alpha_per_nm * r);
