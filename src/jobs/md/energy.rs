@@ -41,7 +41,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: EnergySpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
     ctx.progress(0.2);
-    let settings = s.nonbonded.settings(loaded.system.box_nm);
+    let settings = s
+        .nonbonded
+        .settings(loaded.system.box_nm, super::spec::PrecisionSpec::Double);
     let n = loaded.system.n_atoms();
     let mut evaluator = ForceEvaluator::new(loaded.system, settings).map_err(JobError::Failed)?;
     let started = Instant::now();

@@ -397,6 +397,9 @@ struct Checkpoint {
     reports: Vec<Report>,
     frames: usize,
     minimisation: Option<Value>,
+    /// Positions of the last pair-list build: the mixed-precision sum depends on the list's
+    /// tiles, so a resume rebuilds the list from them to continue bitwise.
+    pair_list_reference: Option<Vec<md::vector::Vec3>>,
 }
 
 /// "xz" → [true, false, true].
@@ -528,7 +531,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             s.trajectory.selection
         )));
     }
-    let settings = s.nonbonded.settings(loaded.system.box_nm);
+    let settings = s
+        .nonbonded
+        .settings(loaded.system.box_nm, super::spec::PrecisionSpec::Mixed);
     let box_nm = loaded.system.box_nm;
     let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
     let (restraints, forces) = external(&s, &loaded)?;
@@ -551,6 +556,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 .map(|t| t.1)
                 .unwrap_or_default();
             frames.truncate(c.frames);
+            if let Some(reference) = &c.pair_list_reference {
+                evaluator.restore_pair_list(reference).map_err(failed)?;
+            }
             let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, c.state)
                 .map_err(describe)?;
             (dynamics, c.reports, frames, c.minimisation)
@@ -635,6 +643,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 reports: reports.clone(),
                 frames: frames.len(),
                 minimisation: minimisation.clone(),
+                pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
             };
             let bytes =
                 serde_json::to_vec(&checkpoint).map_err(|e| failed(format!("checkpoint: {e}")))?;
@@ -690,6 +699,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "wall_seconds": wall_s,
         "degrees_of_freedom": dynamics.degrees_of_freedom(),
         "pair_list_builds": dynamics.evaluator.pair_list_builds(),
+        "precision": format!("{:?}", settings.precision).to_lowercase(),
         "final": {
             "potential_kJ_mol": last.potential_kj,
             "potential_kcal_mol": last.potential_kj / KJ_PER_KCAL,

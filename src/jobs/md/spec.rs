@@ -94,6 +94,17 @@ fn buffer() -> f64 {
     1.0
 }
 
+/// Arithmetic of the cutoff pair sum (LJ + real-space Coulomb).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum PrecisionSpec {
+    /// f64 everywhere: OpenMM's Reference platform to 1e-8 kJ/mol (md.energy's default).
+    Double,
+    /// f32 SIMD pair arithmetic with f64 accumulation, about 10x faster: 0.06 kJ/mol of the FS
+    /// bilayer's 4e5 kJ/mol real-space energy, forces within 1e-5 of their RMS (md.run's default).
+    Mixed,
+}
+
 /// Smooth PME: the grid from a spacing (or given), B-spline order, Ewald tolerance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -139,6 +150,9 @@ pub struct NonbondedSpec {
     /// Verlet buffer of the pair list, Å (default 1).
     #[serde(default = "buffer")]
     pub pair_buffer_angstrom: f64,
+    /// `double` or `mixed`; the default is the kind's (md.energy double, md.run mixed).
+    #[serde(default)]
+    pub precision: Option<PrecisionSpec>,
 }
 
 impl Default for NonbondedSpec {
@@ -149,6 +163,7 @@ impl Default for NonbondedSpec {
             switch: SwitchKind::default(),
             pme: PmeSpec::default(),
             pair_buffer_angstrom: buffer(),
+            precision: None,
         }
     }
 }
@@ -197,8 +212,8 @@ impl NonbondedSpec {
         Ok(())
     }
 
-    /// The engine's settings for a box.
-    pub fn settings(&self, box_nm: [f64; 3]) -> ForceSettings {
+    /// The engine's settings for a box, with `default_precision` unless the spec names one.
+    pub fn settings(&self, box_nm: [f64; 3], default_precision: PrecisionSpec) -> ForceSettings {
         let switch_nm = self.switch_angstrom * NM_PER_ANGSTROM;
         ForceSettings {
             cutoff_nm: self.cutoff_angstrom * NM_PER_ANGSTROM,
@@ -215,7 +230,10 @@ impl NonbondedSpec {
                 order: self.pme.order,
                 ewald_tolerance: self.pme.ewald_tolerance,
             },
-            precision: md::evaluator::Precision::default(),
+            precision: match self.precision.unwrap_or(default_precision) {
+                PrecisionSpec::Double => md::evaluator::Precision::Double,
+                PrecisionSpec::Mixed => md::evaluator::Precision::Mixed,
+            },
         }
     }
 }
