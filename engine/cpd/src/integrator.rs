@@ -16,10 +16,10 @@
 
 use crate::forces::{Energies, ForceField};
 use crate::neighbor::{CHUNK, VerletList};
-use counter_noise::NoiseStream;
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
 use crate::system::ParticleState;
+use counter_noise::NoiseStream;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt;

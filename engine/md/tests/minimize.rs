@@ -10,16 +10,20 @@ use md::pdb::PdbStructure;
 #[test]
 fn steepest_descent_removes_an_overlap() {
     let pdb = PdbStructure::parse(md::structures::WATER_BOX_PDB).unwrap();
-    let system =
-        build_system(&pdb, &ForceField::charmm36_dmpc_tip3p(), &BuildOptions::default()).unwrap();
+    let system = build_system(
+        &pdb,
+        &ForceField::charmm36_dmpc_tip3p(),
+        &BuildOptions::default(),
+    )
+    .unwrap();
     let mut positions = pdb.positions_nm();
     // Move water 1 rigidly so that its oxygen sits 0.05 nm from water 0's oxygen.
     let shift: Vec<f64> = (0..3)
         .map(|a| positions[0][a] + if a == 0 { 0.05 } else { 0.0 } - positions[3][a])
         .collect();
-    for atom in 3..6 {
-        for a in 0..3 {
-            positions[atom][a] += shift[a];
+    for position in &mut positions[3..6] {
+        for (x, d) in position.iter_mut().zip(&shift) {
+            *x += d;
         }
     }
     let settings = ForceSettings {
@@ -47,7 +51,10 @@ fn steepest_descent_removes_an_overlap() {
     )
     .unwrap();
     println!("{report:?}");
-    assert!(report.initial_energy_kj > 1e6, "the overlap is not severe: {report:?}");
+    assert!(
+        report.initial_energy_kj > 1e6,
+        "the overlap is not severe: {report:?}"
+    );
     assert!(report.final_energy_kj < -40_000.0, "{report:?}");
     let d: f64 = (0..3)
         .map(|a| (positions[0][a] - positions[3][a]).powi(2))
