@@ -327,6 +327,132 @@ impl ForceEvaluator {
         built
     }
 
+    /// Which term of `group` puts the largest force on `atom`, and that force's magnitude
+    /// (kJ/mol/nm): the diagnosis of a blow-up, so it may be slow.
+    pub fn dominant_term(
+        &mut self,
+        positions: &[Vec3],
+        group: ForceGroup,
+        atom: usize,
+    ) -> Option<(&'static str, f64)> {
+        let n = positions.len();
+        let s = self.system.clone();
+        let mut terms: Vec<(&'static str, Vec<Vec3>)> = Vec::new();
+        let forces_of = |term: &mut dyn FnMut(&mut [Vec3], &mut Tensor3)| {
+            let mut f = vec![[0.0; 3]; n];
+            let mut w = [[0.0; 3]; 3];
+            term(&mut f, &mut w);
+            f
+        };
+        match group {
+            ForceGroup::Bonded => {
+                terms.push((
+                    "bond",
+                    forces_of(&mut |f, w| {
+                        bonded::harmonic_bonds(&s.bonds, positions, f, w);
+                    }),
+                ));
+                terms.push((
+                    "urey_bradley",
+                    forces_of(&mut |f, w| {
+                        bonded::harmonic_bonds(&s.urey_bradley, positions, f, w);
+                    }),
+                ));
+                terms.push((
+                    "angle",
+                    forces_of(&mut |f, w| {
+                        bonded::harmonic_angles(&s.angles, positions, f, w);
+                    }),
+                ));
+                terms.push((
+                    "dihedral",
+                    forces_of(&mut |f, w| {
+                        bonded::periodic_torsions(&s.torsions, positions, f, w);
+                    }),
+                ));
+                terms.push((
+                    "improper",
+                    forces_of(&mut |f, w| {
+                        bonded::harmonic_impropers(&s.impropers, positions, f, w);
+                    }),
+                ));
+                let restraints = &self.restraints;
+                terms.push((
+                    "restraint",
+                    forces_of(&mut |f, w| {
+                        for r in restraints {
+                            r.compute(positions, s.box_nm, f, w);
+                        }
+                    }),
+                ));
+            }
+            ForceGroup::ShortRange => {
+                let list = self.pair_list.as_ref()?;
+                let uncharged = System {
+                    charges_e: vec![0.0; n],
+                    ..s.clone()
+                };
+                let pairs = &mut self.pairs;
+                let mut lj = vec![[0.0; 3]; n];
+                let mut both = vec![[0.0; 3]; n];
+                let mut w = [[0.0; 3]; 3];
+                pairs.compute(list, &uncharged, positions, &mut lj, &mut w);
+                pairs.compute(list, &s, positions, &mut both, &mut w);
+                let coulomb = both
+                    .iter()
+                    .zip(&lj)
+                    .map(|(a, b)| std::array::from_fn(|k| a[k] - b[k]))
+                    .collect();
+                terms.push(("lennard_jones", lj));
+                terms.push(("coulomb_real_space", coulomb));
+                terms.push((
+                    "pairs_14",
+                    forces_of(&mut |f, w| {
+                        nonbonded::pairs14(&s.pairs14, positions, f, w);
+                    }),
+                ));
+            }
+            ForceGroup::LongRange => {
+                if let Some(pme) = self.pme.as_mut() {
+                    let mut f = vec![[0.0; 3]; n];
+                    let mut w = [[0.0; 3]; 3];
+                    pme.compute(positions, &s.charges_e, &mut f, &mut w);
+                    terms.push(("coulomb_reciprocal_sum", f));
+                }
+                let alpha = self.alpha_per_nm;
+                terms.push((
+                    "coulomb_exclusion_correction",
+                    forces_of(&mut |f, w| {
+                        nonbonded::exclusion_correction(
+                            &s.exclusions,
+                            alpha,
+                            &s.charges_e,
+                            positions,
+                            s.box_nm,
+                            f,
+                            w,
+                        );
+                    }),
+                ));
+            }
+        }
+        terms
+            .into_iter()
+            .map(|(name, f)| {
+                let v = f[atom];
+                let magnitude = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                (
+                    name,
+                    if magnitude.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        magnitude
+                    },
+                )
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// Evaluates the given groups into `out` (cleared first).
     pub fn evaluate(
         &mut self,

@@ -236,7 +236,18 @@ impl Dynamics {
                     atom: 0,
                     cause,
                 })?;
-            check_forces(&self.groups[index].forces, step, group)?;
+            if let Err(mut blow_up) = check_forces(&self.groups[index].forces, step, group) {
+                if let Some((term, force)) =
+                    self.evaluator
+                        .dominant_term(&self.state.positions_nm, group, blow_up.atom)
+                {
+                    blow_up.cause = format!(
+                        "{}; the largest term on it: {term} ({force:.3e} kJ/mol/nm)",
+                        blow_up.cause
+                    );
+                }
+                return Err(blow_up);
+            }
         }
         Ok(())
     }
