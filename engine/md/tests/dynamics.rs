@@ -268,7 +268,10 @@ fn overlapping_atoms_fail_with_step_atom_and_group() {
     };
     println!("{error}");
     assert!(error.contains("step") && error.contains("atom"), "{error}");
-    assert!(error.contains("lennard_jones"), "the term is named: {error}");
+    assert!(
+        error.contains("lennard_jones"),
+        "the term is named: {error}"
+    );
 }
 
 #[test]
