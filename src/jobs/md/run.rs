@@ -333,32 +333,55 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     Selection::parse(&s.trajectory.selection)
         .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
     // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
-    let atoms = match &s.structure {
-        StructureSpec::Preset(super::spec::StructurePreset::FsBilayer) => Some(37_001.0),
-        StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => Some(3_471.0),
+    // Presets are checked here; uploads when the job has loaded them.
+    let preset = match &s.structure {
+        StructureSpec::Preset(super::spec::StructurePreset::FsBilayer) => {
+            Some(md::structures::FS_BILAYER_PDB)
+        }
+        StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => {
+            Some(md::structures::WATER_BOX_PDB)
+        }
         StructureSpec::Upload(_) => None,
     };
-    if let Some(atoms) = atoms {
-        let size = atoms * plan.total_steps as f64 / 1e9;
-        if size > limits.max_job_size as f64 {
+    if let Some(text) = preset {
+        let pdb = md::pdb::PdbStructure::parse(text)
+            .map_err(|e| FieldError::new("structure", e.to_string()))?;
+        let selection = Selection::parse(&s.trajectory.selection)
+            .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
+        let stored = selection.atoms(&pdb, &pdb.positions_nm()).len();
+        check_job_size(pdb.atoms.len(), &plan, limits)?;
+        check_trajectory(stored, &plan)?;
+    }
+    Ok(())
+}
+
+/// The job-size limit, in 1e9 atom-steps (checked for presets at submission; the size of an
+/// upload is known only when the job reads it).
+fn check_job_size(atoms: usize, plan: &Plan, limits: &Limits) -> Result<(), FieldError> {
+    let size = atoms as f64 * plan.total_steps as f64 / 1e9;
+    if size > limits.max_job_size as f64 {
+        return Err(FieldError::new(
+            "duration_ps",
+            format!(
+                "{size:.0} × 1e9 atom-steps exceeds this server's limit of {}",
+                limits.max_job_size
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The trajectory's memory cap: frames are held until the end of the run.
+fn check_trajectory(stored_atoms: usize, plan: &Plan) -> Result<(), FieldError> {
+    if let Some(frames) = plan.total_steps.checked_div(plan.frame_steps) {
+        let floats = stored_atoms as f64 * 3.0 * (frames + 1) as f64;
+        if floats > MAX_TRAJECTORY_FLOATS {
             return Err(FieldError::new(
-                "duration_ps",
+                "trajectory.interval_ps",
                 format!(
-                    "{size:.0} × 1e9 atom-steps exceeds this server's limit of {}",
-                    limits.max_job_size
+                    "{floats:.1e} stored coordinates exceed {MAX_TRAJECTORY_FLOATS:.0e}: store fewer atoms or fewer frames"
                 ),
             ));
-        }
-        if let Some(frames) = plan.total_steps.checked_div(plan.frame_steps) {
-            let floats = atoms * 3.0 * (frames + 1) as f64;
-            if floats > MAX_TRAJECTORY_FLOATS {
-                return Err(FieldError::new(
-                    "trajectory.interval_ps",
-                    format!(
-                        "{floats:.1e} stored coordinates exceed {MAX_TRAJECTORY_FLOATS:.0e}: store fewer atoms or fewer frames"
-                    ),
-                ));
-            }
         }
     }
     Ok(())
@@ -525,6 +548,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let selection = Selection::parse(&s.trajectory.selection)
         .map_err(|e| failed(format!("trajectory.selection: {e}")))?;
     let stored_atoms = selection.atoms(&loaded.pdb, &loaded.positions);
+    check_trajectory(stored_atoms.len(), &plan).map_err(|e| failed(e.to_string()))?;
     if plan.frame_steps > 0 && stored_atoms.is_empty() {
         return Err(failed(format!(
             "trajectory.selection {:?} selects no atom of this structure",
