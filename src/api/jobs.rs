@@ -96,13 +96,7 @@ pub async fn list_jobs(
     params: Result<Query<JobListParams>, QueryRejection>,
 ) -> Result<Json<JobPage>, ApiError> {
     let Query(params) = params.map_err(|e| ApiError::invalid("query", e.body_text()))?;
-    let limit = params.limit.unwrap_or(50);
-    if !(1..=500).contains(&limit) {
-        return Err(ApiError::invalid(
-            "limit",
-            format!("{limit} is out of range 1..=500"),
-        ));
-    }
+    let limit = super::page_limit(params.limit)?;
     let status = match params.status.as_deref() {
         None | Some("") => None,
         Some(s) => Some(Status::parse(s).ok_or_else(|| {

@@ -46,6 +46,18 @@ pub struct AppState {
     pub openapi: Arc<serde_json::Value>,
 }
 
+/// The `limit` of a paged listing: 1..=500, default 50.
+pub fn page_limit(limit: Option<u32>) -> Result<u32, ApiError> {
+    let limit = limit.unwrap_or(50);
+    if !(1..=500).contains(&limit) {
+        return Err(ApiError::invalid(
+            "limit",
+            format!("{limit} is out of range 1..=500"),
+        ));
+    }
+    Ok(limit)
+}
+
 /// Runs blocking work (SQLite, files, validation) off the async executor.
 pub async fn blocking<T, F>(f: F) -> Result<T, ApiError>
 where

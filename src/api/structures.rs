@@ -395,13 +395,7 @@ pub async fn list_structures(
     params: Result<Query<StructureListParams>, QueryRejection>,
 ) -> Result<Json<StructurePage>, ApiError> {
     let Query(params) = params.map_err(|e| ApiError::invalid("query", e.body_text()))?;
-    let limit = params.limit.unwrap_or(50);
-    if !(1..=500).contains(&limit) {
-        return Err(ApiError::invalid(
-            "limit",
-            format!("{limit} is out of range 1..=500"),
-        ));
-    }
+    let limit = super::page_limit(params.limit)?;
     let offset = params.offset.unwrap_or(0);
     let store = state.store.clone();
     let (items, total) = blocking(move || Ok(store.list_structures(limit, offset)?)).await?;

@@ -114,3 +114,15 @@ pub struct Preset {
     pub description: String,
     pub spec: serde_json::Value,
 }
+
+impl Preset {
+    /// A preset whose kind is read from the spec's `"kind"`.
+    pub fn new(name: &str, description: &str, spec: serde_json::Value) -> Preset {
+        Preset {
+            name: name.into(),
+            kind: spec["kind"].as_str().unwrap_or_default().into(),
+            description: description.into(),
+            spec,
+        }
+    }
+}

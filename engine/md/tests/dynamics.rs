@@ -287,5 +287,4 @@ fn a_hot_start_with_a_large_step_fails_cleanly() {
     let failure = failure.expect("8 fs steps at 20,000 K must fail");
     println!("{failure}");
     assert!(failure.step > 0);
-    assert!(d.state.positions_nm.iter().flatten().all(|x| x.is_finite()) || failure.step > 0);
 }

@@ -8,7 +8,7 @@ mod run;
 mod spec;
 
 use crate::jobs::kind::{JobKind, Preset};
-use serde_json::{Value, json};
+use serde_json::json;
 
 pub fn kinds() -> Vec<JobKind> {
     vec![
@@ -35,53 +35,44 @@ pub fn kinds() -> Vec<JobKind> {
     ]
 }
 
-fn preset(name: &str, description: &str, spec: Value) -> Preset {
-    Preset {
-        name: name.into(),
-        kind: spec["kind"].as_str().unwrap_or_default().into(),
-        description: description.into(),
-        spec,
-    }
-}
-
 pub fn presets() -> Vec<Preset> {
     vec![
-        preset(
+        Preset::new(
             "cpd-aggregate-500",
             "The thesis's 500-cell spherical aggregate (R0 = 10.2 in section 2.4.2), equilibrated for 50 T (500,000 steps of 1e-4).",
             json!({"kind": "cpd.aggregate", "cells": 500, "seed": 1, "equilibration_time": 50.0, "record_interval": 2.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-aggregate-small",
             "A 60-cell aggregate equilibrated for 2 T: finishes in seconds.",
             json!({"kind": "cpd.aggregate", "cells": 60, "seed": 1, "equilibration_time": 2.0, "record_interval": 0.25}),
         ),
-        preset(
+        Preset::new(
             "cpd-spheres-S1",
             "S1 at the thesis's full length: two 500-cell spheres one CP diameter apart, 35 million steps (3500 T) after 50 T of equilibration each; frames every 25 T.",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [500, 500], "seed": 1, "equilibration_time": 50.0, "time": 3500.0, "frame_interval": 25.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-spheres-S2",
             "S2 (Table 2.3): uneven spheres R10 = 15.9, R20 = 9.4 (b = 1.7): 1900 and 390 cells at the thesis aggregates' density, 50 million steps (5000 T).",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [1900, 390], "seed": 1, "equilibration_time": 50.0, "time": 5000.0, "frame_interval": 25.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-cylinders-S2",
             "S2 (Table 2.5): two cylinders of R0 = 10.2 and length about 4 R0 (periodic along z; the lattice builder gives 1380 cells each where the thesis has 1535), 3000 T.",
             json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-spheres-S1-small",
             "A small even pair (2 x 20 cells, R0 about 3.5) that finishes in about a minute: 1 T of equilibration, 16 T of fusion (160,000 steps of 1e-4), frames every T, with the tau and t0 fit.",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [20, 20], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-spheres-S2-small",
             "A small uneven pair, 60 and 12 cells (radius ratio about 1.7 as in S2), 1 T of equilibration and 16 T of fusion.",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 12], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
         ),
-        preset(
+        Preset::new(
             "cpd-cylinders-S2-small",
             "Two small cylinders (R = 3, periodic length 8 along z): 1 T of equilibration, 12 T of fusion.",
             json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 3.0, "length": 8.0, "seed": 1, "equilibration_time": 1.0, "time": 12.0, "frame_interval": 1.0}),

@@ -12,17 +12,7 @@ use fusion::relaxation::Relaxation;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
-use serde_json::{Value, json};
-
-fn preset(name: &str, description: &str, spec: Value) -> Preset {
-    let kind = spec["kind"].as_str().unwrap_or_default().to_string();
-    Preset {
-        name: name.into(),
-        kind,
-        description: description.into(),
-        spec,
-    }
-}
+use serde_json::json;
 
 /// A seeded noisy sample of `observable` of `model` at `times`, rounded to 4 decimals.
 fn synthetic(
@@ -81,12 +71,12 @@ pub fn presets() -> Vec<Preset> {
     let mut out = Vec::new();
     let sin2 = Observable::Sin2Theta;
 
-    out.push(preset(
+    out.push(Preset::new(
         "curve-spheres-S2",
         "Model curves of the uneven sphere simulation S2 (Table 2.3: b = 1.7, tau = 1120, t0 = -190 CPD units): both contact angles, radii and neck.",
         json!({"kind": "fusion.curve", "model": {"geometry": "spheres", "b": 1.7}, "tau": 1120.0, "t0": -190.0, "t_end": 4000.0, "points": 300, "time_unit": "cpd"}),
     ));
-    out.push(preset(
+    out.push(Preset::new(
         "curve-cylinders-E2",
         "Model curves of the cylinder experiment E2 (Table 2.5: tau = 19 h, t0 = 5.2 h, a0 = 0.76, 1/lambda_a = 50 h, b0 = 0.4, 1/lambda_b = 20.8 h), with tau_c* by the protocol; sin(theta) passes its maximum as theta passes 90 degrees.",
         json!({"kind": "fusion.curve", "model": {"geometry": "cylinders", "volume": {"a0": 0.76, "lambda_a_inv": 50.0}, "length": {"b0": 0.4, "lambda_b_inv": 20.8}}, "tau": 19.0, "t0": 5.2, "t_end": 80.0, "time_unit": "h"}),
@@ -103,7 +93,7 @@ pub fn presets() -> Vec<Preset> {
         0.015,
         1,
     );
-    out.push(preset(
+    out.push(Preset::new(
         "spheres-S1",
         "Fit of the even sphere simulation S1 (Table 2.3: tau = 640, t0 = -190 CPD units). The thesis prints no data points: the series is generated from the volume-conserving law at these values with seeded noise (sd 0.015 in sin^2 theta).",
         json!({"kind": "fusion.fit", "model": {"geometry": "spheres"}, "time_unit": "cpd", "series": [{"t": t, "y": y, "observable": "sin2_theta"}]}),
@@ -118,7 +108,7 @@ pub fn presets() -> Vec<Preset> {
         .collect();
     let tv = range(0.0, 100.0, 10.0);
     let v = law_sample(law, &tv, 3, 0.01, 20);
-    out.push(preset(
+    out.push(Preset::new(
         "spheres-E1-EHAM",
         "Fit of the even sphere experiment E1 with EHAM aggregates (Table 2.3: tau = 48 h, t0 = 9.3 h, a0 = 0.73, 1/lambda_a = 50 h, R0 = 274 um). No raw data are printed: three replicate series and the volume data are generated from the volume-loss law with seeded noise; (a0, lambda_a) are fitted to the volume data first, then (tau, t0), with tau* by the protocol.",
         json!({"kind": "fusion.fit", "model": {"geometry": "spheres"}, "time_unit": "h", "series": [{"t": t, "replicates": reps, "observable": "sin2_theta"}], "volume_data": {"t": tv, "value": v}}),
@@ -129,7 +119,7 @@ pub fn presets() -> Vec<Preset> {
     let t = range(0.0, 4000.0, 160.0);
     let y1 = synthetic(&model, &t, (1120.0, -190.0), sin2, true, 0.012, 30);
     let y2 = synthetic(&model, &t, (1120.0, -190.0), sin2, false, 0.012, 31);
-    out.push(preset(
+    out.push(Preset::new(
         "spheres-S2",
         "Fit of the uneven sphere simulation S2 (Table 2.3: b = 1.7, R10 = 15.9, tau = 1120, t0 = -190 CPD units) to both contact angles. Series generated from the conserving uneven law with seeded noise (no raw data in the thesis).",
         json!({"kind": "fusion.fit", "model": {"geometry": "spheres", "b": 1.7}, "time_unit": "cpd", "series": [{"t": t, "y": y1, "observable": "sin2_theta", "aggregate": "larger"}, {"t": t, "y": y2, "observable": "sin2_theta", "aggregate": "smaller"}]}),
@@ -141,7 +131,7 @@ pub fn presets() -> Vec<Preset> {
     let t = range(0.0, 120.0, 6.0);
     let y1 = synthetic(&model, &t, (48.9, -3.03), sin2, true, 0.02, 40);
     let y2 = synthetic(&model, &t, (48.9, -3.03), sin2, false, 0.02, 41);
-    out.push(preset(
+    out.push(Preset::new(
         "spheres-E2-EHAM",
         "Fit of the uneven sphere experiment E2 with EHAM aggregates (Table 2.3: b = 1.7, R10 = 302 um, R20 = 178 um, tau = 48.9 h, t0 = -3.03 h, a0 = 0.67, 1/lambda_a = 52.6 h enforced). Series generated from the volume-loss law with seeded noise.",
         json!({"kind": "fusion.fit", "model": {"geometry": "spheres", "b": 1.7, "volume": {"a0": 0.67, "lambda_a_inv": 52.6}}, "time_unit": "h", "series": [{"t": t, "y": y1, "observable": "sin2_theta", "aggregate": "larger"}, {"t": t, "y": y2, "observable": "sin2_theta", "aggregate": "smaller"}]}),
@@ -154,7 +144,7 @@ pub fn presets() -> Vec<Preset> {
     let reps: Vec<Vec<f64>> = (0..3)
         .map(|k| synthetic(&model, &t, (25.0, 6.9), sin2, true, 0.03, 50 + k))
         .collect();
-    out.push(preset(
+    out.push(Preset::new(
         "spheres-E1-SM",
         "Fit of the even sphere experiment E1 with sausage-method aggregates (Table 2.5: tau = 25 h, t0 = 6.9 h, R0 = 220 um, a0 = 0.76, 1/lambda_a = 50 h enforced). Three replicate series generated with seeded noise (mean +- sd as in Fig. 2.11).",
         json!({"kind": "fusion.fit", "model": {"geometry": "spheres", "volume": {"a0": 0.76, "lambda_a_inv": 50.0}}, "time_unit": "h", "series": [{"t": t, "replicates": reps, "observable": "sin2_theta"}]}),
@@ -172,7 +162,7 @@ pub fn presets() -> Vec<Preset> {
         0.01,
         60,
     );
-    out.push(preset(
+    out.push(Preset::new(
         "cylinders-S2",
         "Fit of the even cylinder simulation S2 (Table 2.5: 1535 cells each, R0 = 10.2, tau = 540, t0 = -30 CPD units) with the conserving cylinder law (Eq. 2.40 corrected). Series generated with seeded noise.",
         json!({"kind": "fusion.fit", "model": {"geometry": "cylinders"}, "time_unit": "cpd", "series": [{"t": t, "y": y, "observable": "sin_theta"}]}),
@@ -201,13 +191,13 @@ pub fn presets() -> Vec<Preset> {
         .collect();
     let tl = range(0.0, 60.0, 5.0);
     let l = law_sample(len, &tl, 1, 0.02, 80);
-    out.push(preset(
+    out.push(Preset::new(
         "cylinders-E2",
         "Fit of the even cylinder experiment E2 (Table 2.5: R0 = 225 um, tau = 19 h, t0 = 5.2 h; a0 = 0.76 and 1/lambda_a = 50 h enforced; b0 = 0.4, 1/lambda_b = 20.8 h fitted from length data). Six replicate series and the length data generated with seeded noise; tau_c* by the protocol (thesis: 10 h).",
         json!({"kind": "fusion.fit", "model": {"geometry": "cylinders", "volume": {"a0": 0.76, "lambda_a_inv": 50.0}}, "time_unit": "h", "series": [{"t": t, "replicates": reps, "observable": "sin_theta"}], "length_data": {"t": tl, "value": l}}),
     ));
 
-    out.push(preset(
+    out.push(Preset::new(
         "predict-spheres-E2-EHAM",
         "Section 2.4.4: T1 from S1 (tau = 640, R0 = 10.2) and E1 (tau = 48 h, a0 = 0.73, 1/lambda_a = 50 h, R0 = 274 um) by Eq. 2.29 with tau_star_h by the protocol; T2 by Eqs 2.31 and 2.32; contours of S2 (b = 1.7, tau = 1120, t0 = -190) drawn for E2 (R10 = 302 um, R20 = 178 um, a0 = 0.67, 1/lambda_a = 52.6 h) with T2,R, scaled by a(t) (solid) and unscaled (dashed).",
         json!({"kind": "fusion.predict", "geometry": "spheres",
@@ -217,7 +207,7 @@ pub fn presets() -> Vec<Preset> {
                "e2": {"r10_um": 302.0, "r20_um": 178.0, "tau_h": 48.9, "volume": {"a0": 0.67, "lambda_a_inv": 52.6}},
                "times_h": [0.0, 10.0, 25.0, 50.0, 100.0]}),
     ));
-    out.push(preset(
+    out.push(Preset::new(
         "predict-cylinders-E2",
         "Section 2.5.4, the six steps: T1 = 0.035 h (step 1, from the S1 -> E1 fit), tau*_E1, tau_E1 by the (1 + a0)/2 rule as the thesis does, tau_E2 from the radii (220 -> 225 um), tau*_E2 of the contracting cylinder law (a0 = 0.76, 1/lambda_a = 50 h, b0 = 0.4, 1/lambda_b = 20.8 h), T2 = tau*_E2/tau_S2 (tau_S2 = 540); contours of S2 in E2 scaled by a^1.5 z^-0.5.",
         json!({"kind": "fusion.predict", "geometry": "cylinders", "t1_h": 0.035, "method": "rule",
@@ -228,17 +218,17 @@ pub fn presets() -> Vec<Preset> {
                "times_h": [0.0, 2.0, 5.0, 10.0, 20.0]}),
     ));
 
-    out.push(preset(
+    out.push(Preset::new(
         "sweep-spheres",
         "tau*/tau of even spheres over a0 in [0.2, 1] x lambda_a tau in [0.05, 20] (160 x 160 grid) under the effective-time protocol: the full map behind Eq. 2.26; 32 s on 2 cores (cpdmd run, dev build).",
         json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.2, "max": 1.0, "n": 160}, "lambda_a_tau": {"min": 0.05, "max": 20.0, "n": 160}}),
     ));
-    out.push(preset(
+    out.push(Preset::new(
         "sweep-spheres-small",
         "A 3 x 3 corner of the sphere sweep, finishing in well under a second.",
         json!({"kind": "fusion.sweep", "geometry": "spheres", "a0": {"min": 0.3, "max": 1.0, "n": 3}, "lambda_a_tau": {"min": 0.1, "max": 10.0, "n": 3}}),
     ));
-    out.push(preset(
+    out.push(Preset::new(
         "sweep-cylinders",
         "tau_c*/tau_c of contracting cylinders over b0 in [0.2, 1] x lambda_b tau_c in [0.1, 5] at the thesis's a0 = 0.76, lambda_a tau_c = 19/50 (24 x 24 grid).",
         json!({"kind": "fusion.sweep", "geometry": "cylinders", "a0": {"min": 0.76, "max": 0.76, "n": 1}, "lambda_a_tau": {"min": 0.38, "max": 0.38, "n": 1}, "b0": {"min": 0.2, "max": 1.0, "n": 24}, "lambda_b_tau": {"min": 0.1, "max": 5.0, "n": 24}}),

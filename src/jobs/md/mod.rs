@@ -7,7 +7,7 @@ mod run;
 mod spec;
 
 use crate::jobs::kind::{JobKind, Preset};
-use serde_json::{Value, json};
+use serde_json::json;
 
 pub fn kinds() -> Vec<JobKind> {
     vec![
@@ -30,43 +30,34 @@ pub fn kinds() -> Vec<JobKind> {
     ]
 }
 
-fn preset(name: &str, description: &str, spec: Value) -> Preset {
-    Preset {
-        name: name.into(),
-        kind: spec["kind"].as_str().unwrap_or_default().into(),
-        description: description.into(),
-        spec,
-    }
-}
-
 pub fn presets() -> Vec<Preset> {
     vec![
-        preset(
+        Preset::new(
             "md-energy-FS",
             "Single point of the free-standing DMPC bilayer (thesis 3.3.1, 37,001 atoms) at the settings of the OpenMM reference: PME order 5 on a 64 x 64 x 96 grid, erfc(alpha rc) = 1e-6, LJ switched 10 -> 12 A.",
             json!({"kind": "md.energy", "structure": {"preset": "fs-bilayer"},
                    "nonbonded": {"pme": {"grid": [64, 64, 96], "order": 5}}}),
         ),
-        preset(
+        Preset::new(
             "md-FS",
             "The free-standing DMPC bilayer production run of thesis 3.2.1/3.3.1 at full length: 150 ns NVT, Langevin 303 K and 5/ps, 1 fs steps, LJ and real space every 2 fs, PME every 4 fs, 12/10 A switched LJ, PME at 1 A; phosphorus and nitrogen positions every 5 ps.",
             json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 150000.0,
                    "report_interval_ps": 5.0,
                    "trajectory": {"interval_ps": 5.0, "selection": "name P N"}}),
         ),
-        preset(
+        Preset::new(
             "md-FS-short",
             "10 ps of the FS bilayer at the thesis settings, every atom stored each picosecond.",
             json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 10.0,
                    "trajectory": {"interval_ps": 1.0}}),
         ),
-        preset(
+        Preset::new(
             "md-water-box-small",
             "1 ps of the TIP3P water box at the thesis settings (303 K, 1 fs with MTS 2/4 fs): finishes in about a minute.",
             json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
                    "report_interval_ps": 0.02, "trajectory": {"interval_ps": 0.1}}),
         ),
-        preset(
+        Preset::new(
             "md-energy-water-box",
             "Single point of 1,157 TIP3P waters in a 32.6 A cube at the thesis settings (PME order 4, 1 A spacing).",
             json!({"kind": "md.energy", "structure": {"preset": "water-box"}}),

@@ -570,7 +570,6 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
         .filter(|c| &c.spec == spec);
     let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
-    let describe = |message: String| failed(message);
     let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
     let (mut dynamics, mut reports, mut frames, minimisation) = match resumed {
         Some(c) => {
@@ -583,8 +582,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             if let Some(reference) = &c.pair_list_reference {
                 evaluator.restore_pair_list(reference).map_err(failed)?;
             }
-            let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, c.state)
-                .map_err(describe)?;
+            let dynamics =
+                Dynamics::resume(evaluator, constraints, plan.settings, c.state).map_err(failed)?;
             (dynamics, c.reports, frames, c.minimisation)
         }
         None => {
@@ -600,7 +599,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                         initial_step_nm: 0.01,
                     },
                 )
-                .map_err(describe)?;
+                .map_err(failed)?;
                 Some(json!({
                     "iterations": report.iterations,
                     "initial_energy_kJ_mol": report.initial_energy_kj,
@@ -618,14 +617,14 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 s.integrator.temperature_k,
                 s.integrator.seed,
             )
-            .map_err(describe)?;
+            .map_err(failed)?;
             let state = DynamicsState {
                 step: 0,
                 positions_nm: positions,
                 velocities_nm_per_ps: velocities,
             };
             let dynamics =
-                Dynamics::start(evaluator, constraints, plan.settings, state).map_err(describe)?;
+                Dynamics::start(evaluator, constraints, plan.settings, state).map_err(failed)?;
             (dynamics, Vec::new(), Vec::new(), minimisation)
         }
     };
