@@ -420,6 +420,32 @@ run {args.steps}
         print(f"{skin:5.2f} {ranks:5d} {threads if omp else '-':>4} {loop:9.3f} {rate:17.4g} {builds.group(1) if builds else '?':>12} "
               f"{share['Pair']:6.1f} {share['Bond']:6.1f} {share['Neigh']:6.1f} {share['Comm']:6.1f} {load:5.2f}", flush=True)
     print(f"LAMMPS {lammps_version(logtext)}; logs in {wd}; load1 = 1-minute load average before each configuration")
+    return results
+
+
+def cmd_compare(args):
+    """This engine and LAMMPS on the same relaxed 10,000-CP pair, one after the other."""
+    root = os.path.abspath(os.path.join(HERE, "..", ".."))
+    scene = os.path.join(args.workdir, "bench_pair.csv")
+    cmd = ["cargo", "bench", "-p", "cpd", "--bench", "throughput", "--",
+           "--scene-out", scene, "--skins", ",".join(str(s) for s in args.engine_skins)]
+    print(f"$ {' '.join(cmd)}   (load1 {os.getloadavg()[0]:.2f})", flush=True)
+    out = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=True).stdout
+    print(out, end="", flush=True)
+    ours = {}
+    for m in re.finditer(r"skin ([\d.]+) (\w+) threads (\d+): ([\d.]+) M", out):
+        key = (m.group(2), int(m.group(3)))
+        ours[key] = max(ours.get(key, 0.0), float(m.group(4)) * 1e6)
+    args.csv, args.pair, args.cells = [scene], False, None
+    print(f"\n$ LAMMPS on {scene}   (load1 {os.getloadavg()[0]:.2f})", flush=True)
+    lammps = cmd_throughput(args)
+    best = {cores: max(r[4] for r in lammps if max(r[1], r[2]) == cores) for cores in (1, 2)}
+    print("\n| cores | LAMMPS best | cpdmd f64 | ratio | cpdmd f32 | ratio |")
+    print("|---|---|---|---|---|---|")
+    for cores in (1, 2):
+        d, f = ours.get(("Double", cores), float("nan")), ours.get(("Single", cores), float("nan"))
+        print(f"| {cores} | {best[cores] / 1e6:.2f} M | {d / 1e6:.2f} M | {d / best[cores]:.2f}x | "
+              f"{f / 1e6:.2f} M | {f / best[cores]:.2f}x |")
 
 
 def main():
@@ -427,9 +453,13 @@ def main():
     ap.add_argument("--workdir", default=os.path.join(HERE, "work"))
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("pair-check")
-    for name in ("forces", "throughput"):
+    for name in ("forces", "throughput", "compare"):
         p = sub.add_parser(name)
-        p.add_argument("--csv", action="append", required=True, help="positions.csv of a cpd.aggregate run (repeat for a pair)")
+        if name == "compare":
+            p.add_argument("--engine-skins", type=float, nargs="*", default=[0.3, 0.4, 0.6],
+                           help="skins of this engine's runs (the best is compared)")
+        p.add_argument("--csv", action="append", required=name != "compare",
+                       help="positions.csv of a cpd.aggregate run (repeat for a pair)")
         p.add_argument("--pair", action="store_true", help="with one --csv: use it twice, side by side")
         p.add_argument("--cells", type=int, help="keep only this many cells per aggregate (nearest its centre)")
         p.add_argument("--gap", type=float, default=1.0, help="x gap between the closest particle centres")
@@ -437,7 +467,7 @@ def main():
             p.add_argument("--round", type=int, default=6, help="decimals kept in positions (the reference stores them)")
             p.add_argument("--squeeze", type=float, nargs="*", help="move the closest intercellular pair to this r")
             p.add_argument("--reference", help="write the test reference file here")
-        else:
+        if name != "forces":
             p.add_argument("--steps", type=int, default=2000)
             p.add_argument("--seed", type=int, default=12345)
             p.add_argument("--comm-cutoff", type=float, default=4.5,
@@ -454,7 +484,8 @@ def main():
     global OMP_WAIT_POLICY
     OMP_WAIT_POLICY = getattr(args, "omp_wait_policy", OMP_WAIT_POLICY)
     os.makedirs(args.workdir, exist_ok=True)
-    {"pair-check": cmd_pair_check, "forces": cmd_forces, "throughput": cmd_throughput}[args.cmd](args)
+    {"pair-check": cmd_pair_check, "forces": cmd_forces, "throughput": cmd_throughput,
+     "compare": cmd_compare}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,11 @@
 //! Particle-steps per second of the CPD kernels on the two-500-cell-aggregate scene (10,000 CPs),
-//! on 1 and 2 threads, after a start-up relaxation. Run:
-//! `cargo bench -p cpd --bench throughput`.
+//! on 1 and 2 threads, in both precisions and at several skins, after a start-up relaxation. Run:
+//! `cargo bench -p cpd --bench throughput [-- --scene-out FILE --skins 0.4,0.6]`.
+//!
+//! `--scene-out FILE` writes the relaxed scene as `x,y,z,cell` (the `positions.csv` format that
+//! `bench/lammps/cpd_lammps.py` reads), so LAMMPS can time the very same configuration.
 
+use cpd::forces::Precision;
 use cpd::integrator::{IntegratorSettings, Simulation};
 use cpd::params::ModelParameters;
 use cpd::scene::{fusion_pair, spherical_aggregate};
@@ -9,6 +13,23 @@ use std::time::Instant;
 
 fn never() -> bool {
     false
+}
+
+/// The value after `--name` on the command line.
+fn argument(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|k| args.get(k + 1).cloned())
+}
+
+fn write_scene(path: &str, state: &cpd::system::ParticleState) {
+    let mut csv = String::from("x,y,z,cell\n");
+    for i in 0..state.len() {
+        let [x, y, z] = state.position(i);
+        csv += &format!("{x:.6},{y:.6},{z:.6},{}\n", i / 10);
+    }
+    std::fs::write(path, csv).expect("scene file written");
 }
 
 fn main() {
@@ -27,6 +48,15 @@ fn main() {
     warm.run(3000, &never, 1000).expect("start-up");
     let relaxed = warm.state.clone();
     println!("particles {}", relaxed.len());
+    if let Some(path) = argument("--scene-out") {
+        write_scene(&path, &relaxed);
+        println!("scene written to {path}");
+    }
+    let skins: Vec<f64> = argument("--skins")
+        .unwrap_or_else(|| "0.3,0.4,0.6".into())
+        .split(',')
+        .map(|s| s.parse().expect("a skin"))
+        .collect();
     if std::env::var("CPD_PHASES").is_ok() {
         let mut sim = Simulation::new(
             relaxed.clone(),
@@ -56,7 +86,10 @@ fn main() {
         println!("step: {:?}", start.elapsed() / 100);
         return;
     }
-    for skin in [0.2, 0.3, 0.4, 0.6] {
+    for (skin, precision) in skins
+        .iter()
+        .flat_map(|&s| [(s, Precision::Double), (s, Precision::Single)])
+    {
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -64,6 +97,7 @@ fn main() {
                 .unwrap();
             let settings = IntegratorSettings {
                 skin,
+                precision,
                 ..IntegratorSettings::default()
             };
             let (rate, builds) = pool.install(|| {
@@ -85,7 +119,7 @@ fn main() {
                 )
             });
             println!(
-                "skin {skin} threads {threads}: {:.2} M particle-steps/s ({builds} list builds)",
+                "skin {skin} {precision:?} threads {threads}: {:.2} M particle-steps/s ({builds} list builds)",
                 rate / 1e6
             );
         }

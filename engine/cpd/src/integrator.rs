@@ -14,7 +14,7 @@
 //! (0.5 σ in one step, far beyond the ~0.01 of a healthy step) ends the run with the step, the
 //! particle and the cause.
 
-use crate::forces::{Energies, ForceField};
+use crate::forces::{Energies, ForceField, Precision};
 use crate::neighbor::{CHUNK, VerletList};
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
@@ -67,6 +67,9 @@ pub struct IntegratorSettings {
     pub startup_steps: u64,
     pub startup_max_displacement: f64,
     pub blowup_displacement: f64,
+    /// Arithmetic of the pair kernels (double by default; single is the faster mode whose error
+    /// the speed-against-error benchmark reports).
+    pub precision: Precision,
 }
 
 impl Default for IntegratorSettings {
@@ -76,6 +79,7 @@ impl Default for IntegratorSettings {
             startup_steps: 2000,
             startup_max_displacement: 0.02,
             blowup_displacement: 0.5,
+            precision: Precision::Double,
         }
     }
 }
@@ -132,8 +136,12 @@ impl Simulation {
         if self.list.needs_rebuild(&self.state) {
             self.list.build(&self.state);
         }
-        self.forces
-            .compute(&self.state, &self.list, &self.potentials)
+        self.forces.compute_with(
+            &self.state,
+            &self.list,
+            &self.potentials,
+            self.settings.precision,
+        )
     }
 
     /// Forces on every particle at the current positions (SoA copies).

@@ -12,8 +12,9 @@ use crate::params::PARTICLES_PER_CELL;
 use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
 
-/// Particles per parallel chunk (fixed, so the work split never depends on the thread count).
-pub const CHUNK: usize = 512;
+/// Particles per parallel chunk: fixed, so the work split never depends on the thread count, and
+/// whole cells, so the per-cell intracellular kernel writes only its own chunk.
+pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
 
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
@@ -25,8 +26,9 @@ pub struct VerletList {
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
     bin_particles: Vec<u32>,
-    /// Positions in bin order, so that a bin's candidates are contiguous in memory.
+    /// Positions and cells in bin order, so that a bin's candidates are contiguous in memory.
     binned: [Vec<f64>; 3],
+    binned_cell: Vec<u32>,
     pub builds: usize,
     pub list_cutoff: f64,
     skin: f64,
@@ -50,6 +52,139 @@ impl Grid {
 
     fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.bins[1] + c[1]) * self.bins[0] + c[0]
+    }
+
+    /// The bins around `home` (itself included), each once: periodic axes wrap (with fewer than
+    /// three bins each image bin is visited once), open axes stop at the edge.
+    fn stencil(&self, bounds: &SimulationBox, home: [usize; 3]) -> impl Iterator<Item = usize> {
+        let grid = *self;
+        let periodic = bounds.periodic;
+        (0..27).filter_map(move |s| {
+            let d = [s % 3, (s / 3) % 3, s / 9].map(|v| v as i64 - 1);
+            let mut bin = [0usize; 3];
+            for a in 0..3 {
+                let m = grid.bins[a] as i64;
+                let v = home[a] as i64 + d[a];
+                if periodic[a] {
+                    if m < 3 && d[a] != 0 && (m == 1 || d[a] == 1) {
+                        return None;
+                    }
+                    bin[a] = v.rem_euclid(m) as usize;
+                } else if v < 0 || v >= m {
+                    return None;
+                } else {
+                    bin[a] = v as usize;
+                }
+            }
+            Some(grid.index(bin))
+        })
+    }
+}
+
+/// The binned particles a build selects its partners from.
+struct Candidates<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    particle: &'a [u32],
+    cell: &'a [u32],
+    bounds: SimulationBox,
+    cutoff_sq: f64,
+}
+
+impl Candidates<'_> {
+    /// Slots an AVX-512 selection may write past the count.
+    const GROUP: usize = 8;
+
+    fn wide_available() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
+    /// Appends to `out` at `found` the candidates of `range` within the list cutoff of `at` and
+    /// in another cell than `cell`; returns the new count. `out` has `range.len() + GROUP` free
+    /// slots. Branch-free: every candidate is written, the count advances only for a partner.
+    #[inline(always)]
+    fn select(
+        &self,
+        at: [f64; 3],
+        cell: u32,
+        range: std::ops::Range<usize>,
+        out: &mut [u32],
+        mut found: usize,
+        wide: bool,
+    ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if wide && !self.bounds.periodic.iter().any(|&p| p) {
+            // SAFETY: AVX-512F/VL are present (`wide`), and `out` has the free slots.
+            return unsafe { self.select_avx512(at, cell, range, out, found) };
+        }
+        let b = &self.bounds;
+        for m in range {
+            let dx = b.wrap_delta(0, at[0] - self.x[m]);
+            let dy = b.wrap_delta(1, at[1] - self.y[m]);
+            let dz = b.wrap_delta(2, at[2] - self.z[m]);
+            out[found] = self.particle[m];
+            found +=
+                usize::from(dx * dx + dy * dy + dz * dz < self.cutoff_sq && self.cell[m] != cell);
+        }
+        found
+    }
+
+    /// `select` for open boxes, eight candidates at a time with compress stores.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    unsafe fn select_avx512(
+        &self,
+        at: [f64; 3],
+        cell: u32,
+        range: std::ops::Range<usize>,
+        out: &mut [u32],
+        mut found: usize,
+    ) -> usize {
+        use std::arch::x86_64::*;
+        let (ax, ay, az) = (
+            _mm512_set1_pd(at[0]),
+            _mm512_set1_pd(at[1]),
+            _mm512_set1_pd(at[2]),
+        );
+        let (cut, own) = (
+            _mm512_set1_pd(self.cutoff_sq),
+            _mm256_set1_epi32(cell as i32),
+        );
+        let mut m = range.start;
+        while m < range.end {
+            let lanes = ((1u32 << (range.end - m).min(8)) - 1) as __mmask8;
+            // SAFETY: the masked loads read only indices below range.end; `out` has eight free
+            // slots at `found` (the caller's contract).
+            unsafe {
+                let dx = _mm512_sub_pd(ax, _mm512_maskz_loadu_pd(lanes, self.x.as_ptr().add(m)));
+                let dy = _mm512_sub_pd(ay, _mm512_maskz_loadu_pd(lanes, self.y.as_ptr().add(m)));
+                let dz = _mm512_sub_pd(az, _mm512_maskz_loadu_pd(lanes, self.z.as_ptr().add(m)));
+                let r2 = _mm512_add_pd(
+                    _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                    _mm512_mul_pd(dz, dz),
+                );
+                let cells =
+                    _mm256_maskz_loadu_epi32(lanes, self.cell.as_ptr().add(m) as *const i32);
+                let ids =
+                    _mm256_maskz_loadu_epi32(lanes, self.particle.as_ptr().add(m) as *const i32);
+                let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, cut)
+                    & _mm256_cmpneq_epi32_mask(cells, own);
+                _mm256_storeu_si256(
+                    out.as_mut_ptr().add(found) as *mut __m256i,
+                    _mm256_maskz_compress_epi32(keep, ids),
+                );
+                found += keep.count_ones() as usize;
+            }
+            m += 8;
+        }
+        found
     }
 }
 
@@ -147,13 +282,26 @@ impl VerletList {
             sorted.clear();
             sorted.extend(self.bin_particles.iter().map(|&i| c[i as usize]));
         }
+        self.binned_cell.clear();
+        self.binned_cell.extend(
+            self.bin_particles
+                .iter()
+                .map(|&i| i / PARTICLES_PER_CELL as u32),
+        );
         let chunks = n.div_ceil(CHUNK);
         self.chunk_lists.resize_with(chunks, Vec::new);
         self.chunk_counts.resize_with(chunks, Vec::new);
-        let rc2 = rc * rc;
-        let (bin_start, bin_particles) = (&self.bin_start, &self.bin_particles);
-        let [bx, by, bz] = &self.binned;
-        let periodic = b.periodic.iter().any(|&p| p);
+        let candidates = Candidates {
+            x: &self.binned[0],
+            y: &self.binned[1],
+            z: &self.binned[2],
+            particle: &self.bin_particles,
+            cell: &self.binned_cell,
+            bounds: b,
+            cutoff_sq: rc * rc,
+        };
+        let bin_start = &self.bin_start;
+        let wide = Candidates::wide_available();
         self.chunk_lists
             .par_iter_mut()
             .zip(self.chunk_counts.par_iter_mut())
@@ -163,57 +311,31 @@ impl VerletList {
                 counts.clear();
                 let mut scratch: Vec<u32> = Vec::new();
                 for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    let cell_i = i / PARTICLES_PER_CELL;
                     let home = grid.bin_coords(&b, state.position(i));
-                    scratch.clear();
-                    for dz in -1i64..=1 {
-                        for dy in -1i64..=1 {
-                            for dx in -1i64..=1 {
-                                let d = [dx, dy, dz];
-                                let mut nb = [0usize; 3];
-                                let mut skip = false;
-                                for a in 0..3 {
-                                    let m = grid.bins[a] as i64;
-                                    let v = home[a] as i64 + d[a];
-                                    if b.periodic[a] {
-                                        // Fewer than 3 bins: visit each image bin once.
-                                        if m < 3 && d[a] != 0 && (m == 1 || d[a] == 1) {
-                                            skip = true;
-                                        }
-                                        nb[a] = v.rem_euclid(m) as usize;
-                                    } else if v < 0 || v >= m {
-                                        skip = true;
-                                    } else {
-                                        nb[a] = v as usize;
-                                    }
-                                }
-                                if skip {
-                                    continue;
-                                }
-                                let k = grid.index(nb);
-                                let (xi, yi, zi) = (state.x[i], state.y[i], state.z[i]);
-                                for m in bin_start[k] as usize..bin_start[k + 1] as usize {
-                                    let (mut ddx, mut ddy, mut ddz) =
-                                        (xi - bx[m], yi - by[m], zi - bz[m]);
-                                    if periodic {
-                                        ddx = b.wrap_delta(0, ddx);
-                                        ddy = b.wrap_delta(1, ddy);
-                                        ddz = b.wrap_delta(2, ddz);
-                                    }
-                                    let j = bin_particles[m];
-                                    if ddx * ddx + ddy * ddy + ddz * ddz < rc2
-                                        && j as usize / PARTICLES_PER_CELL != cell_i
-                                    {
-                                        scratch.push(j);
-                                    }
-                                }
-                            }
+                    let mut found = 0;
+                    for k in grid.stencil(&b, home) {
+                        let range = bin_start[k] as usize..bin_start[k + 1] as usize;
+                        scratch.resize(found + range.len() + Candidates::GROUP, 0);
+                        found = candidates.select(
+                            state.position(i),
+                            (i / PARTICLES_PER_CELL) as u32,
+                            range,
+                            &mut scratch,
+                            found,
+                            wide,
+                        );
+                    }
+                    let partners = &mut scratch[..found];
+                    partners.sort_unstable();
+                    let mut kept = 0;
+                    for k in 0..partners.len() {
+                        if k == 0 || partners[k] != partners[k - 1] {
+                            partners[kept] = partners[k];
+                            kept += 1;
                         }
                     }
-                    scratch.sort_unstable();
-                    scratch.dedup();
-                    counts.push(scratch.len() as u32);
-                    list.extend_from_slice(&scratch);
+                    counts.push(kept as u32);
+                    list.extend_from_slice(&partners[..kept]);
                 }
             });
         self.offsets.clear();

@@ -217,10 +217,11 @@ fn cancellation_stops_the_run() {
     ));
 }
 
-/// The AVX2 kernel (where the CPU has it) and the portable kernel give the same bits.
+/// The vector kernel (AVX-512 or AVX2 where the CPU has it, on all threads) and the portable
+/// kernel give the same bits, in both precisions.
 #[test]
 fn vector_and_portable_kernels_agree_bitwise() {
-    use cpd::forces::ForceField;
+    use cpd::forces::{ForceField, Precision};
     use cpd::neighbor::VerletList;
     use cpd::potential::Potentials;
     let state = relaxed(small_pair(), 2000);
@@ -228,12 +229,15 @@ fn vector_and_portable_kernels_agree_bitwise() {
     let pot = Potentials::new(&params);
     let mut list = VerletList::new(params.cutoff_inter, 0.4);
     list.build(&state);
-    let (mut fast, mut portable) = (ForceField::default(), ForceField::default());
-    let e_fast = fast.compute(&state, &list, &pot);
-    let e_portable = portable.compute_portable(&state, &list, &pot);
-    assert_eq!(e_fast, e_portable);
-    assert_eq!(
-        (fast.fx, fast.fy, fast.fz),
-        (portable.fx, portable.fy, portable.fz)
-    );
+    for precision in [Precision::Double, Precision::Single] {
+        let (mut fast, mut portable) = (ForceField::default(), ForceField::default());
+        let e_fast = fast.compute_with(&state, &list, &pot, precision);
+        let e_portable = portable.compute_portable(&state, &list, &pot, precision);
+        assert_eq!(e_fast, e_portable, "{precision:?}");
+        assert_eq!(
+            (fast.fx, fast.fy, fast.fz),
+            (portable.fx, portable.fy, portable.fz),
+            "{precision:?}"
+        );
+    }
 }

@@ -1,0 +1,369 @@
+//! The per-chunk kernels: intracellular pairs per cell, intercellular pairs per particle.
+
+use super::real::{Real, above};
+use crate::params::PARTICLES_PER_CELL;
+use crate::potential::{MIN_DISTANCE, Potentials};
+use crate::system::SimulationBox;
+
+/// Width of a batch: 16 f32 or 2 × 8 f64 fill AVX-512 registers (AVX2 and SSE take 2 or 4
+/// instructions per batch, with the same per-lane operations).
+pub(super) const LANES: usize = 16;
+
+/// The intercellular compaction buffer (a multiple of `LANES`): a particle with more in-range
+/// partners is evaluated in several fills.
+pub(super) const BUFFER: usize = 64;
+
+/// The 45 pairs (a, b), a < b, of one cell, padded to a multiple of `LANES` with (0, 0).
+const INTRA_SLOTS: usize = 48;
+const INTRA_PAIRS: usize = PARTICLES_PER_CELL * (PARTICLES_PER_CELL - 1) / 2;
+const PAIR_TABLE: [[usize; 2]; INTRA_SLOTS] = {
+    let mut table = [[0usize; 2]; INTRA_SLOTS];
+    let (mut a, mut k) = (0, 0);
+    while a < PARTICLES_PER_CELL {
+        let mut b = a + 1;
+        while b < PARTICLES_PER_CELL {
+            table[k] = [a, b];
+            k += 1;
+            b += 1;
+        }
+        a += 1;
+    }
+    table
+};
+
+/// Lane partial sums reduced in one fixed order.
+#[inline(always)]
+fn sum_lanes<T: Real>(a: &[T; LANES]) -> f64 {
+    let mut half = [T::ZERO; 8];
+    for l in 0..8 {
+        half[l] = a[l] + a[l + 8];
+    }
+    let quarter: [T; 4] = std::array::from_fn(|l| half[l] + half[l + 4]);
+    ((quarter[0] + quarter[2]) + (quarter[1] + quarter[3])).wide()
+}
+
+/// The potential constants in the kernel's precision.
+#[derive(Clone, Copy)]
+pub(super) struct Constants<T> {
+    pub(super) four_eps_inter: T,
+    pub(super) sigma6_inter: T,
+    pub(super) delta: T,
+    pub(super) cutoff_inter_sq: T,
+    pub(super) four_eps_intra: T,
+    pub(super) sigma6_intra: T,
+    pub(super) spring: T,
+    pub(super) cell_diameter: T,
+    pub(super) min_distance_sq: T,
+    pub(super) lengths: [T; 3],
+    pub(super) inverse_lengths: [T; 3],
+}
+
+impl<T: Real> Constants<T> {
+    pub(super) fn new(pot: &Potentials, bounds: &SimulationBox) -> Self {
+        Constants {
+            four_eps_inter: T::of(pot.four_eps_inter),
+            sigma6_inter: T::of(pot.sigma6_inter),
+            delta: T::of(pot.delta),
+            cutoff_inter_sq: T::of(pot.cutoff_inter_sq),
+            four_eps_intra: T::of(pot.four_eps_intra),
+            sigma6_intra: T::of(pot.sigma6_intra),
+            spring: T::of(pot.spring),
+            cell_diameter: T::of(pot.cell_diameter),
+            min_distance_sq: T::of(MIN_DISTANCE * MIN_DISTANCE),
+            lengths: bounds.lengths.map(T::of),
+            inverse_lengths: std::array::from_fn(|a| {
+                T::of(if bounds.periodic[a] {
+                    1.0 / bounds.lengths[a]
+                } else {
+                    0.0
+                })
+            }),
+        }
+    }
+
+    /// Minimum image along one axis; `PERIODIC` is false for an open scene, and an open axis of
+    /// a periodic scene has inverse length 0 (round(0) = 0 leaves d unchanged).
+    #[inline(always)]
+    fn image<const PERIODIC: bool>(&self, axis: usize, d: T) -> T {
+        if PERIODIC {
+            d - self.lengths[axis] * (d * self.inverse_lengths[axis]).round()
+        } else {
+            d
+        }
+    }
+
+    /// Intercellular f/r and energy (Eq. 2.1a) at r² (≥ the minimum distance²): one division,
+    /// q = 1/((r + δ)² r), gives both 1/(r + δ)² = q r and 1/((r + δ) r) = q (r + δ).
+    #[inline(always)]
+    fn inter(&self, r2: T) -> (T, T) {
+        let r = r2.sqrt();
+        let shifted = r + self.delta;
+        let q = T::ONE / (shifted * shifted * r);
+        let inv2 = q * r;
+        let s6 = self.sigma6_inter * inv2 * inv2 * inv2;
+        let s12 = s6 * s6;
+        let twelve = T::of(12.0);
+        let six = T::of(6.0);
+        let force_over_r = self.four_eps_inter * (twelve * s12 - six * s6) * (q * shifted);
+        (force_over_r, self.four_eps_inter * (s12 - s6))
+    }
+
+    /// Intracellular f/r and energy (Eq. 2.1b) at r² (≥ the minimum distance²).
+    #[inline(always)]
+    fn intra(&self, r2: T) -> (T, T) {
+        let inv2 = T::ONE / r2;
+        let s6 = self.sigma6_intra * inv2 * inv2 * inv2;
+        let s12 = s6 * s6;
+        let r = r2.sqrt();
+        let stretch = above(r - self.cell_diameter, T::ZERO);
+        let twelve = T::of(12.0);
+        let six = T::of(6.0);
+        let half = T::of(0.5);
+        let force_over_r = self.four_eps_intra * (twelve * s12 - six * s6) * inv2
+            - self.spring * stretch * (r * inv2);
+        let energy = self.four_eps_intra * (s12 - s6) + half * self.spring * stretch * stretch;
+        (force_over_r, energy)
+    }
+}
+
+/// What one chunk's kernel reads.
+pub(super) struct Inputs<'a, T> {
+    pub(super) x: &'a [T],
+    pub(super) y: &'a [T],
+    pub(super) z: &'a [T],
+    pub(super) offsets: &'a [u32],
+    pub(super) neighbors: &'a [u32],
+    pub(super) constants: Constants<T>,
+}
+
+/// Per-lane accumulators of force components and energy.
+struct Lanes<T> {
+    fx: [T; LANES],
+    fy: [T; LANES],
+    fz: [T; LANES],
+    energy: [T; LANES],
+}
+
+impl<T: Real> Lanes<T> {
+    fn new() -> Self {
+        Lanes {
+            fx: [T::ZERO; LANES],
+            fy: [T::ZERO; LANES],
+            fz: [T::ZERO; LANES],
+            energy: [T::ZERO; LANES],
+        }
+    }
+}
+
+/// In-range intercellular pairs of one particle awaiting evaluation.
+/// `BUFFER` slots plus room for one AVX-512 group past it.
+pub(super) struct PairBuffer<T> {
+    pub(super) dx: [T; BUFFER + LANES],
+    pub(super) dy: [T; BUFFER + LANES],
+    pub(super) dz: [T; BUFFER + LANES],
+    pub(super) r2: [T; BUFFER + LANES],
+}
+
+impl<T: Real> PairBuffer<T> {
+    fn new() -> Self {
+        PairBuffer {
+            dx: [T::ZERO; BUFFER + LANES],
+            dy: [T::ZERO; BUFFER + LANES],
+            dz: [T::ZERO; BUFFER + LANES],
+            r2: [T::ZERO; BUFFER + LANES],
+        }
+    }
+
+    /// Moves the pairs past the first `BUFFER` (already evaluated) to the front.
+    fn shift_overflow(&mut self, count: usize) -> usize {
+        for v in [&mut self.dx, &mut self.dy, &mut self.dz, &mut self.r2] {
+            v.copy_within(BUFFER..count, 0);
+        }
+        count - BUFFER
+    }
+}
+
+/// One batch of `LANES` pairs: f/r and energy per lane, zero beyond the first `valid` lanes.
+/// Each step is its own loop over fixed-size arrays, which the compiler vectorises.
+#[inline(always)]
+fn batch<T: Real>(
+    r2: &[T; LANES],
+    valid: usize,
+    min_distance_sq: T,
+    term: impl Fn(T) -> (T, T),
+) -> ([T; LANES], [T; LANES]) {
+    let mut safe = [T::ONE; LANES];
+    for l in 0..LANES {
+        safe[l] = if l < valid {
+            above(r2[l], min_distance_sq)
+        } else {
+            T::ONE
+        };
+    }
+    let mut force_over_r = [T::ZERO; LANES];
+    let mut energy = [T::ZERO; LANES];
+    for l in 0..LANES {
+        let (f, e) = term(safe[l]);
+        force_over_r[l] = if l < valid { f } else { T::ZERO };
+        energy[l] = if l < valid { e } else { T::ZERO };
+    }
+    (force_over_r, energy)
+}
+
+/// The lanes `k..k + LANES` of a buffer.
+#[inline(always)]
+fn lanes_at<T>(values: &[T], k: usize) -> &[T; LANES] {
+    values[k..k + LANES].try_into().expect("a whole batch")
+}
+
+/// Evaluates the first `count` pairs of the buffer into the lanes (lane = pair index mod LANES).
+#[inline(always)]
+fn evaluate_inter<T: Real>(
+    c: &Constants<T>,
+    buf: &PairBuffer<T>,
+    count: usize,
+    acc: &mut Lanes<T>,
+) {
+    for b in 0..count.div_ceil(LANES) {
+        let k = b * LANES;
+        let (f, e) = batch(lanes_at(&buf.r2, k), count - k, c.min_distance_sq, |r2| {
+            c.inter(r2)
+        });
+        let (dx, dy, dz) = (
+            lanes_at(&buf.dx, k),
+            lanes_at(&buf.dy, k),
+            lanes_at(&buf.dz, k),
+        );
+        for l in 0..LANES {
+            acc.fx[l] += f[l] * dx[l];
+            acc.fy[l] += f[l] * dy[l];
+            acc.fz[l] += f[l] * dz[l];
+            acc.energy[l] += e[l];
+        }
+    }
+}
+
+/// Intercellular force and energy on particle i.
+#[inline(always)]
+fn intercellular<T: Real, const PERIODIC: bool, const WIDE: bool>(
+    inp: &Inputs<T>,
+    i: usize,
+    buf: &mut PairBuffer<T>,
+) -> ([f64; 3], f64) {
+    let c = &inp.constants;
+    let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
+    let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
+    let mut acc = Lanes::new();
+    let mut count = 0;
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        for group in list.chunks(T::GROUP) {
+            // SAFETY: WIDE is set only in the AVX-512 build, the list indices are particles,
+            // and after each group the count is brought back below BUFFER.
+            count = unsafe { T::compact_avx512::<PERIODIC>(inp, [xi, yi, zi], group, buf, count) };
+            if count >= BUFFER {
+                evaluate_inter(c, buf, BUFFER, &mut acc);
+                count = buf.shift_overflow(count);
+            }
+        }
+        evaluate_inter(c, buf, count, &mut acc);
+        return (
+            [sum_lanes(&acc.fx), sum_lanes(&acc.fy), sum_lanes(&acc.fz)],
+            sum_lanes(&acc.energy),
+        );
+    }
+    for &j in list {
+        let j = j as usize;
+        let dx = c.image::<PERIODIC>(0, xi - inp.x[j]);
+        let dy = c.image::<PERIODIC>(1, yi - inp.y[j]);
+        let dz = c.image::<PERIODIC>(2, zi - inp.z[j]);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        buf.dx[count] = dx;
+        buf.dy[count] = dy;
+        buf.dz[count] = dz;
+        buf.r2[count] = r2;
+        count += usize::from(r2 < c.cutoff_inter_sq);
+        if count == BUFFER {
+            evaluate_inter(c, buf, BUFFER, &mut acc);
+            count = 0;
+        }
+    }
+    evaluate_inter(c, buf, count, &mut acc);
+    (
+        [sum_lanes(&acc.fx), sum_lanes(&acc.fy), sum_lanes(&acc.fz)],
+        sum_lanes(&acc.energy),
+    )
+}
+
+/// Intracellular forces on the ten particles of cell `cell` (Eq. 2.1b) and the cell's energy.
+#[inline(always)]
+fn intracellular<T: Real, const PERIODIC: bool>(
+    inp: &Inputs<T>,
+    cell: usize,
+) -> ([[T; PARTICLES_PER_CELL]; 3], f64) {
+    let c = &inp.constants;
+    let first = cell * PARTICLES_PER_CELL;
+    let px: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.x[first + k]);
+    let py: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.y[first + k]);
+    let pz: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.z[first + k]);
+    let mut dx = [T::ZERO; INTRA_SLOTS];
+    let mut dy = [T::ZERO; INTRA_SLOTS];
+    let mut dz = [T::ZERO; INTRA_SLOTS];
+    for (k, &[a, b]) in PAIR_TABLE.iter().enumerate() {
+        dx[k] = c.image::<PERIODIC>(0, px[a] - px[b]);
+        dy[k] = c.image::<PERIODIC>(1, py[a] - py[b]);
+        dz[k] = c.image::<PERIODIC>(2, pz[a] - pz[b]);
+    }
+    let mut r2 = [T::ZERO; INTRA_SLOTS];
+    for k in 0..INTRA_SLOTS {
+        r2[k] = dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k];
+    }
+    let mut force_over_r = [T::ZERO; INTRA_SLOTS];
+    let mut energy = [T::ZERO; LANES];
+    for k in (0..INTRA_SLOTS).step_by(LANES) {
+        let (f, e) = batch(lanes_at(&r2, k), INTRA_PAIRS - k, c.min_distance_sq, |r2| {
+            c.intra(r2)
+        });
+        force_over_r[k..k + LANES].copy_from_slice(&f);
+        for l in 0..LANES {
+            energy[l] += e[l];
+        }
+    }
+    let mut force = [[T::ZERO; PARTICLES_PER_CELL]; 3];
+    for (k, &[a, b]) in PAIR_TABLE[..INTRA_PAIRS].iter().enumerate() {
+        let f = force_over_r[k];
+        for (axis, d) in [&dx, &dy, &dz].into_iter().enumerate() {
+            force[axis][a] += f * d[k];
+            force[axis][b] -= f * d[k];
+        }
+    }
+    (force, sum_lanes(&energy))
+}
+
+/// One chunk of whole cells starting at particle `start`: writes their forces and returns the
+/// [intercellular, intracellular] energy (pairs counted once).
+#[inline(always)]
+pub(super) fn chunk_kernel<T: Real, const PERIODIC: bool, const WIDE: bool>(
+    inp: &Inputs<T>,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    let (mut e_inter, mut e_intra) = (0.0, 0.0);
+    let first_cell = start / PARTICLES_PER_CELL;
+    let mut buf = PairBuffer::new();
+    for local_cell in 0..fx.len() / PARTICLES_PER_CELL {
+        let ([ix, iy, iz], e_cell) = intracellular::<T, PERIODIC>(inp, first_cell + local_cell);
+        e_intra += e_cell;
+        for (k, ((ix, iy), iz)) in ix.into_iter().zip(iy).zip(iz).enumerate() {
+            let local = local_cell * PARTICLES_PER_CELL + k;
+            let (f, e) = intercellular::<T, PERIODIC, WIDE>(inp, start + local, &mut buf);
+            fx[local] = ix.wide() + f[0];
+            fy[local] = iy.wide() + f[1];
+            fz[local] = iz.wide() + f[2];
+            e_inter += 0.5 * e;
+        }
+    }
+    [e_inter, e_intra]
+}

@@ -1,0 +1,253 @@
+//! Forces of Eq. 2.1 on every particle: the 45 intracellular pairs of each cell and the
+//! intercellular pairs of the Verlet list within r_c.
+//!
+//! Parallel over fixed chunks of whole cells, so each chunk writes only its own particles' forces:
+//! no atomics, no reductions across threads.
+//!
+//! - **Intracellular**: per cell, the 45 pairs in one fixed order (Newton's third law: each pair
+//!   once), evaluated in batches of [`LANES`], then added to both particles in pair order.
+//! - **Intercellular**: per particle over its full list; the pairs within r_c are first compacted
+//!   without branches (each candidate is written, the count advances only when it is in range),
+//!   then evaluated in batches of [`LANES`]. Only in-range pairs take lanes, so the lane and order
+//!   of every pair — and so every bit of the sum — do not depend on which out-of-range pairs the
+//!   list happens to hold (a list rebuilt at another step, e.g. after a checkpoint resume, holds
+//!   others).
+//!
+//! The batches are plain loops over fixed-size arrays that the compiler vectorises; the same body
+//! is compiled for AVX-512, AVX2 and the portable baseline, chosen at run time. Lane partial sums
+//! are reduced in one fixed order, division and square root are exact IEEE operations, and Rust
+//! never contracts a multiply-add, so all three give the same bits on any number of threads.
+//!
+//! Two precisions ([`Precision`]): double everywhere, or single-precision pair arithmetic with
+//! the per-particle sums converted to double (the speed-against-error benchmark reports what it
+//! costs in accuracy).
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+mod kernel;
+mod real;
+
+use crate::neighbor::{CHUNK, VerletList};
+use crate::potential::Potentials;
+use crate::system::ParticleState;
+use kernel::{Constants, Inputs, chunk_kernel};
+use rayon::prelude::*;
+use real::Real;
+use serde::{Deserialize, Serialize};
+
+/// Arithmetic of the pair kernels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f64 throughout (the reference).
+    #[default]
+    Double,
+    /// f32 distances and pair terms, f64 per-particle totals and energies.
+    Single,
+}
+
+/// Forces (SoA) of the last evaluation.
+#[derive(Debug, Default, Clone)]
+pub struct ForceField {
+    pub fx: Vec<f64>,
+    pub fy: Vec<f64>,
+    pub fz: Vec<f64>,
+    /// Positions rounded to f32 for the single-precision kernels.
+    single: [Vec<f32>; 3],
+    chunk_energy: Vec<[f64; 2]>,
+}
+
+/// Potential energy split (each pair counted once).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energies {
+    pub intercellular: f64,
+    pub intracellular: f64,
+}
+
+/// The instruction sets the kernel is compiled for.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Isa {
+    fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+}
+
+macro_rules! compiled_for {
+    ($name:ident, $features:literal, $wide:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        fn $name<T: Real, const PERIODIC: bool>(
+            inp: &Inputs<T>,
+            start: usize,
+            fx: &mut [f64],
+            fy: &mut [f64],
+            fz: &mut [f64],
+        ) -> [f64; 2] {
+            chunk_kernel::<T, PERIODIC, $wide>(inp, start, fx, fy, fz)
+        }
+    };
+}
+
+compiled_for!(chunk_avx2, "avx2", false);
+compiled_for!(chunk_avx512, "avx512f,avx512vl", true);
+
+fn chunk<T: Real, const PERIODIC: bool>(
+    isa: Isa,
+    inp: &Inputs<T>,
+    start: usize,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+) -> [f64; 2] {
+    match isa {
+        Isa::Portable => chunk_kernel::<T, PERIODIC, false>(inp, start, fx, fy, fz),
+        // SAFETY: `Isa::best` chose these only where the CPU has the features.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { chunk_avx2::<T, PERIODIC>(inp, start, fx, fy, fz) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, fx, fy, fz) },
+    }
+}
+
+impl ForceField {
+    /// Evaluates all forces in double precision with the best kernel for this CPU.
+    pub fn compute(
+        &mut self,
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+    ) -> Energies {
+        self.compute_with(state, list, pot, Precision::Double)
+    }
+
+    /// Evaluates all forces in the given precision with the best kernel for this CPU.
+    pub fn compute_with(
+        &mut self,
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+        precision: Precision,
+    ) -> Energies {
+        self.evaluate(state, list, pot, precision, Isa::best(), true)
+    }
+
+    /// The portable kernel alone, one chunk after another (for the test that every kernel gives
+    /// the same bits).
+    pub fn compute_portable(
+        &mut self,
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+        precision: Precision,
+    ) -> Energies {
+        self.evaluate(state, list, pot, precision, Isa::Portable, false)
+    }
+
+    fn evaluate(
+        &mut self,
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+        precision: Precision,
+        isa: Isa,
+        parallel: bool,
+    ) -> Energies {
+        let n = state.len();
+        self.fx.resize(n, 0.0);
+        self.fy.resize(n, 0.0);
+        self.fz.resize(n, 0.0);
+        self.chunk_energy.resize(n.div_ceil(CHUNK), [0.0; 2]);
+        let periodic = state.bounds.periodic.iter().any(|&p| p);
+        match precision {
+            Precision::Double => {
+                let inputs = Inputs {
+                    x: &state.x,
+                    y: &state.y,
+                    z: &state.z,
+                    offsets: &list.offsets,
+                    neighbors: &list.neighbors,
+                    constants: Constants::<f64>::new(pot, &state.bounds),
+                };
+                self.run_chunks(&inputs, isa, periodic, parallel);
+            }
+            Precision::Single => {
+                for (single, wide) in self.single.iter_mut().zip([&state.x, &state.y, &state.z]) {
+                    single.clear();
+                    single.extend(wide.iter().map(|&v| v as f32));
+                }
+                let [x, y, z] = std::mem::take(&mut self.single);
+                let inputs = Inputs {
+                    x: &x,
+                    y: &y,
+                    z: &z,
+                    offsets: &list.offsets,
+                    neighbors: &list.neighbors,
+                    constants: Constants::<f32>::new(pot, &state.bounds),
+                };
+                self.run_chunks(&inputs, isa, periodic, parallel);
+                self.single = [x, y, z];
+            }
+        }
+        let mut total = Energies::default();
+        for e in &self.chunk_energy {
+            total.intercellular += e[0];
+            total.intracellular += e[1];
+        }
+        total
+    }
+
+    fn run_chunks<T: Real + Sync>(
+        &mut self,
+        inputs: &Inputs<T>,
+        isa: Isa,
+        periodic: bool,
+        parallel: bool,
+    ) {
+        let kernel = |c: usize, fx: &mut [f64], fy: &mut [f64], fz: &mut [f64]| {
+            if periodic {
+                chunk::<T, true>(isa, inputs, c * CHUNK, fx, fy, fz)
+            } else {
+                chunk::<T, false>(isa, inputs, c * CHUNK, fx, fy, fz)
+            }
+        };
+        if parallel {
+            self.fx
+                .par_chunks_mut(CHUNK)
+                .zip(self.fy.par_chunks_mut(CHUNK))
+                .zip(self.fz.par_chunks_mut(CHUNK))
+                .zip(self.chunk_energy.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, (((fx, fy), fz), energy))| *energy = kernel(c, fx, fy, fz));
+        } else {
+            for (c, (((fx, fy), fz), energy)) in self
+                .fx
+                .chunks_mut(CHUNK)
+                .zip(self.fy.chunks_mut(CHUNK))
+                .zip(self.fz.chunks_mut(CHUNK))
+                .zip(self.chunk_energy.iter_mut())
+                .enumerate()
+            {
+                *energy = kernel(c, fx, fy, fz);
+            }
+        }
+    }
+}
