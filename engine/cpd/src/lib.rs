@@ -16,3 +16,4 @@ pub mod potential;
 pub mod scene;
 pub mod shape;
 pub mod system;
+pub mod tube;

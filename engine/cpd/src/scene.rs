@@ -205,3 +205,76 @@ pub fn equilibrate(
     sim.run(steps, cancelled, 500)?;
     Ok(sim.state)
 }
+
+/// The wall of a tube along z built from copies of one aggregate (thesis Fig. 2.16, and the
+/// printed tubes of Fig. 2.1): `ring` copies on a circle around the z axis, each turned about z
+/// to face the axis, neighbours' closest particle centres about `gap` apart; for an open
+/// (spherical) aggregate, `layers` such rings stacked along z, `gap` apart, straight above one
+/// another. A cylinder periodic along z gives one ring of parallel cylinders (`layers` must be 1:
+/// the periodic length is the tube's). Copy k = layer·ring + position is aggregate k.
+pub fn tube(
+    aggregate: &ParticleState,
+    ring: usize,
+    layers: usize,
+    gap: f64,
+) -> Result<ParticleState, String> {
+    let periodic_axis = aggregate.bounds.periodic[2];
+    if aggregate.bounds.periodic[0] || aggregate.bounds.periodic[1] {
+        return Err("the aggregate may be periodic along z only".into());
+    }
+    if ring < 3 {
+        return Err(format!("a ring needs at least 3 aggregates (got {ring})"));
+    }
+    if layers == 0 || (periodic_axis && layers != 1) {
+        return Err(format!(
+            "layers must be >= 1, and 1 for cylinders periodic along z (got {layers})"
+        ));
+    }
+    if ring * layers > usize::from(u8::MAX) + 1 {
+        return Err(format!(
+            "at most 256 aggregates (got {ring} x {layers} = {})",
+            ring * layers
+        ));
+    }
+    let c = centre(aggregate);
+    let local: Vec<[f64; 3]> = (0..aggregate.len())
+        .map(|i| {
+            let p = aggregate.position(i);
+            [p[0] - c[0], p[1] - c[1], p[2] - c[2]]
+        })
+        .collect();
+    // Half-widths of the particle centres: across the ring (in the xy plane) and along z.
+    let half_width = local.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
+    let half_height = local.iter().map(|p| p[2].abs()).fold(0.0, f64::max);
+    // Neighbours on the ring are a chord 2 ρ sin(π/n) apart between centres.
+    let ring_radius = (2.0 * half_width + gap) / (2.0 * (std::f64::consts::PI / ring as f64).sin());
+    let layer_spacing = 2.0 * half_height + gap;
+    let mut state = ParticleState {
+        x: Vec::new(),
+        y: Vec::new(),
+        z: Vec::new(),
+        cell_aggregate: Vec::new(),
+        bounds: aggregate.bounds,
+    };
+    for layer in 0..layers {
+        let z0 = (layer as f64 - 0.5 * (layers as f64 - 1.0)) * layer_spacing;
+        for k in 0..ring {
+            let phi = std::f64::consts::TAU * k as f64 / ring as f64;
+            let (s, co) = phi.sin_cos();
+            for p in &local {
+                state.x.push(ring_radius * co + co * p[0] - s * p[1]);
+                state.y.push(ring_radius * s + s * p[0] + co * p[1]);
+                state.z.push(
+                    aggregate
+                        .bounds
+                        .fold(2, p[2] + z0 + if periodic_axis { c[2] } else { 0.0 }),
+                );
+            }
+            state.cell_aggregate.extend(std::iter::repeat_n(
+                (layer * ring + k) as u8,
+                aggregate.cells(),
+            ));
+        }
+    }
+    Ok(state)
+}
