@@ -114,6 +114,9 @@ fn md_run_writes_series_plots_and_trajectories() {
     let summary = &done["summary"];
     assert_eq!(summary["steps"], 100);
     assert!(summary["ns_per_day"].as_f64().unwrap() > 0.0);
+    // The rate of the live progress is kept when the job ends: the run's ns/day.
+    assert_eq!(done["rate"]["unit"], "ns/day", "{done}");
+    assert_eq!(done["rate"]["value"], summary["ns_per_day"], "{done}");
     assert_eq!(summary["trajectory"]["frames"], 5);
     assert_eq!(summary["trajectory"]["atoms"], 1157);
     let energies = &summary["final"]["energies_kJ_mol"];
@@ -198,6 +201,13 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
         String::from_utf8_lossy(&out.stderr)
     );
     let straight: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr
+            .lines()
+            .any(|l| l.contains("100.0%") && l.ends_with(" ns/day")),
+        "the last progress line ends with the rate: {stderr}"
+    );
 
     let data = dir.path().join("server");
     let opts = Options {
@@ -212,6 +222,10 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
         assert!(waited.elapsed() < Duration::from_secs(120), "no checkpoint");
         std::thread::sleep(Duration::from_millis(100));
     }
+    // A second into the run (running, or just finished): progress comes with ns/day.
+    let live = s.job(&id);
+    assert_eq!(live["rate"]["unit"], "ns/day", "{live}");
+    assert!(live["rate"]["value"].as_f64().unwrap() > 0.0, "{live}");
     s.kill();
     let s = Server::start_with(&data, &opts);
     let done = s.wait_finished(&id, Duration::from_secs(300));

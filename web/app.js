@@ -49,6 +49,13 @@ function fmtSeconds(s) {
   return `${(s / 3600).toFixed(1)} h`;
 }
 
+// A job's throughput ({value, unit}, e.g. md.run's ns/day) to three significant digits.
+function fmtRate(r) {
+  if (!r || !isFinite(r.value)) return "";
+  const digits = r.value > 0 ? Math.min(6, Math.max(0, 2 - Math.floor(Math.log10(r.value)))) : 2;
+  return `${r.value.toFixed(digits)} ${r.unit}`;
+}
+
 function fmtTime(t) { return t ? new Date(t).toLocaleString() : ""; }
 
 function fmtValue(v) {
@@ -124,7 +131,7 @@ async function refreshJobs() {
       el("td", { text: j.kind }),
       el("td", {}, statusBadge(j.status)),
       el("td", {}, bar),
-      el("td", { class: "num", text: j.status === "running" ? fmtSeconds(j.eta_s) : "" }),
+      el("td", { class: "num", text: j.status === "running" ? [fmtSeconds(j.eta_s), fmtRate(j.rate)].filter(Boolean).join(" · ") : "" }),
       el("td", { text: fmtTime(j.created_at) }),
       el("td", { class: "num", text: fmtSeconds(j.elapsed_s) }));
   });
@@ -170,7 +177,8 @@ async function refreshJob() {
   $("#job-status").replaceWith(Object.assign(statusBadge(job.status), { id: "job-status" }));
   $("#job-progress").value = job.progress;
   const eta = job.status === "running" && job.eta_s !== null ? `, ${fmtSeconds(job.eta_s)} left` : "";
-  $("#job-progress-text").textContent = `${(job.progress * 100).toFixed(0)} %${eta}`;
+  const rate = job.rate ? `, ${fmtRate(job.rate)}` : "";
+  $("#job-progress-text").textContent = `${(job.progress * 100).toFixed(0)} %${eta}${rate}`;
   const times = [["id", job.id], ["created", fmtTime(job.created_at)], ["started", fmtTime(job.started_at)],
     ["finished", fmtTime(job.finished_at)], ["elapsed", fmtSeconds(job.elapsed_s)]].filter(([, v]) => v);
   $("#job-times tbody").replaceChildren(...kvRows(times));

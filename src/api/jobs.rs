@@ -21,10 +21,11 @@ fn job_not_found(id: &str) -> ApiError {
 
 fn with_live_progress(state: &AppState, mut job: JobRecord) -> JobRecord {
     if job.status == Status::Running
-        && let Some((p, eta)) = state.queue.live_progress(&job.id)
+        && let Some(live) = state.queue.live_progress(&job.id)
     {
-        job.progress = p;
-        job.eta_s = eta;
+        job.progress = live.fraction;
+        job.eta_s = live.eta_s;
+        job.rate = live.rate;
     }
     job
 }

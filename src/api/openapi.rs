@@ -12,6 +12,7 @@ use super::error::Problem;
 use super::structures::{StructureFormatName, StructurePage, StructureView};
 use super::views::{
     ArtifactList, ArtifactView, Health, JobPage, JobSpec, JobStatus, JobView, KindView, PresetView,
+    RateView,
 };
 use crate::jobs::registry::Registry;
 
@@ -54,7 +55,7 @@ impl utoipa::Modify for BearerAuth {
     ),
     components(schemas(
         JobSpec, JobView, JobStatus, JobPage, ArtifactView, ArtifactList, KindView, PresetView,
-        Health, Problem, StructureView, StructurePage, StructureFormatName
+        RateView, Health, Problem, StructureView, StructurePage, StructureFormatName
     )),
     modifiers(&BearerAuth),
     tags((name = "jobs", description = "Submit and follow jobs"),

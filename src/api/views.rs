@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use crate::store::{ArtifactRecord, JobRecord, Status, now_ms};
+use crate::store::{ArtifactRecord, JobRecord, Rate, Status, now_ms};
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -50,6 +50,10 @@ pub struct JobView {
     pub progress: f64,
     /// Estimated seconds left while running.
     pub eta_s: Option<f64>,
+    /// The job's throughput as it last reported it, in a unit the kind names (md.run:
+    /// simulated ns per wall-clock day since the run started or resumed); kept when the job
+    /// ends, null for kinds that report none.
+    pub rate: Option<RateView>,
     /// RFC 3339 UTC.
     pub created_at: String,
     pub started_at: Option<String>,
@@ -81,6 +85,7 @@ impl JobView {
             status: job.status.into(),
             progress: job.progress,
             eta_s: job.eta_s,
+            rate: job.rate.map(RateView::from),
             created_at: rfc3339(job.created_at),
             started_at: job.started_at.map(rfc3339),
             finished_at: job.finished_at.map(rfc3339),
@@ -88,6 +93,24 @@ impl JobView {
             summary: job.summary,
             error: job.error,
             cancel_requested: job.cancel_requested && !job.status.is_finished(),
+        }
+    }
+}
+
+/// A throughput: `value` in `unit`.
+#[derive(Debug, Serialize, ToSchema, PartialEq)]
+#[schema(example = json!({"value": 1.84, "unit": "ns/day"}))]
+pub struct RateView {
+    pub value: f64,
+    /// E.g. `ns/day` (md.run).
+    pub unit: String,
+}
+
+impl From<Rate> for RateView {
+    fn from(r: Rate) -> Self {
+        RateView {
+            value: r.value,
+            unit: r.unit,
         }
     }
 }

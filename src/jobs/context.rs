@@ -1,4 +1,5 @@
-//! What a running job sees of the service: progress, cancellation, checkpoints and artifacts.
+//! What a running job sees of the service: progress (with an optional throughput), cancellation,
+//! checkpoints and artifacts.
 //!
 //! The same [`JobContext`] serves the server (artifacts registered in the job store, progress
 //! flushed to the database by the worker pool) and `cpdmd run` (artifacts written to an output
@@ -12,9 +13,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::jobs::kind::JobError;
-use crate::store::Store;
 use crate::store::files::{is_valid_artifact_name, write_atomic};
 use crate::store::structures::{canonical_structure_id, find_structure_file};
+use crate::store::{Progress, Rate, Store};
 
 pub use crate::store::structures::StructureFormat;
 
@@ -29,6 +30,8 @@ pub struct RunState {
     dirty: AtomicBool,
     /// Time and progress of the first report of this run (the base of the ETA, also after a resume).
     first_report: Mutex<Option<(Instant, f64)>>,
+    /// The last throughput reported, value and unit.
+    rate: Mutex<Option<(f64, &'static str)>>,
 }
 
 impl Default for RunState {
@@ -38,6 +41,7 @@ impl Default for RunState {
             progress_bits: AtomicU64::new(0f64.to_bits()),
             dirty: AtomicBool::new(false),
             first_report: Mutex::new(None),
+            rate: Mutex::new(None),
         }
     }
 }
@@ -68,6 +72,36 @@ impl RunState {
             && first.is_none()
         {
             *first = Some((Instant::now(), fraction));
+        }
+    }
+
+    /// Keeps the throughput `value` in `unit`; a value that is not finite or is negative is
+    /// ignored (the previous one stays).
+    fn set_rate(&self, value: f64, unit: &'static str) {
+        if !(value.is_finite() && value >= 0.0) {
+            return;
+        }
+        if let Ok(mut rate) = self.rate.lock() {
+            *rate = Some((value, unit));
+        }
+        self.dirty.store(true, Ordering::Release);
+    }
+
+    /// The throughput last reported, if any.
+    pub fn rate(&self) -> Option<Rate> {
+        let (value, unit) = (*self.rate.lock().ok()?)?;
+        Some(Rate {
+            value,
+            unit: unit.to_string(),
+        })
+    }
+
+    /// Progress, ETA and rate as the API shows them.
+    pub fn snapshot(&self) -> Progress {
+        Progress {
+            fraction: self.progress(),
+            eta_s: self.eta_s(),
+            rate: self.rate(),
         }
     }
 
@@ -216,6 +250,23 @@ impl JobContext {
     /// 250 ms by the worker pool, the terminal at most every 250 ms.
     pub fn progress(&self, fraction: f64) {
         self.state.set_progress(fraction);
+        self.print_progress();
+    }
+
+    /// Reports progress (0..1) with the job's throughput, `rate` in `unit` (md.run: simulated
+    /// ns per wall-clock day, `"ns/day"`). The API shows it as `rate: {value, unit}` beside the
+    /// ETA and keeps the last one when the job ends; `cpdmd run` prints it on the progress line.
+    /// As cheap as [`JobContext::progress`] (plus an uncontended lock). A rate that is not
+    /// finite or is negative is ignored.
+    pub fn progress_with_rate(&self, fraction: f64, rate: f64, unit: &'static str) {
+        self.state.set_rate(rate, unit);
+        self.state.set_progress(fraction);
+        self.print_progress();
+    }
+
+    /// `cpdmd run`: the progress line on stderr, at most every 250 ms on a terminal (1 s
+    /// otherwise). No-op for the server.
+    fn print_progress(&self) {
         if let Sink::Terminal { last_print } = &self.sink {
             let Ok(mut last) = last_print.lock() else {
                 return;
@@ -225,7 +276,7 @@ impl JobContext {
             let every = if tty { PRINT_EVERY } else { LOG_EVERY };
             if last.is_none_or(|t| now.duration_since(t) >= every) {
                 *last = Some(now);
-                let line = progress_line(self.state.progress(), self.state.eta_s());
+                let line = progress_line(&self.state.snapshot());
                 if tty {
                     eprint!("\r{line}");
                 } else {
@@ -290,24 +341,44 @@ impl JobContext {
             } else {
                 ""
             };
-            eprintln!("{cr}{}", progress_line(self.state.progress(), Some(0.0)));
+            let done = Progress {
+                eta_s: Some(0.0),
+                ..self.state.snapshot()
+            };
+            eprintln!("{cr}{}", progress_line(&done));
         }
     }
 }
 
-fn progress_line(p: f64, eta: Option<f64>) -> String {
+/// `[#####.....]  50.0%  eta   12.3 s  1.84 ns/day` (the rate only when the job reports one).
+fn progress_line(progress: &Progress) -> String {
     const WIDTH: usize = 30;
+    let p = progress.fraction;
     let filled = ((p * WIDTH as f64).round() as usize).min(WIDTH);
-    let eta = match eta {
+    let eta = match progress.eta_s {
         Some(s) => format!("eta {:>6.1} s", s),
         None => "eta      ? s".to_string(),
     };
+    let rate = match &progress.rate {
+        Some(r) => format!("  {} {}", three_significant(r.value), r.unit),
+        None => String::new(),
+    };
     format!(
-        "[{}{}] {:>5.1}%  {eta}",
+        "[{}{}] {:>5.1}%  {eta}{rate}",
         "#".repeat(filled),
         ".".repeat(WIDTH - filled),
         p * 100.0
     )
+}
+
+/// `1.84`, `18.4`, `184`, `18400`: three significant digits, no exponent.
+fn three_significant(x: f64) -> String {
+    let decimals = if x > 0.0 {
+        (2 - x.log10().floor() as i32).clamp(0, 6) as usize
+    } else {
+        2
+    };
+    format!("{x:.decimals$}")
 }
 
 #[cfg(test)]
@@ -384,5 +455,44 @@ mod tests {
         assert_eq!(state.eta_s(), Some(0.0));
         state.set_progress(f64::NAN);
         assert_eq!(state.progress(), 0.0);
+    }
+
+    #[test]
+    fn a_rate_is_kept_beside_progress_and_printed() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = Arc::new(RunState::default());
+        let ctx = JobContext::for_terminal("run", dir.path().to_path_buf(), state.clone());
+        ctx.progress(0.1);
+        assert_eq!(state.rate(), None, "no rate until the job reports one");
+        assert!(state.take_dirty());
+        ctx.progress_with_rate(0.25, 1.843, "ns/day");
+        assert!(state.take_dirty());
+        let rate = Rate {
+            value: 1.843,
+            unit: "ns/day".into(),
+        };
+        assert_eq!(state.snapshot().fraction, 0.25);
+        assert_eq!(state.snapshot().rate, Some(rate.clone()));
+        // Progress alone, or a rate that is no number, keeps the last rate.
+        ctx.progress(0.3);
+        ctx.progress_with_rate(0.4, f64::NAN, "ns/day");
+        ctx.progress_with_rate(0.5, -1.0, "ns/day");
+        assert_eq!(state.progress(), 0.5);
+        assert_eq!(state.rate(), Some(rate));
+        let line = progress_line(&state.snapshot());
+        assert!(
+            line.contains(" 50.0%") && line.ends_with("  1.84 ns/day"),
+            "{line}"
+        );
+        let without = progress_line(&Progress {
+            fraction: 0.5,
+            eta_s: Some(12.0),
+            rate: None,
+        });
+        assert!(without.ends_with("eta   12.0 s"), "{without}");
+        assert_eq!(three_significant(18.43), "18.4");
+        assert_eq!(three_significant(1843.0), "1843");
+        assert_eq!(three_significant(0.01843), "0.0184");
+        assert_eq!(three_significant(0.0), "0.00");
     }
 }

@@ -14,7 +14,7 @@ use std::time::Duration;
 use crate::jobs::context::{CHECKPOINT_FILE, JobContext, RunState};
 use crate::jobs::kind::JobError;
 use crate::jobs::registry::Registry;
-use crate::store::{JobRecord, Status, Store};
+use crate::store::{JobRecord, Progress, Status, Store};
 
 /// How often progress is written to the database.
 pub const PROGRESS_FLUSH: Duration = Duration::from_millis(250);
@@ -88,10 +88,10 @@ impl Queue {
         }
     }
 
-    /// Live progress of a running job (fresher than the database).
-    pub fn live_progress(&self, id: &str) -> Option<(f64, Option<f64>)> {
+    /// Live progress, ETA and rate of a running job (fresher than the database).
+    pub fn live_progress(&self, id: &str) -> Option<Progress> {
         let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
-        running.get(id).map(|s| (s.progress(), s.eta_s()))
+        running.get(id).map(|s| s.snapshot())
     }
 
     /// Stops claiming new jobs (running ones are left to finish or to be requeued at restart).
@@ -192,12 +192,16 @@ impl Queue {
             Err(JobError::Failed(msg)) => (Status::Failed, None, Some(msg)),
         };
         let _ = std::fs::remove_file(dir.join(CHECKPOINT_FILE));
+        let rate = state.rate();
         let mut attempt = 0;
         loop {
-            match self
-                .store
-                .finish_job(&id, status, summary.as_ref(), error.as_deref())
-            {
+            match self.store.finish_job(
+                &id,
+                status,
+                summary.as_ref(),
+                error.as_deref(),
+                rate.as_ref(),
+            ) {
                 Ok(_) => break,
                 Err(e) if attempt < 5 => {
                     attempt += 1;
@@ -220,12 +224,12 @@ impl Queue {
     fn flush_loop(&self) {
         loop {
             std::thread::sleep(PROGRESS_FLUSH);
-            let updates: Vec<(String, f64, Option<f64>)> = {
+            let updates: Vec<(String, Progress)> = {
                 let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
                 running
                     .iter()
                     .filter(|(_, s)| s.take_dirty())
-                    .map(|(id, s)| (id.clone(), s.progress(), s.eta_s()))
+                    .map(|(id, s)| (id.clone(), s.snapshot()))
                     .collect()
             };
             if let Err(e) = self.store.update_progress(&updates) {

@@ -21,6 +21,7 @@ fn migrations() -> Migrations<'static> {
     Migrations::new(vec![
         M::up(include_str!("../../migrations/0001_jobs.sql")),
         M::up(include_str!("../../migrations/0002_structures.sql")),
+        M::up(include_str!("../../migrations/0003_job_rate.sql")),
     ])
 }
 
@@ -84,6 +85,25 @@ pub struct JobRecord {
     pub error: Option<String>,
     pub summary: Option<serde_json::Value>,
     pub cancel_requested: bool,
+    /// The throughput last reported (kept when the job ends).
+    pub rate: Option<Rate>,
+}
+
+/// A throughput a job reports beside its progress, `value` in `unit`, a unit the kind names
+/// (md.run: `ns/day`, simulated nanoseconds per wall-clock day).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rate {
+    pub value: f64,
+    pub unit: String,
+}
+
+/// What a running job last reported: the fraction done (0..1), the estimated seconds left and
+/// its throughput.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Progress {
+    pub fraction: f64,
+    pub eta_s: Option<f64>,
+    pub rate: Option<Rate>,
 }
 
 /// One row of `artifacts`.
@@ -120,7 +140,7 @@ pub struct Store {
 }
 
 const JOB_COLUMNS: &str = "id, kind, spec, status, progress, eta_s, created_at, started_at, \
-                           finished_at, error, summary, cancel_requested";
+                           finished_at, error, summary, cancel_requested, rate, rate_unit";
 
 fn job_from_row(row: &Row<'_>) -> rusqlite::Result<JobRecord> {
     let spec: String = row.get(2)?;
@@ -139,7 +159,16 @@ fn job_from_row(row: &Row<'_>) -> rusqlite::Result<JobRecord> {
         error: row.get(9)?,
         summary: summary.and_then(|s| serde_json::from_str(&s).ok()),
         cancel_requested: row.get::<_, i64>(11)? != 0,
+        rate: match (row.get(12)?, row.get(13)?) {
+            (Some(value), Some(unit)) => Some(Rate { value, unit }),
+            _ => None,
+        },
     })
+}
+
+/// The `rate` and `rate_unit` columns of a rate.
+fn rate_columns(rate: Option<&Rate>) -> (Option<f64>, Option<&str>) {
+    (rate.map(|r| r.value), rate.map(|r| r.unit.as_str()))
 }
 
 fn artifact_from_row(row: &Row<'_>) -> rusqlite::Result<ArtifactRecord> {
@@ -233,6 +262,7 @@ impl Store {
             error: None,
             summary: None,
             cancel_requested: false,
+            rate: None,
         })
     }
 
@@ -287,7 +317,8 @@ impl Store {
         self.write(|c| {
             c.query_row(
                 &format!(
-                    "UPDATE jobs SET status = 'running', started_at = ?1, eta_s = NULL \
+                    "UPDATE jobs SET status = 'running', started_at = ?1, eta_s = NULL, rate = NULL, \
+                     rate_unit = NULL \
                      WHERE seq = (SELECT seq FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1) \
                      RETURNING {JOB_COLUMNS}"
                 ),
@@ -299,7 +330,7 @@ impl Store {
     }
 
     /// Writes the progress of running jobs in one transaction.
-    pub fn update_progress(&self, updates: &[(String, f64, Option<f64>)]) -> rusqlite::Result<()> {
+    pub fn update_progress(&self, updates: &[(String, Progress)]) -> rusqlite::Result<()> {
         if updates.is_empty() {
             return Ok(());
         }
@@ -307,33 +338,38 @@ impl Store {
             let tx = c.transaction()?;
             {
                 let mut stmt = tx.prepare_cached(
-                    "UPDATE jobs SET progress = ?2, eta_s = ?3 WHERE id = ?1 AND status = 'running'",
+                    "UPDATE jobs SET progress = ?2, eta_s = ?3, rate = ?4, rate_unit = ?5 \
+                     WHERE id = ?1 AND status = 'running'",
                 )?;
-                for (id, p, eta) in updates {
-                    stmt.execute(params![id, p, eta])?;
+                for (id, p) in updates {
+                    let (rate, unit) = rate_columns(p.rate.as_ref());
+                    stmt.execute(params![id, p.fraction, p.eta_s, rate, unit])?;
                 }
             }
             tx.commit()
         })
     }
 
-    /// Records the end of a running job.
+    /// Records the end of a running job with the throughput it last reported (kept in the
+    /// record; `None` when it reported none).
     pub fn finish_job(
         &self,
         id: &str,
         status: Status,
         summary: Option<&serde_json::Value>,
         error: Option<&str>,
+        rate: Option<&Rate>,
     ) -> rusqlite::Result<bool> {
         let now = now_ms();
         let summary = summary.map(|s| s.to_string());
         let progress_done = status == Status::Succeeded;
+        let (rate, unit) = rate_columns(rate);
         self.write(|c| {
             let n = c.execute(
                 "UPDATE jobs SET status = ?2, summary = ?3, error = ?4, finished_at = ?5, eta_s = NULL, \
-                 progress = CASE WHEN ?6 THEN 1.0 ELSE progress END \
+                 progress = CASE WHEN ?6 THEN 1.0 ELSE progress END, rate = ?7, rate_unit = ?8 \
                  WHERE id = ?1 AND status = 'running'",
-                params![id, status.as_str(), summary, error, now, progress_done],
+                params![id, status.as_str(), summary, error, now, progress_done, rate, unit],
             )?;
             Ok(n == 1)
         })
@@ -386,7 +422,8 @@ impl Store {
                 [now],
             )?;
             let requeued = tx.execute(
-                "UPDATE jobs SET status = 'queued', eta_s = NULL WHERE status = 'running'",
+                "UPDATE jobs SET status = 'queued', eta_s = NULL, rate = NULL, rate_unit = NULL \
+                 WHERE status = 'running'",
                 [],
             )?;
             tx.commit()?;
@@ -469,9 +506,19 @@ mod tests {
         let a = s.claim_next().unwrap().unwrap();
         assert_eq!((a.id.as_str(), a.status), ("a", Status::Running));
         assert!(a.started_at.is_some());
-        s.update_progress(&[("a".into(), 0.5, Some(3.0))]).unwrap();
+        let rate = Rate {
+            value: 1.84,
+            unit: "ns/day".into(),
+        };
+        let progress = Progress {
+            fraction: 0.5,
+            eta_s: Some(3.0),
+            rate: Some(rate.clone()),
+        };
+        s.update_progress(&[("a".into(), progress)]).unwrap();
         let a = s.get_job("a").unwrap().unwrap();
         assert_eq!((a.progress, a.eta_s), (0.5, Some(3.0)));
+        assert_eq!(a.rate.as_ref(), Some(&rate));
         assert!(
             !s.delete_finished("a").unwrap(),
             "running jobs are not deleted"
@@ -483,14 +530,22 @@ mod tests {
         assert_eq!(s.list_artifacts("a").unwrap().len(), 1);
         assert_eq!(s.get_artifact("a", "x.svg").unwrap().unwrap().bytes, 12);
         assert!(s.get_artifact("a", "../x.svg").unwrap().is_none());
+        let final_rate = Rate { value: 1.9, ..rate };
         assert!(
-            s.finish_job("a", Status::Succeeded, Some(&json!({"t": 1})), None)
-                .unwrap()
+            s.finish_job(
+                "a",
+                Status::Succeeded,
+                Some(&json!({"t": 1})),
+                None,
+                Some(&final_rate)
+            )
+            .unwrap()
         );
         let a = s.get_job("a").unwrap().unwrap();
         assert_eq!(a.status, Status::Succeeded);
         assert_eq!(a.progress, 1.0);
         assert_eq!(a.summary, Some(json!({"t": 1})));
+        assert_eq!(a.rate, Some(final_rate), "the last rate is kept");
         assert!(s.cancel_queued("b").unwrap());
         assert!(!s.cancel_queued("b").unwrap());
         assert!(s.delete_finished("a").unwrap());

@@ -638,10 +638,25 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let start_step = dynamics.state.step;
     let checkpoint_every = Duration::from_secs_f64(s.checkpoint_interval_s);
     let mut last_checkpoint = Instant::now();
+    let ns_per_day_of = |steps: u64, wall_s: f64| {
+        if wall_s > 0.0 {
+            steps as f64 * plan.settings.dt_ps * 1e-3 / wall_s * 86_400.0
+        } else {
+            0.0
+        }
+    };
     while dynamics.state.step < plan.total_steps {
         if dynamics.state.step.is_multiple_of(10) {
             check_cancel(ctx)?;
-            ctx.progress(dynamics.state.step as f64 / plan.total_steps as f64);
+            let fraction = dynamics.state.step as f64 / plan.total_steps as f64;
+            let done = dynamics.state.step - start_step;
+            if done > 0 {
+                // Since this run started or resumed (checkpoint writes included).
+                let rate = ns_per_day_of(done, started.elapsed().as_secs_f64());
+                ctx.progress_with_rate(fraction, rate, "ns/day");
+            } else {
+                ctx.progress(fraction);
+            }
         }
         dynamics.step().map_err(|b| {
             failed(format!(
@@ -675,12 +690,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
-    let simulated_ns = (dynamics.state.step - start_step) as f64 * plan.settings.dt_ps * 1e-3;
-    let ns_per_day = if wall_s > 0.0 {
-        simulated_ns / wall_s * 86_400.0
-    } else {
-        0.0
-    };
+    let ns_per_day = ns_per_day_of(dynamics.state.step - start_step, wall_s);
     write_series(ctx, &reports)?;
     if plan.frame_steps > 0 {
         let bytes = mcap(&topology, &frames)?;
@@ -711,7 +721,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let last = dynamics.observables();
     let tail = &reports[reports.len() / 2..];
     let mean = |f: fn(&Report) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
-    ctx.progress(1.0);
+    if dynamics.state.step > start_step {
+        ctx.progress_with_rate(1.0, ns_per_day, "ns/day");
+    } else {
+        ctx.progress(1.0);
+    }
     Ok(json!({
         "atoms": n,
         "source": loaded.source,
