@@ -499,6 +499,47 @@ impl Dynamics {
     }
 }
 
+/// Energy conservation of a constant-energy run: the least-squares line through samples of the
+/// total energy (potential + kinetic) against time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnergyDrift {
+    /// Slope of the line, kJ/mol/ps.
+    pub slope_kj_per_mol_ps: f64,
+    /// RMS of the samples about the line (the fluctuation with the drift taken out), kJ/mol.
+    pub rms_kj_per_mol: f64,
+}
+
+impl EnergyDrift {
+    /// Fits `(time_ps, total_energy_kj_per_mol)` samples; NaN without two distinct times.
+    pub fn fit(samples: &[(f64, f64)]) -> EnergyDrift {
+        let n = samples.len() as f64;
+        let (mean_t, mean_e) = samples
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (t, e)| (a + t / n, b + e / n));
+        let (mut stt, mut ste) = (0.0, 0.0);
+        for (t, e) in samples {
+            stt += (t - mean_t) * (t - mean_t);
+            ste += (t - mean_t) * (e - mean_e);
+        }
+        let slope = ste / stt;
+        let rms = (samples
+            .iter()
+            .map(|(t, e)| (e - mean_e - slope * (t - mean_t)).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        EnergyDrift {
+            slope_kj_per_mol_ps: slope,
+            rms_kj_per_mol: rms,
+        }
+    }
+
+    /// The drift in kJ/mol per ns per degree of freedom: comparable across system sizes.
+    pub fn per_ns_per_dof(&self, degrees_of_freedom: usize) -> f64 {
+        self.slope_kj_per_mol_ps * 1000.0 / degrees_of_freedom as f64
+    }
+}
+
 fn check_forces(forces: &[Vec3], step: u64, group: ForceGroup) -> Result<(), BlowUp> {
     let worst = forces
         .par_iter()
@@ -563,5 +604,20 @@ fn constraint_atom(error: &ConstraintError) -> usize {
             atoms[0]
         }
         ConstraintError::WrongLength { .. } | ConstraintError::InvalidTimeStep { .. } => 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EnergyDrift;
+
+    #[test]
+    fn energy_drift_is_the_least_squares_line() {
+        // 2 + 0.5 t with residuals +1, −1, −1, +1 (orthogonal to t and to 1).
+        let samples = [(0.0, 3.0), (1.0, 1.5), (2.0, 2.0), (3.0, 4.5)];
+        let drift = EnergyDrift::fit(&samples);
+        assert!((drift.slope_kj_per_mol_ps - 0.5).abs() < 1e-12, "{drift:?}");
+        assert!((drift.rms_kj_per_mol - 1.0).abs() < 1e-12, "{drift:?}");
+        assert!((drift.per_ns_per_dof(1000) - 0.5).abs() < 1e-12);
     }
 }

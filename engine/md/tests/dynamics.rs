@@ -6,7 +6,7 @@
 use md::constraints::Constraints;
 use md::evaluator::{Electrostatics, ForceEvaluator, ForceSettings};
 use md::forcefield::{BuildOptions, ForceField, build_system};
-use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
+use md::integrator::{Dynamics, DynamicsState, EnergyDrift, IntegratorSettings, Thermostat};
 use md::nonbonded::LennardJonesSwitch;
 use md::pdb::PdbStructure;
 use md::system::System;
@@ -112,27 +112,6 @@ fn nve(dt_ps: f64, short_range_every: u64, long_range_every: u64) -> IntegratorS
     }
 }
 
-/// Least-squares slope of the total energy against time, kJ/mol/ps, and the RMS fluctuation.
-fn drift(samples: &[(f64, f64)]) -> (f64, f64) {
-    let n = samples.len() as f64;
-    let (mt, me) = samples
-        .iter()
-        .fold((0.0, 0.0), |(a, b), (t, e)| (a + t / n, b + e / n));
-    let (mut stt, mut ste) = (0.0, 0.0);
-    for (t, e) in samples {
-        stt += (t - mt) * (t - mt);
-        ste += (t - mt) * (e - me);
-    }
-    let slope = ste / stt;
-    let rms = (samples
-        .iter()
-        .map(|(t, e)| (e - me - slope * (t - mt)).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    (slope, rms)
-}
-
 fn energy_drift(settings: IntegratorSettings, steps: u64) -> (f64, f64, f64) {
     let mut d = from_state(settings, equilibrated());
     let mut samples = Vec::new();
@@ -143,10 +122,12 @@ fn energy_drift(settings: IntegratorSettings, steps: u64) -> (f64, f64, f64) {
             samples.push((o.time_ps, o.potential_kj + o.kinetic_kj));
         }
     }
-    let (slope, rms) = drift(&samples);
-    let dof = d.degrees_of_freedom() as f64;
-    // kJ/mol per ns per degree of freedom.
-    (slope * 1000.0 / dof, rms, d.observables().temperature_k)
+    let drift = EnergyDrift::fit(&samples);
+    (
+        drift.per_ns_per_dof(d.degrees_of_freedom()),
+        drift.rms_kj_per_mol,
+        d.observables().temperature_k,
+    )
 }
 
 #[test]
