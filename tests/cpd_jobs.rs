@@ -1,5 +1,6 @@
-//! End-to-end CPD jobs through the real server: a small aggregate equilibrates and a small fusion
-//! pair gives its frames and plots; a bad CPD spec is a 422 naming the field.
+//! End-to-end CPD jobs through the real server: a small aggregate equilibrates, a small fusion
+//! pair gives its frames and plots, a small tube wall (in single precision) its profile and
+//! snapshots; a bad CPD spec is a 422 naming the field.
 
 mod common;
 
@@ -48,6 +49,46 @@ fn aggregate_and_fusion_jobs_write_their_artifacts() {
     }
 }
 
+const TUBE: &str = r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 10, "ring": 5, "layers": 2, "seed": 4, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25, "parameters": {"precision": "single"}}"#;
+
+#[test]
+fn tube_job_writes_profile_and_snapshots() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let tube = s.submit(TUBE);
+    let job = s.wait_finished(&tube, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let summary = &job["summary"];
+    assert_eq!(summary["aggregates"], 10, "{job}");
+    assert_eq!(summary["particles"], 1000, "{job}");
+    assert_eq!(summary["frames"], 5, "{job}");
+    let (inner, outer) = (
+        summary["inner_radius_start"].as_f64().unwrap(),
+        summary["outer_radius_start"].as_f64().unwrap(),
+    );
+    assert!(0.0 < inner && inner < outer, "{job}");
+    let list = s.get(&format!("/api/jobs/{tube}/artifacts")).json();
+    let names: Vec<&str> = list["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    for want in [
+        "results.json",
+        "frames.csv",
+        "radii.svg",
+        "fusion.svg",
+        "cross_section_start.svg",
+        "cross_section_end.svg",
+        "side_start.svg",
+        "side_end.svg",
+        "trajectory.mcap",
+    ] {
+        assert!(names.contains(&want), "{want} missing from {names:?}");
+    }
+}
+
 #[test]
 fn bad_cpd_specs_name_the_field() {
     let dir = temp_dir();
@@ -61,4 +102,13 @@ fn bad_cpd_specs_name_the_field() {
     assert_eq!(r.problem(422)["field"], "parameters.time_step");
     let r = s.post("/api/jobs", r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [10, 40], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
     assert_eq!(r.problem(422)["field"], "cells[1]");
+    let r = s.post("/api/jobs", r#"{"kind": "cpd.tube", "geometry": "cylinders", "radius": 3.0, "length": 8.0, "ring": 5, "layers": 2, "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
+    assert_eq!(r.problem(422)["field"], "layers");
+    let r = s.post("/api/jobs", r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 20, "ring": 2, "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
+    assert_eq!(r.problem(422)["field"], "ring");
+    let r = s.post(
+        "/api/jobs",
+        r#"{"kind": "cpd.aggregate", "cells": 50, "parameters": {"precision": "half"}}"#,
+    );
+    assert_eq!(r.problem(422)["field"], "parameters.precision");
 }

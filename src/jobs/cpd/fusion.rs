@@ -6,6 +6,9 @@
 use super::cache::{AggregateKey, equilibrated};
 use super::run::{advance_to, slab_projection, to_json};
 use super::spec::{ParametersSpec, check_cells, steps_for};
+use super::trajectory::{
+    PARTIAL_TRAJECTORY, encode_trajectory, load_partial, save_partial, trajectory_frame,
+};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel, linspace};
 use crate::jobs::fusion::spec::{GeometrySpec, check, check_positive, parse};
@@ -158,45 +161,6 @@ struct Checkpoint {
     frames: Vec<Frame>,
 }
 
-/// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
-const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
-
-fn topology(state: &ParticleState) -> traj::Topology {
-    let n = state.len();
-    traj::Topology {
-        description: "CPD particles; positions in sigma_intra, time in T".into(),
-        particle: (0..n as u32).collect(),
-        labels: std::collections::BTreeMap::from([
-            ("cell".to_string(), (0..n as u32).map(|i| i / 10).collect()),
-            (
-                "aggregate".to_string(),
-                state
-                    .particle_aggregates()
-                    .iter()
-                    .map(|&a| a as u32)
-                    .collect(),
-            ),
-        ]),
-    }
-}
-
-fn trajectory_frame(sim: &Simulation) -> traj::Frame {
-    let st = &sim.state;
-    let positions = (0..st.len())
-        .flat_map(|i| [st.x[i] as f32, st.y[i] as f32, st.z[i] as f32])
-        .collect();
-    traj::Frame {
-        time: sim.time(),
-        step: sim.step,
-        positions,
-    }
-}
-
-fn encode_trajectory(state: &ParticleState, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
-    traj::write_trajectory(&topology(state), frames, &std::collections::BTreeMap::new())
-        .map_err(|e| JobError::Failed(e.to_string()))
-}
-
 fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
     match g {
         GeometrySpec::Spheres => ShapeGeometry::Spheres,
@@ -342,11 +306,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut trajectory: Vec<traj::Frame> = if frames.is_empty() {
         Vec::new()
     } else {
-        std::fs::read(&partial_path)
-            .ok()
-            .and_then(|b| traj::read_trajectory(&b).ok())
-            .map(|t| t.1)
-            .unwrap_or_default()
+        load_partial(&partial_path)
     };
     let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
     let total = (s.time / params.time_step).round() as u64;
@@ -377,7 +337,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     while sim.step < total {
         let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
         let frames_ref = &frames;
+        let (trajectory_ref, partial) = (&trajectory, &partial_path);
         let mut save = |sim: &Simulation| -> Result<(), JobError> {
+            save_partial(partial, &sim.state, trajectory_ref)?;
             let c = Checkpoint {
                 spec: spec.clone(),
                 state: sim.state.clone(),

@@ -1,11 +1,14 @@
-//! The CPD job kinds: `cpd.aggregate` (build and equilibrate one aggregate) and `cpd.fusion`
-//! (two aggregates fusing, with the shape analysis and the τ, t0 fit).
+//! The CPD job kinds: `cpd.aggregate` (build and equilibrate one aggregate), `cpd.fusion`
+//! (two aggregates fusing, with the shape analysis and the τ, t0 fit) and `cpd.tube` (the wall
+//! of a tube of many aggregates fusing, Fig. 2.16).
 
 mod aggregate;
 mod cache;
 mod fusion;
 mod run;
 mod spec;
+mod trajectory;
+mod tube;
 
 use crate::jobs::kind::{JobKind, Preset};
 use serde_json::json;
@@ -31,6 +34,13 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || {
                 crate::jobs::fusion::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion")
             },
+        },
+        JobKind {
+            name: "cpd.tube",
+            description: "CPD fusion of a tube wall built from many aggregates (Fig. 2.16): rings of spheres stacked in layers, or a ring of periodic cylinders; inner and outer radius, roundness and neck fill per frame, cross-section snapshots.",
+            validate: tube::validate,
+            run: tube::run,
+            schema: || crate::jobs::fusion::spec::schema_with_kind::<tube::TubeSpec>("cpd.tube"),
         },
     ]
 }
@@ -71,6 +81,31 @@ pub fn presets() -> Vec<Preset> {
             "cpd-spheres-S2-small",
             "A small uneven pair, 60 and 12 cells (radius ratio about 1.7 as in S2), 1 T of equilibration and 16 T of fusion.",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 12], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
+        ),
+        Preset::new(
+            "cpd-tube-spheres",
+            "Fig. 2.16 (top): a tube wall of 2 stacked rings of 10 spheres of 500 cells (10,000 cells), fused for 620 T as in the thesis's snapshot.",
+            json!({"kind": "cpd.tube", "geometry": "spheres", "cells": 500, "ring": 10, "layers": 2, "seed": 1, "equilibration_time": 50.0, "time": 620.0, "frame_interval": 10.0}),
+        ),
+        Preset::new(
+            "cpd-tube-cylinders",
+            "Fig. 2.16 (bottom): a tube wall of 10 parallel cylinders of R0 = 10.2, periodic length 41.4 along the tube axis, fused for 620 T.",
+            json!({"kind": "cpd.tube", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "ring": 10, "seed": 1, "equilibration_time": 50.0, "time": 620.0, "frame_interval": 10.0}),
+        ),
+        Preset::new(
+            "cpd-tube-20000",
+            "The 20,000-cell tube of the stability check: 2 rings of 10 spheres of 1,000 cells; 2 T of fusion after 5 T of equilibration (long runs: raise time).",
+            json!({"kind": "cpd.tube", "geometry": "spheres", "cells": 1000, "ring": 10, "layers": 2, "seed": 1, "equilibration_time": 5.0, "time": 2.0, "frame_interval": 0.5}),
+        ),
+        Preset::new(
+            "cpd-tube-spheres-small",
+            "A small tube wall: 2 rings of 6 spheres of 20 cells, 1 T of equilibration and 8 T of fusion.",
+            json!({"kind": "cpd.tube", "geometry": "spheres", "cells": 20, "ring": 6, "layers": 2, "seed": 1, "equilibration_time": 1.0, "time": 8.0, "frame_interval": 0.5}),
+        ),
+        Preset::new(
+            "cpd-tube-cylinders-small",
+            "A small tube wall: a ring of 5 cylinders of R = 3, periodic length 8, 1 T of equilibration and 8 T of fusion.",
+            json!({"kind": "cpd.tube", "geometry": "cylinders", "radius": 3.0, "length": 8.0, "ring": 5, "seed": 1, "equilibration_time": 1.0, "time": 8.0, "frame_interval": 0.5}),
         ),
         Preset::new(
             "cpd-cylinders-S2-small",

@@ -2,6 +2,7 @@
 
 use crate::jobs::fusion::spec::{check, check_count};
 use crate::jobs::kind::FieldError;
+use cpd::forces::Precision;
 use cpd::integrator::IntegratorSettings;
 use cpd::params::ModelParameters;
 use schemars::JsonSchema;
@@ -35,6 +36,27 @@ pub struct ParametersSpec {
     pub time_step: f64,
     /// Verlet skin (0.6).
     pub skin: f64,
+    /// Pair-kernel arithmetic: "double" (default) or "single" (faster; its error is in
+    /// BENCHMARKS.md).
+    pub precision: PrecisionSpec,
+}
+
+/// Arithmetic of the CPD pair kernels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum PrecisionSpec {
+    #[default]
+    Double,
+    Single,
+}
+
+impl From<PrecisionSpec> for Precision {
+    fn from(p: PrecisionSpec) -> Precision {
+        match p {
+            PrecisionSpec::Double => Precision::Double,
+            PrecisionSpec::Single => Precision::Single,
+        }
+    }
 }
 
 impl Default for ParametersSpec {
@@ -53,6 +75,7 @@ impl Default for ParametersSpec {
             friction: p.friction,
             time_step: p.time_step,
             skin: IntegratorSettings::default().skin,
+            precision: PrecisionSpec::Double,
         }
     }
 }
@@ -77,6 +100,7 @@ impl ParametersSpec {
     pub fn integrator(&self) -> IntegratorSettings {
         IntegratorSettings {
             skin: self.skin,
+            precision: self.precision.into(),
             ..IntegratorSettings::default()
         }
     }

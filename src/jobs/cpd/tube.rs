@@ -1,0 +1,469 @@
+//! `cpd.tube`: the wall of a tube built from many aggregates (thesis Fig. 2.16): rings of
+//! spheres stacked in layers, or one ring of cylinders periodic along the tube's axis, fusing.
+//! Every frame gives the tube profile (inner and outer radius, roundness, neck fill at the
+//! junctions); snapshots show the transaxial cross section and, for stacked spheres, the side.
+
+use super::cache::{AggregateKey, equilibrated};
+use super::run::{advance_to, slab_projection, to_json};
+use super::spec::{ParametersSpec, check_cells, steps_for};
+use super::trajectory::{
+    PARTIAL_TRAJECTORY, encode_trajectory, load_partial, save_partial, trajectory_frame,
+};
+use crate::jobs::context::JobContext;
+use crate::jobs::fusion::output::{self, check_cancel};
+use crate::jobs::fusion::spec::{GeometrySpec, check, check_count, check_positive, parse};
+use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::plots::snapshot::Snapshot;
+use crate::plots::xy::{Curve, XyChart};
+use cpd::integrator::Simulation;
+use cpd::scene::{cylindrical_aggregate, spherical_aggregate, tube};
+use cpd::shape::single_aggregate_radius;
+use cpd::system::ParticleState;
+use cpd::tube::{TubeProfile, tube_profile};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::time::Instant;
+
+/// Azimuthal sectors of the tube profile.
+const SECTORS: usize = 72;
+
+fn one() -> u64 {
+    1
+}
+
+fn one_layer() -> usize {
+    1
+}
+
+fn default_gap() -> f64 {
+    1.0
+}
+
+fn default_trajectory_every() -> usize {
+    4
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TubeSpec {
+    pub geometry: GeometrySpec,
+    /// Spheres: cells per aggregate (10..50000).
+    #[serde(default)]
+    pub cells: Option<usize>,
+    /// Cylinders: radius of each cylinder (σ).
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Cylinders: periodic length along the tube axis z (σ).
+    #[serde(default)]
+    pub length: Option<f64>,
+    /// Aggregates around the ring (3..64).
+    pub ring: usize,
+    /// Spheres: rings stacked along the axis (1..8; cylinders: 1).
+    #[serde(default = "one_layer")]
+    pub layers: usize,
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// Equilibration of the aggregate alone (CPD time units); every copy is this aggregate.
+    pub equilibration_time: f64,
+    /// Fusion run time (CPD time units).
+    pub time: f64,
+    /// Time between analysed frames.
+    pub frame_interval: f64,
+    /// Closest particle centres of ring (and layer) neighbours at the start (σ).
+    #[serde(default = "default_gap")]
+    pub gap: f64,
+    /// Store every n-th analysed frame in trajectory.mcap (0: no trajectory; default 4).
+    #[serde(default = "default_trajectory_every")]
+    pub trajectory_every: usize,
+    #[serde(default)]
+    pub parameters: ParametersSpec,
+}
+
+impl TubeSpec {
+    fn aggregate_particles(&self) -> usize {
+        match (self.geometry, self.cells, self.radius, self.length) {
+            (GeometrySpec::Spheres, Some(c), _, _) => 10 * c,
+            (GeometrySpec::Cylinders, _, Some(r), Some(l)) => {
+                (10.0 * std::f64::consts::PI * r * r * l / cpd::scene::CELL_VOLUME) as usize
+            }
+            _ => 0,
+        }
+    }
+
+    fn aggregate(&self, ctx: &JobContext) -> Result<ParticleState, JobError> {
+        let params = self.parameters.model();
+        let settings = self.parameters.integrator();
+        let key = |scene: String| AggregateKey {
+            scene,
+            seed: self.seed,
+            time: self.equilibration_time,
+            params: &params,
+            settings: &settings,
+        };
+        match self.geometry {
+            GeometrySpec::Spheres => {
+                let cells = self.cells.unwrap_or(100);
+                equilibrated(ctx, key(format!("sphere:{cells}")), || {
+                    spherical_aggregate(cells, self.seed)
+                })
+            }
+            GeometrySpec::Cylinders => {
+                let (r, l) = (self.radius.unwrap_or(5.0), self.length.unwrap_or(20.0));
+                equilibrated(ctx, key(format!("cylinder:{r:e}x{l:e}")), || {
+                    cylindrical_aggregate(r, l, self.seed)
+                })
+            }
+        }
+    }
+}
+
+pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
+    let s: TubeSpec = parse(spec)?;
+    match s.geometry {
+        GeometrySpec::Spheres => {
+            let cells = s
+                .cells
+                .ok_or_else(|| FieldError::new("cells", "required for spheres"))?;
+            check_cells("cells", cells)?;
+            check_count("layers", s.layers, 1, 8)?;
+        }
+        GeometrySpec::Cylinders => {
+            check(
+                "radius",
+                s.radius
+                    .ok_or_else(|| FieldError::new("radius", "required for cylinders"))?,
+                2.0,
+                40.0,
+            )?;
+            check(
+                "length",
+                s.length
+                    .ok_or_else(|| FieldError::new("length", "required for cylinders"))?,
+                4.0,
+                400.0,
+            )?;
+            if s.layers != 1 {
+                return Err(FieldError::new(
+                    "layers",
+                    "cylinders make one ring: the periodic length is the tube's (layers = 1)",
+                ));
+            }
+        }
+    }
+    check_count("ring", s.ring, 3, 64)?;
+    if s.ring * s.layers > 256 {
+        return Err(FieldError::new(
+            "layers",
+            format!(
+                "ring x layers = {} exceeds 256 aggregates",
+                s.ring * s.layers
+            ),
+        ));
+    }
+    s.parameters.validate("parameters")?;
+    let dt = s.parameters.time_step;
+    let aggregate = s.aggregate_particles();
+    steps_for(
+        "equilibration_time",
+        s.equilibration_time,
+        dt,
+        aggregate,
+        limits.max_job_size,
+    )?;
+    steps_for(
+        "time",
+        s.time,
+        dt,
+        aggregate * s.ring * s.layers,
+        limits.max_job_size,
+    )?;
+    check_positive("frame_interval", s.frame_interval, s.time.max(1e-9))?;
+    if s.time / s.frame_interval > limits.max_series_points as f64 {
+        return Err(FieldError::new(
+            "frame_interval",
+            "too many frames for the series limit",
+        ));
+    }
+    check("gap", s.gap, 0.0, 5.0)
+}
+
+/// One analysed frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct Frame {
+    t: f64,
+    profile: TubeProfile,
+    energy_inter: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    spec: Value,
+    state: ParticleState,
+    step: u64,
+    aggregate_radius: f64,
+    frames: Vec<Frame>,
+}
+
+fn analyse(sim: &mut Simulation, ring: usize) -> Frame {
+    let energies = sim.energies();
+    Frame {
+        t: sim.time(),
+        profile: tube_profile(&sim.state, SECTORS, ring),
+        energy_inter: energies.intercellular,
+    }
+}
+
+/// The cross section (a slab through the middle of the lowest ring, or of the periodic
+/// length) and, for stacked rings, the side (a slab through the axis), with the profile's
+/// inner and outer circles drawn over them.
+fn snapshots(
+    ctx: &mut JobContext,
+    sim: &Simulation,
+    profile: &TubeProfile,
+    stage: &str,
+) -> Result<(), JobError> {
+    let st = &sim.state;
+    let positions = st.positions();
+    let labels = st.particle_aggregates();
+    let n = st.len().max(1) as f64;
+    let (cx, cy) = (st.x.iter().sum::<f64>() / n, st.y.iter().sum::<f64>() / n);
+    let lowest_ring: Vec<f64> = labels
+        .iter()
+        .zip(&st.z)
+        .filter(|(l, _)| usize::from(**l) < 1)
+        .map(|(_, z)| *z)
+        .collect();
+    let slab_z = if st.bounds.periodic[2] {
+        0.5 * st.bounds.lengths[2]
+    } else {
+        lowest_ring.iter().sum::<f64>() / lowest_ring.len().max(1) as f64
+    };
+    let circle = |radius: f64| -> Vec<[f64; 2]> {
+        (0..=120)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 120.0;
+                [radius * a.cos(), radius * a.sin()]
+            })
+            .collect()
+    };
+    output::svg(
+        ctx,
+        &format!("cross_section_{stage}.svg"),
+        crate::plots::snapshot::render(&Snapshot {
+            title: format!(
+                "t = {:.1}: cross section at z = {slab_z:.1}, mean inner and outer radius",
+                sim.time()
+            ),
+            particles: slab_projection(
+                &positions,
+                &labels,
+                ([cx, cy, slab_z], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+                1.5,
+            ),
+            contours: vec![circle(profile.inner_radius), circle(profile.outer_radius)],
+        }),
+    )?;
+    if !st.bounds.periodic[2] && st.cell_aggregate.iter().any(|&a| a > 0) {
+        output::svg(
+            ctx,
+            &format!("side_{stage}.svg"),
+            crate::plots::snapshot::render(&Snapshot {
+                title: format!("t = {:.1}: side view, slab through the axis", sim.time()),
+                particles: slab_projection(
+                    &positions,
+                    &labels,
+                    ([cx, cy, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+                    1.5,
+                ),
+                contours: vec![],
+            }),
+        )?;
+    }
+    Ok(())
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: TubeSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+    let params = s.parameters.model();
+    let settings = s.parameters.integrator();
+    let resumed = ctx
+        .load_checkpoint()
+        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
+        .filter(|c| &c.spec == spec);
+    let started = Instant::now();
+    let (mut sim, aggregate_radius, mut frames) = match resumed {
+        Some(c) => (
+            Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step),
+            c.aggregate_radius,
+            c.frames,
+        ),
+        None => {
+            let aggregate = s.aggregate(ctx)?;
+            ctx.progress(0.1);
+            let radius = match s.geometry {
+                GeometrySpec::Spheres => single_aggregate_radius(&aggregate.positions()).0,
+                GeometrySpec::Cylinders => s.radius.unwrap_or(f64::NAN),
+            };
+            let wall = tube(&aggregate, s.ring, s.layers, s.gap).map_err(JobError::Failed)?;
+            (
+                Simulation::new(wall, params, settings, s.seed.wrapping_add(2), 0),
+                radius,
+                Vec::new(),
+            )
+        }
+    };
+    check_cancel(ctx)?;
+    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
+    let mut trajectory: Vec<traj::Frame> = if frames.is_empty() {
+        Vec::new()
+    } else {
+        load_partial(&partial_path)
+    };
+    let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
+    let total = (s.time / params.time_step).round() as u64;
+    if frames.is_empty() {
+        let frame = analyse(&mut sim, s.ring);
+        snapshots(ctx, &sim, &frame.profile, "start")?;
+        frames.push(frame);
+        if s.trajectory_every > 0 {
+            trajectory.push(trajectory_frame(&sim));
+        }
+    }
+    let mut last_checkpoint = Instant::now();
+    let start_step = sim.step;
+    while sim.step < total {
+        let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
+        let frames_ref = &frames;
+        let trajectory_ref = &trajectory;
+        let partial = &partial_path;
+        let mut save = |sim: &Simulation| -> Result<(), JobError> {
+            save_partial(partial, &sim.state, trajectory_ref)?;
+            let c = Checkpoint {
+                spec: spec.clone(),
+                state: sim.state.clone(),
+                step: sim.step,
+                aggregate_radius,
+                frames: frames_ref.clone(),
+            };
+            Ok(ctx.save_checkpoint(&to_json(&c)?)?)
+        };
+        advance_to(
+            &mut sim,
+            until,
+            ctx,
+            (0.1, 0.85, total),
+            &mut last_checkpoint,
+            &mut save,
+        )?;
+        frames.push(analyse(&mut sim, s.ring));
+        if s.trajectory_every > 0 && (frames.len() - 1) % s.trajectory_every == 0 {
+            trajectory.push(trajectory_frame(&sim));
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let particle_steps_per_s =
+        (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
+    ctx.progress(0.96);
+    let (first, last) = match (frames.first(), frames.last()) {
+        (Some(a), Some(b)) => (*a, *b),
+        _ => return Err(JobError::Failed("no frames".into())),
+    };
+    snapshots(ctx, &sim, &last.profile, "end")?;
+    let series = |label: &str, value: fn(&Frame) -> f64, dashed: bool| Curve {
+        label: label.into(),
+        points: frames.iter().map(|f| (f.t, value(f))).collect(),
+        dashed,
+    };
+    output::svg(
+        ctx,
+        "radii.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "Tube wall: inner (lumen) and outer radius about the axis".into(),
+            x_label: "t / T".into(),
+            y_label: "radius / σ".into(),
+            curves: vec![
+                series("outer radius", |f| f.profile.outer_radius, false),
+                series("inner radius", |f| f.profile.inner_radius, true),
+            ],
+            points: vec![],
+            y_range: None,
+        }),
+    )?;
+    output::svg(
+        ctx,
+        "fusion.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "Tube fusion: neck fill at the junctions and roundness of the wall".into(),
+            x_label: "t / T".into(),
+            y_label: "ratio".into(),
+            curves: vec![
+                series("neck fill", |f| f.profile.neck_fill, false),
+                series("outer roundness", |f| f.profile.outer_roundness, true),
+                series("inner roundness", |f| f.profile.inner_roundness, true),
+            ],
+            points: vec![],
+            y_range: Some((0.0, 1.05)),
+        }),
+    )?;
+    if !trajectory.is_empty() {
+        ctx.write_artifact(
+            "trajectory.mcap",
+            "application/x-mcap",
+            &encode_trajectory(&sim.state, &trajectory)?,
+        )?;
+        let _ = std::fs::remove_file(&partial_path);
+    }
+    output::csv(
+        ctx,
+        "frames.csv",
+        &[
+            "t",
+            "inner_radius",
+            "outer_radius",
+            "outer_roundness",
+            "inner_roundness",
+            "neck_fill",
+            "filled_sectors",
+            "energy_intercellular",
+        ],
+        frames.iter().map(|f| {
+            vec![
+                f.t,
+                f.profile.inner_radius,
+                f.profile.outer_radius,
+                f.profile.outer_roundness,
+                f.profile.inner_roundness,
+                f.profile.neck_fill,
+                f.profile.filled_sectors as f64,
+                f.energy_inter,
+            ]
+        }),
+    )?;
+    let summary = json!({
+        "geometry": s.geometry,
+        "aggregates": s.ring * s.layers,
+        "cells": sim.state.cells(),
+        "particles": sim.state.len(),
+        "steps": sim.step,
+        "frames": frames.len(),
+        "trajectory_frames": trajectory.len(),
+        "aggregate_radius": aggregate_radius,
+        "inner_radius_start": first.profile.inner_radius,
+        "inner_radius_end": last.profile.inner_radius,
+        "outer_radius_start": first.profile.outer_radius,
+        "outer_radius_end": last.profile.outer_radius,
+        "neck_fill_start": first.profile.neck_fill,
+        "neck_fill_end": last.profile.neck_fill,
+        "outer_roundness_end": last.profile.outer_roundness,
+        "particle_steps_per_s": particle_steps_per_s,
+        "compute_s": elapsed,
+    });
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "cpd.tube", "spec": spec, "summary": summary, "frames": frames}),
+    )?;
+    ctx.progress(1.0);
+    Ok(summary)
+}
