@@ -10,7 +10,7 @@
 //! A second table gives the f32 kernel's force error against f64 on the 10,000-CP pair scene.
 
 use cpd::forces::{ForceField, Precision};
-use cpd::integrator::{IntegratorSettings, Simulation};
+use cpd::integrator::{IntegratorSettings, RunError, Simulation};
 use cpd::neighbor::VerletList;
 use cpd::params::ModelParameters;
 use cpd::potential::Potentials;
@@ -45,11 +45,12 @@ struct Measurement {
     hours_per_t: f64,
 }
 
+/// The measurement, or the blow-up that ended the run (too large a time step).
 fn measure(
     start: &cpd::system::ParticleState,
     time_step: f64,
     precision: Precision,
-) -> Measurement {
+) -> Result<Measurement, RunError> {
     let params = ModelParameters {
         time_step,
         ..ModelParameters::default()
@@ -61,22 +62,21 @@ fn measure(
     };
     let mut sim = Simulation::new(start.clone(), params, settings, 11, 0);
     let steps_of = |t: f64| (t / time_step).round() as u64;
-    sim.run(steps_of(BURN_IN), &never, 1000).expect("burn-in");
+    sim.run(steps_of(BURN_IN), &never, 1000)?;
     let cells = start.cells() as f64;
     let (mut inter, mut intra) = (Vec::new(), Vec::new());
     let clock = Instant::now();
     for _ in 0..(MEASURE / SAMPLE_EVERY).round() as usize {
-        sim.run(steps_of(SAMPLE_EVERY), &never, 1000)
-            .expect("no blow-up");
+        sim.run(steps_of(SAMPLE_EVERY), &never, 1000)?;
         let e = sim.energies();
         inter.push(e.intercellular / cells);
         intra.push(e.intracellular / cells);
     }
-    Measurement {
+    Ok(Measurement {
         inter: mean_and_error(&inter),
         intra: mean_and_error(&intra),
         hours_per_t: clock.elapsed().as_secs_f64() / 3600.0 / MEASURE,
-    }
+    })
 }
 
 fn main() {
@@ -98,16 +98,23 @@ fn main() {
         .into_iter()
         .flat_map(|dt| [(dt, Precision::Double), (dt, Precision::Single)])
         .collect();
-    let results: Vec<Measurement> = runs
+    let results: Vec<Result<Measurement, RunError>> = runs
         .iter()
         .map(|&(dt, precision)| measure(&aggregate, dt, precision))
         .collect();
-    let reference = &results[0];
+    let reference = results[0].as_ref().expect("the reference run is stable");
     println!(
         "| dt | precision | E_inter/cell | error | E_intra/cell | error | CPD T per wall hour |"
     );
     println!("|---|---|---|---|---|---|---|");
     for ((dt, precision), m) in runs.iter().zip(&results) {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                println!("| {dt:.1e} | {precision:?} | unstable: {e} | | | | |");
+                continue;
+            }
+        };
         let combined = |a: (f64, f64), b: (f64, f64)| (a.0 - b.0, (a.1 * a.1 + b.1 * b.1).sqrt());
         let (d_inter, s_inter) = combined(m.inter, reference.inter);
         let (d_intra, s_intra) = combined(m.intra, reference.intra);
