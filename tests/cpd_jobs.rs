@@ -51,6 +51,32 @@ fn aggregate_and_fusion_jobs_write_their_artifacts() {
 
 const TUBE: &str = r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 10, "ring": 5, "layers": 2, "seed": 4, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25, "parameters": {"precision": "single"}}"#;
 
+const CYLINDER: &str = r#"{"kind": "cpd.aggregate", "geometry": "cylinders", "cells": 80, "length": 8.0, "seed": 3, "equilibration_time": 0.5, "record_interval": 0.25}"#;
+const CYLINDER_PAIR: &str = r#"{"kind": "cpd.fusion", "geometry": "cylinders", "cells": [40, 40], "length": 8.0, "seed": 2, "equilibration_time": 0.2, "time": 0.5, "frame_interval": 0.25}"#;
+
+/// A cylinder given by its cells reports the radius of its cross section, close to the uniform
+/// disc of the same Rg⊥; a cylinder pair given by cells fuses.
+#[test]
+fn cylinders_by_cell_count() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let single = s.submit(CYLINDER);
+    let pair = s.submit(CYLINDER_PAIR);
+    let job = s.wait_finished(&single, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let summary = &job["summary"];
+    assert_eq!(summary["geometry"], "cylinders");
+    assert_eq!(summary["particles"], 800);
+    let (fit, disc) = (
+        summary["radius"].as_f64().unwrap(),
+        summary["uniform_solid_radius"].as_f64().unwrap(),
+    );
+    assert!((fit / disc - 1.0).abs() < 0.2, "{summary}");
+    let job = s.wait_finished(&pair, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["summary"]["particles"], 800, "{job}");
+}
+
 #[test]
 fn tube_job_writes_profile_and_snapshots() {
     let dir = temp_dir();

@@ -8,6 +8,7 @@
 //! CPD reduced units (Eq. 2.3): length σ_intra (the CP diameter), time T = σ_intra²/D, energy
 //! E_T = μD; σ_intra = D = μ = 1.
 
+pub mod cross_section;
 pub mod forces;
 pub mod integrator;
 pub mod neighbor;

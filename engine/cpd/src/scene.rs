@@ -117,28 +117,52 @@ pub fn spherical_aggregate(cells: usize, seed: u64) -> ParticleState {
     cells_at(&sites, seed, 0, SimulationBox::OPEN)
 }
 
-/// An unequilibrated cylinder of radius `radius` along z, periodic with length `length` (rounded
-/// to whole lattice layers).
-pub fn cylindrical_aggregate(radius: f64, length: f64, seed: u64) -> ParticleState {
+/// Lattice sites of a cylinder along z, periodic with `length` rounded to whole lattice layers,
+/// out to `reach` from the axis, nearest the axis first (ties broken by the coordinates, so the
+/// choice is deterministic); and the box.
+fn cylinder_sites(reach: f64, length: f64) -> (Vec<[f64; 3]>, SimulationBox) {
     let a = lattice_spacing();
     let layers = (length / a).round().max(1.0) as usize;
-    let length = layers as f64 * a;
-    let reach = (radius / a).ceil() as i64 + 1;
+    let steps = (reach / a).ceil() as i64 + 1;
     let mut sites = Vec::new();
     for k in 0..layers {
-        for i in -reach..=reach {
-            for j in -reach..=reach {
+        for i in -steps..=steps {
+            for j in -steps..=steps {
                 let (x, y) = (i as f64 * a, j as f64 * a);
-                if x * x + y * y <= radius * radius {
+                if x * x + y * y <= reach * reach {
                     sites.push([x, y, (k as f64 + 0.5) * a]);
                 }
             }
         }
     }
+    sites.sort_by(|p, q| {
+        (p[0] * p[0] + p[1] * p[1])
+            .total_cmp(&(q[0] * q[0] + q[1] * q[1]))
+            .then(p[2].total_cmp(&q[2]))
+            .then(p[0].total_cmp(&q[0]))
+            .then(p[1].total_cmp(&q[1]))
+    });
     let bounds = SimulationBox {
-        lengths: [0.0, 0.0, length],
+        lengths: [0.0, 0.0, layers as f64 * a],
         periodic: [false, false, true],
     };
+    (sites, bounds)
+}
+
+/// An unequilibrated cylinder of radius `radius` along z, periodic with length `length` (rounded
+/// to whole lattice layers).
+pub fn cylindrical_aggregate(radius: f64, length: f64, seed: u64) -> ParticleState {
+    let (sites, bounds) = cylinder_sites(radius, length);
+    cells_at(&sites, seed, 0, bounds)
+}
+
+/// An unequilibrated cylinder of exactly `cells` cells along z (the sites nearest the axis),
+/// periodic with length `length` (rounded to whole lattice layers): the thesis's cylinders are
+/// given by their cell count (1,535 cells, L ≈ 4 R0).
+pub fn cylindrical_aggregate_of_cells(cells: usize, length: f64, seed: u64) -> ParticleState {
+    let reach = (cells as f64 * CELL_VOLUME / (std::f64::consts::PI * length.max(1.0))).sqrt();
+    let (mut sites, bounds) = cylinder_sites(reach + 2.0 * lattice_spacing(), length);
+    sites.truncate(cells);
     cells_at(&sites, seed, 0, bounds)
 }
 

@@ -1,17 +1,20 @@
-//! `cpd.aggregate`: builds a spherical aggregate of N cells and equilibrates it, reporting the
-//! radius of the fitted surface, Rg and √(5/3)·Rg along the way (the thesis's 500 cells give
-//! R0 ≈ 10.2).
+//! `cpd.aggregate`: builds an aggregate of N cells — a sphere, or a cylinder periodic along z —
+//! and equilibrates it, reporting along the way the radius of the fitted surface (for a cylinder:
+//! of its transaxial cross section) and the uniform-solid radius from the radius of gyration,
+//! √(5/3)·Rg for a sphere, √2·Rg⊥ for a cylinder (the thesis's 500-cell sphere and 1,535-cell
+//! cylinder both have R0 ≈ 10.2).
 
 use super::run::{advance_to, slab_projection, to_json};
 use super::spec::{ParametersSpec, check_cells, steps_for};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
-use crate::jobs::fusion::spec::parse;
+use crate::jobs::fusion::spec::{GeometrySpec, check, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::plots::snapshot::Snapshot;
 use crate::plots::xy::{Curve, XyChart};
+use cpd::cross_section::cylinder_radius;
 use cpd::integrator::Simulation;
-use cpd::scene::spherical_aggregate;
+use cpd::scene::{cylindrical_aggregate_of_cells, spherical_aggregate};
 use cpd::shape::{single_aggregate_radius, uniform_ball_radius};
 use cpd::system::ParticleState;
 use schemars::JsonSchema;
@@ -34,8 +37,14 @@ fn default_record() -> f64 {
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AggregateSpec {
+    /// Spheres (default) or cylinders periodic along z.
+    #[serde(default)]
+    pub geometry: Option<GeometrySpec>,
     /// Number of cells (10 CPs each), 10..50000.
     pub cells: usize,
+    /// Cylinders: periodic length along z (σ), 4..400.
+    #[serde(default)]
+    pub length: Option<f64>,
     #[serde(default = "one")]
     pub seed: u64,
     /// Equilibration time (CPD units, default 20).
@@ -51,6 +60,14 @@ pub struct AggregateSpec {
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: AggregateSpec = parse(spec)?;
     check_cells("cells", s.cells)?;
+    match (s.geometry, s.length) {
+        (Some(GeometrySpec::Cylinders), Some(l)) => check("length", l, 4.0, 400.0)?,
+        (Some(GeometrySpec::Cylinders), None) => {
+            return Err(FieldError::new("length", "required for cylinders"));
+        }
+        (_, Some(_)) => return Err(FieldError::new("length", "only for cylinders")),
+        _ => {}
+    }
     s.parameters.validate("parameters")?;
     steps_for(
         "equilibration_time",
@@ -70,8 +87,20 @@ struct Checkpoint {
     records: Vec<[f64; 3]>,
 }
 
+/// (fitted surface radius, uniform-solid radius from the radius of gyration, Rg).
+fn radii(state: &ParticleState, cylinder: bool) -> [f64; 3] {
+    if cylinder {
+        let (fit, disc) = cylinder_radius(state);
+        [fit, disc, disc / std::f64::consts::SQRT_2]
+    } else {
+        let (fit, rg) = single_aggregate_radius(&state.positions());
+        [fit, uniform_ball_radius(rg), rg]
+    }
+}
+
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: AggregateSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+    let cylinder = s.geometry == Some(GeometrySpec::Cylinders);
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
     let total = (s.equilibration_time / params.time_step).round() as u64;
@@ -82,6 +111,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .filter(|c| &c.spec == spec);
     let (state, step, mut records) = match resumed {
         Some(c) => (c.state, c.step, c.records),
+        None if cylinder => (
+            cylindrical_aggregate_of_cells(s.cells, s.length.unwrap_or(20.0), s.seed),
+            0,
+            Vec::new(),
+        ),
         None => (spherical_aggregate(s.cells, s.seed), 0, Vec::new()),
     };
     let mut sim = Simulation::new(state, params, settings, s.seed, step);
@@ -109,15 +143,18 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             &mut last_checkpoint,
             &mut save,
         )?;
-        let (radius, rg) = single_aggregate_radius(&sim.state.positions());
+        let [radius, _, rg] = radii(&sim.state, cylinder);
         records.push([sim.time(), radius, rg]);
     }
     let elapsed = started.elapsed().as_secs_f64();
     let positions = sim.state.positions();
-    let (radius, rg) = single_aggregate_radius(&positions);
+    let [radius, uniform_radius, rg] = radii(&sim.state, cylinder);
     let energies = sim.energies();
     let labels = sim.state.particle_aggregates();
-    let centre = cpd::scene::centre(&sim.state);
+    let mut centre = cpd::scene::centre(&sim.state);
+    if cylinder {
+        centre[2] = 0.5 * sim.state.bounds.lengths[2];
+    }
     let circle: Vec<[f64; 2]> = (0..=120)
         .map(|k| {
             let a = std::f64::consts::TAU * k as f64 / 120.0;
@@ -129,9 +166,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "snapshot.svg",
         crate::plots::snapshot::render(&Snapshot {
             title: format!(
-                "{} cells after t = {:.1}: slab |z| < 1.5 with the fitted radius {radius:.3}",
+                "{} cells after t = {:.1}: slab |z - {:.1}| < 1.5 with the fitted radius {radius:.3}",
                 s.cells,
-                sim.time()
+                sim.time(),
+                centre[2]
             ),
             particles: slab_projection(
                 &positions,
@@ -156,10 +194,22 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     dashed: false,
                 },
                 Curve {
-                    label: "√(5/3) Rg".into(),
+                    label: if cylinder {
+                        "√2 Rg⊥"
+                    } else {
+                        "√(5/3) Rg"
+                    }
+                    .into(),
                     points: records
                         .iter()
-                        .map(|r| (r[0], uniform_ball_radius(r[2])))
+                        .map(|r| {
+                            let uniform = if cylinder {
+                                std::f64::consts::SQRT_2 * r[2]
+                            } else {
+                                uniform_ball_radius(r[2])
+                            };
+                            (r[0], uniform)
+                        })
                         .collect(),
                     dashed: true,
                 },
@@ -187,15 +237,21 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ]
         }),
     )?;
-    let volume = 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+    let volume = if cylinder {
+        std::f64::consts::PI * radius * radius * sim.state.bounds.lengths[2]
+    } else {
+        4.0 / 3.0 * std::f64::consts::PI * radius.powi(3)
+    };
     let summary = json!({
+        "geometry": s.geometry.unwrap_or(GeometrySpec::Spheres),
         "cells": s.cells,
+        "length": cylinder.then_some(sim.state.bounds.lengths[2]),
         "particles": sim.state.len(),
         "equilibration_time": s.equilibration_time,
         "steps": sim.step,
         "radius": radius,
         "radius_of_gyration": rg,
-        "uniform_ball_radius": uniform_ball_radius(rg),
+        "uniform_solid_radius": uniform_radius,
         "number_density": sim.state.len() as f64 / volume,
         "energy_intercellular": energies.intercellular,
         "energy_intracellular": energies.intracellular,

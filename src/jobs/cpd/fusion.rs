@@ -16,7 +16,9 @@ use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::plots::snapshot::Snapshot;
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
-use cpd::scene::{cylindrical_aggregate, fusion_pair, spherical_aggregate};
+use cpd::scene::{
+    cylindrical_aggregate, cylindrical_aggregate_of_cells, fusion_pair, spherical_aggregate,
+};
 use cpd::shape::{
     ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
 };
@@ -45,10 +47,11 @@ fn default_trajectory_every() -> usize {
 #[serde(deny_unknown_fields)]
 pub struct FusionSpec {
     pub geometry: GeometrySpec,
-    /// Spheres: cells of the two aggregates [larger, smaller] (10..50000 each).
+    /// Cells of the two aggregates [larger, smaller] (10..50000 each): required for spheres;
+    /// for cylinders the alternative to `radius` (the thesis gives 1,535 cells).
     #[serde(default)]
     pub cells: Option<[usize; 2]>,
-    /// Cylinders: radius of both cylinders (σ).
+    /// Cylinders: radius of both cylinders (σ), or give `cells`.
     #[serde(default)]
     pub radius: Option<f64>,
     /// Cylinders: periodic length along z (σ).
@@ -75,7 +78,7 @@ pub struct FusionSpec {
 impl FusionSpec {
     fn particles(&self) -> usize {
         match (self.geometry, self.cells, self.radius, self.length) {
-            (GeometrySpec::Spheres, Some([a, b]), _, _) => 10 * (a + b),
+            (_, Some([a, b]), _, _) => 10 * (a + b),
             (GeometrySpec::Cylinders, _, Some(r), Some(l)) => {
                 (2.0 * 10.0 * std::f64::consts::PI * r * r * l / cpd::scene::CELL_VOLUME) as usize
             }
@@ -101,10 +104,25 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
             }
         }
         GeometrySpec::Cylinders => {
-            let r = s
-                .radius
-                .ok_or_else(|| FieldError::new("radius", "required for cylinders"))?;
-            check("radius", r, 2.0, 40.0)?;
+            match (s.radius, s.cells) {
+                (Some(r), None) => check("radius", r, 2.0, 40.0)?,
+                (None, Some([a, b])) => {
+                    check_cells("cells[0]", a)?;
+                    check_cells("cells[1]", b)?;
+                }
+                (Some(_), Some(_)) => {
+                    return Err(FieldError::new(
+                        "cells",
+                        "give the cylinders' radius or their cells, not both",
+                    ));
+                }
+                (None, None) => {
+                    return Err(FieldError::new(
+                        "radius",
+                        "required for cylinders (or give cells)",
+                    ));
+                }
+            }
             let l = s
                 .length
                 .ok_or_else(|| FieldError::new("length", "required for cylinders"))?;
@@ -269,19 +287,34 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     )
                 }
                 GeometrySpec::Cylinders => {
-                    let (r, l) = (s.radius.unwrap_or(5.0), s.length.unwrap_or(20.0));
-                    let scene = format!("cylinder:{r:e}x{l:e}");
-                    let first = equilibrated(ctx, key(scene.clone(), s.seed), || {
-                        cylindrical_aggregate(r, l, s.seed)
-                    })?;
-                    ctx.progress(0.05);
+                    let l = s.length.unwrap_or(20.0);
                     let seed2 = s.seed.wrapping_add(1);
-                    (
-                        first,
-                        equilibrated(ctx, key(scene, seed2), || {
-                            cylindrical_aggregate(r, l, seed2)
-                        })?,
-                    )
+                    if let Some([a, b]) = s.cells {
+                        let scene = |cells: usize| format!("cylinder-cells:{cells}x{l:e}");
+                        let first = equilibrated(ctx, key(scene(a), s.seed), || {
+                            cylindrical_aggregate_of_cells(a, l, s.seed)
+                        })?;
+                        ctx.progress(0.05);
+                        (
+                            first,
+                            equilibrated(ctx, key(scene(b), seed2), || {
+                                cylindrical_aggregate_of_cells(b, l, seed2)
+                            })?,
+                        )
+                    } else {
+                        let r = s.radius.unwrap_or(5.0);
+                        let scene = format!("cylinder:{r:e}x{l:e}");
+                        let first = equilibrated(ctx, key(scene.clone(), s.seed), || {
+                            cylindrical_aggregate(r, l, s.seed)
+                        })?;
+                        ctx.progress(0.05);
+                        (
+                            first,
+                            equilibrated(ctx, key(scene, seed2), || {
+                                cylindrical_aggregate(r, l, seed2)
+                            })?,
+                        )
+                    }
                 }
             };
             ctx.progress(0.1);

@@ -53,6 +53,11 @@ pub fn presets() -> Vec<Preset> {
             json!({"kind": "cpd.aggregate", "cells": 500, "seed": 1, "equilibration_time": 50.0, "record_interval": 2.0}),
         ),
         Preset::new(
+            "cpd-aggregate-cylinder-1535",
+            "The thesis's single cylinder: 1,535 cells, periodic length 41.4 along z (R0 = 10.2, L about 4 R0 in section 2.5), equilibrated for 50 T; R0 from the transaxial cross section.",
+            json!({"kind": "cpd.aggregate", "geometry": "cylinders", "cells": 1535, "length": 41.4, "seed": 1, "equilibration_time": 50.0, "record_interval": 2.0}),
+        ),
+        Preset::new(
             "cpd-aggregate-small",
             "A 60-cell aggregate equilibrated for 2 T: finishes in seconds.",
             json!({"kind": "cpd.aggregate", "cells": 60, "seed": 1, "equilibration_time": 2.0, "record_interval": 0.25}),
@@ -69,8 +74,8 @@ pub fn presets() -> Vec<Preset> {
         ),
         Preset::new(
             "cpd-cylinders-S2",
-            "S2 (Table 2.5): two cylinders of R0 = 10.2 and length about 4 R0 (periodic along z; the lattice builder gives 1380 cells each where the thesis has 1535), 3000 T.",
-            json!({"kind": "cpd.fusion", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
+            "S2 (Table 2.5): two cylinders of 1,535 cells each (R0 = 10.2 in the thesis), periodic length 41.4 (about 4 R0) along z, 3000 T.",
+            json!({"kind": "cpd.fusion", "geometry": "cylinders", "cells": [1535, 1535], "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
         ),
         Preset::new(
             "cpd-spheres-S1-small",
@@ -89,7 +94,7 @@ pub fn presets() -> Vec<Preset> {
         ),
         Preset::new(
             "cpd-tube-cylinders",
-            "Fig. 2.16 (bottom): a tube wall of 10 parallel cylinders of R0 = 10.2, periodic length 41.4 along the tube axis, fused for 620 T.",
+            "Fig. 2.16 (bottom): a tube wall of 10 parallel cylinders of R = 10.2, periodic length 41.4 along the tube axis, fused for 620 T.",
             json!({"kind": "cpd.tube", "geometry": "cylinders", "radius": 10.2, "length": 41.4, "ring": 10, "seed": 1, "equilibration_time": 50.0, "time": 620.0, "frame_interval": 10.0}),
         ),
         Preset::new(
