@@ -18,9 +18,17 @@ pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
 
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
-    /// CSR: neighbours of particle i are `neighbors[offsets[i]..offsets[i + 1]]`.
+    /// CSR over memory slots (see `particle_at`): the partners of the particle in slot s are the
+    /// slots `neighbors[offsets[s]..offsets[s + 1]]`, in increasing order of their particle
+    /// index, so the force sums run in an order that does not depend on the slots.
     pub offsets: Vec<u32>,
     pub neighbors: Vec<u32>,
+    /// The particle in each memory slot: whole cells (a cell's ten particles stay consecutive)
+    /// in the Morton order of their first particle's bin, so that neighbours in space are near in
+    /// memory for the force kernels; recomputed at every build.
+    pub particle_at: Vec<u32>,
+    /// The slot of each particle (inverse of `particle_at`).
+    pub slot_of: Vec<u32>,
     chunk_lists: Vec<Vec<u32>>,
     chunk_counts: Vec<Vec<u32>>,
     reference: [Vec<f64>; 3],
@@ -201,6 +209,40 @@ impl VerletList {
         self.skin
     }
 
+    /// Orders the cells by the Morton code of their first particle's bin (ties by cell index).
+    fn order_cells(&mut self, bin_of: &[u32], grid: &Grid, cells: usize) {
+        let spread = |mut v: u64| {
+            // Bits of v (< 2^21) three apart.
+            v &= 0x1f_ffff;
+            v = (v | v << 32) & 0x1f_0000_0000_ffff;
+            v = (v | v << 16) & 0x1f_0000_ff00_00ff;
+            v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
+            v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
+            (v | v << 2) & 0x1249_2492_4924_9249
+        };
+        let mut keyed: Vec<(u64, u32)> = (0..cells)
+            .map(|c| {
+                let bin = bin_of[c * PARTICLES_PER_CELL] as usize;
+                let (bx, by) = (grid.bins[0], grid.bins[1]);
+                let coords = [bin % bx, (bin / bx) % by, bin / (bx * by)];
+                let code = spread(coords[0] as u64)
+                    | spread(coords[1] as u64) << 1
+                    | spread(coords[2] as u64) << 2;
+                (code, c as u32)
+            })
+            .collect();
+        keyed.sort_unstable();
+        self.particle_at.clear();
+        self.particle_at.extend(keyed.iter().flat_map(|&(_, c)| {
+            (0..PARTICLES_PER_CELL as u32).map(move |k| c * PARTICLES_PER_CELL as u32 + k)
+        }));
+        self.slot_of.clear();
+        self.slot_of.resize(self.particle_at.len(), 0);
+        for (slot, &p) in self.particle_at.iter().enumerate() {
+            self.slot_of[p as usize] = slot as u32;
+        }
+    }
+
     /// Whether any particle moved more than skin/2 since the last build (minimum image).
     pub fn needs_rebuild(&self, state: &ParticleState) -> bool {
         if self.reference[0].len() != state.len() {
@@ -282,6 +324,7 @@ impl VerletList {
             sorted.clear();
             sorted.extend(self.bin_particles.iter().map(|&i| c[i as usize]));
         }
+        self.order_cells(&bin_of, &grid, state.cells());
         self.binned_cell.clear();
         self.binned_cell.extend(
             self.bin_particles
@@ -301,6 +344,7 @@ impl VerletList {
             cutoff_sq: rc * rc,
         };
         let bin_start = &self.bin_start;
+        let (particle_at, slot_of) = (&self.particle_at, &self.slot_of);
         let wide = Candidates::wide_available();
         self.chunk_lists
             .par_iter_mut()
@@ -310,7 +354,8 @@ impl VerletList {
                 list.clear();
                 counts.clear();
                 let mut scratch: Vec<u32> = Vec::new();
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                for slot in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    let i = particle_at[slot] as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     let mut found = 0;
                     for k in grid.stencil(&b, home) {
@@ -327,11 +372,14 @@ impl VerletList {
                     }
                     let partners = &mut scratch[..found];
                     partners.sort_unstable();
-                    let mut kept = 0;
+                    // Distinct partners, as slots (in the order of their particle index).
+                    let (mut kept, mut previous) = (0, u32::MAX);
                     for k in 0..partners.len() {
-                        if k == 0 || partners[k] != partners[k - 1] {
-                            partners[kept] = partners[k];
+                        let j = partners[k];
+                        if j != previous {
+                            partners[kept] = slot_of[j as usize];
                             kept += 1;
+                            previous = j;
                         }
                     }
                     counts.push(kept as u32);

@@ -340,30 +340,35 @@ fn intracellular<T: Real, const PERIODIC: bool>(
     (force, sum_lanes(&energy))
 }
 
-/// One chunk of whole cells starting at particle `start`: writes their forces and returns the
-/// [intercellular, intracellular] energy (pairs counted once).
+/// What one chunk writes, in slot order.
+pub(super) struct Outputs<'a> {
+    pub(super) force: [&'a mut [f64]; 3],
+    /// Half of each particle's intercellular energy.
+    pub(super) inter: &'a mut [f64],
+    /// Each cell's intracellular energy on its first slot, 0 on the others.
+    pub(super) intra: &'a mut [f64],
+}
+
+/// One chunk of whole cells starting at slot `start`: their forces and energy shares.
 #[inline(always)]
 pub(super) fn chunk_kernel<T: Real, const PERIODIC: bool, const WIDE: bool>(
     inp: &Inputs<T>,
     start: usize,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    fz: &mut [f64],
-) -> [f64; 2] {
-    let (mut e_inter, mut e_intra) = (0.0, 0.0);
+    out: Outputs,
+) {
     let first_cell = start / PARTICLES_PER_CELL;
+    let [fx, fy, fz] = out.force;
     let mut buf = PairBuffer::new();
     for local_cell in 0..fx.len() / PARTICLES_PER_CELL {
         let ([ix, iy, iz], e_cell) = intracellular::<T, PERIODIC>(inp, first_cell + local_cell);
-        e_intra += e_cell;
         for (k, ((ix, iy), iz)) in ix.into_iter().zip(iy).zip(iz).enumerate() {
             let local = local_cell * PARTICLES_PER_CELL + k;
             let (f, e) = intercellular::<T, PERIODIC, WIDE>(inp, start + local, &mut buf);
             fx[local] = ix.wide() + f[0];
             fy[local] = iy.wide() + f[1];
             fz[local] = iz.wide() + f[2];
-            e_inter += 0.5 * e;
+            out.inter[local] = 0.5 * e;
+            out.intra[local] = if k == 0 { e_cell } else { 0.0 };
         }
     }
-    [e_inter, e_intra]
 }

@@ -30,7 +30,7 @@ mod real;
 use crate::neighbor::{CHUNK, VerletList};
 use crate::potential::Potentials;
 use crate::system::ParticleState;
-use kernel::{Constants, Inputs, chunk_kernel};
+use kernel::{Constants, Inputs, Outputs, chunk_kernel};
 use rayon::prelude::*;
 use real::Real;
 use serde::{Deserialize, Serialize};
@@ -52,9 +52,13 @@ pub struct ForceField {
     pub fx: Vec<f64>,
     pub fy: Vec<f64>,
     pub fz: Vec<f64>,
-    /// Positions rounded to f32 for the single-precision kernels.
-    single: [Vec<f32>; 3],
-    chunk_energy: Vec<[f64; 2]>,
+    /// Positions in the list's memory slots, in double and rounded to single precision.
+    slot_double: [Vec<f64>; 3],
+    slot_single: [Vec<f32>; 3],
+    /// Forces and energy shares in slot order: half of each particle's intercellular energy,
+    /// and each cell's intracellular energy on its first slot.
+    slot_force: [Vec<f64>; 3],
+    slot_energy: [Vec<f64>; 2],
 }
 
 /// Potential energy split (each pair counted once).
@@ -95,14 +99,8 @@ macro_rules! compiled_for {
     ($name:ident, $features:literal, $wide:literal) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
-        fn $name<T: Real, const PERIODIC: bool>(
-            inp: &Inputs<T>,
-            start: usize,
-            fx: &mut [f64],
-            fy: &mut [f64],
-            fz: &mut [f64],
-        ) -> [f64; 2] {
-            chunk_kernel::<T, PERIODIC, $wide>(inp, start, fx, fy, fz)
+        fn $name<T: Real, const PERIODIC: bool>(inp: &Inputs<T>, start: usize, out: Outputs) {
+            chunk_kernel::<T, PERIODIC, $wide>(inp, start, out)
         }
     };
 }
@@ -110,21 +108,14 @@ macro_rules! compiled_for {
 compiled_for!(chunk_avx2, "avx2", false);
 compiled_for!(chunk_avx512, "avx512f,avx512vl", true);
 
-fn chunk<T: Real, const PERIODIC: bool>(
-    isa: Isa,
-    inp: &Inputs<T>,
-    start: usize,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    fz: &mut [f64],
-) -> [f64; 2] {
+fn chunk<T: Real, const PERIODIC: bool>(isa: Isa, inp: &Inputs<T>, start: usize, out: Outputs) {
     match isa {
-        Isa::Portable => chunk_kernel::<T, PERIODIC, false>(inp, start, fx, fy, fz),
+        Isa::Portable => chunk_kernel::<T, PERIODIC, false>(inp, start, out),
         // SAFETY: `Isa::best` chose these only where the CPU has the features.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { chunk_avx2::<T, PERIODIC>(inp, start, fx, fy, fz) },
+        Isa::Avx2 => unsafe { chunk_avx2::<T, PERIODIC>(inp, start, out) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, fx, fy, fz) },
+        Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, out) },
     }
 }
 
@@ -147,11 +138,10 @@ impl ForceField {
         pot: &Potentials,
         precision: Precision,
     ) -> Energies {
-        self.evaluate(state, list, pot, precision, Isa::best(), true)
+        self.evaluate(state, list, pot, precision, Isa::best())
     }
 
-    /// The portable kernel alone, one chunk after another (for the test that every kernel gives
-    /// the same bits).
+    /// The portable kernel alone (for the test that every kernel gives the same bits).
     pub fn compute_portable(
         &mut self,
         state: &ParticleState,
@@ -159,7 +149,7 @@ impl ForceField {
         pot: &Potentials,
         precision: Precision,
     ) -> Energies {
-        self.evaluate(state, list, pot, precision, Isa::Portable, false)
+        self.evaluate(state, list, pot, precision, Isa::Portable)
     }
 
     fn evaluate(
@@ -169,32 +159,37 @@ impl ForceField {
         pot: &Potentials,
         precision: Precision,
         isa: Isa,
-        parallel: bool,
     ) -> Energies {
         let n = state.len();
-        self.fx.resize(n, 0.0);
-        self.fy.resize(n, 0.0);
-        self.fz.resize(n, 0.0);
-        self.chunk_energy.resize(n.div_ceil(CHUNK), [0.0; 2]);
+        for v in self.slot_force.iter_mut().chain(&mut self.slot_energy) {
+            v.resize(n, 0.0);
+        }
         let periodic = state.bounds.periodic.iter().any(|&p| p);
+        let positions = [&state.x, &state.y, &state.z];
         match precision {
             Precision::Double => {
+                for (slot, wide) in self.slot_double.iter_mut().zip(positions) {
+                    slot.clear();
+                    slot.extend(list.particle_at.iter().map(|&p| wide[p as usize]));
+                }
+                let [x, y, z] = std::mem::take(&mut self.slot_double);
                 let inputs = Inputs {
-                    x: &state.x,
-                    y: &state.y,
-                    z: &state.z,
+                    x: &x,
+                    y: &y,
+                    z: &z,
                     offsets: &list.offsets,
                     neighbors: &list.neighbors,
                     constants: Constants::<f64>::new(pot, &state.bounds),
                 };
-                self.run_chunks(&inputs, isa, periodic, parallel);
+                self.run_chunks(&inputs, isa, periodic);
+                self.slot_double = [x, y, z];
             }
             Precision::Single => {
-                for (single, wide) in self.single.iter_mut().zip([&state.x, &state.y, &state.z]) {
-                    single.clear();
-                    single.extend(wide.iter().map(|&v| v as f32));
+                for (slot, wide) in self.slot_single.iter_mut().zip(positions) {
+                    slot.clear();
+                    slot.extend(list.particle_at.iter().map(|&p| wide[p as usize] as f32));
                 }
-                let [x, y, z] = std::mem::take(&mut self.single);
+                let [x, y, z] = std::mem::take(&mut self.slot_single);
                 let inputs = Inputs {
                     x: &x,
                     y: &y,
@@ -203,51 +198,49 @@ impl ForceField {
                     neighbors: &list.neighbors,
                     constants: Constants::<f32>::new(pot, &state.bounds),
                 };
-                self.run_chunks(&inputs, isa, periodic, parallel);
-                self.single = [x, y, z];
+                self.run_chunks(&inputs, isa, periodic);
+                self.slot_single = [x, y, z];
             }
         }
+        // Back to particle order; energies summed in particle order, so that no bit depends
+        // on the slots either.
+        for (out, slot) in [&mut self.fx, &mut self.fy, &mut self.fz]
+            .into_iter()
+            .zip(&self.slot_force)
+        {
+            out.clear();
+            out.extend(list.slot_of.iter().map(|&s| slot[s as usize]));
+        }
         let mut total = Energies::default();
-        for e in &self.chunk_energy {
-            total.intercellular += e[0];
-            total.intracellular += e[1];
+        for &s in &list.slot_of {
+            total.intercellular += self.slot_energy[0][s as usize];
+            total.intracellular += self.slot_energy[1][s as usize];
         }
         total
     }
 
-    fn run_chunks<T: Real + Sync>(
-        &mut self,
-        inputs: &Inputs<T>,
-        isa: Isa,
-        periodic: bool,
-        parallel: bool,
-    ) {
-        let kernel = |c: usize, fx: &mut [f64], fy: &mut [f64], fz: &mut [f64]| {
+    fn run_chunks<T: Real + Sync>(&mut self, inputs: &Inputs<T>, isa: Isa, periodic: bool) {
+        let kernel = |c: usize, out: Outputs| {
             if periodic {
-                chunk::<T, true>(isa, inputs, c * CHUNK, fx, fy, fz)
+                chunk::<T, true>(isa, inputs, c * CHUNK, out)
             } else {
-                chunk::<T, false>(isa, inputs, c * CHUNK, fx, fy, fz)
+                chunk::<T, false>(isa, inputs, c * CHUNK, out)
             }
         };
-        if parallel {
-            self.fx
-                .par_chunks_mut(CHUNK)
-                .zip(self.fy.par_chunks_mut(CHUNK))
-                .zip(self.fz.par_chunks_mut(CHUNK))
-                .zip(self.chunk_energy.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, (((fx, fy), fz), energy))| *energy = kernel(c, fx, fy, fz));
-        } else {
-            for (c, (((fx, fy), fz), energy)) in self
-                .fx
-                .chunks_mut(CHUNK)
-                .zip(self.fy.chunks_mut(CHUNK))
-                .zip(self.fz.chunks_mut(CHUNK))
-                .zip(self.chunk_energy.iter_mut())
-                .enumerate()
-            {
-                *energy = kernel(c, fx, fy, fz);
-            }
-        }
+        let [fx, fy, fz] = &mut self.slot_force;
+        let [inter, intra] = &mut self.slot_energy;
+        let outputs = fx
+            .par_chunks_mut(CHUNK)
+            .zip(fy.par_chunks_mut(CHUNK))
+            .zip(fz.par_chunks_mut(CHUNK))
+            .zip(inter.par_chunks_mut(CHUNK))
+            .zip(intra.par_chunks_mut(CHUNK))
+            .map(|((((fx, fy), fz), inter), intra)| Outputs {
+                force: [fx, fy, fz],
+                inter,
+                intra,
+            })
+            .enumerate();
+        outputs.for_each(|(c, out)| kernel(c, out));
     }
 }
