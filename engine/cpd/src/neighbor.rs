@@ -354,8 +354,8 @@ impl VerletList {
                 list.clear();
                 counts.clear();
                 let mut scratch: Vec<u32> = Vec::new();
-                for slot in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    let i = particle_at[slot] as usize;
+                for &i in &particle_at[c * CHUNK..((c + 1) * CHUNK).min(n)] {
+                    let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     let mut found = 0;
                     for k in grid.stencil(&b, home) {
