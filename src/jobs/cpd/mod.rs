@@ -99,8 +99,8 @@ pub fn presets() -> Vec<Preset> {
         ),
         Preset::new(
             "cpd-tube-20000",
-            "The 20,000-cell tube of the stability check: 2 rings of 10 spheres of 1,000 cells; 2 T of fusion after 5 T of equilibration (long runs: raise time).",
-            json!({"kind": "cpd.tube", "geometry": "spheres", "cells": 1000, "ring": 10, "layers": 2, "seed": 1, "equilibration_time": 5.0, "time": 2.0, "frame_interval": 0.5}),
+            "The 20,000-cell tube of the large-system check (200,000 CPs): 2 rings of 10 spheres of 1,000 cells; 1 T of fusion after 5 T of equilibration (long runs: raise time).",
+            json!({"kind": "cpd.tube", "geometry": "spheres", "cells": 1000, "ring": 10, "layers": 2, "seed": 1, "equilibration_time": 5.0, "time": 1.0, "frame_interval": 0.25}),
         ),
         Preset::new(
             "cpd-tube-spheres-small",
