@@ -354,17 +354,31 @@ impl VerletList {
                 list.clear();
                 counts.clear();
                 let mut scratch: Vec<u32> = Vec::new();
+                // The stencil's candidate ranges, reused while consecutive particles share a
+                // home bin (slots follow the bins' Morton order, so they mostly do).
+                let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(27);
+                let mut last_home = None;
                 for &i in &particle_at[c * CHUNK..((c + 1) * CHUNK).min(n)] {
                     let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
+                    if last_home != Some(home) {
+                        ranges.clear();
+                        ranges.extend(
+                            grid.stencil(&b, home)
+                                .map(|k| bin_start[k] as usize..bin_start[k + 1] as usize),
+                        );
+                        let candidates_in_stencil = ranges.iter().map(|r| r.len()).sum::<usize>();
+                        if scratch.len() < candidates_in_stencil + Candidates::GROUP {
+                            scratch.resize(candidates_in_stencil + Candidates::GROUP, 0);
+                        }
+                        last_home = Some(home);
+                    }
                     let mut found = 0;
-                    for k in grid.stencil(&b, home) {
-                        let range = bin_start[k] as usize..bin_start[k + 1] as usize;
-                        scratch.resize(found + range.len() + Candidates::GROUP, 0);
+                    for range in &ranges {
                         found = candidates.select(
                             state.position(i),
                             (i / PARTICLES_PER_CELL) as u32,
-                            range,
+                            range.clone(),
                             &mut scratch,
                             found,
                             wide,
