@@ -21,6 +21,9 @@ Subcommands:
                                   --reference FILE writes the committed test reference
   throughput --csv A --csv B ...  fix brownian for --steps steps on 1/2 MPI ranks and 1/2 OpenMP
                                   threads with skins 0.8 and 0.4; prints particle-steps/s
+  fusion --scene PAIR.csv ...     the same fusion pair in LAMMPS and in this engine for a few seeds
+                                  each; theta(t) of both through the engine's two-cap fit, and the
+                                  tau, t0 fits (cargo example `fusion_check` of the cpd crate)
 """
 
 import argparse
@@ -448,11 +451,181 @@ def cmd_compare(args):
               f"{f / 1e6:.2f} M | {f / best[cores]:.2f}x |")
 
 
+# ----------------------------------------------------------------------------- fusion
+def read_scene(path):
+    """pair.csv of `fusion_check prepare` (x,y,z,cell,aggregate), rows in atom-id order."""
+    pos, cells = [], []
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+        ix = [header.index(c) for c in ("x", "y", "z", "cell")]
+        for line in f:
+            if line.strip():
+                v = line.strip().split(",")
+                pos.append(tuple(float(v[ix[a]]) for a in range(3)))
+                cells.append(int(v[ix[3]]))
+    return pos, cells
+
+
+def run_pool(jobs, parallel, pause_file=None):
+    """Runs (name, cmd, cwd, env, stdout_path) jobs, `parallel` at a time. While `pause_file`
+    exists every running child is stopped (SIGSTOP) and resumed (SIGCONT) once it is gone, so a
+    long comparison can yield the CPUs to someone timing a benchmark without changing results."""
+    import signal
+    pending, running, paused = list(jobs), [], False
+    while pending or running:
+        if pause_file:
+            want = os.path.exists(pause_file)
+            if want != paused:
+                for _name, p, _f, _t in running:
+                    os.killpg(p.pid, signal.SIGSTOP if want else signal.SIGCONT)
+                paused = want
+                print(f"  [{time.strftime('%H:%M:%S')}] {'paused: ' + pause_file + ' exists' if want else 'resumed'}", flush=True)
+        while pending and len(running) < parallel and not paused:
+            name, cmd, cwd, env, out = pending.pop(0)
+            f = open(out, "w")
+            p = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+            print(f"  [{time.strftime('%H:%M:%S')}] start {name}: {' '.join(cmd)}", flush=True)
+            running.append((name, p, f, time.perf_counter()))
+        for item in list(running):
+            name, p, f, t0 = item
+            if p.poll() is not None:
+                f.close()
+                running.remove(item)
+                print(f"  [{time.strftime('%H:%M:%S')}] done {name} (rc {p.returncode}, {time.perf_counter() - t0:.0f} s)", flush=True)
+                if p.returncode != 0:
+                    for _n, q, g, _t in running:
+                        os.killpg(q.pid, signal.SIGCONT)
+                        os.killpg(q.pid, signal.SIGTERM)
+                        g.close()
+                    tail = "\n".join(open(f.name).read().splitlines()[-20:])
+                    raise RuntimeError(f"{name} failed (rc {p.returncode}); {f.name}:\n{tail}")
+        time.sleep(1.0)
+
+
+def cmd_fusion(args):
+    """The same fusion pair in LAMMPS (fix brownian) and this engine; theta(t) through one analysis."""
+    root = os.path.abspath(os.path.join(HERE, "..", ".."))
+    scene = os.path.abspath(args.scene)
+    out = os.path.abspath(args.out or os.path.dirname(scene))
+    os.makedirs(out, exist_ok=True)
+    every = int(round(args.every / DT))
+    steps = int(round(args.time / DT))
+    if steps % every:
+        sys.exit(f"--time {args.time} is not a multiple of --every {args.every}")
+    example = os.path.join(root, "target", "release", "examples", "fusion_check")
+    if not args.no_build:
+        cmd = ["cargo", "build", "--release", "-p", "cpd", "--example", "fusion_check"]
+        print(f"$ {' '.join(cmd)}", flush=True)
+        subprocess.run(cmd, cwd=root, check=True)
+    pos, cells = read_scene(scene)
+    n = len(pos)
+    print(f"scene {scene}: {n} particles, {len(set(cells))} cells; {steps} steps (t = {args.time} T), "
+          f"a frame every {every} steps ({args.every} T); seeds {args.seeds}; {args.parallel} run(s) at a time", flush=True)
+    jobs = []
+    for seed in args.seeds:
+        wd = os.path.join(args.workdir, f"fusion_seed{seed}")
+        dump = os.path.join(wd, "traj.dump")
+        csv = os.path.join(out, f"lammps_seed{seed}.csv")
+        os.makedirs(wd, exist_ok=True)
+        if not (args.reuse and os.path.exists(os.path.join(wd, "done"))):
+            write_table(os.path.join(wd, "intra.table"))
+            write_data(os.path.join(wd, "scene.data"), pos, cells)
+            deck = deck_header(args.skin, args.comm_cutoff) + f"""thermo_style custom step pe evdwl ebond
+thermo_modify norm no format float %.15g
+thermo {every}
+dump d all custom {every} traj.dump id mol x y z
+dump_modify d sort id format float %.17g
+fix bd all brownian 1.0 {seed} gamma_t 1.0 rng gaussian
+run {steps}
+shell touch done
+"""
+            with open(os.path.join(wd, "fusion.in"), "w") as f:
+                f.write(deck)
+            for stale in ("done", "traj.dump"):
+                if os.path.exists(os.path.join(wd, stale)):
+                    os.remove(os.path.join(wd, stale))
+            cmd = [lmp_path(), "-in", "fusion.in", "-log", "log.lammps", "-screen", "none", "-nocite"]
+            jobs.append((f"LAMMPS seed {seed}", cmd, wd, lmp_env(1), os.path.join(wd, "stdout.txt")))
+        ours = os.path.join(out, f"cpdmd_seed{seed}.csv")
+        if not (args.reuse and os.path.exists(ours + ".done")):
+            env = dict(os.environ, RAYON_NUM_THREADS=str(args.engine_threads))
+            cmd = [example, "engine", "--scene", scene, "--seed", str(seed), "--time", repr(args.time),
+                   "--every", repr(args.every), "--out", ours]
+            jobs.append((f"cpdmd seed {seed}", ["sh", "-c", '"$@" && touch "$0.done"', ours] + cmd, root, env,
+                         os.path.join(out, f"cpdmd_seed{seed}.log")))
+    print(f"{len(jobs)} run(s) to do (load1 {os.getloadavg()[0]:.2f})", flush=True)
+    started = time.perf_counter()
+    run_pool(jobs, args.parallel, args.pause_while)
+    print(f"all runs finished in {time.perf_counter() - started:.0f} s", flush=True)
+    version = "unknown"
+    for seed in args.seeds:
+        wd = os.path.join(args.workdir, f"fusion_seed{seed}")
+        logtext = open(os.path.join(wd, "log.lammps")).read()
+        version = lammps_version(logtext)
+        m = re.search(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", logtext)
+        b = re.search(r"Neighbor list builds = (\d+)", logtext)
+        if m:
+            print(f"LAMMPS seed {seed}: {m.group(3)} steps, {m.group(4)} atoms, loop {float(m.group(1)):.0f} s "
+                  f"({int(m.group(4)) * int(m.group(3)) / float(m.group(1)) / 1e6:.2f} M particle-steps/s), "
+                  f"{b.group(1) if b else '?'} neighbour builds")
+        csv = os.path.join(out, f"lammps_seed{seed}.csv")
+        subprocess.run([example, "analyse", "--scene", scene, "--dump", os.path.join(wd, "traj.dump"),
+                        "--out", csv], check=True)
+        # LAMMPS's own E_vdwl, E_bond at each frame against this engine's energies of the dumped frame.
+        thermo = {}
+        in_run = False
+        for l in logtext.splitlines():
+            v = l.split()
+            if v[:4] == ["Step", "PotEng", "E_vdwl", "E_bond"]:
+                in_run = True
+            elif l.startswith("Loop time"):
+                in_run = False
+            elif in_run and len(v) == 4:
+                thermo[int(v[0])] = (float(v[2]), float(v[3]))
+        worst = [0.0, 0.0]
+        with open(csv) as f:
+            next(f)
+            for line in f:
+                v = [float(x) for x in line.split(",")]
+                lm = thermo.get(int(round(v[0] / DT)))
+                if lm:
+                    for k in (0, 1):
+                        worst[k] = max(worst[k], abs(v[6 + k] - lm[k]) / max(abs(lm[k]), 1e-9))
+        print(f"  energies of the dumped frames (this engine) against LAMMPS's thermo at the same steps "
+              f"({len(thermo)} lines): max relative difference E_inter {worst[0]:.1e}, E_intra {worst[1]:.1e}")
+    for seed in args.seeds:
+        log = os.path.join(out, f"cpdmd_seed{seed}.log")
+        line = [l for l in open(log).read().splitlines() if l.startswith("engine seed")]
+        print(line[-1] if line else f"cpdmd seed {seed}: no summary line in {log}")
+    cmd = [example, "summary", "--scene", scene, "--label", "LAMMPS"] + \
+          [os.path.join(out, f"lammps_seed{s}.csv") for s in args.seeds] + ["--label", "cpdmd"] + \
+          [os.path.join(out, f"cpdmd_seed{s}.csv") for s in args.seeds]
+    text = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    print(f"\nLAMMPS {version} (fix brownian, rng gaussian, skin {args.skin}, 1 rank) and cpdmd "
+          f"(Euler-Maruyama, counter-based noise, default settings) from the same scene:")
+    print(text, end="")
+    with open(os.path.join(out, "fusion_summary.md"), "w") as f:
+        f.write(text)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workdir", default=os.path.join(HERE, "work"))
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("pair-check")
+    p = sub.add_parser("fusion", help="the same fusion pair in LAMMPS and in this engine, several seeds each")
+    p.add_argument("--scene", required=True, help="pair.csv of `fusion_check prepare` (x,y,z,cell,aggregate)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--time", type=float, required=True, help="fusion time (CPD units T)")
+    p.add_argument("--every", type=float, required=True, help="time between analysed frames (T)")
+    p.add_argument("--out", help="folder of the per-seed CSVs and the summary (default: the scene's)")
+    p.add_argument("--skin", type=float, default=0.8, help="LAMMPS neighbour skin (speed only: check yes)")
+    p.add_argument("--comm-cutoff", type=float, default=4.5)
+    p.add_argument("--parallel", type=int, default=2, help="runs at a time (each LAMMPS run is 1 rank)")
+    p.add_argument("--engine-threads", type=int, default=1, help="RAYON_NUM_THREADS of each engine run")
+    p.add_argument("--pause-while", help="stop (SIGSTOP) the runs while this file exists, resume after")
+    p.add_argument("--reuse", action="store_true", help="skip runs that finished before (LAMMPS `done`, engine .done)")
+    p.add_argument("--no-build", action="store_true", help="do not run cargo build for the example")
     for name in ("forces", "throughput", "compare"):
         p = sub.add_parser(name)
         if name == "compare":
@@ -485,7 +658,7 @@ def main():
     OMP_WAIT_POLICY = getattr(args, "omp_wait_policy", OMP_WAIT_POLICY)
     os.makedirs(args.workdir, exist_ok=True)
     {"pair-check": cmd_pair_check, "forces": cmd_forces, "throughput": cmd_throughput,
-     "compare": cmd_compare}[args.cmd](args)
+     "compare": cmd_compare, "fusion": cmd_fusion}[args.cmd](args)
 
 
 if __name__ == "__main__":
