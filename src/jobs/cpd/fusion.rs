@@ -4,11 +4,9 @@
 //! fusion engine's conserving law (section 2.4.2).
 
 use super::cache::{AggregateKey, equilibrated};
-use super::run::{advance_to, slab_projection, to_json};
+use super::run::{slab_projection, to_json};
 use super::spec::{ParametersSpec, check_cells, steps_for};
-use super::trajectory::{
-    PARTIAL_TRAJECTORY, encode_trajectory, load_partial, save_partial, trajectory_frame,
-};
+use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel, linspace};
 use crate::jobs::fusion::spec::{GeometrySpec, check, check_positive, parse};
@@ -335,21 +333,19 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     };
     check_cancel(ctx)?;
-    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
-    let mut trajectory: Vec<traj::Frame> = if frames.is_empty() {
-        Vec::new()
-    } else {
-        load_partial(&partial_path)
+    let schedule = FrameSchedule {
+        frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
+        total: (s.time / params.time_step).round() as u64,
+        trajectory_every: s.trajectory_every,
     };
-    let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
-    let total = (s.time / params.time_step).round() as u64;
-    if frames.is_empty() {
+    let fresh = frames.is_empty();
+    let start_step = sim.step;
+    // The first frame fixes the initial volume (and the cylinders' radii), which the
+    // checkpoints record.
+    if fresh {
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         initial_volume = frame.volume;
         frames.push(frame);
-        if s.trajectory_every > 0 {
-            trajectory.push(trajectory_frame(&sim));
-        }
         output::svg(
             ctx,
             "snapshot_start.svg",
@@ -364,40 +360,31 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     if s.geometry == GeometrySpec::Cylinders && initial_radii[0] == 0.0 {
         initial_radii = [frames[0].radius1, frames[0].radius2];
     }
-    let mut last_checkpoint = Instant::now();
-    let start_step = sim.step;
+    let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
+        to_json(&Checkpoint {
+            spec: spec.clone(),
+            state: sim.state.clone(),
+            step: sim.step,
+            initial_radii,
+            initial_volume,
+            frames: frames.to_vec(),
+        })
+    };
     let mut last_shape = None;
-    while sim.step < total {
-        let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
-        let frames_ref = &frames;
-        let (trajectory_ref, partial) = (&trajectory, &partial_path);
-        let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            save_partial(partial, &sim.state, trajectory_ref)?;
-            let c = Checkpoint {
-                spec: spec.clone(),
-                state: sim.state.clone(),
-                step: sim.step,
-                initial_radii,
-                initial_volume,
-                frames: frames_ref.clone(),
-            };
-            Ok(ctx.save_checkpoint(&to_json(&c)?)?)
-        };
-        advance_to(
-            &mut sim,
-            until,
-            ctx,
-            (0.1, 0.85, total),
-            &mut last_checkpoint,
-            &mut save,
-        )?;
-        let (frame, shape) = analyse(&mut sim, s.geometry)?;
-        frames.push(frame);
-        if s.trajectory_every > 0 && (frames.len() - 1) % s.trajectory_every == 0 {
-            trajectory.push(trajectory_frame(&sim));
-        }
+    let mut shapes = |sim: &mut Simulation| -> Result<Frame, JobError> {
+        let (frame, shape) = analyse(sim, s.geometry)?;
         last_shape = Some(shape);
-    }
+        Ok(frame)
+    };
+    let trajectory = run_frames(
+        &mut sim,
+        ctx,
+        &schedule,
+        !fresh,
+        &mut frames,
+        &mut checkpoint,
+        &mut shapes,
+    )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
@@ -587,14 +574,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ),
         )?;
     }
-    if !trajectory.is_empty() {
-        ctx.write_artifact(
-            "trajectory.mcap",
-            "application/x-mcap",
-            &encode_trajectory(&sim.state, &trajectory)?,
-        )?;
-        let _ = std::fs::remove_file(&partial_path);
-    }
+    write_trajectory(ctx, &sim.state, &trajectory)?;
     output::csv(
         ctx,
         "frames.csv",

@@ -1,12 +1,15 @@
 //! The MCAP trajectory of a CPD job: decimated frames of every particle with cell and aggregate
 //! labels, kept beside the checkpoint while the job runs so that a resumed job continues it.
 
+use super::run::advance_to;
+use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use cpd::integrator::Simulation;
 use cpd::system::ParticleState;
+use std::time::Instant;
 
 /// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
-pub const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
+const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
 
 fn topology(state: &ParticleState) -> traj::Topology {
     let n = state.len();
@@ -27,7 +30,7 @@ fn topology(state: &ParticleState) -> traj::Topology {
     }
 }
 
-pub fn trajectory_frame(sim: &Simulation) -> traj::Frame {
+fn trajectory_frame(sim: &Simulation) -> traj::Frame {
     let st = &sim.state;
     let positions = (0..st.len())
         .flat_map(|i| [st.x[i] as f32, st.y[i] as f32, st.z[i] as f32])
@@ -39,16 +42,13 @@ pub fn trajectory_frame(sim: &Simulation) -> traj::Frame {
     }
 }
 
-pub fn encode_trajectory(
-    state: &ParticleState,
-    frames: &[traj::Frame],
-) -> Result<Vec<u8>, JobError> {
+fn encode_trajectory(state: &ParticleState, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
     traj::write_trajectory(&topology(state), frames, &std::collections::BTreeMap::new())
         .map_err(|e| JobError::Failed(e.to_string()))
 }
 
 /// Writes the frames so far beside the checkpoint (a resumed job continues from them).
-pub fn save_partial(
+fn save_partial(
     path: &std::path::Path,
     state: &ParticleState,
     frames: &[traj::Frame],
@@ -61,10 +61,90 @@ pub fn save_partial(
 }
 
 /// The frames saved by `save_partial`, or none.
-pub fn load_partial(path: &std::path::Path) -> Vec<traj::Frame> {
+fn load_partial(path: &std::path::Path) -> Vec<traj::Frame> {
     std::fs::read(path)
         .ok()
         .and_then(|b| traj::read_trajectory(&b).ok())
         .map(|t| t.1)
         .unwrap_or_default()
+}
+
+/// How a CPD job samples its run: a frame analysed every `frame_steps` up to step `total`,
+/// every `trajectory_every`-th of them kept in the trajectory (0: none).
+pub struct FrameSchedule {
+    pub frame_steps: u64,
+    pub total: u64,
+    pub trajectory_every: usize,
+}
+
+/// The checkpoint of a frame loop: its bytes from the simulation and the frames so far.
+pub type CheckpointBytes<'a, F> = dyn FnMut(&Simulation, &[F]) -> Result<Vec<u8>, JobError> + 'a;
+
+/// The frame loop of `cpd.fusion` and `cpd.tube`, after the caller has analysed the first frame
+/// (a fresh run: the trajectory starts with the current state) or restored `frames` from a
+/// checkpoint (`resumed`: the trajectory continues from the copy saved beside it). Runs to step
+/// `total`; checkpoints (`checkpoint` gives their bytes) as `advance_to` schedules them, each with
+/// the trajectory so far. Returns the trajectory; `trajectory.mcap` is written by
+/// [`write_trajectory`].
+pub fn run_frames<F: Clone>(
+    sim: &mut Simulation,
+    ctx: &JobContext,
+    schedule: &FrameSchedule,
+    resumed: bool,
+    frames: &mut Vec<F>,
+    checkpoint: &mut CheckpointBytes<F>,
+    analyse: &mut dyn FnMut(&mut Simulation) -> Result<F, JobError>,
+) -> Result<Vec<traj::Frame>, JobError> {
+    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
+    let keep = |frames: &[F]| {
+        schedule.trajectory_every > 0
+            && (frames.len() - 1).is_multiple_of(schedule.trajectory_every)
+    };
+    let mut trajectory = if resumed {
+        load_partial(&partial_path)
+    } else if schedule.trajectory_every > 0 {
+        vec![trajectory_frame(sim)]
+    } else {
+        Vec::new()
+    };
+    let mut last_checkpoint = Instant::now();
+    while sim.step < schedule.total {
+        let until =
+            ((sim.step / schedule.frame_steps + 1) * schedule.frame_steps).min(schedule.total);
+        let (frames_so_far, trajectory_so_far) = (&*frames, &trajectory);
+        let mut save = |sim: &Simulation| -> Result<(), JobError> {
+            save_partial(&partial_path, &sim.state, trajectory_so_far)?;
+            Ok(ctx.save_checkpoint(&checkpoint(sim, frames_so_far)?)?)
+        };
+        advance_to(
+            sim,
+            until,
+            ctx,
+            (0.1, 0.85, schedule.total),
+            &mut last_checkpoint,
+            &mut save,
+        )?;
+        frames.push(analyse(sim)?);
+        if keep(frames) {
+            trajectory.push(trajectory_frame(sim));
+        }
+    }
+    Ok(trajectory)
+}
+
+/// Writes `trajectory.mcap` (when there are frames) and drops the partial copy.
+pub fn write_trajectory(
+    ctx: &mut JobContext,
+    state: &ParticleState,
+    trajectory: &[traj::Frame],
+) -> Result<(), JobError> {
+    if !trajectory.is_empty() {
+        ctx.write_artifact(
+            "trajectory.mcap",
+            "application/x-mcap",
+            &encode_trajectory(state, trajectory)?,
+        )?;
+        let _ = std::fs::remove_file(ctx.dir().join(PARTIAL_TRAJECTORY));
+    }
+    Ok(())
 }

@@ -4,11 +4,9 @@
 //! junctions); snapshots show the transaxial cross section and, for stacked spheres, the side.
 
 use super::cache::{AggregateKey, equilibrated};
-use super::run::{advance_to, slab_projection, to_json};
+use super::run::{slab_projection, to_json};
 use super::spec::{ParametersSpec, check_cells, steps_for};
-use super::trajectory::{
-    PARTIAL_TRAJECTORY, encode_trajectory, load_partial, save_partial, trajectory_frame,
-};
+use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
 use crate::jobs::fusion::spec::{GeometrySpec, check, check_count, check_positive, parse};
@@ -314,53 +312,36 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     };
     check_cancel(ctx)?;
-    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
-    let mut trajectory: Vec<traj::Frame> = if frames.is_empty() {
-        Vec::new()
-    } else {
-        load_partial(&partial_path)
+    let schedule = FrameSchedule {
+        frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
+        total: (s.time / params.time_step).round() as u64,
+        trajectory_every: s.trajectory_every,
     };
-    let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
-    let total = (s.time / params.time_step).round() as u64;
-    if frames.is_empty() {
+    let fresh = frames.is_empty();
+    if fresh {
         let frame = analyse(&mut sim, s.ring);
         snapshots(ctx, &sim, &frame.profile, "start")?;
         frames.push(frame);
-        if s.trajectory_every > 0 {
-            trajectory.push(trajectory_frame(&sim));
-        }
     }
-    let mut last_checkpoint = Instant::now();
     let start_step = sim.step;
-    while sim.step < total {
-        let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
-        let frames_ref = &frames;
-        let trajectory_ref = &trajectory;
-        let partial = &partial_path;
-        let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            save_partial(partial, &sim.state, trajectory_ref)?;
-            let c = Checkpoint {
-                spec: spec.clone(),
-                state: sim.state.clone(),
-                step: sim.step,
-                aggregate_radius,
-                frames: frames_ref.clone(),
-            };
-            Ok(ctx.save_checkpoint(&to_json(&c)?)?)
-        };
-        advance_to(
-            &mut sim,
-            until,
-            ctx,
-            (0.1, 0.85, total),
-            &mut last_checkpoint,
-            &mut save,
-        )?;
-        frames.push(analyse(&mut sim, s.ring));
-        if s.trajectory_every > 0 && (frames.len() - 1) % s.trajectory_every == 0 {
-            trajectory.push(trajectory_frame(&sim));
-        }
-    }
+    let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
+        to_json(&Checkpoint {
+            spec: spec.clone(),
+            state: sim.state.clone(),
+            step: sim.step,
+            aggregate_radius,
+            frames: frames.to_vec(),
+        })
+    };
+    let trajectory = run_frames(
+        &mut sim,
+        ctx,
+        &schedule,
+        !fresh,
+        &mut frames,
+        &mut checkpoint,
+        &mut |sim| Ok(analyse(sim, s.ring)),
+    )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
@@ -406,14 +387,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: Some((0.0, 1.05)),
         }),
     )?;
-    if !trajectory.is_empty() {
-        ctx.write_artifact(
-            "trajectory.mcap",
-            "application/x-mcap",
-            &encode_trajectory(&sim.state, &trajectory)?,
-        )?;
-        let _ = std::fs::remove_file(&partial_path);
-    }
+    write_trajectory(ctx, &sim.state, &trajectory)?;
     output::csv(
         ctx,
         "frames.csv",
