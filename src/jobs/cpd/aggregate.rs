@@ -5,7 +5,7 @@
 //! cylinder both have R0 ≈ 10.2).
 
 use super::run::{advance_to, slab_projection, to_json};
-use super::spec::{ParametersSpec, check_cells, steps_for};
+use super::spec::{ParametersSpec, check_cells, default_seed, steps_for};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
 use crate::jobs::fusion::spec::{GeometrySpec, check, parse};
@@ -21,10 +21,6 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::time::Instant;
-
-fn one() -> u64 {
-    1
-}
 
 fn default_equilibration() -> f64 {
     20.0
@@ -45,7 +41,7 @@ pub struct AggregateSpec {
     /// Cylinders: periodic length along z (σ), 4..400.
     #[serde(default)]
     pub length: Option<f64>,
-    #[serde(default = "one")]
+    #[serde(default = "default_seed")]
     pub seed: u64,
     /// Equilibration time (CPD units, default 20).
     #[serde(default = "default_equilibration")]

@@ -5,7 +5,9 @@
 
 use super::cache::{AggregateKey, equilibrated};
 use super::run::{slab_projection, to_json};
-use super::spec::{ParametersSpec, check_cells, steps_for};
+use super::spec::{
+    ParametersSpec, check_cells, default_gap, default_seed, default_trajectory_every, steps_for,
+};
 use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel, linspace};
@@ -29,18 +31,6 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::time::Instant;
 
-fn one() -> u64 {
-    1
-}
-
-fn default_gap() -> f64 {
-    1.0
-}
-
-fn default_trajectory_every() -> usize {
-    4
-}
-
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FusionSpec {
@@ -55,7 +45,7 @@ pub struct FusionSpec {
     /// Cylinders: periodic length along z (σ).
     #[serde(default)]
     pub length: Option<f64>,
-    #[serde(default = "one")]
+    #[serde(default = "default_seed")]
     pub seed: u64,
     /// Equilibration of each aggregate alone (CPD time units).
     pub equilibration_time: f64,

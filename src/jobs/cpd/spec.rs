@@ -141,3 +141,17 @@ pub fn check_cells(path: &str, cells: usize) -> Result<(), FieldError> {
     check_count(path, cells, 10, 50_000)
         .map_err(|_| FieldError::new(path, format!("must be in [10, 50000] (got {cells})")))
 }
+
+/// Serde defaults shared by the CPD specs: seed 1, a gap of one CP diameter between aggregates,
+/// every fourth analysed frame into the trajectory.
+pub fn default_seed() -> u64 {
+    1
+}
+
+pub fn default_gap() -> f64 {
+    1.0
+}
+
+pub fn default_trajectory_every() -> usize {
+    4
+}

@@ -5,7 +5,9 @@
 
 use super::cache::{AggregateKey, equilibrated};
 use super::run::{slab_projection, to_json};
-use super::spec::{ParametersSpec, check_cells, steps_for};
+use super::spec::{
+    ParametersSpec, check_cells, default_gap, default_seed, default_trajectory_every, steps_for,
+};
 use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
@@ -26,20 +28,8 @@ use std::time::Instant;
 /// Azimuthal sectors of the tube profile.
 const SECTORS: usize = 72;
 
-fn one() -> u64 {
-    1
-}
-
 fn one_layer() -> usize {
     1
-}
-
-fn default_gap() -> f64 {
-    1.0
-}
-
-fn default_trajectory_every() -> usize {
-    4
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
@@ -60,7 +50,7 @@ pub struct TubeSpec {
     /// Spheres: rings stacked along the axis (1..8; cylinders: 1).
     #[serde(default = "one_layer")]
     pub layers: usize,
-    #[serde(default = "one")]
+    #[serde(default = "default_seed")]
     pub seed: u64,
     /// Equilibration of the aggregate alone (CPD time units); every copy is this aggregate.
     pub equilibration_time: f64,
