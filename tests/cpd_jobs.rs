@@ -82,6 +82,23 @@ fn tube_job_writes_profile_and_snapshots() {
     let dir = temp_dir();
     let s = Server::start(dir.path());
     let tube = s.submit(TUBE);
+    // Progress counts the whole run: it never falls back between the frame blocks.
+    let mut seen: Vec<f64> = Vec::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while std::time::Instant::now() < deadline {
+        let job = s.job(&tube);
+        if let Some(p) = job["progress"].as_f64() {
+            seen.push(p);
+        }
+        if job["status"] != "queued" && job["status"] != "running" {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        seen.windows(2).all(|w| w[1] >= w[0]),
+        "progress fell back: {seen:?}"
+    );
     let job = s.wait_finished(&tube, Duration::from_secs(120));
     assert_eq!(job["status"], "succeeded", "{job}");
     let summary = &job["summary"];

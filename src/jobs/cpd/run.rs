@@ -19,8 +19,9 @@ impl From<RunError> for JobError {
     }
 }
 
-/// Advances `sim` to step `until`, reporting progress `from + span·(done/total)`, and calling
-/// `checkpoint` whenever `CHECKPOINT_EVERY` has passed.
+/// Advances `sim` to step `until`, reporting progress `from + span·(step/total)` (the job's
+/// whole run, also across the frame blocks and after a resume), and calling `checkpoint` whenever
+/// `CHECKPOINT_EVERY` has passed.
 pub fn advance_to(
     sim: &mut Simulation,
     until: u64,
@@ -29,12 +30,11 @@ pub fn advance_to(
     last_checkpoint: &mut Instant,
     checkpoint: &mut dyn FnMut(&Simulation) -> Result<(), JobError>,
 ) -> Result<(), JobError> {
-    let start = sim.step;
     let cancelled = || ctx.is_cancelled();
     while sim.step < until {
         let block = BLOCK.min(until - sim.step);
         sim.run(block, &cancelled, 100)?;
-        let done = (sim.step - start) as f64 / total.max(1) as f64;
+        let done = sim.step as f64 / total.max(1) as f64;
         ctx.progress(from + span * done.min(1.0));
         if last_checkpoint.elapsed() >= CHECKPOINT_EVERY {
             checkpoint(sim)?;
