@@ -59,6 +59,23 @@ pub struct ForceField {
     /// and each cell's intracellular energy on its first slot.
     slot_force: [Vec<f64>; 3],
     slot_energy: [Vec<f64>; 2],
+    chunk_energy: Vec<[f64; 2]>,
+}
+
+/// `out[k] = convert(values[index[k]])`, in parallel over fixed chunks.
+fn gather<A: Copy + Sync, B: Send>(
+    out: &mut Vec<B>,
+    values: &[A],
+    index: &[u32],
+    convert: impl Fn(A) -> B + Sync,
+) {
+    out.clear();
+    out.par_extend(
+        index
+            .par_iter()
+            .with_min_len(CHUNK)
+            .map(|&i| convert(values[i as usize])),
+    );
 }
 
 /// Potential energy split (each pair counted once).
@@ -169,8 +186,7 @@ impl ForceField {
         match precision {
             Precision::Double => {
                 for (slot, wide) in self.slot_double.iter_mut().zip(positions) {
-                    slot.clear();
-                    slot.extend(list.particle_at.iter().map(|&p| wide[p as usize]));
+                    gather(slot, wide, &list.particle_at, |v| v);
                 }
                 let [x, y, z] = std::mem::take(&mut self.slot_double);
                 let inputs = Inputs {
@@ -186,8 +202,7 @@ impl ForceField {
             }
             Precision::Single => {
                 for (slot, wide) in self.slot_single.iter_mut().zip(positions) {
-                    slot.clear();
-                    slot.extend(list.particle_at.iter().map(|&p| wide[p as usize] as f32));
+                    gather(slot, wide, &list.particle_at, |v| v as f32);
                 }
                 let [x, y, z] = std::mem::take(&mut self.slot_single);
                 let inputs = Inputs {
@@ -202,19 +217,26 @@ impl ForceField {
                 self.slot_single = [x, y, z];
             }
         }
-        // Back to particle order; energies summed in particle order, so that no bit depends
-        // on the slots either.
+        // Back to particle order; energies summed in particle order (fixed chunks, then the
+        // chunks in order), so that no bit depends on the slots or the thread count either.
         for (out, slot) in [&mut self.fx, &mut self.fy, &mut self.fz]
             .into_iter()
             .zip(&self.slot_force)
         {
-            out.clear();
-            out.extend(list.slot_of.iter().map(|&s| slot[s as usize]));
+            gather(out, slot, &list.slot_of, |v| v);
         }
+        let energy = &self.slot_energy;
+        self.chunk_energy.clear();
+        self.chunk_energy
+            .par_extend(list.slot_of.par_chunks(CHUNK).map(|slots| {
+                slots.iter().fold([0.0; 2], |e, &s| {
+                    [e[0] + energy[0][s as usize], e[1] + energy[1][s as usize]]
+                })
+            }));
         let mut total = Energies::default();
-        for &s in &list.slot_of {
-            total.intercellular += self.slot_energy[0][s as usize];
-            total.intracellular += self.slot_energy[1][s as usize];
+        for e in &self.chunk_energy {
+            total.intercellular += e[0];
+            total.intracellular += e[1];
         }
         total
     }
