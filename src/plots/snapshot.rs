@@ -10,6 +10,8 @@ pub struct Snapshot {
     pub particles: Vec<([f64; 2], u8)>,
     /// Fitted contours (closed polylines) in the same projection.
     pub contours: Vec<Vec<[f64; 2]>>,
+    /// Labels of the horizontal and vertical axes.
+    pub axes: [&'static str; 2],
 }
 
 pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
@@ -36,8 +38,8 @@ pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
             .map_err(plot_error)?;
         plot.configure_mesh()
             .disable_mesh()
-            .x_desc("x / σ")
-            .y_desc("y / σ")
+            .x_desc(snapshot.axes[0])
+            .y_desc(snapshot.axes[1])
             .draw()
             .map_err(plot_error)?;
         plot.draw_series(snapshot.particles.iter().map(|(p, a)| {

@@ -174,6 +174,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 1.5,
             ),
             contours: vec![circle],
+            axes: ["x / σ", "y / σ"],
         }),
     )?;
     output::svg(

@@ -232,6 +232,7 @@ fn snapshot(
             1.5,
         ),
         contours,
+        axes: ["along the axis / σ", "across / σ"],
     })
 }
 

@@ -250,6 +250,7 @@ fn snapshots(
                 1.5,
             ),
             contours: vec![circle(profile.inner_radius), circle(profile.outer_radius)],
+            axes: ["x / σ", "y / σ"],
         }),
     )?;
     if !st.bounds.periodic[2] && st.cell_aggregate.iter().any(|&a| a > 0) {
@@ -265,6 +266,7 @@ fn snapshots(
                     1.5,
                 ),
                 contours: vec![],
+                axes: ["x / σ", "z / σ"],
             }),
         )?;
     }
