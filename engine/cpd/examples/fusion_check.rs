@@ -35,7 +35,10 @@ use cpd::params::ModelParameters;
 use cpd::scene::{equilibrate, fusion_pair, spherical_aggregate};
 use cpd::shape::{ShapeGeometry, fit_two_caps, single_aggregate_radius};
 use cpd::system::{ParticleState, SimulationBox};
-use fusion::fit::{Aggregate, FitOptions, FusionFit, Observable, Series, fit_fusion};
+use fusion::fit::{
+    Aggregate, FitOptions, FusionFit, Observable, Series, contact_angle_series, fit_fusion,
+    fit_simulated_fusion,
+};
 use fusion::model::Accuracy;
 use fusion::{FusionModel, Relaxation};
 use std::collections::BTreeMap;
@@ -538,35 +541,15 @@ fn read_frames(path: &str) -> Result<Vec<Frame>, Failure> {
 /// radius ratio b, sin²θ of the larger aggregate (and of the smaller when b > 1.05), unweighted.
 fn fit_like_cpd_fusion(model: &FusionModel, b: f64, frames: &[Frame]) -> Option<FusionFit> {
     let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
-    let observable = Observable::Sin2Theta;
-    let mut series = vec![Series {
-        t: t.clone(),
-        y: frames
-            .iter()
-            .map(|f| observable.of_angle(f.theta1))
-            .collect(),
-        sigma: None,
-        observable,
-        aggregate: Aggregate::Larger,
-    }];
-    if b > 1.05 {
-        series.push(Series {
-            t,
-            y: frames
-                .iter()
-                .map(|f| observable.of_angle(f.theta2))
-                .collect(),
-            sigma: None,
-            observable,
-            aggregate: Aggregate::Smaller,
-        });
-    }
-    let touching = frames.iter().filter(|f| f.theta1 > 0.0).count();
-    if touching >= 4 {
-        fit_fusion(model, &series, FitOptions::default()).ok()
-    } else {
-        None
-    }
+    let theta1: Vec<f64> = frames.iter().map(|f| f.theta1).collect();
+    let theta2: Vec<f64> = frames.iter().map(|f| f.theta2).collect();
+    let series = contact_angle_series(
+        Observable::Sin2Theta,
+        &t,
+        &theta1,
+        (b > 1.05).then_some(&theta2[..]),
+    );
+    fit_simulated_fusion(model, &series)
 }
 
 fn mean_sd(v: &[f64]) -> (f64, f64) {

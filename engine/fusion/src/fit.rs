@@ -262,6 +262,41 @@ fn weights(series: &[&Series]) -> (Vec<f64>, bool) {
     (w, has_errors)
 }
 
+/// The series of a simulated fusion, unweighted: `observable` of θ1 (the larger aggregate) at
+/// times `t`, and of θ2 (the smaller) when `theta2` is given (an uneven pair).
+pub fn contact_angle_series(
+    observable: Observable,
+    t: &[f64],
+    theta1: &[f64],
+    theta2: Option<&[f64]>,
+) -> Vec<Series> {
+    let series = |angles: &[f64], aggregate| Series {
+        t: t.to_vec(),
+        y: angles.iter().map(|&a| observable.of_angle(a)).collect(),
+        sigma: None,
+        observable,
+        aggregate,
+    };
+    let mut all = vec![series(theta1, Aggregate::Larger)];
+    all.extend(theta2.map(|angles| series(angles, Aggregate::Smaller)));
+    all
+}
+
+/// Frames with the aggregates in contact (θ1 > 0) that a simulated fusion needs before its τ and
+/// t0 are fitted: before contact the angle is 0 and says nothing about either.
+pub const MIN_CONTACT_FRAMES: usize = 4;
+
+/// `fit_fusion` of a simulation's contact-angle series (default options) once the first series
+/// has [`MIN_CONTACT_FRAMES`] frames in contact; None before that or when the fit fails.
+pub fn fit_simulated_fusion(model: &FusionModel, series: &[Series]) -> Option<FusionFit> {
+    let in_contact = series
+        .first()
+        .map_or(0, |s| s.y.iter().filter(|&&y| y > 0.0).count());
+    (in_contact >= MIN_CONTACT_FRAMES)
+        .then(|| fit_fusion(model, series, FitOptions::default()).ok())
+        .flatten()
+}
+
 /// Fits τ and t0 (or τ alone) of `model` to one or more series.
 pub fn fit_fusion(
     model: &FusionModel,
@@ -549,4 +584,26 @@ pub fn fit_time_unit(
         },
         goodness: goodness(&[experiment], &raw_res, &weighted, 2),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Relaxation;
+    use crate::model::Accuracy;
+
+    /// A simulated even pair: θ1 only; no fit before four frames in contact, τ recovered after.
+    #[test]
+    fn simulated_fusion_is_fitted_once_in_contact() {
+        let model = FusionModel::spheres(1.0, Relaxation::NONE, Accuracy::default()).unwrap();
+        let t: Vec<f64> = (0..40).map(|k| k as f64).collect();
+        let states = model.states(&t, 12.0, 2.0).unwrap();
+        let theta1: Vec<f64> = states.iter().map(|s| s.theta1).collect();
+        let series = contact_angle_series(Observable::Sin2Theta, &t, &theta1, None);
+        assert_eq!(series.len(), 1);
+        let fit = fit_simulated_fusion(&model, &series).expect("in contact");
+        assert!((fit.tau.value - 12.0).abs() < 1e-6 * 12.0, "{}", fit.tau.value);
+        let early = contact_angle_series(Observable::Sin2Theta, &t[..5], &theta1[..5], None);
+        assert!(fit_simulated_fusion(&model, &early).is_none());
+    }
 }

@@ -23,7 +23,7 @@ use cpd::shape::{
     ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
 };
 use cpd::system::ParticleState;
-use fusion::fit::{Aggregate, FitOptions, Observable, Series, fit_fusion};
+use fusion::fit::{Observable, contact_angle_series, fit_simulated_fusion};
 use fusion::model::Accuracy;
 use fusion::{FusionModel, Relaxation};
 use schemars::JsonSchema;
@@ -398,34 +398,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         Observable::SinTheta
     };
     let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
-    let mut series = vec![Series {
-        t: t.clone(),
-        y: frames
-            .iter()
-            .map(|f| observable.of_angle(f.theta1))
-            .collect(),
-        sigma: None,
-        observable,
-        aggregate: Aggregate::Larger,
-    }];
-    if geometry == GeometrySpec::Spheres && b > 1.05 {
-        series.push(Series {
-            t: t.clone(),
-            y: frames
-                .iter()
-                .map(|f| observable.of_angle(f.theta2))
-                .collect(),
-            sigma: None,
-            observable,
-            aggregate: Aggregate::Smaller,
-        });
-    }
-    let touching = frames.iter().filter(|f| f.theta1 > 0.0).count();
-    let fit = if touching >= 4 {
-        fit_fusion(&model, &series, FitOptions::default()).ok()
-    } else {
-        None
-    };
+    let theta1: Vec<f64> = frames.iter().map(|f| f.theta1).collect();
+    let theta2: Vec<f64> = frames.iter().map(|f| f.theta2).collect();
+    let uneven = geometry == GeometrySpec::Spheres && b > 1.05;
+    let series = contact_angle_series(observable, &t, &theta1, uneven.then_some(&theta2[..]));
+    let fit = fit_simulated_fusion(&model, &series);
     ctx.progress(0.97);
     // Figures.
     let q_label = if geometry == GeometrySpec::Spheres {
