@@ -181,40 +181,16 @@ impl ForceField {
         for v in self.slot_force.iter_mut().chain(&mut self.slot_energy) {
             v.resize(n, 0.0);
         }
-        let periodic = state.bounds.periodic.iter().any(|&p| p);
-        let positions = [&state.x, &state.y, &state.z];
         match precision {
             Precision::Double => {
-                for (slot, wide) in self.slot_double.iter_mut().zip(positions) {
-                    gather(slot, wide, &list.particle_at, |v| v);
-                }
-                let [x, y, z] = std::mem::take(&mut self.slot_double);
-                let inputs = Inputs {
-                    x: &x,
-                    y: &y,
-                    z: &z,
-                    offsets: &list.offsets,
-                    neighbors: &list.neighbors,
-                    constants: Constants::<f64>::new(pot, &state.bounds),
-                };
-                self.run_chunks(&inputs, isa, periodic);
-                self.slot_double = [x, y, z];
+                let mut slots = std::mem::take(&mut self.slot_double);
+                self.run_in_slots(&mut slots, state, list, pot, isa);
+                self.slot_double = slots;
             }
             Precision::Single => {
-                for (slot, wide) in self.slot_single.iter_mut().zip(positions) {
-                    gather(slot, wide, &list.particle_at, |v| v as f32);
-                }
-                let [x, y, z] = std::mem::take(&mut self.slot_single);
-                let inputs = Inputs {
-                    x: &x,
-                    y: &y,
-                    z: &z,
-                    offsets: &list.offsets,
-                    neighbors: &list.neighbors,
-                    constants: Constants::<f32>::new(pot, &state.bounds),
-                };
-                self.run_chunks(&inputs, isa, periodic);
-                self.slot_single = [x, y, z];
+                let mut slots = std::mem::take(&mut self.slot_single);
+                self.run_in_slots(&mut slots, state, list, pot, isa);
+                self.slot_single = slots;
             }
         }
         // Back to particle order; energies summed in particle order (fixed chunks, then the
@@ -239,6 +215,30 @@ impl ForceField {
             total.intracellular += e[1];
         }
         total
+    }
+
+    /// The kernels in precision T on the positions copied into `slots` (the list's slot order).
+    fn run_in_slots<T: Real + Send + Sync>(
+        &mut self,
+        slots: &mut [Vec<T>; 3],
+        state: &ParticleState,
+        list: &VerletList,
+        pot: &Potentials,
+        isa: Isa,
+    ) {
+        for (slot, wide) in slots.iter_mut().zip([&state.x, &state.y, &state.z]) {
+            gather(slot, wide, &list.particle_at, T::of);
+        }
+        let [x, y, z] = slots;
+        let inputs = Inputs {
+            x,
+            y,
+            z,
+            offsets: &list.offsets,
+            neighbors: &list.neighbors,
+            constants: Constants::<T>::new(pot, &state.bounds),
+        };
+        self.run_chunks(&inputs, isa, state.bounds.periodic.iter().any(|&p| p));
     }
 
     fn run_chunks<T: Real + Sync>(&mut self, inputs: &Inputs<T>, isa: Isa, periodic: bool) {
