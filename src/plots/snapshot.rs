@@ -14,6 +14,16 @@ pub struct Snapshot {
     pub axes: [&'static str; 2],
 }
 
+/// A circle of `radius` about `centre` as a closed polyline of 121 points (for `contours`).
+pub fn circle(centre: [f64; 2], radius: f64) -> Vec<[f64; 2]> {
+    (0..=120)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / 120.0;
+            [centre[0] + radius * a.cos(), centre[1] + radius * a.sin()]
+        })
+        .collect()
+}
+
 pub fn render(snapshot: &Snapshot) -> Result<String, PlotError> {
     let points = snapshot
         .particles

@@ -10,7 +10,7 @@ use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
 use crate::jobs::fusion::spec::{GeometrySpec, check, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::plots::snapshot::Snapshot;
+use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::cross_section::cylinder_radius;
 use cpd::integrator::Simulation;
@@ -151,12 +151,6 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     if cylinder {
         centre[2] = 0.5 * sim.state.bounds.lengths[2];
     }
-    let circle: Vec<[f64; 2]> = (0..=120)
-        .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 120.0;
-            [radius * a.cos(), radius * a.sin()]
-        })
-        .collect();
     output::svg(
         ctx,
         "snapshot.svg",
@@ -173,7 +167,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 (centre, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
                 1.5,
             ),
-            contours: vec![circle],
+            contours: vec![circle([0.0, 0.0], radius)],
             axes: ["x / σ", "y / σ"],
         }),
     )?;

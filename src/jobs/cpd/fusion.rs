@@ -13,7 +13,7 @@ use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel, linspace};
 use crate::jobs::fusion::spec::{GeometrySpec, check, check_positive, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::plots::snapshot::Snapshot;
+use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
 use cpd::scene::{
@@ -210,17 +210,9 @@ fn snapshot(
         vec![outline]
     } else {
         // Not yet touching: the two fitted circles apart.
-        let circle = |centre: f64, radius: f64| -> Vec<[f64; 2]> {
-            (0..=120)
-                .map(|k| {
-                    let a = std::f64::consts::TAU * k as f64 / 120.0;
-                    [centre + radius * a.cos(), radius * a.sin()]
-                })
-                .collect()
-        };
         vec![
-            circle(shape.centre1_x, shape.radius1),
-            circle(shape.centre2_x, shape.radius2),
+            circle([shape.centre1_x, 0.0], shape.radius1),
+            circle([shape.centre2_x, 0.0], shape.radius2),
         ]
     };
     crate::plots::snapshot::render(&Snapshot {

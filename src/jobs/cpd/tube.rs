@@ -13,7 +13,7 @@ use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
 use crate::jobs::fusion::spec::{GeometrySpec, check, check_count, check_positive, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::plots::snapshot::Snapshot;
+use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::integrator::Simulation;
 use cpd::scene::{cylindrical_aggregate, spherical_aggregate, tube};
@@ -216,24 +216,16 @@ fn snapshots(
     let labels = st.particle_aggregates();
     let n = st.len().max(1) as f64;
     let (cx, cy) = (st.x.iter().sum::<f64>() / n, st.y.iter().sum::<f64>() / n);
-    let lowest_ring: Vec<f64> = labels
-        .iter()
-        .zip(&st.z)
-        .filter(|(l, _)| usize::from(**l) < 1)
-        .map(|(_, z)| *z)
-        .collect();
+    // The lowest ring's height is that of its first aggregate (aggregate 0).
     let slab_z = if st.bounds.periodic[2] {
         0.5 * st.bounds.lengths[2]
     } else {
-        lowest_ring.iter().sum::<f64>() / lowest_ring.len().max(1) as f64
-    };
-    let circle = |radius: f64| -> Vec<[f64; 2]> {
-        (0..=120)
-            .map(|k| {
-                let a = std::f64::consts::TAU * k as f64 / 120.0;
-                [radius * a.cos(), radius * a.sin()]
-            })
-            .collect()
+        let (sum, count) = labels
+            .iter()
+            .zip(&st.z)
+            .filter(|(l, _)| **l == 0)
+            .fold((0.0, 0usize), |(sum, count), (_, z)| (sum + z, count + 1));
+        sum / count.max(1) as f64
     };
     output::svg(
         ctx,
@@ -249,7 +241,10 @@ fn snapshots(
                 ([cx, cy, slab_z], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
                 1.5,
             ),
-            contours: vec![circle(profile.inner_radius), circle(profile.outer_radius)],
+            contours: vec![
+                circle([0.0, 0.0], profile.inner_radius),
+                circle([0.0, 0.0], profile.outer_radius),
+            ],
             axes: ["x / σ", "y / σ"],
         }),
     )?;
