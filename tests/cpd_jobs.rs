@@ -29,24 +29,18 @@ fn aggregate_and_fusion_jobs_write_their_artifacts() {
     let job = s.wait_finished(&fusion, Duration::from_secs(120));
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["summary"]["frames"], 5, "{job}");
-    let list = s.get(&format!("/api/jobs/{fusion}/artifacts")).json();
-    let names: Vec<&str> = list["items"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a["name"].as_str().unwrap())
-        .collect();
-    for want in [
-        "results.json",
-        "frames.csv",
-        "fusion.svg",
-        "radius.svg",
-        "volume.svg",
-        "snapshot_start.svg",
-        "snapshot_end.svg",
-    ] {
-        assert!(names.contains(&want), "{want} missing from {names:?}");
-    }
+    s.assert_artifacts(
+        &fusion,
+        &[
+            "results.json",
+            "frames.csv",
+            "fusion.svg",
+            "radius.svg",
+            "volume.svg",
+            "snapshot_start.svg",
+            "snapshot_end.svg",
+        ],
+    );
 }
 
 const TUBE: &str = r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 10, "ring": 5, "layers": 2, "seed": 4, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25, "parameters": {"precision": "single"}}"#;
@@ -110,26 +104,20 @@ fn tube_job_writes_profile_and_snapshots() {
         summary["outer_radius_start"].as_f64().unwrap(),
     );
     assert!(0.0 < inner && inner < outer, "{job}");
-    let list = s.get(&format!("/api/jobs/{tube}/artifacts")).json();
-    let names: Vec<&str> = list["items"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a["name"].as_str().unwrap())
-        .collect();
-    for want in [
-        "results.json",
-        "frames.csv",
-        "radii.svg",
-        "fusion.svg",
-        "cross_section_start.svg",
-        "cross_section_end.svg",
-        "side_start.svg",
-        "side_end.svg",
-        "trajectory.mcap",
-    ] {
-        assert!(names.contains(&want), "{want} missing from {names:?}");
-    }
+    s.assert_artifacts(
+        &tube,
+        &[
+            "results.json",
+            "frames.csv",
+            "radii.svg",
+            "fusion.svg",
+            "cross_section_start.svg",
+            "cross_section_end.svg",
+            "side_start.svg",
+            "side_end.svg",
+            "trajectory.mcap",
+        ],
+    );
 }
 
 #[test]

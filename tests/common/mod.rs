@@ -187,6 +187,20 @@ impl Server {
         }
     }
 
+    /// Asserts that the job's artifact listing holds every name of `want`.
+    pub fn assert_artifacts(&self, id: &str, want: &[&str]) {
+        let list = self.get(&format!("/api/jobs/{id}/artifacts")).json();
+        let names: Vec<&str> = list["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["name"].as_str().unwrap())
+            .collect();
+        for name in want {
+            assert!(names.contains(name), "{name} missing from {names:?}");
+        }
+    }
+
     pub fn wait_finished(&self, id: &str, timeout: Duration) -> Value {
         self.wait_job(id, timeout, |j| {
             matches!(
