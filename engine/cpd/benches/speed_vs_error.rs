@@ -9,22 +9,21 @@
 //! time simulated per wall-clock hour on the threads given by `RAYON_NUM_THREADS` (default all).
 //! A second table gives the f32 kernel's force error against f64 on the 10,000-CP pair scene.
 
+use common::{never, relaxed_pair};
 use cpd::forces::{ForceField, Precision};
 use cpd::integrator::{IntegratorSettings, RunError, Simulation};
 use cpd::neighbor::VerletList;
 use cpd::params::ModelParameters;
 use cpd::potential::Potentials;
-use cpd::scene::{equilibrate, fusion_pair, spherical_aggregate};
+use cpd::scene::{equilibrate, spherical_aggregate};
 use std::time::Instant;
+
+mod common;
 
 const BURN_IN: f64 = 0.5;
 const MEASURE: f64 = 4.0;
 const SAMPLE_EVERY: f64 = 0.01;
 const BLOCKS: usize = 8;
-
-fn never() -> bool {
-    false
-}
 
 /// Mean and standard error (from `BLOCKS` block means) of a series.
 fn mean_and_error(series: &[f64]) -> (f64, f64) {
@@ -129,27 +128,15 @@ fn main() {
     }
 
     // The f32 kernel's force error on the pair scene of the throughput bench.
-    let pair = fusion_pair(
-        &spherical_aggregate(500, 1),
-        &spherical_aggregate(500, 2),
-        1.0,
-    );
-    let mut warm = Simulation::new(
-        pair,
-        ModelParameters::default(),
-        IntegratorSettings::default(),
-        7,
-        0,
-    );
-    warm.run(3000, &never, 1000).expect("start-up");
+    let pair = relaxed_pair();
     let params = ModelParameters::default();
     let pot = Potentials::new(&params);
     let mut list = VerletList::new(params.cutoff_inter, 0.6);
-    list.build(&warm.state);
+    list.build(&pair);
     let (mut double, mut single) = (ForceField::default(), ForceField::default());
-    let e64 = double.compute_with(&warm.state, &list, &pot, Precision::Double);
-    let e32 = single.compute_with(&warm.state, &list, &pot, Precision::Single);
-    let n = warm.state.len();
+    let e64 = double.compute_with(&pair, &list, &pot, Precision::Double);
+    let e32 = single.compute_with(&pair, &list, &pot, Precision::Single);
+    let n = pair.len();
     let (mut worst, mut sum_sq_err, mut sum_sq) = (0.0f64, 0.0, 0.0);
     for i in 0..n {
         let err = [

@@ -5,15 +5,13 @@
 //! `--scene-out FILE` writes the relaxed scene as `x,y,z,cell` (the `positions.csv` format that
 //! `bench/lammps/cpd_lammps.py` reads), so LAMMPS can time the very same configuration.
 
+use common::{never, relaxed_pair};
 use cpd::forces::Precision;
 use cpd::integrator::{IntegratorSettings, Simulation};
 use cpd::params::ModelParameters;
-use cpd::scene::{fusion_pair, spherical_aggregate};
 use std::time::Instant;
 
-fn never() -> bool {
-    false
-}
+mod common;
 
 /// The value after `--name` on the command line.
 fn argument(name: &str) -> Option<String> {
@@ -33,20 +31,7 @@ fn write_scene(path: &str, state: &cpd::system::ParticleState) {
 }
 
 fn main() {
-    let pair = fusion_pair(
-        &spherical_aggregate(500, 1),
-        &spherical_aggregate(500, 2),
-        1.0,
-    );
-    let mut warm = Simulation::new(
-        pair,
-        ModelParameters::default(),
-        IntegratorSettings::default(),
-        7,
-        0,
-    );
-    warm.run(3000, &never, 1000).expect("start-up");
-    let relaxed = warm.state.clone();
+    let relaxed = relaxed_pair();
     println!("particles {}", relaxed.len());
     if let Some(path) = argument("--scene-out") {
         write_scene(&path, &relaxed);
