@@ -602,7 +602,11 @@ mod tests {
         let series = contact_angle_series(Observable::Sin2Theta, &t, &theta1, None);
         assert_eq!(series.len(), 1);
         let fit = fit_simulated_fusion(&model, &series).expect("in contact");
-        assert!((fit.tau.value - 12.0).abs() < 1e-6 * 12.0, "{}", fit.tau.value);
+        assert!(
+            (fit.tau.value - 12.0).abs() < 1e-6 * 12.0,
+            "{}",
+            fit.tau.value
+        );
         let early = contact_angle_series(Observable::Sin2Theta, &t[..5], &theta1[..5], None);
         assert!(fit_simulated_fusion(&model, &early).is_none());
     }
