@@ -1,12 +1,12 @@
 //! Verlet list of intercellular pairs with a skin, built from a cell list; rebuilt when some
 //! particle has moved more than half the skin since the last build.
 //!
-//! The list is full (each pair appears for both particles), so every particle sums its own force
-//! and the force loop writes disjoint memory: no atomics, no reductions, and a result that does
-//! not depend on the number of threads. Each particle's neighbours are sorted by index, so the
-//! summation order — and therefore every bit of the force — does not depend on when the list was
-//! built (a checkpoint resume rebuilds it at another step and must give the same trajectory).
-//! The list buffers are kept between builds; the step loop itself never allocates.
+//! The list is a half list over memory slots: a pair appears once, with the particle of the lower
+//! slot, and the force kernel applies it to both (Newton's third law). The kernel sums the pair
+//! terms in fixed point (`forces::fixed`), so neither the order of a particle's partners nor the
+//! side that holds a pair changes a bit of the force: the partners are kept in the order the bins
+//! give them, unsorted, and a list rebuilt at another step (a checkpoint resume) gives the same
+//! trajectory. The list buffers are kept between builds; the step loop itself never allocates.
 
 use crate::params::PARTICLES_PER_CELL;
 use crate::system::{ParticleState, SimulationBox};
@@ -19,8 +19,7 @@ pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
     /// CSR over memory slots (see `particle_at`): the partners of the particle in slot s are the
-    /// slots `neighbors[offsets[s]..offsets[s + 1]]`, in increasing order of their particle
-    /// index, so the force sums run in an order that does not depend on the slots.
+    /// slots `neighbors[offsets[s]..offsets[s + 1]]`, all above s and outside its cell.
     pub offsets: Vec<u32>,
     pub neighbors: Vec<u32>,
     /// The particle in each memory slot: whole cells (a cell's ten particles stay consecutive)
@@ -34,9 +33,9 @@ pub struct VerletList {
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
     bin_particles: Vec<u32>,
-    /// Positions and cells in bin order, so that a bin's candidates are contiguous in memory.
+    /// Positions and slots in bin order, so that a bin's candidates are contiguous in memory.
     binned: [Vec<f64>; 3],
-    binned_cell: Vec<u32>,
+    binned_slot: Vec<u32>,
     pub builds: usize,
     pub list_cutoff: f64,
     skin: f64,
@@ -94,8 +93,7 @@ struct Candidates<'a> {
     x: &'a [f64],
     y: &'a [f64],
     z: &'a [f64],
-    particle: &'a [u32],
-    cell: &'a [u32],
+    slot: &'a [u32],
     bounds: SimulationBox,
     cutoff_sq: f64,
 }
@@ -114,14 +112,15 @@ impl Candidates<'_> {
         false
     }
 
-    /// Appends to `out` at `found` the candidates of `range` within the list cutoff of `at` and
-    /// in another cell than `cell`; returns the new count. `out` has `range.len() + GROUP` free
-    /// slots. Branch-free: every candidate is written, the count advances only for a partner.
+    /// Appends to `out` at `found` the slots of the candidates of `range` within the list cutoff
+    /// of `at` and at or above `first_slot` (the slot after the particle's cell: the half list,
+    /// cell-mates excluded); returns the new count. `out` has `range.len() + GROUP` free slots.
+    /// Branch-free: every candidate is written, the count advances only for a partner.
     #[inline(always)]
     fn select(
         &self,
         at: [f64; 3],
-        cell: u32,
+        first_slot: u32,
         range: std::ops::Range<usize>,
         out: &mut [u32],
         mut found: usize,
@@ -130,16 +129,17 @@ impl Candidates<'_> {
         #[cfg(target_arch = "x86_64")]
         if wide && !self.bounds.periodic.iter().any(|&p| p) {
             // SAFETY: AVX-512F/VL are present (`wide`), and `out` has the free slots.
-            return unsafe { self.select_avx512(at, cell, range, out, found) };
+            return unsafe { self.select_avx512(at, first_slot, range, out, found) };
         }
         let b = &self.bounds;
         for m in range {
             let dx = b.wrap_delta(0, at[0] - self.x[m]);
             let dy = b.wrap_delta(1, at[1] - self.y[m]);
             let dz = b.wrap_delta(2, at[2] - self.z[m]);
-            out[found] = self.particle[m];
-            found +=
-                usize::from(dx * dx + dy * dy + dz * dz < self.cutoff_sq && self.cell[m] != cell);
+            out[found] = self.slot[m];
+            found += usize::from(
+                dx * dx + dy * dy + dz * dz < self.cutoff_sq && self.slot[m] >= first_slot,
+            );
         }
         found
     }
@@ -150,7 +150,7 @@ impl Candidates<'_> {
     unsafe fn select_avx512(
         &self,
         at: [f64; 3],
-        cell: u32,
+        first_slot: u32,
         range: std::ops::Range<usize>,
         out: &mut [u32],
         mut found: usize,
@@ -161,9 +161,9 @@ impl Candidates<'_> {
             _mm512_set1_pd(at[1]),
             _mm512_set1_pd(at[2]),
         );
-        let (cut, own) = (
+        let (cut, first) = (
             _mm512_set1_pd(self.cutoff_sq),
-            _mm256_set1_epi32(cell as i32),
+            _mm256_set1_epi32(first_slot as i32),
         );
         let mut m = range.start;
         while m < range.end {
@@ -178,15 +178,13 @@ impl Candidates<'_> {
                     _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
                     _mm512_mul_pd(dz, dz),
                 );
-                let cells =
-                    _mm256_maskz_loadu_epi32(lanes, self.cell.as_ptr().add(m) as *const i32);
-                let ids =
-                    _mm256_maskz_loadu_epi32(lanes, self.particle.as_ptr().add(m) as *const i32);
+                let slots =
+                    _mm256_maskz_loadu_epi32(lanes, self.slot.as_ptr().add(m) as *const i32);
                 let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, cut)
-                    & _mm256_cmpneq_epi32_mask(cells, own);
+                    & _mm256_cmpge_epu32_mask(slots, first);
                 _mm256_storeu_si256(
                     out.as_mut_ptr().add(found) as *mut __m256i,
-                    _mm256_maskz_compress_epi32(keep, ids),
+                    _mm256_maskz_compress_epi32(keep, slots),
                 );
                 found += keep.count_ones() as usize;
             }
@@ -325,12 +323,9 @@ impl VerletList {
             sorted.extend(self.bin_particles.iter().map(|&i| c[i as usize]));
         }
         self.order_cells(&bin_of, &grid, state.cells());
-        self.binned_cell.clear();
-        self.binned_cell.extend(
-            self.bin_particles
-                .iter()
-                .map(|&i| i / PARTICLES_PER_CELL as u32),
-        );
+        self.binned_slot.clear();
+        self.binned_slot
+            .extend(self.bin_particles.iter().map(|&i| self.slot_of[i as usize]));
         let chunks = n.div_ceil(CHUNK);
         self.chunk_lists.resize_with(chunks, Vec::new);
         self.chunk_counts.resize_with(chunks, Vec::new);
@@ -338,13 +333,12 @@ impl VerletList {
             x: &self.binned[0],
             y: &self.binned[1],
             z: &self.binned[2],
-            particle: &self.bin_particles,
-            cell: &self.binned_cell,
+            slot: &self.binned_slot,
             bounds: b,
             cutoff_sq: rc * rc,
         };
         let bin_start = &self.bin_start;
-        let (particle_at, slot_of) = (&self.particle_at, &self.slot_of);
+        let particle_at = &self.particle_at;
         let wide = Candidates::wide_available();
         self.chunk_lists
             .par_iter_mut()
@@ -358,7 +352,8 @@ impl VerletList {
                 // home bin (slots follow the bins' Morton order, so they mostly do).
                 let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(27);
                 let mut last_home = None;
-                for &i in &particle_at[c * CHUNK..((c + 1) * CHUNK).min(n)] {
+                let first = c * CHUNK;
+                for (slot, &i) in (first..).zip(&particle_at[first..(first + CHUNK).min(n)]) {
                     let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     if last_home != Some(home) {
@@ -373,31 +368,20 @@ impl VerletList {
                         }
                         last_home = Some(home);
                     }
+                    let next_cell = (slot / PARTICLES_PER_CELL + 1) * PARTICLES_PER_CELL;
                     let mut found = 0;
                     for range in &ranges {
                         found = candidates.select(
                             state.position(i),
-                            (i / PARTICLES_PER_CELL) as u32,
+                            next_cell as u32,
                             range.clone(),
                             &mut scratch,
                             found,
                             wide,
                         );
                     }
-                    let partners = &mut scratch[..found];
-                    partners.sort_unstable();
-                    // Distinct partners, as slots (in the order of their particle index).
-                    let (mut kept, mut previous) = (0, u32::MAX);
-                    for k in 0..partners.len() {
-                        let j = partners[k];
-                        if j != previous {
-                            partners[kept] = slot_of[j as usize];
-                            kept += 1;
-                            previous = j;
-                        }
-                    }
-                    counts.push(kept as u32);
-                    list.extend_from_slice(&partners[..kept]);
+                    counts.push(found as u32);
+                    list.extend_from_slice(&scratch[..found]);
                 }
             });
         self.offsets.clear();

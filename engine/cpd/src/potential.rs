@@ -21,7 +21,7 @@ pub struct PairTerm {
 }
 
 /// Precomputed constants of both potentials.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Potentials {
     pub four_eps_inter: f64,
     pub sigma6_inter: f64,

@@ -241,3 +241,69 @@ fn vector_and_portable_kernels_agree_bitwise() {
         );
     }
 }
+
+/// The half list and its fixed-point sums give every pair once, on both sides: the forces and
+/// energies equal a direct double-precision sum over all pairs (minimum image on periodic axes),
+/// in an open pair of aggregates and in a periodic cylinder.
+#[test]
+fn forces_equal_a_direct_sum_over_all_pairs() {
+    use cpd::forces::{ForceField, Precision};
+    use cpd::neighbor::VerletList;
+    use cpd::potential::Potentials;
+    let params = ModelParameters::default();
+    let pot = Potentials::new(&params);
+    let scenes = [
+        relaxed(small_pair(), 1000),
+        relaxed(cylindrical_aggregate(3.0, 8.0, 4), 1000),
+    ];
+    for state in &scenes {
+        let n = state.len();
+        let mut direct = vec![[0.0f64; 3]; n];
+        let (mut e_inter, mut e_intra) = (0.0, 0.0);
+        for i in 0..n {
+            for j in i + 1..n {
+                let d: [f64; 3] = std::array::from_fn(|a| {
+                    state
+                        .bounds
+                        .wrap_delta(a, state.position(i)[a] - state.position(j)[a])
+                });
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                let term = if i / 10 == j / 10 {
+                    let t = pot.intra(r2);
+                    e_intra += t.energy;
+                    t
+                } else if r2 < pot.cutoff_inter_sq {
+                    let t = pot.inter(r2);
+                    e_inter += t.energy;
+                    t
+                } else {
+                    continue;
+                };
+                for a in 0..3 {
+                    direct[i][a] += term.force_over_r * d[a];
+                    direct[j][a] -= term.force_over_r * d[a];
+                }
+            }
+        }
+        let largest = direct.iter().flatten().fold(0.0f64, |m, f| m.max(f.abs()));
+        for (precision, tolerance) in [(Precision::Double, 1e-10), (Precision::Single, 1e-4)] {
+            let mut list = VerletList::new(params.cutoff_inter, 0.4);
+            list.build(state);
+            let mut field = ForceField::default();
+            let e = field.compute_with(state, &list, &pot, precision);
+            for (i, f) in direct.iter().enumerate() {
+                let ours = [field.fx[i], field.fy[i], field.fz[i]];
+                for a in 0..3 {
+                    assert!(
+                        (ours[a] - f[a]).abs() <= tolerance * largest,
+                        "{precision:?} particle {i} axis {a}: {} against {}",
+                        ours[a],
+                        f[a]
+                    );
+                }
+            }
+            assert!((e.intercellular - e_inter).abs() <= tolerance * e_inter.abs());
+            assert!((e.intracellular - e_intra).abs() <= tolerance * e_intra.abs());
+        }
+    }
+}

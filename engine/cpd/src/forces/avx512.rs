@@ -1,5 +1,6 @@
-//! Gather, minimum image, r² and compaction of in-range pairs with AVX-512: the same IEEE
-//! operations per lane as the scalar loop in `kernel::intercellular`, so the same bits.
+//! Gather, minimum image, r² and compaction of in-range pairs (with their partner slots) with
+//! AVX-512: the same IEEE operations per lane as the scalar loop in `kernel::intercellular`, so
+//! the same bits.
 
 use super::kernel::{Inputs, PairBuffer};
 use std::arch::x86_64::*;
@@ -54,6 +55,10 @@ pub(super) unsafe fn compact_f64<const PERIODIC: bool>(
                 _mm512_maskz_compress_pd(inside, v),
             );
         }
+        _mm256_storeu_si256(
+            buf.partner.as_mut_ptr().add(count) as *mut __m256i,
+            _mm256_maskz_compress_epi32(inside, idx),
+        );
         count + inside.count_ones() as usize
     }
 }
@@ -105,6 +110,10 @@ pub(super) unsafe fn compact_f32<const PERIODIC: bool>(
                 _mm512_maskz_compress_ps(inside, v),
             );
         }
+        _mm512_storeu_si512(
+            buf.partner.as_mut_ptr().add(count) as *mut __m512i,
+            _mm512_maskz_compress_epi32(inside, idx),
+        );
         count + inside.count_ones() as usize
     }
 }

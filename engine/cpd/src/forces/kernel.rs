@@ -1,5 +1,6 @@
 //! The per-chunk kernels: intracellular pairs per cell, intercellular pairs per particle.
 
+use super::fixed::FixedPoint;
 use super::real::{Real, above};
 use crate::params::PARTICLES_PER_CELL;
 use crate::potential::{MIN_DISTANCE, Potentials};
@@ -9,8 +10,8 @@ use crate::system::SimulationBox;
 /// instructions per batch, with the same per-lane operations).
 pub(super) const LANES: usize = 16;
 
-/// The intercellular compaction buffer (a multiple of `LANES`): a particle with more in-range
-/// partners is evaluated in several fills.
+/// The intercellular pair stream is evaluated whenever it holds this many pairs (a multiple of
+/// `LANES`), so batches run full across particles.
 pub(super) const BUFFER: usize = 64;
 
 /// The 45 pairs (a, b), a < b, of one cell, padded to a multiple of `LANES` with (0, 0).
@@ -56,10 +57,11 @@ pub(super) struct Constants<T> {
     pub(super) min_distance_sq: T,
     pub(super) lengths: [T; 3],
     pub(super) inverse_lengths: [T; 3],
+    pub(super) fixed: FixedPoint,
 }
 
 impl<T: Real> Constants<T> {
-    pub(super) fn new(pot: &Potentials, bounds: &SimulationBox) -> Self {
+    pub(super) fn new(pot: &Potentials, bounds: &SimulationBox, fixed: FixedPoint) -> Self {
         Constants {
             four_eps_inter: T::of(pot.four_eps_inter),
             sigma6_inter: T::of(pot.sigma6_inter),
@@ -78,6 +80,7 @@ impl<T: Real> Constants<T> {
                     0.0
                 })
             }),
+            fixed,
         }
     }
 
@@ -136,32 +139,50 @@ pub(super) struct Inputs<'a, T> {
     pub(super) constants: Constants<T>,
 }
 
-/// Per-lane accumulators of force components and energy.
-struct Lanes<T> {
-    fx: [T; LANES],
-    fy: [T; LANES],
-    fz: [T; LANES],
-    energy: [T; LANES],
+/// Integer sum of lanes (any order gives the same result).
+#[inline(always)]
+fn total(lanes: &[i64; LANES]) -> i64 {
+    lanes.iter().fold(0, |a: i64, &b| a.wrapping_add(b))
 }
 
-impl<T: Real> Lanes<T> {
-    fn new() -> Self {
-        Lanes {
-            fx: [T::ZERO; LANES],
-            fy: [T::ZERO; LANES],
-            fz: [T::ZERO; LANES],
-            energy: [T::ZERO; LANES],
+/// Fixed-point intercellular force (x, y, z) per memory slot: each thread adds its chunks'
+/// pairs, both sides of each, into its own copy; the copies are added at the end.
+#[derive(Debug, Default, Clone)]
+pub(super) struct SlotSums {
+    pub(super) force: Vec<[i64; 3]>,
+    /// The evaluation these sums belong to: a thread clears its copy at its first chunk of an
+    /// evaluation (in parallel with the others), and a copy no chunk touched is left out.
+    pub(super) evaluation: u64,
+}
+
+impl SlotSums {
+    /// Ready for `evaluation` with `n` slots.
+    pub(super) fn begin(&mut self, evaluation: u64, n: usize) {
+        if self.evaluation != evaluation {
+            self.force.clear();
+            self.force.resize(n, [0; 3]);
+            self.evaluation = evaluation;
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, slot: usize, q: [i64; 3]) {
+        let sum = &mut self.force[slot];
+        for axis in 0..3 {
+            sum[axis] = sum[axis].wrapping_add(q[axis]);
         }
     }
 }
 
-/// In-range intercellular pairs of one particle awaiting evaluation.
+/// In-range intercellular pairs awaiting evaluation: separation, r² and the two slots.
 /// `BUFFER` slots plus room for one AVX-512 group past it.
 pub(super) struct PairBuffer<T> {
     pub(super) dx: [T; BUFFER + LANES],
     pub(super) dy: [T; BUFFER + LANES],
     pub(super) dz: [T; BUFFER + LANES],
     pub(super) r2: [T; BUFFER + LANES],
+    pub(super) owner: [u32; BUFFER + LANES],
+    pub(super) partner: [u32; BUFFER + LANES],
 }
 
 impl<T: Real> PairBuffer<T> {
@@ -171,6 +192,8 @@ impl<T: Real> PairBuffer<T> {
             dy: [T::ZERO; BUFFER + LANES],
             dz: [T::ZERO; BUFFER + LANES],
             r2: [T::ZERO; BUFFER + LANES],
+            owner: [0; BUFFER + LANES],
+            partner: [0; BUFFER + LANES],
         }
     }
 
@@ -179,6 +202,8 @@ impl<T: Real> PairBuffer<T> {
         for v in [&mut self.dx, &mut self.dy, &mut self.dz, &mut self.r2] {
             v.copy_within(BUFFER..count, 0);
         }
+        self.owner.copy_within(BUFFER..count, 0);
+        self.partner.copy_within(BUFFER..count, 0);
         count - BUFFER
     }
 }
@@ -216,13 +241,15 @@ fn lanes_at<T>(values: &[T], k: usize) -> &[T; LANES] {
     values[k..k + LANES].try_into().expect("a whole batch")
 }
 
-/// Evaluates the first `count` pairs of the buffer into the lanes (lane = pair index mod LANES).
+/// Evaluates the first `count` pairs of the buffer: each pair's force on both slots (Newton's
+/// third law) into `sums`, its energy into the lanes.
 #[inline(always)]
 fn evaluate_inter<T: Real>(
     c: &Constants<T>,
     buf: &PairBuffer<T>,
     count: usize,
-    acc: &mut Lanes<T>,
+    energy: &mut [i64; LANES],
+    sums: &mut SlotSums,
 ) {
     for b in 0..count.div_ceil(LANES) {
         let k = b * LANES;
@@ -234,65 +261,72 @@ fn evaluate_inter<T: Real>(
             lanes_at(&buf.dy, k),
             lanes_at(&buf.dz, k),
         );
+        let mut q = [[0i64; LANES]; 3];
         for l in 0..LANES {
-            acc.fx[l] += f[l] * dx[l];
-            acc.fy[l] += f[l] * dy[l];
-            acc.fz[l] += f[l] * dz[l];
-            acc.energy[l] += e[l];
+            q[0][l] = c.fixed.of((f[l] * dx[l]).wide());
+            q[1][l] = c.fixed.of((f[l] * dy[l]).wide());
+            q[2][l] = c.fixed.of((f[l] * dz[l]).wide());
+            energy[l] = energy[l].wrapping_add(c.fixed.of(e[l].wide()));
+        }
+        let valid = (count - k).min(LANES);
+        let slots = buf.owner[k..k + valid]
+            .iter()
+            .zip(&buf.partner[k..k + valid]);
+        for (l, (&owner, &partner)) in slots.enumerate() {
+            let pair = [q[0][l], q[1][l], q[2][l]];
+            sums.add(owner as usize, pair);
+            sums.add(partner as usize, pair.map(i64::wrapping_neg));
         }
     }
 }
 
-/// Intercellular force and energy on particle i.
+/// Appends the in-range half-list pairs of the particle in slot `i` to the stream at `count`,
+/// evaluating full fills on the way; returns the new count (below `BUFFER`).
 #[inline(always)]
 fn intercellular<T: Real, const PERIODIC: bool, const WIDE: bool>(
     inp: &Inputs<T>,
     i: usize,
     buf: &mut PairBuffer<T>,
-) -> ([f64; 3], f64) {
+    mut count: usize,
+    energy: &mut [i64; LANES],
+    sums: &mut SlotSums,
+) -> usize {
     let c = &inp.constants;
     let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
     let list = &inp.neighbors[inp.offsets[i] as usize..inp.offsets[i + 1] as usize];
-    let mut acc = Lanes::new();
-    let mut count = 0;
-    #[cfg(target_arch = "x86_64")]
-    if WIDE {
+    if cfg!(target_arch = "x86_64") && WIDE {
+        #[cfg(target_arch = "x86_64")]
         for group in list.chunks(T::GROUP) {
-            // SAFETY: WIDE is set only in the AVX-512 build, the list indices are particles,
-            // and after each group the count is brought back below BUFFER.
+            buf.owner[count..count + T::GROUP].fill(i as u32);
+            // SAFETY: WIDE is set only in the AVX-512 build, the list indices are slots, and
+            // after each group the count is brought back below BUFFER.
             count = unsafe { T::compact_avx512::<PERIODIC>(inp, [xi, yi, zi], group, buf, count) };
             if count >= BUFFER {
-                evaluate_inter(c, buf, BUFFER, &mut acc);
+                evaluate_inter(c, buf, BUFFER, energy, sums);
                 count = buf.shift_overflow(count);
             }
         }
-        evaluate_inter(c, buf, count, &mut acc);
-        return (
-            [sum_lanes(&acc.fx), sum_lanes(&acc.fy), sum_lanes(&acc.fz)],
-            sum_lanes(&acc.energy),
-        );
-    }
-    for &j in list {
-        let j = j as usize;
-        let dx = c.image::<PERIODIC>(0, xi - inp.x[j]);
-        let dy = c.image::<PERIODIC>(1, yi - inp.y[j]);
-        let dz = c.image::<PERIODIC>(2, zi - inp.z[j]);
-        let r2 = dx * dx + dy * dy + dz * dz;
-        buf.dx[count] = dx;
-        buf.dy[count] = dy;
-        buf.dz[count] = dz;
-        buf.r2[count] = r2;
-        count += usize::from(r2 < c.cutoff_inter_sq);
-        if count == BUFFER {
-            evaluate_inter(c, buf, BUFFER, &mut acc);
-            count = 0;
+    } else {
+        for &j in list {
+            let j = j as usize;
+            let dx = c.image::<PERIODIC>(0, xi - inp.x[j]);
+            let dy = c.image::<PERIODIC>(1, yi - inp.y[j]);
+            let dz = c.image::<PERIODIC>(2, zi - inp.z[j]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            buf.dx[count] = dx;
+            buf.dy[count] = dy;
+            buf.dz[count] = dz;
+            buf.r2[count] = r2;
+            buf.owner[count] = i as u32;
+            buf.partner[count] = j as u32;
+            count += usize::from(r2 < c.cutoff_inter_sq);
+            if count == BUFFER {
+                evaluate_inter(c, buf, BUFFER, energy, sums);
+                count = 0;
+            }
         }
     }
-    evaluate_inter(c, buf, count, &mut acc);
-    (
-        [sum_lanes(&acc.fx), sum_lanes(&acc.fy), sum_lanes(&acc.fz)],
-        sum_lanes(&acc.energy),
-    )
+    count
 }
 
 /// Intracellular forces on the ten particles of cell `cell` (Eq. 2.1b) and the cell's energy.
@@ -342,33 +376,44 @@ fn intracellular<T: Real, const PERIODIC: bool>(
 
 /// What one chunk writes, in slot order.
 pub(super) struct Outputs<'a> {
+    /// The intracellular forces.
     pub(super) force: [&'a mut [f64]; 3],
-    /// Half of each particle's intercellular energy.
-    pub(super) inter: &'a mut [f64],
     /// Each cell's intracellular energy on its first slot, 0 on the others.
     pub(super) intra: &'a mut [f64],
 }
 
-/// One chunk of whole cells starting at slot `start`: their forces and energy shares.
+/// One chunk of whole cells starting at slot `start`: their intracellular forces and energy into
+/// `out`, the intercellular forces of their half-list pairs (both sides) into `sums`; returns the
+/// intercellular energy of those pairs (fixed point).
 #[inline(always)]
 pub(super) fn chunk_kernel<T: Real, const PERIODIC: bool, const WIDE: bool>(
     inp: &Inputs<T>,
     start: usize,
     out: Outputs,
-) {
+    sums: &mut SlotSums,
+) -> i64 {
     let first_cell = start / PARTICLES_PER_CELL;
     let [fx, fy, fz] = out.force;
     let mut buf = PairBuffer::new();
+    let (mut count, mut energy) = (0, [0i64; LANES]);
     for local_cell in 0..fx.len() / PARTICLES_PER_CELL {
         let ([ix, iy, iz], e_cell) = intracellular::<T, PERIODIC>(inp, first_cell + local_cell);
         for (k, ((ix, iy), iz)) in ix.into_iter().zip(iy).zip(iz).enumerate() {
             let local = local_cell * PARTICLES_PER_CELL + k;
-            let (f, e) = intercellular::<T, PERIODIC, WIDE>(inp, start + local, &mut buf);
-            fx[local] = ix.wide() + f[0];
-            fy[local] = iy.wide() + f[1];
-            fz[local] = iz.wide() + f[2];
-            out.inter[local] = 0.5 * e;
+            count = intercellular::<T, PERIODIC, WIDE>(
+                inp,
+                start + local,
+                &mut buf,
+                count,
+                &mut energy,
+                sums,
+            );
+            fx[local] = ix.wide();
+            fy[local] = iy.wide();
+            fz[local] = iz.wide();
             out.intra[local] = if k == 0 { e_cell } else { 0.0 };
         }
     }
+    evaluate_inter(&inp.constants, &buf, count, &mut energy, sums);
+    total(&energy)
 }

@@ -6,17 +6,20 @@
 //!
 //! - **Intracellular**: per cell, the 45 pairs in one fixed order (Newton's third law: each pair
 //!   once), evaluated in batches of [`LANES`], then added to both particles in pair order.
-//! - **Intercellular**: per particle over its full list; the pairs within r_c are first compacted
-//!   without branches (each candidate is written, the count advances only when it is in range),
-//!   then evaluated in batches of [`LANES`]. Only in-range pairs take lanes, so the lane and order
-//!   of every pair — and so every bit of the sum — do not depend on which out-of-range pairs the
-//!   list happens to hold (a list rebuilt at another step, e.g. after a checkpoint resume, holds
-//!   others).
+//! - **Intercellular**: per particle over its half list (each pair once, Newton's third law); the
+//!   pairs within r_c are first compacted without branches (each candidate is written, the count
+//!   advances only when it is in range), then evaluated in batches of [`LANES`]. Each pair's force
+//!   and energy are summed in 64-bit fixed point (`fixed`) into the particle's lanes and the
+//!   partner's slot of the thread's [`SlotSums`]; integer sums do not depend on the order, so no
+//!   bit depends on the list (a list rebuilt at another step, e.g. after a checkpoint resume,
+//!   holds other out-of-range pairs and other slots), on which side of a pair computes it, or on
+//!   the threads.
 //!
 //! The batches are plain loops over fixed-size arrays that the compiler vectorises; the same body
-//! is compiled for AVX-512, AVX2 and the portable baseline, chosen at run time. Lane partial sums
-//! are reduced in one fixed order, division and square root are exact IEEE operations, and Rust
-//! never contracts a multiply-add, so all three give the same bits on any number of threads.
+//! is compiled for AVX-512, AVX2 and the portable baseline, chosen at run time. Division and
+//! square root are exact IEEE operations, Rust never contracts a multiply-add, and the
+//! intracellular sums run in one fixed order, so all three give the same bits on any number of
+//! threads.
 //!
 //! Two precisions ([`Precision`]): double everywhere, or single-precision pair arithmetic with
 //! the per-particle sums converted to double (the speed-against-error benchmark reports what it
@@ -24,16 +27,19 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod fixed;
 mod kernel;
 mod real;
 
 use crate::neighbor::{CHUNK, VerletList};
 use crate::potential::Potentials;
 use crate::system::ParticleState;
-use kernel::{Constants, Inputs, Outputs, chunk_kernel};
+use fixed::FixedPoint;
+use kernel::{Constants, Inputs, Outputs, SlotSums, chunk_kernel};
 use rayon::prelude::*;
 use real::Real;
 use serde::{Deserialize, Serialize};
+use std::sync::Mutex;
 
 /// Arithmetic of the pair kernels.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -47,7 +53,7 @@ pub enum Precision {
 }
 
 /// Forces (SoA) of the last evaluation.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default)]
 pub struct ForceField {
     pub fx: Vec<f64>,
     pub fy: Vec<f64>,
@@ -55,11 +61,18 @@ pub struct ForceField {
     /// Positions in the list's memory slots, in double and rounded to single precision.
     slot_double: [Vec<f64>; 3],
     slot_single: [Vec<f32>; 3],
-    /// Forces and energy shares in slot order: half of each particle's intercellular energy,
-    /// and each cell's intracellular energy on its first slot.
+    /// Intracellular forces and each cell's intracellular energy (on its first slot), in slot
+    /// order.
     slot_force: [Vec<f64>; 3],
-    slot_energy: [Vec<f64>; 2],
-    chunk_energy: Vec<[f64; 2]>,
+    slot_intra: Vec<f64>,
+    /// Fixed-point intercellular forces, one copy per thread, and the count of evaluations.
+    thread_sums: Vec<Mutex<SlotSums>>,
+    evaluations: u64,
+    /// The fixed-point scale of the potentials last used.
+    fixed: Option<(Potentials, FixedPoint)>,
+    /// Per chunk: fixed-point intercellular energy; intracellular energy summed in particle order.
+    chunk_inter: Vec<i64>,
+    chunk_intra: Vec<f64>,
 }
 
 /// `out[k] = convert(values[index[k]])`, in parallel over fixed chunks.
@@ -101,6 +114,7 @@ impl Isa {
         {
             if std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
             {
                 return Isa::Avx512;
             }
@@ -116,23 +130,34 @@ macro_rules! compiled_for {
     ($name:ident, $features:literal, $wide:literal) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
-        fn $name<T: Real, const PERIODIC: bool>(inp: &Inputs<T>, start: usize, out: Outputs) {
-            chunk_kernel::<T, PERIODIC, $wide>(inp, start, out)
+        fn $name<T: Real, const PERIODIC: bool>(
+            inp: &Inputs<T>,
+            start: usize,
+            out: Outputs,
+            sums: &mut SlotSums,
+        ) -> i64 {
+            chunk_kernel::<T, PERIODIC, $wide>(inp, start, out, sums)
         }
     };
 }
 
 compiled_for!(chunk_avx2, "avx2", false);
-compiled_for!(chunk_avx512, "avx512f,avx512vl", true);
+compiled_for!(chunk_avx512, "avx512f,avx512vl,avx512dq", true);
 
-fn chunk<T: Real, const PERIODIC: bool>(isa: Isa, inp: &Inputs<T>, start: usize, out: Outputs) {
+fn chunk<T: Real, const PERIODIC: bool>(
+    isa: Isa,
+    inp: &Inputs<T>,
+    start: usize,
+    out: Outputs,
+    sums: &mut SlotSums,
+) -> i64 {
     match isa {
-        Isa::Portable => chunk_kernel::<T, PERIODIC, false>(inp, start, out),
+        Isa::Portable => chunk_kernel::<T, PERIODIC, false>(inp, start, out, sums),
         // SAFETY: `Isa::best` chose these only where the CPU has the features.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { chunk_avx2::<T, PERIODIC>(inp, start, out) },
+        Isa::Avx2 => unsafe { chunk_avx2::<T, PERIODIC>(inp, start, out, sums) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, out) },
+        Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, out, sums) },
     }
 }
 
@@ -178,46 +203,100 @@ impl ForceField {
         isa: Isa,
     ) -> Energies {
         let n = state.len();
-        for v in self.slot_force.iter_mut().chain(&mut self.slot_energy) {
+        for v in &mut self.slot_force {
             v.resize(n, 0.0);
         }
-        match precision {
+        self.slot_intra.resize(n, 0.0);
+        let threads = rayon::current_num_threads();
+        self.thread_sums
+            .resize_with(threads, || Mutex::new(SlotSums::default()));
+        self.evaluations += 1;
+        let fixed = match precision {
             Precision::Double => {
                 let mut slots = std::mem::take(&mut self.slot_double);
-                self.run_in_slots(&mut slots, state, list, pot, isa);
+                let constants = self.run_in_slots(&mut slots, state, list, pot, isa);
                 self.slot_double = slots;
+                constants.fixed
             }
             Precision::Single => {
                 let mut slots = std::mem::take(&mut self.slot_single);
-                self.run_in_slots(&mut slots, state, list, pot, isa);
+                let constants = self.run_in_slots(&mut slots, state, list, pot, isa);
                 self.slot_single = slots;
+                constants.fixed
             }
-        }
-        // Back to particle order; energies summed in particle order (fixed chunks, then the
-        // chunks in order), so that no bit depends on the slots or the thread count either.
+        };
+        self.add_thread_sums(fixed);
+        // Back to particle order.
+        let slot_of = &list.slot_of;
         for (out, slot) in [&mut self.fx, &mut self.fy, &mut self.fz]
             .into_iter()
             .zip(&self.slot_force)
         {
-            gather(out, slot, &list.slot_of, |v| v);
+            gather(out, slot, slot_of, |v| v);
         }
-        let energy = &self.slot_energy;
-        self.chunk_energy.clear();
-        self.chunk_energy
-            .par_extend(list.slot_of.par_chunks(CHUNK).map(|slots| {
-                slots.iter().fold([0.0; 2], |e, &s| {
-                    [e[0] + energy[0][s as usize], e[1] + energy[1][s as usize]]
-                })
-            }));
-        let mut total = Energies::default();
-        for e in &self.chunk_energy {
-            total.intercellular += e[0];
-            total.intracellular += e[1];
+        // The intracellular energies summed in particle order (fixed chunks, then the chunks in
+        // order), so that no bit depends on the slots or the thread count.
+        let intra = &self.slot_intra;
+        self.chunk_intra.clear();
+        self.chunk_intra.par_extend(
+            slot_of
+                .par_chunks(CHUNK)
+                .map(|slots| slots.iter().fold(0.0, |e, &s| e + intra[s as usize])),
+        );
+        Energies {
+            intercellular: fixed.value(
+                self.chunk_inter
+                    .iter()
+                    .fold(0i64, |a, &e| a.wrapping_add(e)),
+            ),
+            intracellular: self.chunk_intra.iter().sum(),
         }
-        total
     }
 
-    /// The kernels in precision T on the positions copied into `slots` (the list's slot order).
+    fn fixed_point(&mut self, pot: &Potentials) -> FixedPoint {
+        match self.fixed {
+            Some((cached, fixed)) if cached == *pot => fixed,
+            _ => {
+                let fixed = FixedPoint::new(pot);
+                self.fixed = Some((*pot, fixed));
+                fixed
+            }
+        }
+    }
+
+    /// Adds the threads' fixed-point intercellular sums (as integers, then converted once) to the
+    /// intracellular forces, in slot order.
+    fn add_thread_sums(&mut self, fixed: FixedPoint) {
+        let (thread_sums, evaluation) = (&self.thread_sums, self.evaluations);
+        let [fx, fy, fz] = &mut self.slot_force;
+        fx.par_chunks_mut(CHUNK)
+            .zip(fy.par_chunks_mut(CHUNK))
+            .zip(fz.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((fx, fy), fz))| {
+                let slots = c * CHUNK..c * CHUNK + fx.len();
+                let mut total = [[0i64; 3]; CHUNK];
+                for sums in thread_sums {
+                    let sums = sums.lock().expect("no kernel panicked");
+                    if sums.evaluation != evaluation {
+                        continue;
+                    }
+                    for (t, q) in total.iter_mut().zip(&sums.force[slots.clone()]) {
+                        for axis in 0..3 {
+                            t[axis] = t[axis].wrapping_add(q[axis]);
+                        }
+                    }
+                }
+                for (k, t) in total[..fx.len()].iter().enumerate() {
+                    fx[k] += fixed.value(t[0]);
+                    fy[k] += fixed.value(t[1]);
+                    fz[k] += fixed.value(t[2]);
+                }
+            });
+    }
+
+    /// The kernels in precision T on the positions copied into `slots` (the list's slot order);
+    /// returns the constants they ran with.
     fn run_in_slots<T: Real + Send + Sync>(
         &mut self,
         slots: &mut [Vec<T>; 3],
@@ -225,7 +304,7 @@ impl ForceField {
         list: &VerletList,
         pot: &Potentials,
         isa: Isa,
-    ) {
+    ) -> Constants<T> {
         for (slot, wide) in slots.iter_mut().zip([&state.x, &state.y, &state.z]) {
             gather(slot, wide, &list.particle_at, T::of);
         }
@@ -236,33 +315,37 @@ impl ForceField {
             z,
             offsets: &list.offsets,
             neighbors: &list.neighbors,
-            constants: Constants::<T>::new(pot, &state.bounds),
+            constants: Constants::<T>::new(pot, &state.bounds, self.fixed_point(pot)),
         };
         self.run_chunks(&inputs, isa, state.bounds.periodic.iter().any(|&p| p));
+        inputs.constants
     }
 
     fn run_chunks<T: Real + Sync>(&mut self, inputs: &Inputs<T>, isa: Isa, periodic: bool) {
+        let (thread_sums, evaluation) = (&self.thread_sums, self.evaluations);
+        let n = inputs.x.len();
         let kernel = |c: usize, out: Outputs| {
+            // Each worker adds into its own copy; the lock is never contended.
+            let thread = rayon::current_thread_index().unwrap_or(0) % thread_sums.len();
+            let mut sums = thread_sums[thread].lock().expect("no kernel panicked");
+            sums.begin(evaluation, n);
             if periodic {
-                chunk::<T, true>(isa, inputs, c * CHUNK, out)
+                chunk::<T, true>(isa, inputs, c * CHUNK, out, &mut sums)
             } else {
-                chunk::<T, false>(isa, inputs, c * CHUNK, out)
+                chunk::<T, false>(isa, inputs, c * CHUNK, out, &mut sums)
             }
         };
         let [fx, fy, fz] = &mut self.slot_force;
-        let [inter, intra] = &mut self.slot_energy;
-        let outputs = fx
-            .par_chunks_mut(CHUNK)
+        fx.par_chunks_mut(CHUNK)
             .zip(fy.par_chunks_mut(CHUNK))
             .zip(fz.par_chunks_mut(CHUNK))
-            .zip(inter.par_chunks_mut(CHUNK))
-            .zip(intra.par_chunks_mut(CHUNK))
-            .map(|((((fx, fy), fz), inter), intra)| Outputs {
+            .zip(self.slot_intra.par_chunks_mut(CHUNK))
+            .map(|(((fx, fy), fz), intra)| Outputs {
                 force: [fx, fy, fz],
-                inter,
                 intra,
             })
-            .enumerate();
-        outputs.for_each(|(c, out)| kernel(c, out));
+            .enumerate()
+            .map(|(c, out)| kernel(c, out))
+            .collect_into_vec(&mut self.chunk_inter);
     }
 }
