@@ -61,30 +61,64 @@ impl Grid {
         (c[2] * self.bins[1] + c[1]) * self.bins[0] + c[0]
     }
 
-    /// The bins around `home` (itself included), each once: periodic axes wrap (with fewer than
-    /// three bins each image bin is visited once), open axes stop at the edge.
-    fn stencil(&self, bounds: &SimulationBox, home: [usize; 3]) -> impl Iterator<Item = usize> {
-        let grid = *self;
+    /// The bin `d` (−1, 0, 1) steps from `home` along `axis`: periodic axes wrap (with fewer
+    /// than three bins each image bin is visited once), open axes stop at the edge.
+    fn neighbour_bin(&self, periodic: bool, axis: usize, home: usize, d: i64) -> Option<usize> {
+        let m = self.bins[axis] as i64;
+        let v = home as i64 + d;
+        if periodic {
+            (m >= 3 || d == 0 || (m == 2 && d == -1)).then(|| v.rem_euclid(m) as usize)
+        } else {
+            (0..m).contains(&v).then_some(v as usize)
+        }
+    }
+
+    /// The candidates of the bins around `home` (itself included), each bin once, as ranges of
+    /// the binned arrays: bins consecutive along x are contiguous there, so each (y, z) row of
+    /// the stencil is one range (two where x wraps). Writes `out` and returns how many.
+    fn stencil(
+        &self,
+        bounds: &SimulationBox,
+        home: [usize; 3],
+        bin_start: &[u32],
+        out: &mut [std::ops::Range<usize>; 27],
+    ) -> usize {
         let periodic = bounds.periodic;
-        (0..27).filter_map(move |s| {
-            let d = [s % 3, (s / 3) % 3, s / 9].map(|v| v as i64 - 1);
-            let mut bin = [0usize; 3];
-            for a in 0..3 {
-                let m = grid.bins[a] as i64;
-                let v = home[a] as i64 + d[a];
-                if periodic[a] {
-                    if m < 3 && d[a] != 0 && (m == 1 || d[a] == 1) {
-                        return None;
-                    }
-                    bin[a] = v.rem_euclid(m) as usize;
-                } else if v < 0 || v >= m {
-                    return None;
-                } else {
-                    bin[a] = v as usize;
+        // The x bins in increasing order, merged into runs of consecutive bins.
+        let mut xs = [usize::MAX; 3];
+        for (slot, d) in xs.iter_mut().zip(-1..=1) {
+            if let Some(x) = self.neighbour_bin(periodic[0], 0, home[0], d) {
+                *slot = x;
+            }
+        }
+        xs.sort_unstable();
+        let mut runs = [(0usize, 0usize); 3];
+        let mut run_count = 0;
+        for x in xs.into_iter().filter(|&x| x != usize::MAX) {
+            if run_count > 0 && runs[run_count - 1].1 + 1 == x {
+                runs[run_count - 1].1 = x;
+            } else {
+                runs[run_count] = (x, x);
+                run_count += 1;
+            }
+        }
+        let mut count = 0;
+        for dz in -1..=1 {
+            let Some(z) = self.neighbour_bin(periodic[2], 2, home[2], dz) else {
+                continue;
+            };
+            for dy in -1..=1 {
+                let Some(y) = self.neighbour_bin(periodic[1], 1, home[1], dy) else {
+                    continue;
+                };
+                for &(x0, x1) in &runs[..run_count] {
+                    out[count] = bin_start[self.index([x0, y, z])] as usize
+                        ..bin_start[self.index([x1, y, z]) + 1] as usize;
+                    count += 1;
                 }
             }
-            Some(grid.index(bin))
-        })
+        }
+        count
     }
 }
 
@@ -350,19 +384,17 @@ impl VerletList {
                 let mut scratch: Vec<u32> = Vec::new();
                 // The stencil's candidate ranges, reused while consecutive particles share a
                 // home bin (slots follow the bins' Morton order, so they mostly do).
-                let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(27);
+                let mut stencil: [std::ops::Range<usize>; 27] = std::array::from_fn(|_| 0..0);
+                let mut ranges = 0;
                 let mut last_home = None;
                 let first = c * CHUNK;
                 for (slot, &i) in (first..).zip(&particle_at[first..(first + CHUNK).min(n)]) {
                     let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     if last_home != Some(home) {
-                        ranges.clear();
-                        ranges.extend(
-                            grid.stencil(&b, home)
-                                .map(|k| bin_start[k] as usize..bin_start[k + 1] as usize),
-                        );
-                        let candidates_in_stencil = ranges.iter().map(|r| r.len()).sum::<usize>();
+                        ranges = grid.stencil(&b, home, bin_start, &mut stencil);
+                        let candidates_in_stencil =
+                            stencil[..ranges].iter().map(|r| r.len()).sum::<usize>();
                         if scratch.len() < candidates_in_stencil + Candidates::GROUP {
                             scratch.resize(candidates_in_stencil + Candidates::GROUP, 0);
                         }
@@ -370,7 +402,7 @@ impl VerletList {
                     }
                     let next_cell = (slot / PARTICLES_PER_CELL + 1) * PARTICLES_PER_CELL;
                     let mut found = 0;
-                    for range in &ranges {
+                    for range in &stencil[..ranges] {
                         found = candidates.select(
                             state.position(i),
                             next_cell as u32,

@@ -244,7 +244,8 @@ fn vector_and_portable_kernels_agree_bitwise() {
 
 /// The half list and its fixed-point sums give every pair once, on both sides: the forces and
 /// energies equal a direct double-precision sum over all pairs (minimum image on periodic axes),
-/// in an open pair of aggregates and in a periodic cylinder.
+/// in an open pair of aggregates and in periodic cylinders (the short one has two bins along its
+/// axis, where the stencil must not visit a bin twice).
 #[test]
 fn forces_equal_a_direct_sum_over_all_pairs() {
     use cpd::forces::{ForceField, Precision};
@@ -255,6 +256,7 @@ fn forces_equal_a_direct_sum_over_all_pairs() {
     let scenes = [
         relaxed(small_pair(), 1000),
         relaxed(cylindrical_aggregate(3.0, 8.0, 4), 1000),
+        relaxed(cylindrical_aggregate(3.0, 4.0, 4), 1000),
     ];
     for state in &scenes {
         let n = state.len();

@@ -14,35 +14,6 @@ pub(super) const LANES: usize = 16;
 /// `LANES`), so batches run full across particles.
 pub(super) const BUFFER: usize = 64;
 
-/// The 45 pairs (a, b), a < b, of one cell, padded to a multiple of `LANES` with (0, 0).
-const INTRA_SLOTS: usize = 48;
-const INTRA_PAIRS: usize = PARTICLES_PER_CELL * (PARTICLES_PER_CELL - 1) / 2;
-const PAIR_TABLE: [[usize; 2]; INTRA_SLOTS] = {
-    let mut table = [[0usize; 2]; INTRA_SLOTS];
-    let (mut a, mut k) = (0, 0);
-    while a < PARTICLES_PER_CELL {
-        let mut b = a + 1;
-        while b < PARTICLES_PER_CELL {
-            table[k] = [a, b];
-            k += 1;
-            b += 1;
-        }
-        a += 1;
-    }
-    table
-};
-
-/// Lane partial sums reduced in one fixed order.
-#[inline(always)]
-fn sum_lanes<T: Real>(a: &[T; LANES]) -> f64 {
-    let mut half = [T::ZERO; 8];
-    for l in 0..8 {
-        half[l] = a[l] + a[l + 8];
-    }
-    let quarter: [T; 4] = std::array::from_fn(|l| half[l] + half[l + 4]);
-    ((quarter[0] + quarter[2]) + (quarter[1] + quarter[3])).wide()
-}
-
 /// The potential constants in the kernel's precision.
 #[derive(Clone, Copy)]
 pub(super) struct Constants<T> {
@@ -329,49 +300,71 @@ fn intercellular<T: Real, const PERIODIC: bool, const WIDE: bool>(
     count
 }
 
+/// The ten particles of one cell, one per lane.
+type CellLanes<T> = [T; PARTICLES_PER_CELL];
+
+/// The intracellular pairs (a, a + OFFSET mod 10) of one cell, all ten lanes at once (Eq. 2.1b):
+/// the force on a into lane a and, for OFFSET < 5, its reaction on the partner by rotating the
+/// lanes; OFFSET = 5 meets each of its five pairs from both sides (each lane keeps its own side,
+/// the exact negative of its partner's: x − y = −(y − x) in IEEE arithmetic), and counts the
+/// energy on the first five lanes. Offsets 1–5 cover the 45 pairs.
+#[inline(always)]
+fn intracellular_offset<T: Real, const PERIODIC: bool, const OFFSET: usize>(
+    c: &Constants<T>,
+    p: &[CellLanes<T>; 3],
+    force: &mut [CellLanes<T>; 3],
+    energy: &mut CellLanes<T>,
+) {
+    const N: usize = PARTICLES_PER_CELL;
+    let d: [CellLanes<T>; 3] = std::array::from_fn(|axis| {
+        std::array::from_fn(|a| c.image::<PERIODIC>(axis, p[axis][a] - p[axis][(a + OFFSET) % N]))
+    });
+    let mut r2 = [T::ZERO; N];
+    for a in 0..N {
+        r2[a] = above(
+            d[0][a] * d[0][a] + d[1][a] * d[1][a] + d[2][a] * d[2][a],
+            c.min_distance_sq,
+        );
+    }
+    let mut f = [T::ZERO; N];
+    for a in 0..N {
+        let (force_over_r, e) = c.intra(r2[a]);
+        f[a] = force_over_r;
+        if OFFSET < 5 || a < 5 {
+            energy[a] += e;
+        }
+    }
+    for axis in 0..3 {
+        let q: CellLanes<T> = std::array::from_fn(|a| f[a] * d[axis][a]);
+        for a in 0..N {
+            force[axis][a] += q[a];
+        }
+        if OFFSET < 5 {
+            for b in 0..N {
+                force[axis][b] -= q[(b + N - OFFSET) % N];
+            }
+        }
+    }
+}
+
 /// Intracellular forces on the ten particles of cell `cell` (Eq. 2.1b) and the cell's energy.
 #[inline(always)]
 fn intracellular<T: Real, const PERIODIC: bool>(
     inp: &Inputs<T>,
     cell: usize,
-) -> ([[T; PARTICLES_PER_CELL]; 3], f64) {
+) -> ([CellLanes<T>; 3], f64) {
     let c = &inp.constants;
     let first = cell * PARTICLES_PER_CELL;
-    let px: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.x[first + k]);
-    let py: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.y[first + k]);
-    let pz: [T; PARTICLES_PER_CELL] = std::array::from_fn(|k| inp.z[first + k]);
-    let mut dx = [T::ZERO; INTRA_SLOTS];
-    let mut dy = [T::ZERO; INTRA_SLOTS];
-    let mut dz = [T::ZERO; INTRA_SLOTS];
-    for (k, &[a, b]) in PAIR_TABLE.iter().enumerate() {
-        dx[k] = c.image::<PERIODIC>(0, px[a] - px[b]);
-        dy[k] = c.image::<PERIODIC>(1, py[a] - py[b]);
-        dz[k] = c.image::<PERIODIC>(2, pz[a] - pz[b]);
-    }
-    let mut r2 = [T::ZERO; INTRA_SLOTS];
-    for k in 0..INTRA_SLOTS {
-        r2[k] = dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k];
-    }
-    let mut force_over_r = [T::ZERO; INTRA_SLOTS];
-    let mut energy = [T::ZERO; LANES];
-    for k in (0..INTRA_SLOTS).step_by(LANES) {
-        let (f, e) = batch(lanes_at(&r2, k), INTRA_PAIRS - k, c.min_distance_sq, |r2| {
-            c.intra(r2)
-        });
-        force_over_r[k..k + LANES].copy_from_slice(&f);
-        for l in 0..LANES {
-            energy[l] += e[l];
-        }
-    }
+    let p =
+        [inp.x, inp.y, inp.z].map(|v| -> CellLanes<T> { std::array::from_fn(|k| v[first + k]) });
     let mut force = [[T::ZERO; PARTICLES_PER_CELL]; 3];
-    for (k, &[a, b]) in PAIR_TABLE[..INTRA_PAIRS].iter().enumerate() {
-        let f = force_over_r[k];
-        for (axis, d) in [&dx, &dy, &dz].into_iter().enumerate() {
-            force[axis][a] += f * d[k];
-            force[axis][b] -= f * d[k];
-        }
-    }
-    (force, sum_lanes(&energy))
+    let mut energy = [T::ZERO; PARTICLES_PER_CELL];
+    intracellular_offset::<T, PERIODIC, 1>(c, &p, &mut force, &mut energy);
+    intracellular_offset::<T, PERIODIC, 2>(c, &p, &mut force, &mut energy);
+    intracellular_offset::<T, PERIODIC, 3>(c, &p, &mut force, &mut energy);
+    intracellular_offset::<T, PERIODIC, 4>(c, &p, &mut force, &mut energy);
+    intracellular_offset::<T, PERIODIC, 5>(c, &p, &mut force, &mut energy);
+    (force, energy.iter().fold(0.0, |sum, &e| sum + e.wide()))
 }
 
 /// What one chunk writes, in slot order.
