@@ -61,8 +61,9 @@ impl std::error::Error for RunError {}
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IntegratorSettings {
-    /// Verlet skin (σ): 0.6, the fastest of 0.2–0.6 in the throughput bench (the Brownian steps
-    /// trigger rebuilds every ~27 steps at 0.6, ~11 at 0.4).
+    /// Verlet skin (σ): 0.8, with 0.6–1.0 the fastest in the throughput bench on 2 threads (the
+    /// Brownian steps trigger a rebuild every ~55 steps at 0.8, ~27 at 0.6; between builds the
+    /// force kernel visits only the skin shells the largest displacement requires).
     pub skin: f64,
     pub startup_steps: u64,
     pub startup_max_displacement: f64,
@@ -75,7 +76,7 @@ pub struct IntegratorSettings {
 impl Default for IntegratorSettings {
     fn default() -> Self {
         IntegratorSettings {
-            skin: 0.6,
+            skin: 0.8,
             startup_steps: 2000,
             startup_max_displacement: 0.02,
             blowup_displacement: 0.5,
@@ -133,9 +134,7 @@ impl Simulation {
 
     /// Forces and energies at the current positions.
     pub fn energies(&mut self) -> Energies {
-        if self.list.needs_rebuild(&self.state) {
-            self.list.build(&self.state);
-        }
+        self.list.refresh(&self.state);
         self.forces.compute_with(
             &self.state,
             &self.list,

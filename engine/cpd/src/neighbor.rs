@@ -7,10 +7,34 @@
 //! side that holds a pair changes a bit of the force: the partners are kept in the order the bins
 //! give them, unsorted, and a list rebuilt at another step (a checkpoint resume) gives the same
 //! trajectory. The list buffers are kept between builds; the step loop itself never allocates.
+//!
+//! Each particle's partners are grouped into shells by their distance at the build (the
+//! [`SHELLS`] slices of the skin). Between builds the force kernel visits only the shells within
+//! r_c + 2D, D the largest displacement since the build, which no pair farther apart can have
+//! closed: early after a build it visits little more than the pairs in range, so a thick skin
+//! (rare builds) costs little per step. Which out-of-range pairs are visited changes no bit.
 
 use crate::params::PARTICLES_PER_CELL;
 use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
+
+/// Shells of the skin: a pair that was farther than r_c + 2D apart at the build cannot be in range
+/// while no particle has moved more than D, so the force kernel visits only the shells within
+/// r_c + 2D — the whole skin only just before the next build.
+pub const SHELLS: usize = 8;
+
+/// Added to 2D when choosing the shells: covers the rounding of single-precision distances.
+const REACH_MARGIN: f64 = 1e-4;
+
+/// The shell of a partner at squared distance r2 at the build, for the interaction cutoff and
+/// the shell width.
+fn shell_of(r2: f64, cutoff: f64, width: f64) -> u8 {
+    if r2 < cutoff * cutoff || width <= 0.0 {
+        0
+    } else {
+        (((r2.sqrt() - cutoff) / width).floor() as usize + 1).min(SHELLS) as u8
+    }
+}
 
 /// Particles per parallel chunk: fixed, so the work split never depends on the thread count, and
 /// whole cells, so the per-cell intracellular kernel writes only its own chunk.
@@ -22,6 +46,12 @@ pub struct VerletList {
     /// slots `neighbors[offsets[s]..offsets[s + 1]]`, all above s and outside its cell.
     pub offsets: Vec<u32>,
     pub neighbors: Vec<u32>,
+    /// Per slot, where each shell of its partners ends in `neighbors`: shell 0 holds the
+    /// partners within r_c at the build, shell k the partners then between r_c + (k − 1)w and
+    /// r_c + kw (w = skin/SHELLS). Partners are grouped by shell; within one, in bin order.
+    pub shell_end: Vec<[u32; SHELLS + 1]>,
+    /// The shells a force evaluation must visit now (see `refresh`).
+    pub reach: usize,
     /// The particle in each memory slot: whole cells (a cell's ten particles stay consecutive)
     /// in the Morton order of their first particle's bin, so that neighbours in space are near in
     /// memory for the force kernels; recomputed at every build.
@@ -29,7 +59,8 @@ pub struct VerletList {
     /// The slot of each particle (inverse of `particle_at`).
     pub slot_of: Vec<u32>,
     chunk_lists: Vec<Vec<u32>>,
-    chunk_counts: Vec<Vec<u32>>,
+    /// Per particle of a chunk, the cumulative partner count at the end of each shell.
+    chunk_counts: Vec<Vec<[u32; SHELLS + 1]>>,
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
     bin_particles: Vec<u32>,
@@ -122,6 +153,24 @@ impl Grid {
     }
 }
 
+/// One particle's selected partners during a build: slots and squared distances.
+#[derive(Default)]
+struct Selected {
+    slot: Vec<u32>,
+    r2: Vec<f64>,
+    shell: Vec<u8>,
+}
+
+impl Selected {
+    fn reserve(&mut self, len: usize) {
+        if self.slot.len() < len {
+            self.slot.resize(len, 0);
+            self.r2.resize(len, 0.0);
+            self.shell.resize(len, 0);
+        }
+    }
+}
+
 /// The binned particles a build selects its partners from.
 struct Candidates<'a> {
     x: &'a [f64],
@@ -146,17 +195,18 @@ impl Candidates<'_> {
         false
     }
 
-    /// Appends to `out` at `found` the slots of the candidates of `range` within the list cutoff
-    /// of `at` and at or above `first_slot` (the slot after the particle's cell: the half list,
-    /// cell-mates excluded); returns the new count. `out` has `range.len() + GROUP` free slots.
-    /// Branch-free: every candidate is written, the count advances only for a partner.
+    /// Appends to `out` at `found` the slots and squared distances of the candidates of `range`
+    /// within the list cutoff of `at` and at or above `first_slot` (the slot after the particle's
+    /// cell: the half list, cell-mates excluded); returns the new count. `out` has
+    /// `range.len() + GROUP` free slots. Branch-free: every candidate is written, the count
+    /// advances only for a partner.
     #[inline(always)]
     fn select(
         &self,
         at: [f64; 3],
         first_slot: u32,
         range: std::ops::Range<usize>,
-        out: &mut [u32],
+        out: &mut Selected,
         mut found: usize,
         wide: bool,
     ) -> usize {
@@ -170,10 +220,10 @@ impl Candidates<'_> {
             let dx = b.wrap_delta(0, at[0] - self.x[m]);
             let dy = b.wrap_delta(1, at[1] - self.y[m]);
             let dz = b.wrap_delta(2, at[2] - self.z[m]);
-            out[found] = self.slot[m];
-            found += usize::from(
-                dx * dx + dy * dy + dz * dz < self.cutoff_sq && self.slot[m] >= first_slot,
-            );
+            let r2 = dx * dx + dy * dy + dz * dz;
+            out.slot[found] = self.slot[m];
+            out.r2[found] = r2;
+            found += usize::from(r2 < self.cutoff_sq && self.slot[m] >= first_slot);
         }
         found
     }
@@ -186,7 +236,7 @@ impl Candidates<'_> {
         at: [f64; 3],
         first_slot: u32,
         range: std::ops::Range<usize>,
-        out: &mut [u32],
+        out: &mut Selected,
         mut found: usize,
     ) -> usize {
         use std::arch::x86_64::*;
@@ -217,8 +267,12 @@ impl Candidates<'_> {
                 let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, cut)
                     & _mm256_cmpge_epu32_mask(slots, first);
                 _mm256_storeu_si256(
-                    out.as_mut_ptr().add(found) as *mut __m256i,
+                    out.slot.as_mut_ptr().add(found) as *mut __m256i,
                     _mm256_maskz_compress_epi32(keep, slots),
+                );
+                _mm512_storeu_pd(
+                    out.r2.as_mut_ptr().add(found),
+                    _mm512_maskz_compress_pd(keep, r2),
                 );
                 found += keep.count_ones() as usize;
             }
@@ -275,22 +329,40 @@ impl VerletList {
         }
     }
 
-    /// Whether any particle moved more than skin/2 since the last build (minimum image).
-    pub fn needs_rebuild(&self, state: &ParticleState) -> bool {
+    /// Readies the list for the current positions: rebuilds it when some particle moved more
+    /// than skin/2 since the last build (minimum image), and otherwise sets `reach` to the shells
+    /// the largest displacement D since then requires (pairs within r_c + 2D at the build).
+    pub fn refresh(&mut self, state: &ParticleState) {
         if self.reference[0].len() != state.len() {
-            return true;
+            self.build(state);
+            return;
         }
-        let limit = 0.25 * self.skin * self.skin;
         let b = &state.bounds;
-        (0..state.len())
+        let largest_sq = (0..state.len())
             .into_par_iter()
             .with_min_len(CHUNK)
-            .any(|i| {
+            .map(|i| {
                 let dx = b.wrap_delta(0, state.x[i] - self.reference[0][i]);
                 let dy = b.wrap_delta(1, state.y[i] - self.reference[1][i]);
                 let dz = b.wrap_delta(2, state.z[i] - self.reference[2][i]);
-                dx * dx + dy * dy + dz * dz > limit
+                dx * dx + dy * dy + dz * dz
             })
+            .reduce(|| 0.0, f64::max);
+        // NaN positions compare false: rebuild, and let the force report them.
+        if largest_sq.is_nan() || largest_sq > 0.25 * self.skin * self.skin {
+            self.build(state);
+        } else {
+            self.reach = self.reach_for(largest_sq.sqrt());
+        }
+    }
+
+    /// The shells within r_c + 2D + margin.
+    fn reach_for(&self, largest_displacement: f64) -> usize {
+        let width = self.skin / SHELLS as f64;
+        if width <= 0.0 {
+            return SHELLS;
+        }
+        (((2.0 * largest_displacement + REACH_MARGIN) / width).floor() as usize + 1).min(SHELLS)
     }
 
     pub fn build(&mut self, state: &ParticleState) {
@@ -372,6 +444,7 @@ impl VerletList {
             cutoff_sq: rc * rc,
         };
         let bin_start = &self.bin_start;
+        let (cutoff, width) = (rc - self.skin, self.skin / SHELLS as f64);
         let particle_at = &self.particle_at;
         let wide = Candidates::wide_available();
         self.chunk_lists
@@ -381,7 +454,7 @@ impl VerletList {
             .for_each(|(c, (list, counts))| {
                 list.clear();
                 counts.clear();
-                let mut scratch: Vec<u32> = Vec::new();
+                let mut selected = Selected::default();
                 // The stencil's candidate ranges, reused while consecutive particles share a
                 // home bin (slots follow the bins' Morton order, so they mostly do).
                 let mut stencil: [std::ops::Range<usize>; 27] = std::array::from_fn(|_| 0..0);
@@ -395,9 +468,7 @@ impl VerletList {
                         ranges = grid.stencil(&b, home, bin_start, &mut stencil);
                         let candidates_in_stencil =
                             stencil[..ranges].iter().map(|r| r.len()).sum::<usize>();
-                        if scratch.len() < candidates_in_stencil + Candidates::GROUP {
-                            scratch.resize(candidates_in_stencil + Candidates::GROUP, 0);
-                        }
+                        selected.reserve(candidates_in_stencil + Candidates::GROUP);
                         last_home = Some(home);
                     }
                     let next_cell = (slot / PARTICLES_PER_CELL + 1) * PARTICLES_PER_CELL;
@@ -407,25 +478,47 @@ impl VerletList {
                             state.position(i),
                             next_cell as u32,
                             range.clone(),
-                            &mut scratch,
+                            &mut selected,
                             found,
                             wide,
                         );
                     }
-                    counts.push(found as u32);
-                    list.extend_from_slice(&scratch[..found]);
+                    // Counting sort of the partners by shell.
+                    let mut ends = [0u32; SHELLS + 1];
+                    for k in 0..found {
+                        let shell = shell_of(selected.r2[k], cutoff, width);
+                        selected.shell[k] = shell;
+                        ends[shell as usize] += 1;
+                    }
+                    let mut start = [0usize; SHELLS + 1];
+                    let mut total = 0;
+                    for (shell, end) in ends.iter_mut().enumerate() {
+                        start[shell] = list.len() + total as usize;
+                        total += *end;
+                        *end = total;
+                    }
+                    list.resize(list.len() + found, 0);
+                    for k in 0..found {
+                        let shell = selected.shell[k] as usize;
+                        list[start[shell]] = selected.slot[k];
+                        start[shell] += 1;
+                    }
+                    counts.push(ends);
                 }
             });
         self.offsets.clear();
         self.offsets.push(0);
+        self.shell_end.clear();
         self.neighbors.clear();
         for (list, counts) in self.chunk_lists.iter().zip(&self.chunk_counts) {
-            for &c in counts {
-                let last = *self.offsets.last().expect("starts with 0");
-                self.offsets.push(last + c);
+            for ends in counts {
+                let start = *self.offsets.last().expect("starts with 0");
+                self.shell_end.push(ends.map(|e| start + e));
+                self.offsets.push(start + ends[SHELLS]);
             }
             self.neighbors.extend_from_slice(list);
         }
+        self.reach = self.reach_for(0.0);
         for (r, c) in self.reference.iter_mut().zip(coords) {
             r.clear();
             r.extend_from_slice(c);

@@ -135,6 +135,35 @@ fn bitwise_identical_across_a_resume() {
     assert_eq!(resumed.state, straight.state);
 }
 
+/// Every pair within r_c is summed, in fixed point, whatever the list holds besides: the skin
+/// (how many out-of-range pairs the list and its shells carry, how often it is rebuilt) changes
+/// no bit of the trajectory.
+#[test]
+fn the_skin_changes_no_bit() {
+    let run_with = |skin: f64| {
+        let mut sim = Simulation::new(
+            small_pair(),
+            ModelParameters::default(),
+            IntegratorSettings {
+                skin,
+                ..IntegratorSettings::default()
+            },
+            3,
+            0,
+        );
+        sim.run(400, &never, 100).unwrap();
+        let builds = sim.neighbour_builds();
+        (sim.state, builds)
+    };
+    let (thin, thin_builds) = run_with(0.3);
+    let (thick, thick_builds) = run_with(1.0);
+    assert!(
+        thin_builds > thick_builds,
+        "{thin_builds} vs {thick_builds}"
+    );
+    assert_eq!(thin, thick);
+}
+
 #[test]
 fn periodic_cylinder_is_deterministic_and_stays_in_the_box() {
     let state = cylindrical_aggregate(4.0, 12.0, 3);

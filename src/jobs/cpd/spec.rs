@@ -34,7 +34,7 @@ pub struct ParametersSpec {
     pub friction: f64,
     /// Δt (1e-4).
     pub time_step: f64,
-    /// Verlet skin (0.6).
+    /// Verlet skin (0.8).
     pub skin: f64,
     /// Pair-kernel arithmetic: "double" (default) or "single" (faster; its error is in
     /// BENCHMARKS.md).

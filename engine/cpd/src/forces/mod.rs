@@ -315,6 +315,8 @@ impl ForceField {
             z,
             offsets: &list.offsets,
             neighbors: &list.neighbors,
+            shell_end: &list.shell_end,
+            reach: list.reach,
             constants: Constants::<T>::new(pot, &state.bounds, self.fixed_point(pot)),
         };
         self.run_chunks(&inputs, isa, state.bounds.periodic.iter().any(|&p| p));
