@@ -121,22 +121,18 @@ fn total(lanes: &[i64; LANES]) -> i64 {
 }
 
 /// Fixed-point intercellular force (x, y, z) per memory slot: each thread adds its chunks'
-/// pairs, both sides of each, into its own copy; the copies are added at the end.
+/// pairs, both sides of each, into its own copy; the copies are added (and cleared) at the end.
 #[derive(Debug, Default, Clone)]
 pub(super) struct SlotSums {
     pub(super) force: Vec<[i64; 3]>,
-    /// The evaluation these sums belong to: a thread clears its copy at its first chunk of an
-    /// evaluation (in parallel with the others), and a copy no chunk touched is left out.
-    pub(super) evaluation: u64,
 }
 
 impl SlotSums {
-    /// Ready for `evaluation` with `n` slots.
-    pub(super) fn begin(&mut self, evaluation: u64, n: usize) {
-        if self.evaluation != evaluation {
+    /// `n` slots; new ones are zero.
+    pub(super) fn ensure_len(&mut self, n: usize) {
+        if self.force.len() != n {
             self.force.clear();
             self.force.resize(n, [0; 3]);
-            self.evaluation = evaluation;
         }
     }
 

@@ -65,9 +65,9 @@ pub struct ForceField {
     /// order.
     slot_force: [Vec<f64>; 3],
     slot_intra: Vec<f64>,
-    /// Fixed-point intercellular forces, one copy per thread, and the count of evaluations.
+    /// Fixed-point intercellular forces, one copy per thread; all zero between evaluations (the
+    /// pass that reads them clears them).
     thread_sums: Vec<Mutex<SlotSums>>,
-    evaluations: u64,
     /// The fixed-point scale of the potentials last used.
     fixed: Option<(Potentials, FixedPoint)>,
     /// Per chunk: fixed-point intercellular energy; intracellular energy summed in particle order.
@@ -75,20 +75,30 @@ pub struct ForceField {
     chunk_intra: Vec<f64>,
 }
 
-/// `out[k] = convert(values[index[k]])`, in parallel over fixed chunks.
-fn gather<A: Copy + Sync, B: Send>(
-    out: &mut Vec<B>,
-    values: &[A],
+/// `out[axis][k] = convert(values[axis][index[k]])` for the three axes in one parallel pass
+/// over fixed chunks.
+fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
+    out: &mut [Vec<B>; 3],
+    values: [&[A]; 3],
     index: &[u32],
     convert: impl Fn(A) -> B + Sync,
 ) {
-    out.clear();
-    out.par_extend(
-        index
-            .par_iter()
-            .with_min_len(CHUNK)
-            .map(|&i| convert(values[i as usize])),
-    );
+    for v in out.iter_mut() {
+        v.resize(index.len(), B::default());
+    }
+    let [ox, oy, oz] = out;
+    ox.par_chunks_mut(CHUNK)
+        .zip(oy.par_chunks_mut(CHUNK))
+        .zip(oz.par_chunks_mut(CHUNK))
+        .zip(index.par_chunks(CHUNK))
+        .for_each(|(((ox, oy), oz), index)| {
+            for (k, &i) in index.iter().enumerate() {
+                let i = i as usize;
+                ox[k] = convert(values[0][i]);
+                oy[k] = convert(values[1][i]);
+                oz[k] = convert(values[2][i]);
+            }
+        });
 }
 
 /// Potential energy split (each pair counted once).
@@ -210,7 +220,9 @@ impl ForceField {
         let threads = rayon::current_num_threads();
         self.thread_sums
             .resize_with(threads, || Mutex::new(SlotSums::default()));
-        self.evaluations += 1;
+        for sums in &mut self.thread_sums {
+            sums.get_mut().expect("no kernel panicked").ensure_len(n);
+        }
         let fixed = match precision {
             Precision::Double => {
                 let mut slots = std::mem::take(&mut self.slot_double);
@@ -225,24 +237,7 @@ impl ForceField {
                 constants.fixed
             }
         };
-        self.add_thread_sums(fixed);
-        // Back to particle order.
-        let slot_of = &list.slot_of;
-        for (out, slot) in [&mut self.fx, &mut self.fy, &mut self.fz]
-            .into_iter()
-            .zip(&self.slot_force)
-        {
-            gather(out, slot, slot_of, |v| v);
-        }
-        // The intracellular energies summed in particle order (fixed chunks, then the chunks in
-        // order), so that no bit depends on the slots or the thread count.
-        let intra = &self.slot_intra;
-        self.chunk_intra.clear();
-        self.chunk_intra.par_extend(
-            slot_of
-                .par_chunks(CHUNK)
-                .map(|slots| slots.iter().fold(0.0, |e, &s| e + intra[s as usize])),
-        );
+        self.finish(fixed, list);
         Energies {
             intercellular: fixed.value(
                 self.chunk_inter
@@ -264,40 +259,49 @@ impl ForceField {
         }
     }
 
-    /// Adds the threads' fixed-point intercellular sums (as integers, then converted once) to the
-    /// intracellular forces, in slot order.
-    fn add_thread_sums(&mut self, fixed: FixedPoint) {
-        let (thread_sums, evaluation) = (&self.thread_sums, self.evaluations);
-        let [fx, fy, fz] = &mut self.slot_force;
-        fx.par_chunks_mut(CHUNK)
-            .zip(fy.par_chunks_mut(CHUNK))
-            .zip(fz.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, ((fx, fy), fz))| {
-                let slots = c * CHUNK..c * CHUNK + fx.len();
+    /// One pass in particle order (fixed chunks): each particle's force is its intracellular
+    /// force plus the threads' fixed-point sums (added as integers, converted once, then cleared
+    /// for the next evaluation); each chunk's intracellular energy is summed in particle order,
+    /// so no bit depends on the slots or the thread count.
+    fn finish(&mut self, fixed: FixedPoint, list: &VerletList) {
+        let n = list.slot_of.len();
+        for v in [&mut self.fx, &mut self.fy, &mut self.fz] {
+            v.resize(n, 0.0);
+        }
+        self.chunk_intra.resize(n.div_ceil(CHUNK), 0.0);
+        let (thread_sums, slot_force, slot_intra) =
+            (&self.thread_sums, &self.slot_force, &self.slot_intra);
+        self.fx
+            .par_chunks_mut(CHUNK)
+            .zip(self.fy.par_chunks_mut(CHUNK))
+            .zip(self.fz.par_chunks_mut(CHUNK))
+            .zip(self.chunk_intra.par_iter_mut())
+            .zip(list.slot_of.par_chunks(CHUNK))
+            .for_each(|((((fx, fy), fz), intra), slots)| {
                 let mut total = [[0i64; 3]; CHUNK];
                 for sums in thread_sums {
-                    let sums = sums.lock().expect("no kernel panicked");
-                    if sums.evaluation != evaluation {
-                        continue;
-                    }
-                    for (t, q) in total.iter_mut().zip(&sums.force[slots.clone()]) {
+                    let mut sums = sums.lock().expect("no kernel panicked");
+                    for (t, &s) in total.iter_mut().zip(slots) {
+                        let q = std::mem::take(&mut sums.force[s as usize]);
                         for axis in 0..3 {
                             t[axis] = t[axis].wrapping_add(q[axis]);
                         }
                     }
                 }
-                for (k, t) in total[..fx.len()].iter().enumerate() {
-                    fx[k] += fixed.value(t[0]);
-                    fy[k] += fixed.value(t[1]);
-                    fz[k] += fixed.value(t[2]);
+                *intra = 0.0;
+                for (k, (t, &s)) in total.iter().zip(slots).enumerate() {
+                    let s = s as usize;
+                    fx[k] = slot_force[0][s] + fixed.value(t[0]);
+                    fy[k] = slot_force[1][s] + fixed.value(t[1]);
+                    fz[k] = slot_force[2][s] + fixed.value(t[2]);
+                    *intra += slot_intra[s];
                 }
             });
     }
 
     /// The kernels in precision T on the positions copied into `slots` (the list's slot order);
     /// returns the constants they ran with.
-    fn run_in_slots<T: Real + Send + Sync>(
+    fn run_in_slots<T: Real + Default + Send + Sync>(
         &mut self,
         slots: &mut [Vec<T>; 3],
         state: &ParticleState,
@@ -305,9 +309,12 @@ impl ForceField {
         pot: &Potentials,
         isa: Isa,
     ) -> Constants<T> {
-        for (slot, wide) in slots.iter_mut().zip([&state.x, &state.y, &state.z]) {
-            gather(slot, wide, &list.particle_at, T::of);
-        }
+        gather3(
+            slots,
+            [&state.x, &state.y, &state.z],
+            &list.particle_at,
+            T::of,
+        );
         let [x, y, z] = slots;
         let inputs = Inputs {
             x,
@@ -324,13 +331,11 @@ impl ForceField {
     }
 
     fn run_chunks<T: Real + Sync>(&mut self, inputs: &Inputs<T>, isa: Isa, periodic: bool) {
-        let (thread_sums, evaluation) = (&self.thread_sums, self.evaluations);
-        let n = inputs.x.len();
+        let thread_sums = &self.thread_sums;
         let kernel = |c: usize, out: Outputs| {
             // Each worker adds into its own copy; the lock is never contended.
             let thread = rayon::current_thread_index().unwrap_or(0) % thread_sums.len();
             let mut sums = thread_sums[thread].lock().expect("no kernel panicked");
-            sums.begin(evaluation, n);
             if periodic {
                 chunk::<T, true>(isa, inputs, c * CHUNK, out, &mut sums)
             } else {
