@@ -629,7 +629,7 @@ def main():
     for name in ("forces", "throughput", "compare"):
         p = sub.add_parser(name)
         if name == "compare":
-            p.add_argument("--engine-skins", type=float, nargs="*", default=[0.3, 0.4, 0.6],
+            p.add_argument("--engine-skins", type=float, nargs="*", default=[0.6, 0.8, 1.0],
                            help="skins of this engine's runs (the best is compared)")
         p.add_argument("--csv", action="append", required=name != "compare",
                        help="positions.csv of a cpd.aggregate run (repeat for a pair)")

@@ -56,7 +56,7 @@ type Group = (String, Vec<Run>);
 
 const USAGE: &str = "usage: fusion_check <subcommand> [options]
   prepare --cells N --out DIR [--equilibration-time T (1.0)] [--gap G (1.0)] [--seed S (1)]
-  engine  --scene PAIR.csv --seed S --time T --every DT --out FILE.csv [--skin 0.6]
+  engine  --scene PAIR.csv --seed S --time T --every DT --out FILE.csv [--skin 0.8]
   analyse --scene PAIR.csv --dump LAMMPS.dump --out FILE.csv [--dt 1e-4] [--last-frame-out PAIR.csv]
   summary --scene PAIR.csv --label NAME FILE.csv... [--label NAME FILE.csv...]
   noise   [--seed 1] [--particles 1000] [--steps 3000]";
@@ -296,8 +296,8 @@ fn engine(o: &Options) -> Result<(), Failure> {
     let out = o.text("out")?;
     let params = ModelParameters::default();
     let n = state.len();
-    // The Verlet skin changes only the speed (the list is rebuilt before any pair can cross the
-    // cut); `--skin` exists to check exactly that.
+    // The Verlet skin changes only the speed, not a bit of the trajectory (the fixed-point pair
+    // sums; `the_skin_changes_no_bit`); `--skin` exists to check exactly that.
     let settings = IntegratorSettings {
         skin: o.number("skin", Some(IntegratorSettings::default().skin))?,
         ..IntegratorSettings::default()
