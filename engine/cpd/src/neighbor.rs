@@ -23,8 +23,11 @@ use rayon::prelude::*;
 /// r_c + 2D — the whole skin only just before the next build.
 pub const SHELLS: usize = 8;
 
-/// Added to 2D when choosing the shells: covers the rounding of single-precision distances.
+/// Added to 2D when choosing the shells and when deciding a rebuild, so that every pair a
+/// single-precision kernel may count within r_c is visited: 1e-4 plus 1e-6 of the largest
+/// coordinate (f32 distances err by under 2.5e-7 of it).
 const REACH_MARGIN: f64 = 1e-4;
+const REACH_MARGIN_PER_COORDINATE: f64 = 1e-6;
 
 /// The shell of a partner at squared distance r2 at the build, for the interaction cutoff and
 /// the shell width.
@@ -52,6 +55,8 @@ pub struct VerletList {
     pub shell_end: Vec<[u32; SHELLS + 1]>,
     /// The shells a force evaluation must visit now (see `refresh`).
     pub reach: usize,
+    /// `REACH_MARGIN` for the coordinates of the last build.
+    margin: f64,
     /// The particle in each memory slot: whole cells (a cell's ten particles stay consecutive)
     /// in the Morton order of their first particle's bin, so that neighbours in space are near in
     /// memory for the force kernels; recomputed at every build.
@@ -330,8 +335,9 @@ impl VerletList {
     }
 
     /// Readies the list for the current positions: rebuilds it when some particle moved more
-    /// than skin/2 since the last build (minimum image), and otherwise sets `reach` to the shells
-    /// the largest displacement D since then requires (pairs within r_c + 2D at the build).
+    /// than (skin − margin)/2 since the last build (minimum image), and otherwise sets `reach` to
+    /// the shells the largest displacement D since then requires (pairs within r_c + 2D + margin
+    /// at the build).
     pub fn refresh(&mut self, state: &ParticleState) {
         if self.reference[0].len() != state.len() {
             self.build(state);
@@ -349,10 +355,11 @@ impl VerletList {
             })
             .reduce(|| 0.0, f64::max);
         // NaN positions compare false: rebuild, and let the force report them.
-        if largest_sq.is_nan() || largest_sq > 0.25 * self.skin * self.skin {
+        let largest = largest_sq.sqrt();
+        if largest.is_nan() || 2.0 * largest + self.margin > self.skin {
             self.build(state);
         } else {
-            self.reach = self.reach_for(largest_sq.sqrt());
+            self.reach = self.reach_for(largest);
         }
     }
 
@@ -362,7 +369,7 @@ impl VerletList {
         if width <= 0.0 {
             return SHELLS;
         }
-        (((2.0 * largest_displacement + REACH_MARGIN) / width).floor() as usize + 1).min(SHELLS)
+        (((2.0 * largest_displacement + self.margin) / width).floor() as usize + 1).min(SHELLS)
     }
 
     pub fn build(&mut self, state: &ParticleState) {
@@ -518,6 +525,11 @@ impl VerletList {
             }
             self.neighbors.extend_from_slice(list);
         }
+        let largest_coordinate = coords
+            .iter()
+            .flat_map(|c| c.iter())
+            .fold(0.0f64, |m, &v| m.max(v.abs()));
+        self.margin = REACH_MARGIN + REACH_MARGIN_PER_COORDINATE * (largest_coordinate + self.skin);
         self.reach = self.reach_for(0.0);
         for (r, c) in self.reference.iter_mut().zip(coords) {
             r.clear();
