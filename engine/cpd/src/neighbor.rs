@@ -1,5 +1,5 @@
 //! Verlet list of intercellular pairs with a skin, built from a cell list; rebuilt when some
-//! particle has moved more than half the skin since the last build.
+//! particle has moved more than half the skin (less a small rounding margin) since the last build.
 //!
 //! The list is a half list over memory slots: a pair appears once, with the particle of the lower
 //! slot, and the force kernel applies it to both (Newton's third law). The kernel sums the pair

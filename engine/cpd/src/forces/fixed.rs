@@ -15,12 +15,11 @@
 
 use crate::potential::{MIN_DISTANCE, Potentials};
 
-/// The scale 2^k and the saturation bound of one pair term.
+/// The scale 2^k of the pair terms.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct FixedPoint {
     pub(super) scale: f64,
     pub(super) inverse_scale: f64,
-    pub(super) limit: f64,
 }
 
 /// The largest |term| × 2^k.
@@ -54,7 +53,6 @@ impl FixedPoint {
         FixedPoint {
             scale,
             inverse_scale: 1.0 / scale,
-            limit: TERM_BOUND,
         }
     }
 
@@ -64,8 +62,8 @@ impl FixedPoint {
     #[inline(always)]
     pub(super) fn of(&self, term: f64) -> i64 {
         let x = term * self.scale;
-        let x = if x > -self.limit { x } else { -self.limit };
-        let x = if x < self.limit { x } else { self.limit };
+        let x = if x > -TERM_BOUND { x } else { -TERM_BOUND };
+        let x = if x < TERM_BOUND { x } else { TERM_BOUND };
         ((x + ROUNDING_OFFSET).to_bits() as i64).wrapping_sub(ROUNDING_OFFSET.to_bits() as i64)
     }
 
@@ -91,7 +89,7 @@ mod tests {
         assert_eq!(forward, backward);
         let exact: f64 = terms.iter().sum();
         assert!((fixed.value(forward) - exact).abs() < 6.0 * 2f64.powi(-41));
-        assert_eq!(fixed.of(f64::INFINITY), fixed.limit as i64);
+        assert_eq!(fixed.of(f64::INFINITY), TERM_BOUND as i64);
         // Rounding to nearest, ties to even, both signs.
         let unit = 1.0 / fixed.scale;
         assert_eq!(fixed.of(2.5 * unit), 2);

@@ -122,7 +122,7 @@ fn total(lanes: &[i64; LANES]) -> i64 {
 
 /// Fixed-point intercellular force (x, y, z) per memory slot: each thread adds its chunks'
 /// pairs, both sides of each, into its own copy; the copies are added (and cleared) at the end.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default)]
 pub(super) struct SlotSums {
     pub(super) force: Vec<[i64; 3]>,
 }

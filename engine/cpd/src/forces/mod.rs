@@ -4,13 +4,15 @@
 //! Parallel over fixed chunks of whole cells, so each chunk writes only its own particles' forces:
 //! no atomics, no reductions across threads.
 //!
-//! - **Intracellular**: per cell, the 45 pairs in one fixed order (Newton's third law: each pair
-//!   once), evaluated in batches of [`LANES`], then added to both particles in pair order.
+//! - **Intracellular**: per cell, the ten particles in ten lanes; offsets 1–5 pair lane a with
+//!   lane a + offset (mod 10), the reaction added by rotating the lanes back (Newton's third law:
+//!   each of the 45 pairs once, in one fixed order).
 //! - **Intercellular**: per particle over its half list (each pair once, Newton's third law); the
 //!   pairs within r_c are first compacted without branches (each candidate is written, the count
-//!   advances only when it is in range), then evaluated in batches of [`LANES`]. Each pair's force
-//!   and energy are summed in 64-bit fixed point (`fixed`) into the particle's lanes and the
-//!   partner's slot of the thread's [`SlotSums`]; integer sums do not depend on the order, so no
+//!   advances only when it is in range), then evaluated in full batches of `LANES` (16) across the
+//!   chunk's particles. Each pair's force is summed in 64-bit fixed point (`fixed`) into both of
+//!   its slots in the thread's `SlotSums`, its energy into the chunk's lanes; integer sums do
+//!   not depend on the order, so no
 //!   bit depends on the list (a list rebuilt at another step, e.g. after a checkpoint resume,
 //!   holds other out-of-range pairs and other slots), on which side of a pair computes it, or on
 //!   the threads.
