@@ -11,11 +11,10 @@
 //!   pairs within r_c are first compacted without branches (each candidate is written, the count
 //!   advances only when it is in range), then evaluated in full batches of `LANES` (16) across the
 //!   chunk's particles. Each pair's force is summed in 64-bit fixed point (`fixed`) into both of
-//!   its slots in the thread's `SlotSums`, its energy into the chunk's lanes; integer sums do
-//!   not depend on the order, so no
-//!   bit depends on the list (a list rebuilt at another step, e.g. after a checkpoint resume,
-//!   holds other out-of-range pairs and other slots), on which side of a pair computes it, or on
-//!   the threads.
+//!   its slots in the thread's `SlotSums`, its energy into the chunk's lanes. Integer sums do
+//!   not depend on the order, so no bit depends on the list (a list rebuilt at another step,
+//!   e.g. after a checkpoint resume, holds other out-of-range pairs and other slots), on which
+//!   side of a pair computes it, or on the threads.
 //!
 //! The batches are plain loops over fixed-size arrays that the compiler vectorises; the same body
 //! is compiled for AVX-512, AVX2 and the portable baseline, chosen at run time. Division and
