@@ -3,7 +3,8 @@
 //! r(t + Δt) = r(t) + (Δt/μ) F(r(t)) + √(2DΔt) η,  η ~ N(0, 1) per component,
 //!
 //! which is what LAMMPS `fix brownian` integrates (with `rng gaussian`). The noise of particle i
-//! at step n comes from `NoiseStream::new(seed, i, n)`.
+//! at step n is `NoiseStream::new(seed, i, n).gaussian3()`, drawn a chunk at a time by
+//! `counter_noise::fill_gaussian3`.
 //!
 //! ## Start-up and blow-ups
 //! Scenes can start with overlapping particles (two CPs of one cell 1e-3 apart push with ~1e40).
@@ -19,7 +20,6 @@ use crate::neighbor::{CHUNK, VerletList};
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
 use crate::system::ParticleState;
-use counter_noise::NoiseStream;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -191,6 +191,15 @@ impl Simulation {
             .enumerate()
             .for_each(|(c, (((x, y), z), worst))| {
                 *worst = (0.0, c * CHUNK);
+                let mut eta = [[0.0; CHUNK]; 3];
+                let [ex, ey, ez] = &mut eta;
+                let n = x.len();
+                counter_noise::fill_gaussian3(
+                    seed,
+                    (c * CHUNK) as u64,
+                    step,
+                    [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
+                );
                 for k in 0..x.len() {
                     let i = c * CHUNK + k;
                     let mut d = [
@@ -207,10 +216,9 @@ impl Simulation {
                         let scale = cap / d2.sqrt();
                         d = d.map(|v| v * scale);
                     }
-                    let eta = NoiseStream::new(seed, i as u64, step).gaussian3();
-                    x[k] = bounds.fold(0, x[k] + d[0] + noise_amplitude * eta[0]);
-                    y[k] = bounds.fold(1, y[k] + d[1] + noise_amplitude * eta[1]);
-                    z[k] = bounds.fold(2, z[k] + d[2] + noise_amplitude * eta[2]);
+                    x[k] = bounds.fold(0, x[k] + d[0] + noise_amplitude * eta[0][k]);
+                    y[k] = bounds.fold(1, y[k] + d[1] + noise_amplitude * eta[1][k]);
+                    z[k] = bounds.fold(2, z[k] + d[2] + noise_amplitude * eta[2][k]);
                 }
             });
         let (worst_d2, particle) = self
