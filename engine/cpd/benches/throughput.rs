@@ -30,6 +30,45 @@ fn write_scene(path: &str, state: &cpd::system::ParticleState) {
     std::fs::write(path, csv).expect("scene file written");
 }
 
+/// The fastest of `repeats` timings of `f` (the least disturbed by other work on the machine).
+fn fastest(repeats: usize, mut f: impl FnMut()) -> std::time::Duration {
+    (0..repeats)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed()
+        })
+        .min()
+        .expect("at least one repeat")
+}
+
+/// `CPD_PHASES=1`: the force evaluation, the list build and the whole step timed apart, each the
+/// fastest of 30 repeats, on the global rayon pool (`RAYON_NUM_THREADS` sets its size).
+fn phases(relaxed: &cpd::system::ParticleState) {
+    let mut sim = Simulation::new(
+        relaxed.clone(),
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        7,
+        3000,
+    );
+    sim.run(200, &never, 1000).unwrap();
+    let evaluation = fastest(30, || {
+        for _ in 0..10 {
+            std::hint::black_box(sim.energies());
+        }
+    }) / 10;
+    println!("forces: {evaluation:?} per evaluation (list as built)");
+    let mut list = cpd::neighbor::VerletList::new(1.5, IntegratorSettings::default().skin);
+    let build = fastest(30, || list.build(relaxed));
+    println!(
+        "list build: {build:?}; {:.1} neighbours per particle",
+        list.neighbors.len() as f64 / relaxed.len() as f64
+    );
+    let step = fastest(30, || sim.run(50, &never, 1000).unwrap()) / 50;
+    println!("step: {step:?}");
+}
+
 fn main() {
     let relaxed = relaxed_pair();
     println!("particles {}", relaxed.len());
@@ -43,32 +82,7 @@ fn main() {
         .map(|s| s.parse().expect("a skin"))
         .collect();
     if std::env::var("CPD_PHASES").is_ok() {
-        let mut sim = Simulation::new(
-            relaxed.clone(),
-            ModelParameters::default(),
-            IntegratorSettings::default(),
-            7,
-            3000,
-        );
-        sim.energies();
-        let start = Instant::now();
-        for _ in 0..100 {
-            std::hint::black_box(sim.energies());
-        }
-        println!("forces: {:?} per evaluation", start.elapsed() / 100);
-        let mut list = cpd::neighbor::VerletList::new(1.5, 0.4);
-        let start = Instant::now();
-        for _ in 0..20 {
-            list.build(&relaxed);
-        }
-        println!(
-            "list build: {:?}; {} neighbours per particle",
-            start.elapsed() / 20,
-            list.neighbors.len() as f64 / relaxed.len() as f64
-        );
-        let start = Instant::now();
-        sim.run(100, &never, 1000).unwrap();
-        println!("step: {:?}", start.elapsed() / 100);
+        phases(&relaxed);
         return;
     }
     for (skin, precision) in skins

@@ -300,71 +300,75 @@ fn intercellular<T: Real, const PERIODIC: bool, const WIDE: bool>(
     count
 }
 
-/// The ten particles of one cell, one per lane.
-type CellLanes<T> = [T; PARTICLES_PER_CELL];
+/// Cells per intracellular group, one cell per lane.
+const CELL_GROUP: usize = 8;
 
-/// The intracellular pairs (a, a + OFFSET mod 10) of one cell, all ten lanes at once (Eq. 2.1b):
-/// the force on a into lane a and, for OFFSET < 5, its reaction on the partner by rotating the
-/// lanes; OFFSET = 5 meets each of its five pairs from both sides (each lane keeps its own side,
-/// the exact negative of its partner's: x − y = −(y − x) in IEEE arithmetic), and counts the
-/// energy on the first five lanes. Offsets 1–5 cover the 45 pairs.
+/// The intracellular forces and energies (Eq. 2.1b) of the `cells` (1 to `CELL_GROUP`) cells from
+/// `first_cell` on, one cell per lane: each of the 45 pairs (a, b), a < b, once in that order
+/// for all lanes, its force added to a and subtracted from b (Newton's third law). Lanes past
+/// `cells` repeat the last cell and are not written. Writes the group's slots: the forces, and
+/// each cell's energy on its first slot (0 on the others).
 #[inline(always)]
-fn intracellular_offset<T: Real, const PERIODIC: bool, const OFFSET: usize>(
-    c: &Constants<T>,
-    p: &[CellLanes<T>; 3],
-    force: &mut [CellLanes<T>; 3],
-    energy: &mut CellLanes<T>,
+fn intracellular_group<T: Real, const PERIODIC: bool>(
+    inp: &Inputs<T>,
+    first_cell: usize,
+    cells: usize,
+    force: [&mut [f64]; 3],
+    intra: &mut [f64],
 ) {
     const N: usize = PARTICLES_PER_CELL;
-    let d: [CellLanes<T>; 3] = std::array::from_fn(|axis| {
-        std::array::from_fn(|a| c.image::<PERIODIC>(axis, p[axis][a] - p[axis][(a + OFFSET) % N]))
-    });
-    let mut r2 = [T::ZERO; N];
-    for a in 0..N {
-        r2[a] = above(
-            d[0][a] * d[0][a] + d[1][a] * d[1][a] + d[2][a] * d[2][a],
-            c.min_distance_sq,
-        );
-    }
-    let mut f = [T::ZERO; N];
-    for a in 0..N {
-        let (force_over_r, e) = c.intra(r2[a]);
-        f[a] = force_over_r;
-        if OFFSET < 5 || a < 5 {
-            energy[a] += e;
-        }
-    }
-    for axis in 0..3 {
-        let q: CellLanes<T> = std::array::from_fn(|a| f[a] * d[axis][a]);
+    const G: usize = CELL_GROUP;
+    let c = &inp.constants;
+    let last = first_cell + cells - 1;
+    // Filled in place: `array::map` and `from_fn` of arrays this large compile to copies.
+    let mut p = [[[T::ZERO; G]; N]; 3];
+    for (axis, v) in [inp.x, inp.y, inp.z].into_iter().enumerate() {
         for a in 0..N {
-            force[axis][a] += q[a];
-        }
-        if OFFSET < 5 {
-            for b in 0..N {
-                force[axis][b] -= q[(b + N - OFFSET) % N];
+            for l in 0..G {
+                p[axis][a][l] = v[(first_cell + l).min(last) * N + a];
             }
         }
     }
-}
-
-/// Intracellular forces on the ten particles of cell `cell` (Eq. 2.1b) and the cell's energy.
-#[inline(always)]
-fn intracellular<T: Real, const PERIODIC: bool>(
-    inp: &Inputs<T>,
-    cell: usize,
-) -> ([CellLanes<T>; 3], f64) {
-    let c = &inp.constants;
-    let first = cell * PARTICLES_PER_CELL;
-    let p =
-        [inp.x, inp.y, inp.z].map(|v| -> CellLanes<T> { std::array::from_fn(|k| v[first + k]) });
-    let mut force = [[T::ZERO; PARTICLES_PER_CELL]; 3];
-    let mut energy = [T::ZERO; PARTICLES_PER_CELL];
-    intracellular_offset::<T, PERIODIC, 1>(c, &p, &mut force, &mut energy);
-    intracellular_offset::<T, PERIODIC, 2>(c, &p, &mut force, &mut energy);
-    intracellular_offset::<T, PERIODIC, 3>(c, &p, &mut force, &mut energy);
-    intracellular_offset::<T, PERIODIC, 4>(c, &p, &mut force, &mut energy);
-    intracellular_offset::<T, PERIODIC, 5>(c, &p, &mut force, &mut energy);
-    (force, energy.iter().fold(0.0, |sum, &e| sum + e.wide()))
+    let mut f = [[[T::ZERO; G]; N]; 3];
+    let mut energy = [0.0f64; G];
+    for a in 0..N {
+        for b in a + 1..N {
+            let mut d = [[T::ZERO; G]; 3];
+            for axis in 0..3 {
+                for l in 0..G {
+                    d[axis][l] = c.image::<PERIODIC>(axis, p[axis][a][l] - p[axis][b][l]);
+                }
+            }
+            let mut r2 = [T::ZERO; G];
+            for l in 0..G {
+                r2[l] = above(
+                    d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l],
+                    c.min_distance_sq,
+                );
+            }
+            let mut force_over_r = [T::ZERO; G];
+            for l in 0..G {
+                let (fr, e) = c.intra(r2[l]);
+                force_over_r[l] = fr;
+                energy[l] += e.wide();
+            }
+            for axis in 0..3 {
+                for l in 0..G {
+                    let q = force_over_r[l] * d[axis][l];
+                    f[axis][a][l] += q;
+                    f[axis][b][l] -= q;
+                }
+            }
+        }
+    }
+    for l in 0..cells {
+        for a in 0..N {
+            for axis in 0..3 {
+                force[axis][l * N + a] = f[axis][a][l].wide();
+            }
+            intra[l * N + a] = if a == 0 { energy[l] } else { 0.0 };
+        }
+    }
 }
 
 /// What one chunk writes, in slot order.
@@ -385,14 +389,27 @@ pub(super) fn chunk_kernel<T: Real, const PERIODIC: bool, const WIDE: bool>(
     out: Outputs,
     sums: &mut SlotSums,
 ) -> i64 {
-    let first_cell = start / PARTICLES_PER_CELL;
+    const N: usize = PARTICLES_PER_CELL;
+    let first_cell = start / N;
     let [fx, fy, fz] = out.force;
     let mut buf = PairBuffer::new();
     let (mut count, mut energy) = (0, [0i64; LANES]);
-    for local_cell in 0..fx.len() / PARTICLES_PER_CELL {
-        let ([ix, iy, iz], e_cell) = intracellular::<T, PERIODIC>(inp, first_cell + local_cell);
-        for (k, ((ix, iy), iz)) in ix.into_iter().zip(iy).zip(iz).enumerate() {
-            let local = local_cell * PARTICLES_PER_CELL + k;
+    let chunk_cells = fx.len() / N;
+    for group in (0..chunk_cells).step_by(CELL_GROUP) {
+        let cells = CELL_GROUP.min(chunk_cells - group);
+        let slots = group * N..(group + cells) * N;
+        intracellular_group::<T, PERIODIC>(
+            inp,
+            first_cell + group,
+            cells,
+            [
+                &mut fx[slots.clone()],
+                &mut fy[slots.clone()],
+                &mut fz[slots.clone()],
+            ],
+            &mut out.intra[slots.clone()],
+        );
+        for local in slots {
             count = intercellular::<T, PERIODIC, WIDE>(
                 inp,
                 start + local,
@@ -401,10 +418,6 @@ pub(super) fn chunk_kernel<T: Real, const PERIODIC: bool, const WIDE: bool>(
                 &mut energy,
                 sums,
             );
-            fx[local] = ix.wide();
-            fy[local] = iy.wide();
-            fz[local] = iz.wide();
-            out.intra[local] = if k == 0 { e_cell } else { 0.0 };
         }
     }
     evaluate_inter(&inp.constants, &buf, count, &mut energy, sums);

@@ -4,9 +4,9 @@
 //! Parallel over fixed chunks of whole cells, so each chunk writes only its own particles' forces:
 //! no atomics, no reductions across threads.
 //!
-//! - **Intracellular**: per cell, the ten particles in ten lanes; offsets 1–5 pair lane a with
-//!   lane a + offset (mod 10), the reaction added by rotating the lanes back (Newton's third law:
-//!   each of the 45 pairs once, in one fixed order).
+//! - **Intracellular**: eight cells at a time, one cell per lane; the 45 pairs (a, b), a < b, of
+//!   all eight cells go through the lanes together in one fixed order, each force added to a and
+//!   subtracted from b (Newton's third law). Every lane does useful work, with no shuffles.
 //! - **Intercellular**: per particle over its half list (each pair once, Newton's third law); the
 //!   pairs within r_c are first compacted without branches (each candidate is written, the count
 //!   advances only when it is in range), then evaluated in full batches of `LANES` (16) across the
