@@ -29,14 +29,17 @@ pub const SHELLS: usize = 8;
 const REACH_MARGIN: f64 = 1e-4;
 const REACH_MARGIN_PER_COORDINATE: f64 = 1e-6;
 
-/// The shell of a partner at squared distance r2 at the build, for the interaction cutoff and
-/// the shell width.
-fn shell_of(r2: f64, cutoff: f64, width: f64) -> u8 {
-    if r2 < cutoff * cutoff || width <= 0.0 {
-        0
-    } else {
-        (((r2.sqrt() - cutoff) / width).floor() as usize + 1).min(SHELLS) as u8
-    }
+/// The squared inner radii of shells 1 to SHELLS: (r_c + (k − 1)w)², w = skin/SHELLS. A partner
+/// at squared distance r² at the build is in shell k when it lies between the k-th and the
+/// (k + 1)-th of them (shell 0 below the first), so the shell is the count of bounds at or below
+/// r²: no square root or floor per partner.
+fn shell_bounds(cutoff: f64, width: f64) -> [f64; SHELLS] {
+    std::array::from_fn(|k| (cutoff + k as f64 * width).powi(2))
+}
+
+#[inline(always)]
+fn shell_of(r2: f64, bounds: &[f64; SHELLS]) -> u8 {
+    bounds.iter().map(|&b| u8::from(r2 >= b)).sum()
 }
 
 /// Particles per parallel chunk: fixed, so the work split never depends on the thread count, and
@@ -89,7 +92,8 @@ impl Grid {
     fn bin_coords(&self, bounds: &SimulationBox, p: [f64; 3]) -> [usize; 3] {
         std::array::from_fn(|a| {
             let x = bounds.fold(a, p[a]) - self.origin[a];
-            ((x / self.width[a]).floor().max(0.0) as usize).min(self.bins[a] - 1)
+            // Truncation is the floor for x ≥ 0 (and NaN casts to 0).
+            ((x / self.width[a]).max(0.0) as usize).min(self.bins[a] - 1)
         })
     }
 
@@ -451,7 +455,7 @@ impl VerletList {
             cutoff_sq: rc * rc,
         };
         let bin_start = &self.bin_start;
-        let (cutoff, width) = (rc - self.skin, self.skin / SHELLS as f64);
+        let bounds_sq = shell_bounds(rc - self.skin, self.skin / SHELLS as f64);
         let particle_at = &self.particle_at;
         let wide = Candidates::wide_available();
         self.chunk_lists
@@ -493,7 +497,7 @@ impl VerletList {
                     // Counting sort of the partners by shell.
                     let mut ends = [0u32; SHELLS + 1];
                     for k in 0..found {
-                        let shell = shell_of(selected.r2[k], cutoff, width);
+                        let shell = shell_of(selected.r2[k], &bounds_sq);
                         selected.shell[k] = shell;
                         ends[shell as usize] += 1;
                     }

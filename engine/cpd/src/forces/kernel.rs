@@ -124,7 +124,8 @@ fn total(lanes: &[i64; LANES]) -> i64 {
 /// pairs, both sides of each, into its own copy; the copies are added (and cleared) at the end.
 #[derive(Debug, Default)]
 pub(super) struct SlotSums {
-    pub(super) force: Vec<[i64; 3]>,
+    /// (x, y, z, 0): four lanes, so each update is one 256-bit vector addition.
+    pub(super) force: Vec<[i64; 4]>,
 }
 
 impl SlotSums {
@@ -132,14 +133,14 @@ impl SlotSums {
     pub(super) fn ensure_len(&mut self, n: usize) {
         if self.force.len() != n {
             self.force.clear();
-            self.force.resize(n, [0; 3]);
+            self.force.resize(n, [0; 4]);
         }
     }
 
     #[inline(always)]
-    fn add(&mut self, slot: usize, q: [i64; 3]) {
+    fn add(&mut self, slot: usize, q: [i64; 4]) {
         let sum = &mut self.force[slot];
-        for axis in 0..3 {
+        for axis in 0..4 {
             sum[axis] = sum[axis].wrapping_add(q[axis]);
         }
     }
@@ -232,20 +233,23 @@ fn evaluate_inter<T: Real>(
             lanes_at(&buf.dy, k),
             lanes_at(&buf.dz, k),
         );
-        let mut q = [[0i64; LANES]; 3];
+        // Each pair's (x, y, z, 0) fixed-point force, so each slot update is one vector addition.
+        let mut q = [[0i64; 4]; LANES];
         for l in 0..LANES {
-            q[0][l] = c.fixed.of((f[l] * dx[l]).wide());
-            q[1][l] = c.fixed.of((f[l] * dy[l]).wide());
-            q[2][l] = c.fixed.of((f[l] * dz[l]).wide());
+            q[l] = [
+                c.fixed.of((f[l] * dx[l]).wide()),
+                c.fixed.of((f[l] * dy[l]).wide()),
+                c.fixed.of((f[l] * dz[l]).wide()),
+                0,
+            ];
             energy[l] = energy[l].wrapping_add(c.fixed.of(e[l].wide()));
         }
         let valid = (count - k).min(LANES);
         let slots = buf.owner[k..k + valid]
             .iter()
             .zip(&buf.partner[k..k + valid]);
-        for (l, (&owner, &partner)) in slots.enumerate() {
-            let pair = [q[0][l], q[1][l], q[2][l]];
-            sums.add(owner as usize, pair);
+        for (pair, (&owner, &partner)) in q.iter().zip(slots) {
+            sums.add(owner as usize, *pair);
             sums.add(partner as usize, pair.map(i64::wrapping_neg));
         }
     }
