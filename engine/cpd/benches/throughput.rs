@@ -43,7 +43,7 @@ fn fastest(repeats: usize, mut f: impl FnMut()) -> std::time::Duration {
 }
 
 /// `CPD_PHASES=1`: the force evaluation, the list build and the whole step timed apart, each the
-/// fastest of 30 repeats, on the global rayon pool (`RAYON_NUM_THREADS` sets its size).
+/// fastest of 30 repeats, in a rayon pool of `RAYON_NUM_THREADS` threads (default: all cores).
 fn phases(relaxed: &cpd::system::ParticleState) {
     let mut sim = Simulation::new(
         relaxed.clone(),
@@ -82,7 +82,10 @@ fn main() {
         .map(|s| s.parse().expect("a skin"))
         .collect();
     if std::env::var("CPD_PHASES").is_ok() {
-        phases(&relaxed);
+        // Inside the pool, as the service runs jobs: a caller outside it pays a hand-off for
+        // every parallel pass.
+        let pool = rayon::ThreadPoolBuilder::new().build().unwrap();
+        pool.install(|| phases(&relaxed));
         return;
     }
     for (skin, precision) in skins

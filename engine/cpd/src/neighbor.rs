@@ -46,6 +46,11 @@ fn shell_of(r2: f64, bounds: &[f64; SHELLS]) -> u8 {
 /// whole cells, so the per-cell intracellular kernel writes only its own chunk.
 pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
 
+/// Slots per parallel task of a list build: smaller than `CHUNK`, since partner counts vary
+/// more between the surface and the bulk than the force work does, and the build's tasks are
+/// joined only by concatenation.
+const BUILD_CHUNK: usize = 10 * PARTICLES_PER_CELL;
+
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
     /// CSR over memory slots (see `particle_at`): the partners of the particle in slot s are the
@@ -443,7 +448,7 @@ impl VerletList {
         self.binned_slot.clear();
         self.binned_slot
             .extend(self.bin_particles.iter().map(|&i| self.slot_of[i as usize]));
-        let chunks = n.div_ceil(CHUNK);
+        let chunks = n.div_ceil(BUILD_CHUNK);
         self.chunk_lists.resize_with(chunks, Vec::new);
         self.chunk_counts.resize_with(chunks, Vec::new);
         let candidates = Candidates {
@@ -471,8 +476,9 @@ impl VerletList {
                 let mut stencil: [std::ops::Range<usize>; 27] = std::array::from_fn(|_| 0..0);
                 let mut ranges = 0;
                 let mut last_home = None;
-                let first = c * CHUNK;
-                for (slot, &i) in (first..).zip(&particle_at[first..(first + CHUNK).min(n)]) {
+                let first = c * BUILD_CHUNK;
+                let last = (first + BUILD_CHUNK).min(n);
+                for (slot, &i) in (first..).zip(&particle_at[first..last]) {
                     let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     if last_home != Some(home) {
