@@ -6,7 +6,8 @@
 //! Every run starts from the same equilibrated state, discards `BURN_IN` of CPD time, then
 //! averages over `MEASURE`, sampling every 0.01 T; the standard error comes from 8 block means.
 //! The error of a run is its mean minus that of the reference (Δt = 0.5e-4, f64). Speed is CPD
-//! time simulated per wall-clock hour on the threads given by `RAYON_NUM_THREADS` (default all).
+//! time simulated per wall-clock hour inside a rayon pool of `RAYON_NUM_THREADS` threads (default
+//! all cores).
 //! A second table gives the f32 kernel's force error against f64 on the 10,000-CP pair scene.
 
 use common::{never, relaxed_pair};
@@ -79,6 +80,15 @@ fn measure(
 }
 
 fn main() {
+    // Inside a pool, as the service runs jobs: from outside, each parallel pass of a step would
+    // pay a hand-off to the pool, which for 2,000 CPs is a large part of the step.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .build()
+        .expect("a rayon pool");
+    pool.install(speed_against_error);
+}
+
+fn speed_against_error() {
     let threads = rayon::current_num_threads();
     let aggregate = equilibrate(
         spherical_aggregate(200, 3),
