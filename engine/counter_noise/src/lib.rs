@@ -6,8 +6,8 @@
 //! particle-step). A per-particle ChaCha stream with `set_word_pos` gives the same guarantee but
 //! costs more than the whole force evaluation.
 //!
-//! [`gaussian3_batch`] gives the triples of [`BATCH`] consecutive particles at once, bit for bit
-//! what the scalar stream gives, about three times faster on AVX-512 (see its doc).
+//! [`fill_gaussian3`] gives the triples of consecutive particles at once, bit for bit what the
+//! scalar stream gives, about twice as fast on AVX-512 (7 against 14 ns per particle).
 
 mod ziggurat_x;
 
@@ -82,12 +82,12 @@ impl TryRng for NoiseStream {
 /// three equally long slices, bit for bit.
 ///
 /// rand_distr's ziggurat (ZIGNOR) turns one 64-bit draw into x = u · x_i, u in [−1, 1), and
-/// returns it at once when |x| < x_(i+1), about 99 % of draws. On AVX-512 (which multiplies
+/// returns it at once when |x| < x_(i+1), about 98.5 % of draws. On AVX-512 (which multiplies
 /// 64-bit lanes) the particles go eight at a time: the first three draws of all eight streams in
 /// vector lanes, the layer bounds by gathers; a lane keeps its three values when all three pass
-/// that test, which is exactly what the scalar sampler returns, and the other lanes (about 3.5 %)
-/// and the remainder of the slices are computed by the scalar stream. Elsewhere every particle
-/// takes the scalar stream.
+/// that test, which is exactly what the scalar sampler returns; the other lanes (4.4 % of 2
+/// million particle-steps) and the remainder of the slices are computed by the scalar stream.
+/// Elsewhere every particle takes the scalar stream.
 pub fn fill_gaussian3(seed: u64, first: u64, step: u64, mut out: [&mut [f64]; 3]) {
     let n = out[0].len();
     assert!(

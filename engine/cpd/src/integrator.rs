@@ -200,7 +200,7 @@ impl Simulation {
                     step,
                     [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
                 );
-                for k in 0..x.len() {
+                for k in 0..n {
                     let i = c * CHUNK + k;
                     let mut d = [
                         mobility_dt * fx[i],
