@@ -1,10 +1,11 @@
 //! End-to-end CPD jobs through the real server: a small aggregate equilibrates, a small fusion
 //! pair gives its frames and plots, a small tube wall (in single precision) its profile and
-//! snapshots; a bad CPD spec is a 422 naming the field.
+//! snapshots; a fusion job killed mid-run resumes to the same bits, from a cached aggregate; a
+//! running job cancels; a bad CPD spec is a 422 naming the field.
 
 mod common;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use common::*;
 
@@ -142,4 +143,100 @@ fn bad_cpd_specs_name_the_field() {
         r#"{"kind": "cpd.aggregate", "cells": 50, "parameters": {"precision": "half"}}"#,
     );
     assert_eq!(r.problem(422)["field"], "parameters.precision");
+    let r = s.post(
+        "/api/jobs",
+        r#"{"kind": "cpd.aggregate", "cells": 50, "checkpoint_interval_s": 0.1}"#,
+    );
+    assert_eq!(r.problem(422)["field"], "checkpoint_interval_s");
+}
+
+/// The kill-and-resume pair: 2 x 60 cells for 3 T (about 5 s of fusion on 2 cores), a checkpoint
+/// every second.
+const RESUMED_FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 40], "seed": 5, "equilibration_time": 0.3, "time": 3.0, "frame_interval": 0.25, "trajectory_every": 2, "checkpoint_interval_s": 1.0}"#;
+/// The same first aggregate alone: its job fills the aggregate cache.
+const FIRST_AGGREGATE: &str = r#"{"kind": "cpd.aggregate", "cells": 60, "seed": 5, "equilibration_time": 0.3, "record_interval": 0.1}"#;
+
+/// `cpdmd run` (no cache) against a server job whose first aggregate comes from a
+/// `cpd.aggregate` job's cache and which is killed (SIGKILL) after a checkpoint: the resumed run
+/// gives the same frames, fit and trajectory, bit for bit, with no frame twice.
+#[test]
+fn fusion_resumes_after_kill_to_the_same_bits_from_a_cached_aggregate() {
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, RESUMED_FUSION).unwrap();
+    let out_dir = dir.path().join("out");
+    let (straight, _) = run_cli(&spec_path, &out_dir, &dir.path().join("var"));
+    assert_eq!(straight["aggregates_from_cache"], 0, "{straight}");
+
+    let data = dir.path().join("server");
+    let opts = Options {
+        workers: 1,
+        ..Options::default()
+    };
+    let s = Server::start_with(&data, &opts);
+    let aggregate = s.submit(FIRST_AGGREGATE);
+    let job = s.wait_finished(&aggregate, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let id = s.submit(RESUMED_FUSION);
+    s.wait_checkpoint(&id);
+    let (s, summary) = s.kill_and_resume(&id, &opts);
+    assert_eq!(summary["aggregates_from_cache"], 1, "{summary}");
+    for field in [
+        "frames",
+        "final_theta1_deg",
+        "final_theta2_deg",
+        "r10",
+        "r20",
+        "tau",
+        "t0",
+    ] {
+        assert_eq!(
+            summary[field], straight[field],
+            "{field} differs after the resume"
+        );
+    }
+    let frames = std::fs::read(out_dir.join("frames.csv")).unwrap();
+    assert_eq!(s.artifact(&id, "frames.csv"), frames, "frames.csv differs");
+
+    // The trajectory: every second analysed frame (0, 0.5, ..., 3 T), each once, with the cell
+    // and aggregate of every particle.
+    let (topology, resumed) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    let (_, uninterrupted) =
+        traj::read_trajectory(&std::fs::read(out_dir.join("trajectory.mcap")).unwrap()).unwrap();
+    let times: Vec<f64> = resumed.iter().map(|f| f.time).collect();
+    assert_eq!(times.len(), 7, "{times:?}");
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+    assert_eq!(resumed.len(), uninterrupted.len());
+    for (a, b) in resumed.iter().zip(&uninterrupted) {
+        assert_eq!(a.step, b.step);
+        assert_eq!(a.positions, b.positions, "positions at step {}", a.step);
+    }
+    assert_eq!(topology.particle.len(), 1000);
+    let cells = &topology.labels["cell"];
+    let aggregates = &topology.labels["aggregate"];
+    assert_eq!((cells[0], cells[9], cells[10], cells[999]), (0, 0, 1, 99));
+    assert_eq!(aggregates.iter().filter(|&&a| a == 0).count(), 600);
+    assert_eq!(aggregates.iter().filter(|&&a| a == 1).count(), 400);
+}
+
+/// A running fusion job stops within a second of its cancel and keeps no result.
+#[test]
+fn a_running_fusion_job_cancels() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let long = RESUMED_FUSION.replace(r#""time": 3.0"#, r#""time": 200.0"#);
+    let id = s.submit(&long);
+    s.wait_job(&id, Duration::from_secs(60), |j| {
+        j["progress"].as_f64().unwrap_or(0.0) > 0.1
+    });
+    let asked = Instant::now();
+    let r = s.post(&format!("/api/jobs/{id}/cancel"), "");
+    assert!(r.status < 300, "{}", r.text());
+    let job = s.wait_job(&id, Duration::from_secs(10), |j| j["status"] == "cancelled");
+    assert!(
+        asked.elapsed() < Duration::from_secs(2),
+        "cancel took {:?}",
+        asked.elapsed()
+    );
+    assert!(job["summary"].is_null(), "{job}");
 }

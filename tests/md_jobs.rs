@@ -6,7 +6,6 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
 use common::*;
@@ -47,12 +46,6 @@ fn upload(s: &Server, query: &str, file: &Path) -> String {
     r.json()["id"].as_str().unwrap().to_string()
 }
 
-fn artifact(s: &Server, id: &str, name: &str) -> Vec<u8> {
-    let r = s.get(&format!("/api/jobs/{id}/artifacts/{name}"));
-    assert_eq!(r.status, 200, "{name}: {}", r.text());
-    r.body.clone()
-}
-
 #[test]
 fn md_energy_matches_openmm_on_the_preset_and_on_an_upload() {
     let dir = temp_dir();
@@ -77,10 +70,10 @@ fn md_energy_matches_openmm_on_the_preset_and_on_an_upload() {
         assert_eq!(done["status"], "succeeded", "{done}");
         let total = done["summary"]["total_kJ_mol"].as_f64().unwrap();
         assert!((total - expected).abs() < 0.02, "{total} vs {expected}");
-        let energies: Value = serde_json::from_slice(&artifact(&s, job, "energies.json")).unwrap();
+        let energies: Value = serde_json::from_slice(&s.artifact(job, "energies.json")).unwrap();
         let kcal = energies["total"]["kcal_mol"].as_f64().unwrap();
         assert!((kcal * 4.184 - total).abs() < 1e-6);
-        let ours = npy_rows(&artifact(&s, job, "forces.npy"));
+        let ours = npy_rows(&s.artifact(job, "forces.npy"));
         assert_eq!(ours.len(), forces.len());
         let worst = ours
             .chunks(3)
@@ -128,18 +121,18 @@ fn md_run_writes_series_plots_and_trajectories() {
     let t = summary["final"]["temperature_K"].as_f64().unwrap();
     // From the minimised box the kinetic energy first flows into the potential (equipartition).
     assert!(t > 200.0 && t < 350.0, "temperature {t}");
-    let csv = String::from_utf8(artifact(&s, &id, "series.csv")).unwrap();
+    let csv = String::from_utf8(s.artifact(&id, "series.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 21, "{csv}");
     for plot in ["energy.svg", "temperature.svg", "pressure.svg"] {
         assert!(
-            String::from_utf8(artifact(&s, &id, plot))
+            String::from_utf8(s.artifact(&id, plot))
                 .unwrap()
                 .contains("<svg")
         );
     }
-    let mcap = artifact(&s, &id, "trajectory.mcap");
+    let mcap = s.artifact(&id, "trajectory.mcap");
     assert_eq!(&mcap[..8], b"\x89MCAP0\r\n");
-    let dcd = artifact(&s, &id, "trajectory.dcd");
+    let dcd = s.artifact(&id, "trajectory.dcd");
     assert_eq!(&dcd[4..8], b"CORD");
 }
 
@@ -188,20 +181,7 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
     let dir = temp_dir();
     let spec_path = dir.path().join("spec.json");
     std::fs::write(&spec_path, spec.to_string()).unwrap();
-    let out = Command::new(BIN)
-        .args(["run", spec_path.to_str().unwrap(), "--out"])
-        .arg(dir.path().join("out"))
-        .args(["--data"])
-        .arg(dir.path().join("var"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let straight: Value = serde_json::from_slice(&out.stdout).unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let (straight, stderr) = run_cli(&spec_path, &dir.path().join("out"), &dir.path().join("var"));
     assert!(
         stderr
             .lines()
@@ -216,24 +196,11 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
     };
     let s = Server::start_with(&data, &opts);
     let id = s.submit(&spec.to_string());
-    let checkpoint = data.join("jobs").join(&id).join(".checkpoint");
-    let waited = std::time::Instant::now();
-    while !checkpoint.exists() {
-        assert!(waited.elapsed() < Duration::from_secs(120), "no checkpoint");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    s.wait_checkpoint(&id);
     // A second into the run (running, or just finished): progress comes with ns/day.
     let live = s.job(&id);
     assert_eq!(live["rate"]["unit"], "ns/day", "{live}");
     assert!(live["rate"]["value"].as_f64().unwrap() > 0.0, "{live}");
-    s.kill();
-    let s = Server::start_with(&data, &opts);
-    let done = s.wait_finished(&id, Duration::from_secs(300));
-    assert_eq!(done["status"], "succeeded", "{done}");
-    let summary = &done["summary"];
-    assert!(
-        summary["resumed_from_step"].as_u64().unwrap() > 0,
-        "{summary}"
-    );
+    let (_, summary) = s.kill_and_resume(&id, &opts);
     assert_eq!(summary["final"], straight["final"], "resumed run differs");
 }

@@ -187,6 +187,39 @@ impl Server {
         }
     }
 
+    /// Waits until job `id` has written its first checkpoint.
+    pub fn wait_checkpoint(&self, id: &str) {
+        let checkpoint = self.data.join("jobs").join(id).join(".checkpoint");
+        let waited = Instant::now();
+        while !checkpoint.exists() {
+            assert!(waited.elapsed() < Duration::from_secs(120), "no checkpoint");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Kills the server (SIGKILL), starts it again on the same data and waits for job `id`:
+    /// it succeeds, resumed from a checkpoint (`resumed_from_step` > 0). Its summary.
+    pub fn kill_and_resume(self, id: &str, opts: &Options<'_>) -> (Server, Value) {
+        let data = self.data.clone();
+        self.kill();
+        let s = Server::start_with(&data, opts);
+        let done = s.wait_finished(id, Duration::from_secs(300));
+        assert_eq!(done["status"], "succeeded", "{done}");
+        let summary = done["summary"].clone();
+        assert!(
+            summary["resumed_from_step"].as_u64().unwrap() > 0,
+            "the job did not resume from its checkpoint: {summary}"
+        );
+        (s, summary)
+    }
+
+    /// The bytes of one artifact (asserting a 200).
+    pub fn artifact(&self, id: &str, name: &str) -> Vec<u8> {
+        let r = self.get(&format!("/api/jobs/{id}/artifacts/{name}"));
+        assert_eq!(r.status, 200, "{name}: {}", r.text());
+        r.body
+    }
+
     /// Asserts that the job's artifact listing holds every name of `want`.
     pub fn assert_artifacts(&self, id: &str, want: &[&str]) {
         let list = self.get(&format!("/api/jobs/{id}/artifacts")).json();
@@ -300,4 +333,24 @@ pub fn curl(args: &[&str]) -> Resp {
         headers,
         body: out.stdout,
     }
+}
+
+/// `cpdmd run SPEC --out OUT --data DATA`, asserting success: its summary (stdout) and its
+/// progress log (stderr).
+pub fn run_cli(spec: &Path, out: &Path, data: &Path) -> (Value, String) {
+    let run = Command::new(BIN)
+        .arg("run")
+        .arg(spec)
+        .arg("--out")
+        .arg(out)
+        .arg("--data")
+        .arg(data)
+        .output()
+        .expect("running cpdmd run");
+    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "{stderr}");
+    (
+        serde_json::from_slice(&run.stdout).expect("the summary on stdout"),
+        stderr,
+    )
 }

@@ -10,10 +10,10 @@
 //! Scenes can start with overlapping particles (two CPs of one cell 1e-3 apart push with ~1e40).
 //! For the first `startup_steps` steps every deterministic displacement is capped at
 //! `startup_max_displacement` (0.02 σ by default; the cap only rescales |Δt F/μ|, the noise is
-//! untouched), in the manner of LAMMPS `fix nve/limit`; afterwards the dynamics are exact. After
-//! start-up, a non-finite position or a deterministic displacement above `blowup_displacement`
-//! (0.5 σ in one step, far beyond the ~0.01 of a healthy step) ends the run with the step, the
-//! particle and the cause.
+//! untouched), in the manner of LAMMPS `fix nve/limit`; afterwards the dynamics are exact. A
+//! non-finite force (from any step, start-up included) or, after start-up, a deterministic
+//! displacement above `blowup_displacement` (0.5 σ in one step, far beyond the ~0.01 of a healthy
+//! step) ends the run with the step, the particle and the cause.
 
 use crate::forces::{Energies, ForceField, Precision};
 use crate::neighbor::{CHUNK, VerletList};
@@ -208,9 +208,13 @@ impl Simulation {
                         mobility_dt * fz[i],
                     ];
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    // NaN compares false: treat it as the worst.
-                    if d2.is_nan() || d2 > worst.0 {
-                        *worst = (if d2.is_nan() { f64::INFINITY } else { d2 }, i);
+                    // NaN compares false: treat it (and ∞) as the worst.
+                    if !d2.is_finite() {
+                        if worst.0.is_finite() {
+                            *worst = (f64::INFINITY, i);
+                        }
+                    } else if d2 > worst.0 {
+                        *worst = (d2, i);
                     }
                     if let Some(cap) = cap.filter(|cap| d2 > cap * cap) {
                         let scale = cap / d2.sqrt();
@@ -226,8 +230,10 @@ impl Simulation {
             .iter()
             .copied()
             .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        // A non-finite force ends the run at once, also during start-up (the cap cannot rescale
+        // it); a runaway finite displacement only after start-up, where steps are uncapped.
         let limit = self.settings.blowup_displacement.powi(2);
-        if cap.is_none() && (worst_d2.is_nan() || worst_d2 > limit) {
+        if !worst_d2.is_finite() || (cap.is_none() && worst_d2 > limit) {
             let cause = if worst_d2.is_finite() {
                 format!(
                     "force step {:.3} sigma exceeds {} sigma",

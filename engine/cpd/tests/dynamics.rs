@@ -230,6 +230,34 @@ fn a_blow_up_names_step_particle_and_cause() {
     }
 }
 
+/// During start-up the displacement cap hides runaway forces, but not a non-finite one: a NaN
+/// position fails the run at that step instead of spreading through the aggregate.
+#[test]
+fn a_non_finite_force_during_start_up_fails_at_once() {
+    let mut state = spherical_aggregate(10, 4);
+    state.x[37] = f64::NAN;
+    let mut sim = Simulation::new(
+        state,
+        ModelParameters::default(),
+        IntegratorSettings::default(),
+        1,
+        0,
+    );
+    assert!(sim.settings.startup_steps > 10);
+    match sim.run(10, &never, 1) {
+        Err(RunError::BlowUp {
+            step,
+            particle,
+            cause,
+        }) => {
+            assert_eq!(step, 0);
+            assert_eq!(particle / 10, 3, "particle {particle} is not in cell 3");
+            assert!(cause.contains("non-finite"), "{cause}");
+        }
+        other => panic!("expected a blow-up, got {other:?}"),
+    }
+}
+
 #[test]
 fn cancellation_stops_the_run() {
     let mut sim = Simulation::new(

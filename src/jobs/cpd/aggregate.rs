@@ -4,8 +4,12 @@
 //! √(5/3)·Rg for a sphere, √2·Rg⊥ for a cylinder (the thesis's 500-cell sphere and 1,535-cell
 //! cylinder both have R0 ≈ 10.2).
 
-use super::run::{advance_to, slab_projection, to_json};
-use super::spec::{ParametersSpec, check_cells, default_seed, steps_for};
+use super::cache::{self, AggregateKey};
+use super::run::{CheckpointClock, advance_to, slab_projection, to_json};
+use super::spec::{
+    ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
+    default_seed, steps_for,
+};
 use crate::jobs::context::JobContext;
 use crate::jobs::fusion::output::{self, check_cancel};
 use crate::jobs::fusion::spec::{GeometrySpec, check, parse};
@@ -49,6 +53,9 @@ pub struct AggregateSpec {
     /// Interval between radius records (CPD units, default 1).
     #[serde(default = "default_record")]
     pub record_interval: f64,
+    /// Wall-clock seconds between checkpoints (1..86400, default 30).
+    #[serde(default = "default_checkpoint_interval")]
+    pub checkpoint_interval_s: f64,
     #[serde(default)]
     pub parameters: ParametersSpec,
 }
@@ -65,6 +72,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         _ => {}
     }
     s.parameters.validate("parameters")?;
+    check_checkpoint_interval(s.checkpoint_interval_s)?;
     steps_for(
         "equilibration_time",
         s.equilibration_time,
@@ -117,7 +125,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut sim = Simulation::new(state, params, settings, s.seed, step);
     let started = Instant::now();
     let start_step = sim.step;
-    let mut last_checkpoint = Instant::now();
+    let mut clock =
+        CheckpointClock::new(std::time::Duration::from_secs_f64(s.checkpoint_interval_s));
     while sim.step < total {
         check_cancel(ctx)?;
         let until = ((sim.step / record_steps + 1) * record_steps).min(total);
@@ -136,13 +145,27 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             until,
             ctx,
             (0.0, 0.95, total),
-            &mut last_checkpoint,
+            &mut clock,
             &mut save,
         )?;
         let [radius, _, rg] = radii(&sim.state, cylinder);
         records.push([sim.time(), radius, rg]);
     }
     let elapsed = started.elapsed().as_secs_f64();
+    // The same run as a fusion job's equilibration of this aggregate: cache it for them.
+    let scene = if cylinder {
+        format!("cylinder-cells:{}x{:e}", s.cells, s.length.unwrap_or(20.0))
+    } else {
+        format!("sphere:{}", s.cells)
+    };
+    let key = AggregateKey {
+        scene,
+        seed: s.seed,
+        time: s.equilibration_time,
+        params: &params,
+        settings: &settings,
+    };
+    cache::store(ctx, &key, &sim.state);
     let positions = sim.state.positions();
     let [radius, uniform_radius, rg] = radii(&sim.state, cylinder);
     let energies = sim.energies();

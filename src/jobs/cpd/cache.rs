@@ -1,9 +1,11 @@
 //! Equilibrated aggregates cached by (scene, cells or size, seed, equilibration time,
 //! parameters), so that fusion jobs of the same aggregates do not equilibrate them again.
-//! Server jobs share `<data>/cache/aggregates/`; `cpdmd run` keeps no cache.
+//! Server jobs share `<data>/cache/aggregates/`, which `cpd.aggregate` jobs fill too (their
+//! equilibration is the same run, bit for bit); `cpdmd run` keeps no cache.
 
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
+use crate::store::files::write_atomic;
 use cpd::integrator::IntegratorSettings;
 use cpd::params::ModelParameters;
 use cpd::scene::equilibrate;
@@ -49,19 +51,25 @@ impl AggregateKey<'_> {
     }
 }
 
-/// The equilibrated aggregate for `key`: from the cache, or built and equilibrated now.
+/// Whether an aggregate came from the cache.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Cache,
+    Equilibrated,
+}
+
+/// The equilibrated aggregate for `key`: from the cache, or built and equilibrated now (and
+/// cached).
 pub fn equilibrated(
     ctx: &JobContext,
     key: AggregateKey,
     build: impl FnOnce() -> ParticleState,
-) -> Result<ParticleState, JobError> {
-    let path = cache_dir(ctx).map(|d| d.join(key.file_name()));
-    if let Some(state) = path
-        .as_ref()
-        .and_then(|p| std::fs::read(p).ok())
+) -> Result<(ParticleState, Source), JobError> {
+    if let Some(state) = cache_dir(ctx)
+        .and_then(|d| std::fs::read(d.join(key.file_name())).ok())
         .and_then(|b| serde_json::from_slice(&b).ok())
     {
-        return Ok(state);
+        return Ok((state, Source::Cache));
     }
     let cancelled = || ctx.is_cancelled();
     let state = equilibrate(
@@ -72,17 +80,16 @@ pub fn equilibrated(
         key.time,
         &cancelled,
     )?;
-    if let Some(path) = path {
-        // A cache failure costs only time: the job goes on.
-        if let Some(dir) = path.parent() {
-            let _ = std::fs::create_dir_all(dir);
-        }
-        let temp = path.with_extension("tmp");
-        if let Ok(bytes) = serde_json::to_vec(&state)
-            && std::fs::write(&temp, bytes).is_ok()
-        {
-            let _ = std::fs::rename(&temp, &path);
-        }
+    store(ctx, &key, &state);
+    Ok((state, Source::Equilibrated))
+}
+
+/// Caches an equilibrated aggregate (atomically: concurrent jobs of the same key each write a
+/// whole file). A cache failure costs only time, so it is not an error.
+pub fn store(ctx: &JobContext, key: &AggregateKey, state: &ParticleState) {
+    if let Some(dir) = cache_dir(ctx)
+        && let Ok(bytes) = serde_json::to_vec(state)
+    {
+        let _ = write_atomic(&dir, &key.file_name(), &bytes);
     }
-    Ok(state)
 }

@@ -3,10 +3,11 @@
 //! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
 //! fusion engine's conserving law (section 2.4.2).
 
-use super::cache::{AggregateKey, equilibrated};
+use super::cache::{AggregateKey, Source, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
-    ParametersSpec, check_cells, default_gap, default_seed, default_trajectory_every, steps_for,
+    ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
+    default_gap, default_seed, default_trajectory_every, steps_for,
 };
 use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
@@ -59,11 +60,42 @@ pub struct FusionSpec {
     /// Store every n-th analysed frame in trajectory.mcap (0: no trajectory; default 4).
     #[serde(default = "default_trajectory_every")]
     pub trajectory_every: usize,
+    /// Wall-clock seconds between checkpoints (1..86400, default 30).
+    #[serde(default = "default_checkpoint_interval")]
+    pub checkpoint_interval_s: f64,
     #[serde(default)]
     pub parameters: ParametersSpec,
 }
 
 impl FusionSpec {
+    /// The cache name of aggregate k (0: the first, larger one).
+    fn aggregate_scene(&self, k: usize) -> String {
+        let l = self.length.unwrap_or(20.0);
+        match (self.geometry, self.cells) {
+            (GeometrySpec::Spheres, cells) => format!("sphere:{}", cells.unwrap_or([100, 100])[k]),
+            (GeometrySpec::Cylinders, Some(cells)) => format!("cylinder-cells:{}x{l:e}", cells[k]),
+            (GeometrySpec::Cylinders, None) => {
+                format!("cylinder:{:e}x{l:e}", self.radius.unwrap_or(5.0))
+            }
+        }
+    }
+
+    /// Aggregate k as built, before equilibration.
+    fn build_aggregate(&self, k: usize, seed: u64) -> ParticleState {
+        let l = self.length.unwrap_or(20.0);
+        match (self.geometry, self.cells) {
+            (GeometrySpec::Spheres, cells) => {
+                spherical_aggregate(cells.unwrap_or([100, 100])[k], seed)
+            }
+            (GeometrySpec::Cylinders, Some(cells)) => {
+                cylindrical_aggregate_of_cells(cells[k], l, seed)
+            }
+            (GeometrySpec::Cylinders, None) => {
+                cylindrical_aggregate(self.radius.unwrap_or(5.0), l, seed)
+            }
+        }
+    }
+
     fn particles(&self) -> usize {
         match (self.geometry, self.cells, self.radius, self.length) {
             (_, Some([a, b]), _, _) => 10 * (a + b),
@@ -134,6 +166,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         limits.max_job_size,
     )?;
     check_positive("frame_interval", s.frame_interval, s.time.max(1e-9))?;
+    check_checkpoint_interval(s.checkpoint_interval_s)?;
     if s.time / s.frame_interval > limits.max_series_points as f64 {
         return Err(FieldError::new(
             "frame_interval",
@@ -165,6 +198,8 @@ struct Checkpoint {
     initial_radii: [f64; 2],
     initial_volume: f64,
     frames: Vec<Frame>,
+    /// How many of the two aggregates came from the cache.
+    aggregates_from_cache: usize,
 }
 
 fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
@@ -237,13 +272,17 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
         .filter(|c| &c.spec == spec);
     let started = Instant::now();
+    let mut from_cache = 0;
     let (mut sim, initial_radii, mut initial_volume, mut frames) = match resumed {
-        Some(c) => (
-            Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step),
-            c.initial_radii,
-            c.initial_volume,
-            c.frames,
-        ),
+        Some(c) => {
+            from_cache = c.aggregates_from_cache;
+            (
+                Simulation::new(c.state, params, settings, s.seed.wrapping_add(2), c.step),
+                c.initial_radii,
+                c.initial_volume,
+                c.frames,
+            )
+        }
         None => {
             let key = |scene: String, seed: u64| AggregateKey {
                 scene,
@@ -252,52 +291,17 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 params: &params,
                 settings: &settings,
             };
-            let (first, second) = match s.geometry {
-                GeometrySpec::Spheres => {
-                    let [a, b] = s.cells.unwrap_or([100, 100]);
-                    let first = equilibrated(ctx, key(format!("sphere:{a}"), s.seed), || {
-                        spherical_aggregate(a, s.seed)
-                    })?;
-                    ctx.progress(0.05);
-                    let seed2 = s.seed.wrapping_add(1);
-                    (
-                        first,
-                        equilibrated(ctx, key(format!("sphere:{b}"), seed2), || {
-                            spherical_aggregate(b, seed2)
-                        })?,
-                    )
-                }
-                GeometrySpec::Cylinders => {
-                    let l = s.length.unwrap_or(20.0);
-                    let seed2 = s.seed.wrapping_add(1);
-                    if let Some([a, b]) = s.cells {
-                        let scene = |cells: usize| format!("cylinder-cells:{cells}x{l:e}");
-                        let first = equilibrated(ctx, key(scene(a), s.seed), || {
-                            cylindrical_aggregate_of_cells(a, l, s.seed)
-                        })?;
-                        ctx.progress(0.05);
-                        (
-                            first,
-                            equilibrated(ctx, key(scene(b), seed2), || {
-                                cylindrical_aggregate_of_cells(b, l, seed2)
-                            })?,
-                        )
-                    } else {
-                        let r = s.radius.unwrap_or(5.0);
-                        let scene = format!("cylinder:{r:e}x{l:e}");
-                        let first = equilibrated(ctx, key(scene.clone(), s.seed), || {
-                            cylindrical_aggregate(r, l, s.seed)
-                        })?;
-                        ctx.progress(0.05);
-                        (
-                            first,
-                            equilibrated(ctx, key(scene, seed2), || {
-                                cylindrical_aggregate(r, l, seed2)
-                            })?,
-                        )
-                    }
-                }
-            };
+            let mut aggregates = Vec::with_capacity(2);
+            for k in 0..2 {
+                let seed = s.seed.wrapping_add(k as u64);
+                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed), || {
+                    s.build_aggregate(k, seed)
+                })?;
+                from_cache += usize::from(source == Source::Cache);
+                aggregates.push(state);
+                ctx.progress(0.05 * (k + 1) as f64);
+            }
+            let [first, second] = [&aggregates[0], &aggregates[1]];
             ctx.progress(0.1);
             let radii = match s.geometry {
                 GeometrySpec::Spheres => [
@@ -306,7 +310,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 ],
                 GeometrySpec::Cylinders => [0.0, 0.0],
             };
-            let pair = fusion_pair(&first, &second, s.gap);
+            let pair = fusion_pair(first, second, s.gap);
             (
                 Simulation::new(pair, params, settings, s.seed.wrapping_add(2), 0),
                 radii,
@@ -320,6 +324,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
         total: (s.time / params.time_step).round() as u64,
         trajectory_every: s.trajectory_every,
+        checkpoint_every: std::time::Duration::from_secs_f64(s.checkpoint_interval_s),
     };
     let fresh = frames.is_empty();
     let start_step = sim.step;
@@ -351,6 +356,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             initial_radii,
             initial_volume,
             frames: frames.to_vec(),
+            aggregates_from_cache: from_cache,
         })
     };
     let mut last_shape = None;
@@ -582,6 +588,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "volume_ratio_final": last.volume / initial_volume,
         "particle_steps_per_s": particle_steps_per_s,
         "compute_s": elapsed,
+        "aggregates_from_cache": from_cache,
+        "resumed_from_step": start_step,
     });
     if let (Some(f), Some(map)) = (&fit, summary.as_object_mut()) {
         map.insert("tau".into(), json!(f.tau.value));

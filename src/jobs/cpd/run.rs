@@ -1,14 +1,28 @@
 //! Running a CPD simulation inside a job: steps in blocks with progress, cancellation within a
-//! fraction of a second, and checkpoints at most every 30 s of wall time.
+//! fraction of a second, and checkpoints at the job's wall-clock interval (30 s by default).
 
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use cpd::integrator::{RunError, Simulation};
 use std::time::{Duration, Instant};
 
+/// When a running job saves its checkpoint: `every` of wall time after `last`.
+pub struct CheckpointClock {
+    pub every: Duration,
+    pub last: Instant,
+}
+
+impl CheckpointClock {
+    pub fn new(every: Duration) -> Self {
+        CheckpointClock {
+            every,
+            last: Instant::now(),
+        }
+    }
+}
+
 /// Steps per block between progress reports and cancellation checks.
 pub const BLOCK: u64 = 500;
-pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(30);
 
 impl From<RunError> for JobError {
     fn from(err: RunError) -> Self {
@@ -21,13 +35,13 @@ impl From<RunError> for JobError {
 
 /// Advances `sim` to step `until`, reporting progress `from + span·(step/total)` (the job's
 /// whole run, also across the frame blocks and after a resume), and calling `checkpoint` whenever
-/// `CHECKPOINT_EVERY` has passed.
+/// the clock's interval has passed.
 pub fn advance_to(
     sim: &mut Simulation,
     until: u64,
     ctx: &JobContext,
     (from, span, total): (f64, f64, u64),
-    last_checkpoint: &mut Instant,
+    clock: &mut CheckpointClock,
     checkpoint: &mut dyn FnMut(&Simulation) -> Result<(), JobError>,
 ) -> Result<(), JobError> {
     let cancelled = || ctx.is_cancelled();
@@ -36,9 +50,9 @@ pub fn advance_to(
         sim.run(block, &cancelled, 100)?;
         let done = sim.step as f64 / total.max(1) as f64;
         ctx.progress(from + span * done.min(1.0));
-        if last_checkpoint.elapsed() >= CHECKPOINT_EVERY {
+        if clock.last.elapsed() >= clock.every {
             checkpoint(sim)?;
-            *last_checkpoint = Instant::now();
+            clock.last = Instant::now();
         }
     }
     Ok(())

@@ -155,3 +155,12 @@ pub fn default_gap() -> f64 {
 pub fn default_trajectory_every() -> usize {
     4
 }
+
+/// Wall-clock seconds between checkpoints (default 30).
+pub fn default_checkpoint_interval() -> f64 {
+    30.0
+}
+
+pub fn check_checkpoint_interval(seconds: f64) -> Result<(), FieldError> {
+    check("checkpoint_interval_s", seconds, 1.0, 86_400.0)
+}

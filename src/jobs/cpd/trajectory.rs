@@ -1,12 +1,12 @@
 //! The MCAP trajectory of a CPD job: decimated frames of every particle with cell and aggregate
 //! labels, kept beside the checkpoint while the job runs so that a resumed job continues it.
 
-use super::run::advance_to;
+use super::run::{CheckpointClock, advance_to};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
+use crate::store::files::write_atomic;
 use cpd::integrator::Simulation;
 use cpd::system::ParticleState;
-use std::time::Instant;
 
 /// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
 const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
@@ -47,26 +47,35 @@ fn encode_trajectory(state: &ParticleState, frames: &[traj::Frame]) -> Result<Ve
         .map_err(|e| JobError::Failed(e.to_string()))
 }
 
-/// Writes the frames so far beside the checkpoint (a resumed job continues from them).
+/// Writes the frames so far beside the checkpoint, atomically (a resumed job continues from
+/// them).
 fn save_partial(
-    path: &std::path::Path,
+    ctx: &JobContext,
     state: &ParticleState,
     frames: &[traj::Frame],
 ) -> Result<(), JobError> {
     if frames.is_empty() {
         return Ok(());
     }
-    std::fs::write(path, encode_trajectory(state, frames)?)
-        .map_err(|e| JobError::Failed(format!("partial trajectory: {e}")))
+    write_atomic(
+        ctx.dir(),
+        PARTIAL_TRAJECTORY,
+        &encode_trajectory(state, frames)?,
+    )
+    .map_err(|e| JobError::Failed(format!("partial trajectory: {e}")))
 }
 
-/// The frames saved by `save_partial`, or none.
-fn load_partial(path: &std::path::Path) -> Vec<traj::Frame> {
-    std::fs::read(path)
+/// The frames saved by `save_partial` up to the checkpoint's step, or none. The copy is written
+/// just before the checkpoint: after a kill between the two it holds frames past the checkpoint,
+/// which the resumed run records again.
+fn load_partial(ctx: &JobContext, checkpoint_step: u64) -> Vec<traj::Frame> {
+    let mut frames = std::fs::read(ctx.dir().join(PARTIAL_TRAJECTORY))
         .ok()
         .and_then(|b| traj::read_trajectory(&b).ok())
         .map(|t| t.1)
-        .unwrap_or_default()
+        .unwrap_or_default();
+    frames.retain(|f| f.step <= checkpoint_step);
+    frames
 }
 
 /// How a CPD job samples its run: a frame analysed every `frame_steps` up to step `total`,
@@ -75,6 +84,8 @@ pub struct FrameSchedule {
     pub frame_steps: u64,
     pub total: u64,
     pub trajectory_every: usize,
+    /// Wall-clock time between checkpoints.
+    pub checkpoint_every: std::time::Duration,
 }
 
 /// The checkpoint of a frame loop: its bytes from the simulation and the frames so far.
@@ -95,25 +106,24 @@ pub fn run_frames<F: Clone>(
     checkpoint: &mut CheckpointBytes<F>,
     analyse: &mut dyn FnMut(&mut Simulation) -> Result<F, JobError>,
 ) -> Result<Vec<traj::Frame>, JobError> {
-    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
     let keep = |frames: &[F]| {
         schedule.trajectory_every > 0
             && (frames.len() - 1).is_multiple_of(schedule.trajectory_every)
     };
     let mut trajectory = if resumed {
-        load_partial(&partial_path)
+        load_partial(ctx, sim.step)
     } else if schedule.trajectory_every > 0 {
         vec![trajectory_frame(sim)]
     } else {
         Vec::new()
     };
-    let mut last_checkpoint = Instant::now();
+    let mut clock = CheckpointClock::new(schedule.checkpoint_every);
     while sim.step < schedule.total {
         let until =
             ((sim.step / schedule.frame_steps + 1) * schedule.frame_steps).min(schedule.total);
         let (frames_so_far, trajectory_so_far) = (&*frames, &trajectory);
         let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            save_partial(&partial_path, &sim.state, trajectory_so_far)?;
+            save_partial(ctx, &sim.state, trajectory_so_far)?;
             Ok(ctx.save_checkpoint(&checkpoint(sim, frames_so_far)?)?)
         };
         advance_to(
@@ -121,7 +131,7 @@ pub fn run_frames<F: Clone>(
             until,
             ctx,
             (0.1, 0.85, schedule.total),
-            &mut last_checkpoint,
+            &mut clock,
             &mut save,
         )?;
         frames.push(analyse(sim)?);

@@ -6,7 +6,8 @@
 use super::cache::{AggregateKey, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
-    ParametersSpec, check_cells, default_gap, default_seed, default_trajectory_every, steps_for,
+    ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
+    default_gap, default_seed, default_trajectory_every, steps_for,
 };
 use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::context::JobContext;
@@ -64,6 +65,9 @@ pub struct TubeSpec {
     /// Store every n-th analysed frame in trajectory.mcap (0: no trajectory; default 4).
     #[serde(default = "default_trajectory_every")]
     pub trajectory_every: usize,
+    /// Wall-clock seconds between checkpoints (1..86400, default 30).
+    #[serde(default = "default_checkpoint_interval")]
+    pub checkpoint_interval_s: f64,
     #[serde(default)]
     pub parameters: ParametersSpec,
 }
@@ -95,12 +99,14 @@ impl TubeSpec {
                 equilibrated(ctx, key(format!("sphere:{cells}")), || {
                     spherical_aggregate(cells, self.seed)
                 })
+                .map(|(state, _)| state)
             }
             GeometrySpec::Cylinders => {
                 let (r, l) = (self.radius.unwrap_or(5.0), self.length.unwrap_or(20.0));
                 equilibrated(ctx, key(format!("cylinder:{r:e}x{l:e}")), || {
                     cylindrical_aggregate(r, l, self.seed)
                 })
+                .map(|(state, _)| state)
             }
         }
     }
@@ -167,6 +173,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         limits.max_job_size,
     )?;
     check_positive("frame_interval", s.frame_interval, s.time.max(1e-9))?;
+    check_checkpoint_interval(s.checkpoint_interval_s)?;
     if s.time / s.frame_interval > limits.max_series_points as f64 {
         return Err(FieldError::new(
             "frame_interval",
@@ -303,6 +310,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
         total: (s.time / params.time_step).round() as u64,
         trajectory_every: s.trajectory_every,
+        checkpoint_every: std::time::Duration::from_secs_f64(s.checkpoint_interval_s),
     };
     let fresh = frames.is_empty();
     if fresh {
