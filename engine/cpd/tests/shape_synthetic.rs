@@ -336,8 +336,27 @@ fn spheres_uneven_b17() {
     check("b=1.7", &res, [1.0, 1.0, 1.0, 1.0]);
 }
 
+/// b = 3 with the smaller aggregate of S2's size (R20 = 9.4, R10 = 28.2): the 1° and 1 %.
 #[test]
 fn spheres_uneven_b3() {
+    let tm = theta_max(28.2, 9.4, rho0s) / DEG;
+    println!("b = 3: θmax = {tm:.3}°");
+    let cases: Vec<_> = [10.0, 15.0, 20.0, 25.0, 30.0, 35.0, tm]
+        .iter()
+        .map(|&t| (28.2, 9.4, t))
+        .collect();
+    let res = sweep(
+        "spheres b = 3 (R10 = 28.2, R20 = 9.4)",
+        &cases,
+        seeds(),
+        false,
+    );
+    check("b=3", &res, [1.0, 1.0, 1.0, 1.0]);
+}
+
+/// b = 3 with a small second aggregate (R20 = 5), at the statistical limit of a surface fit.
+#[test]
+fn spheres_uneven_b3_small_second_aggregate() {
     let tm = theta_max(15.0, 5.0, rho0s) / DEG;
     println!("b = 3: θmax = {tm:.3}°");
     let cases: Vec<_> = [10.0, 15.0, 20.0, 25.0, 30.0, 35.0, tm]
