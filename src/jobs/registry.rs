@@ -215,4 +215,17 @@ mod tests {
             assert!((k.schema)().is_object(), "schema of {}", k.name);
         }
     }
+
+    /// Every built-in preset passes its kind's validation under the default limits (the
+    /// full-length CPD scenes included).
+    #[test]
+    fn every_builtin_preset_is_valid() {
+        let r = Registry::builtin();
+        let l = Limits::default();
+        for p in r.presets() {
+            if let Err(e) = r.validate(&p.spec, &l) {
+                panic!("preset {}: {e:?}", p.name);
+            }
+        }
+    }
 }

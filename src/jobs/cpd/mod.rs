@@ -69,8 +69,13 @@ pub fn presets() -> Vec<Preset> {
         ),
         Preset::new(
             "cpd-spheres-S2",
-            "S2 (Table 2.3): uneven spheres R10 = 15.9, R20 = 9.4 (b = 1.7): 1900 and 390 cells at the thesis aggregates' density, 50 million steps (5000 T).",
-            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [1900, 390], "seed": 1, "equilibration_time": 50.0, "time": 5000.0, "frame_interval": 25.0}),
+            "S2 (Table 2.3): uneven spheres R10 = 15.9, R20 = 9.4 (b = 1.7): 2090 and 430 cells at this engine's density (500 cells equilibrate to R0 = 9.87 here; the thesis's R0 = 10.2 would give 1900 and 390), 50 million steps (5000 T).",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [2090, 430], "seed": 1, "equilibration_time": 50.0, "time": 5000.0, "frame_interval": 25.0}),
+        ),
+        Preset::new(
+            "cpd-spheres-b3",
+            "A very uneven pair, b = 3: R10 = 28.2 and S2's R20 = 9.4, 11670 and 430 cells at this engine's density, 5000 T.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [11670, 430], "seed": 1, "equilibration_time": 50.0, "time": 5000.0, "frame_interval": 25.0}),
         ),
         Preset::new(
             "cpd-cylinders-S2",
@@ -86,6 +91,11 @@ pub fn presets() -> Vec<Preset> {
             "cpd-spheres-S2-small",
             "A small uneven pair, 60 and 12 cells (radius ratio about 1.7 as in S2), 1 T of equilibration and 16 T of fusion.",
             json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 12], "seed": 1, "equilibration_time": 1.0, "time": 16.0, "frame_interval": 1.0}),
+        ),
+        Preset::new(
+            "cpd-spheres-b3-small",
+            "A small very uneven pair, 540 and 20 cells (b = 3.0), 2 T of equilibration and 8 T of fusion: about a minute.",
+            json!({"kind": "cpd.fusion", "geometry": "spheres", "cells": [540, 20], "seed": 1, "equilibration_time": 2.0, "time": 8.0, "frame_interval": 0.5}),
         ),
         Preset::new(
             "cpd-tube-spheres",
