@@ -97,11 +97,14 @@ fn run_on(threads: usize, state: ParticleState, steps: u64) -> ParticleState {
 }
 
 #[test]
-fn bitwise_identical_on_one_and_two_threads() {
+fn bitwise_identical_on_one_two_and_three_threads() {
     let state = small_pair();
     let one = run_on(1, state.clone(), 600);
-    let two = run_on(2, state, 600);
+    let two = run_on(2, state.clone(), 600);
     assert_eq!(one, two);
+    // Three threads add a third copy of the fixed-point sums, reduced in a pass of its own.
+    let three = run_on(3, state, 600);
+    assert_eq!(one, three);
 }
 
 #[test]

@@ -37,6 +37,7 @@ use crate::potential::Potentials;
 use crate::system::ParticleState;
 use fixed::FixedPoint;
 use kernel::{Constants, Inputs, Outputs, SlotSums, chunk_kernel};
+use rayon::iter::Either;
 use rayon::prelude::*;
 use real::Real;
 use serde::{Deserialize, Serialize};
@@ -100,6 +101,14 @@ fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
                 oz[k] = convert(values[2][i]);
             }
         });
+}
+
+/// `total += part`, lane by lane, as integers.
+#[inline(always)]
+fn add_into(total: &mut [i64; 4], part: [i64; 4]) {
+    for axis in 0..4 {
+        total[axis] = total[axis].wrapping_add(part[axis]);
+    }
 }
 
 /// Potential energy split (each pair counted once).
@@ -260,18 +269,70 @@ impl ForceField {
         }
     }
 
-    /// One pass in particle order (fixed chunks): each particle's force is its intracellular
-    /// force plus the threads' fixed-point sums (added as integers, converted once, then cleared
-    /// for the next evaluation); each chunk's intracellular energy is summed in particle order,
-    /// so no bit depends on the slots or the thread count.
+    /// Two passes over fixed chunks, neither taking a lock (`&mut self`):
+    /// 1. in slot order, the threads' fixed-point sums are added as integers (a third thread's
+    ///    and beyond first, each in a pass of its own), converted once, added to the
+    ///    intracellular force and cleared for the next evaluation: contiguous reads, so the copy
+    ///    a thread on the other core wrote streams in instead of arriving line by line;
+    /// 2. in particle order, each particle takes its slot's force, and each chunk's
+    ///    intracellular energy is summed in particle order.
+    ///
+    /// Integer addition is associative, so no bit depends on the slots or the thread count.
     fn finish(&mut self, fixed: FixedPoint, list: &VerletList) {
         let n = list.slot_of.len();
+        let (first, others) = self
+            .thread_sums
+            .split_first_mut()
+            .expect("one thread at least");
+        let first = &mut first.get_mut().expect("no kernel panicked").force;
+        let (last, middle) = match others.split_last_mut() {
+            Some((last, middle)) => (Some(last), middle),
+            None => (None, &mut [][..]),
+        };
+        for other in middle {
+            let other = &mut other.get_mut().expect("no kernel panicked").force;
+            first
+                .par_chunks_mut(CHUNK)
+                .zip(other.par_chunks_mut(CHUNK))
+                .for_each(|(total, part)| {
+                    for (t, q) in total.iter_mut().zip(part) {
+                        add_into(t, std::mem::take(q));
+                    }
+                });
+        }
+        let last_parts = match last {
+            Some(last) => Either::Left(
+                last.get_mut()
+                    .expect("no kernel panicked")
+                    .force
+                    .par_chunks_mut(CHUNK)
+                    .map(Some),
+            ),
+            None => Either::Right((0..n.div_ceil(CHUNK)).into_par_iter().map(|_| None)),
+        };
+        let [sx, sy, sz] = &mut self.slot_force;
+        first
+            .par_chunks_mut(CHUNK)
+            .zip(last_parts)
+            .zip(sx.par_chunks_mut(CHUNK))
+            .zip(sy.par_chunks_mut(CHUNK))
+            .zip(sz.par_chunks_mut(CHUNK))
+            .for_each(|((((total, mut last), x), y), z)| {
+                for (k, t) in total.iter_mut().enumerate() {
+                    let mut t = std::mem::take(t);
+                    if let Some(last) = &mut last {
+                        add_into(&mut t, std::mem::take(&mut last[k]));
+                    }
+                    x[k] += fixed.value(t[0]);
+                    y[k] += fixed.value(t[1]);
+                    z[k] += fixed.value(t[2]);
+                }
+            });
         for v in [&mut self.fx, &mut self.fy, &mut self.fz] {
             v.resize(n, 0.0);
         }
         self.chunk_intra.resize(n.div_ceil(CHUNK), 0.0);
-        let (thread_sums, slot_force, slot_intra) =
-            (&self.thread_sums, &self.slot_force, &self.slot_intra);
+        let (slot_force, slot_intra) = (&self.slot_force, &self.slot_intra);
         self.fx
             .par_chunks_mut(CHUNK)
             .zip(self.fy.par_chunks_mut(CHUNK))
@@ -279,22 +340,12 @@ impl ForceField {
             .zip(self.chunk_intra.par_iter_mut())
             .zip(list.slot_of.par_chunks(CHUNK))
             .for_each(|((((fx, fy), fz), intra), slots)| {
-                let mut total = [[0i64; 3]; CHUNK];
-                for sums in thread_sums {
-                    let mut sums = sums.lock().expect("no kernel panicked");
-                    for (t, &s) in total.iter_mut().zip(slots) {
-                        let q = std::mem::take(&mut sums.force[s as usize]);
-                        for axis in 0..3 {
-                            t[axis] = t[axis].wrapping_add(q[axis]);
-                        }
-                    }
-                }
                 *intra = 0.0;
-                for (k, (t, &s)) in total.iter().zip(slots).enumerate() {
+                for (k, &s) in slots.iter().enumerate() {
                     let s = s as usize;
-                    fx[k] = slot_force[0][s] + fixed.value(t[0]);
-                    fy[k] = slot_force[1][s] + fixed.value(t[1]);
-                    fz[k] = slot_force[2][s] + fixed.value(t[2]);
+                    fx[k] = slot_force[0][s];
+                    fy[k] = slot_force[1][s];
+                    fz[k] = slot_force[2][s];
                     *intra += slot_intra[s];
                 }
             });
