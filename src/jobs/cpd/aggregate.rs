@@ -127,29 +127,29 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let start_step = sim.step;
     let mut clock =
         CheckpointClock::new(std::time::Duration::from_secs_f64(s.checkpoint_interval_s));
+    let save = |sim: &Simulation, records: &[[f64; 3]]| -> Result<(), JobError> {
+        let c = Checkpoint {
+            spec: spec.clone(),
+            state: sim.state.clone(),
+            step: sim.step,
+            records: records.to_vec(),
+        };
+        Ok(ctx.save_checkpoint(&to_json(&c)?)?)
+    };
     while sim.step < total {
         check_cancel(ctx)?;
         let until = ((sim.step / record_steps + 1) * record_steps).min(total);
-        let records_ref = &records;
-        let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            let c = Checkpoint {
-                spec: spec.clone(),
-                state: sim.state.clone(),
-                step: sim.step,
-                records: records_ref.clone(),
-            };
-            Ok(ctx.save_checkpoint(&to_json(&c)?)?)
-        };
         advance_to(
             &mut sim,
             until,
             ctx,
             (0.0, 0.95, total),
             &mut clock,
-            &mut save,
+            &mut |sim| save(sim, &records),
         )?;
         let [radius, _, rg] = radii(&sim.state, cylinder);
         records.push([sim.time(), radius, rg]);
+        clock.save_if_due(&sim, &mut |sim| save(sim, &records))?;
     }
     let elapsed = started.elapsed().as_secs_f64();
     // The same run as a fusion job's equilibration of this aggregate: cache it for them.

@@ -19,6 +19,19 @@ impl CheckpointClock {
             last: Instant::now(),
         }
     }
+
+    /// Calls `save` when the interval has passed since the last checkpoint.
+    pub fn save_if_due(
+        &mut self,
+        sim: &Simulation,
+        save: &mut dyn FnMut(&Simulation) -> Result<(), JobError>,
+    ) -> Result<(), JobError> {
+        if self.last.elapsed() >= self.every {
+            save(sim)?;
+            self.last = Instant::now();
+        }
+        Ok(())
+    }
 }
 
 /// Steps per block between progress reports and cancellation checks.
@@ -35,7 +48,9 @@ impl From<RunError> for JobError {
 
 /// Advances `sim` to step `until`, reporting progress `from + span·(step/total)` (the job's
 /// whole run, also across the frame blocks and after a resume), and calling `checkpoint` whenever
-/// the clock's interval has passed.
+/// the clock's interval has passed, except at `until` itself: the caller analyses that step
+/// first (a checkpoint there would resume past the analysis and lose it), then checkpoints
+/// with [`CheckpointClock::save_if_due`].
 pub fn advance_to(
     sim: &mut Simulation,
     until: u64,
@@ -50,9 +65,8 @@ pub fn advance_to(
         sim.run(block, &cancelled, 100)?;
         let done = sim.step as f64 / total.max(1) as f64;
         ctx.progress(from + span * done.min(1.0));
-        if clock.last.elapsed() >= clock.every {
-            checkpoint(sim)?;
-            clock.last = Instant::now();
+        if sim.step < until {
+            clock.save_if_due(sim, checkpoint)?;
         }
     }
     Ok(())
@@ -84,4 +98,55 @@ pub fn slab_projection(
 
 pub fn to_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, JobError> {
     serde_json::to_vec(value).map_err(|e| JobError::Failed(format!("checkpoint: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jobs::context::RunState;
+    use cpd::integrator::IntegratorSettings;
+    use cpd::params::ModelParameters;
+    use std::sync::Arc;
+
+    /// With checkpoints due after every block, they come at every block end but the last: the
+    /// step the caller analyses next is never one a resume would start from.
+    #[test]
+    fn no_checkpoint_at_the_step_the_caller_analyses() {
+        let dir = tempfile::tempdir().unwrap();
+        let ctx = JobContext::for_terminal(
+            "run",
+            dir.path().to_path_buf(),
+            Arc::new(RunState::default()),
+        );
+        let mut sim = Simulation::new(
+            cpd::scene::spherical_aggregate(10, 1),
+            ModelParameters::default(),
+            IntegratorSettings::default(),
+            1,
+            0,
+        );
+        let mut clock = CheckpointClock::new(Duration::ZERO);
+        let mut saved = Vec::new();
+        let until = 3 * BLOCK;
+        advance_to(
+            &mut sim,
+            until,
+            &ctx,
+            (0.0, 1.0, until),
+            &mut clock,
+            &mut |sim| {
+                saved.push(sim.step);
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(saved, [BLOCK, 2 * BLOCK]);
+        clock
+            .save_if_due(&sim, &mut |sim| {
+                saved.push(sim.step);
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(saved, [BLOCK, 2 * BLOCK, until]);
+    }
 }

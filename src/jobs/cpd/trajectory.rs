@@ -88,6 +88,18 @@ pub struct FrameSchedule {
     pub checkpoint_every: std::time::Duration,
 }
 
+/// Saves the checkpoint of a frame loop, the trajectory so far beside it.
+fn save<F>(
+    ctx: &JobContext,
+    sim: &Simulation,
+    frames: &[F],
+    trajectory: &[traj::Frame],
+    checkpoint: &mut CheckpointBytes<F>,
+) -> Result<(), JobError> {
+    save_partial(ctx, &sim.state, trajectory)?;
+    Ok(ctx.save_checkpoint(&checkpoint(sim, frames)?)?)
+}
+
 /// The checkpoint of a frame loop: its bytes from the simulation and the frames so far.
 pub type CheckpointBytes<'a, F> = dyn FnMut(&Simulation, &[F]) -> Result<Vec<u8>, JobError> + 'a;
 
@@ -121,23 +133,21 @@ pub fn run_frames<F: Clone>(
     while sim.step < schedule.total {
         let until =
             ((sim.step / schedule.frame_steps + 1) * schedule.frame_steps).min(schedule.total);
-        let (frames_so_far, trajectory_so_far) = (&*frames, &trajectory);
-        let mut save = |sim: &Simulation| -> Result<(), JobError> {
-            save_partial(ctx, &sim.state, trajectory_so_far)?;
-            Ok(ctx.save_checkpoint(&checkpoint(sim, frames_so_far)?)?)
-        };
         advance_to(
             sim,
             until,
             ctx,
             (0.1, 0.85, schedule.total),
             &mut clock,
-            &mut save,
+            &mut |sim| save(ctx, sim, frames, &trajectory, checkpoint),
         )?;
         frames.push(analyse(sim)?);
         if keep(frames) {
             trajectory.push(trajectory_frame(sim));
         }
+        clock.save_if_due(sim, &mut |sim| {
+            save(ctx, sim, frames, &trajectory, checkpoint)
+        })?;
     }
     Ok(trajectory)
 }
