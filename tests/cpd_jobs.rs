@@ -150,7 +150,7 @@ fn bad_cpd_specs_name_the_field() {
     assert_eq!(r.problem(422)["field"], "checkpoint_interval_s");
 }
 
-/// The kill-and-resume pair: 2 x 60 cells for 3 T (about 5 s of fusion on 2 cores), a checkpoint
+/// The kill-and-resume pair: 60 + 40 cells for 3 T (about 5 s of fusion on 2 cores), a checkpoint
 /// every second.
 const RESUMED_FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 40], "seed": 5, "equilibration_time": 0.3, "time": 3.0, "frame_interval": 0.25, "trajectory_every": 2, "checkpoint_interval_s": 1.0}"#;
 /// The same first aggregate alone: its job fills the aggregate cache.

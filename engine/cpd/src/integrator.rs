@@ -208,13 +208,14 @@ impl Simulation {
                         mobility_dt * fz[i],
                     ];
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    // NaN compares false: treat it (and ∞) as the worst.
-                    if !d2.is_finite() {
+                    // A non-finite force is the worst (∞, the first such particle); a finite one
+                    // whose step overflows d² counts as the largest finite step.
+                    if !(fx[i].is_finite() && fy[i].is_finite() && fz[i].is_finite()) {
                         if worst.0.is_finite() {
                             *worst = (f64::INFINITY, i);
                         }
-                    } else if d2 > worst.0 {
-                        *worst = (d2, i);
+                    } else if d2.min(f64::MAX) > worst.0 {
+                        *worst = (d2.min(f64::MAX), i);
                     }
                     if let Some(cap) = cap.filter(|cap| d2 > cap * cap) {
                         let scale = cap / d2.sqrt();

@@ -199,6 +199,7 @@ struct Checkpoint {
     initial_volume: f64,
     frames: Vec<Frame>,
     /// How many of the two aggregates came from the cache.
+    #[serde(default)]
     aggregates_from_cache: usize,
 }
 
@@ -526,20 +527,23 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: None,
         }),
     )?;
-    if let Some(shape) = &last_shape {
-        output::svg(
-            ctx,
-            "snapshot_end.svg",
-            snapshot(
-                &sim,
-                shape,
-                format!(
-                    "t = {:.1}: slab through the axis, fitted contour",
-                    sim.time()
-                ),
+    // A job resumed from a checkpoint after its last frame has no shape of this run yet.
+    let shape = match last_shape {
+        Some(shape) => shape,
+        None => analyse(&mut sim, s.geometry)?.1,
+    };
+    output::svg(
+        ctx,
+        "snapshot_end.svg",
+        snapshot(
+            &sim,
+            &shape,
+            format!(
+                "t = {:.1}: slab through the axis, fitted contour",
+                sim.time()
             ),
-        )?;
-    }
+        ),
+    )?;
     write_trajectory(ctx, &sim.state, &trajectory)?;
     output::csv(
         ctx,

@@ -10,6 +10,8 @@ use cpd::system::ParticleState;
 
 /// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
 const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
+/// The finished trajectory artifact.
+const TRAJECTORY: &str = "trajectory.mcap";
 
 fn topology(state: &ParticleState) -> traj::Topology {
     let n = state.len();
@@ -67,12 +69,17 @@ fn save_partial(
 
 /// The frames saved by `save_partial` up to the checkpoint's step, or none. The copy is written
 /// just before the checkpoint: after a kill between the two it holds frames past the checkpoint,
-/// which the resumed run records again.
+/// which the resumed run records again. A job killed after writing `trajectory.mcap` (which
+/// drops the copy) but before it finished resumes from that file, cut the same way.
 fn load_partial(ctx: &JobContext, checkpoint_step: u64) -> Vec<traj::Frame> {
-    let mut frames = std::fs::read(ctx.dir().join(PARTIAL_TRAJECTORY))
-        .ok()
-        .and_then(|b| traj::read_trajectory(&b).ok())
-        .map(|t| t.1)
+    let read = |name: &str| {
+        std::fs::read(ctx.dir().join(name))
+            .ok()
+            .and_then(|b| traj::read_trajectory(&b).ok())
+            .map(|t| t.1)
+    };
+    let mut frames = read(PARTIAL_TRAJECTORY)
+        .or_else(|| read(TRAJECTORY))
         .unwrap_or_default();
     frames.retain(|f| f.step <= checkpoint_step);
     frames
@@ -160,11 +167,48 @@ pub fn write_trajectory(
 ) -> Result<(), JobError> {
     if !trajectory.is_empty() {
         ctx.write_artifact(
-            "trajectory.mcap",
+            TRAJECTORY,
             "application/x-mcap",
             &encode_trajectory(state, trajectory)?,
         )?;
         let _ = std::fs::remove_file(ctx.dir().join(PARTIAL_TRAJECTORY));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jobs::context::RunState;
+    use std::sync::Arc;
+
+    fn frame(step: u64) -> traj::Frame {
+        traj::Frame {
+            time: step as f64 * 1e-4,
+            step,
+            positions: vec![step as f32; 30],
+        }
+    }
+
+    /// A resume reads the partial copy, or the finished trajectory where the job got that far,
+    /// and keeps only the frames up to the checkpoint's step.
+    #[test]
+    fn a_resume_keeps_the_frames_up_to_the_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut ctx = JobContext::for_terminal(
+            "run",
+            dir.path().to_path_buf(),
+            Arc::new(RunState::default()),
+        );
+        let state = cpd::scene::spherical_aggregate(1, 1);
+        let frames: Vec<_> = [0, 100, 200].map(frame).into();
+        save_partial(&ctx, &state, &frames).unwrap();
+        let steps = |f: Vec<traj::Frame>| f.iter().map(|f| f.step).collect::<Vec<_>>();
+        assert_eq!(steps(load_partial(&ctx, 150)), [0, 100]);
+        // Killed after trajectory.mcap replaced the partial copy, before the job finished.
+        write_trajectory(&mut ctx, &state, &frames).unwrap();
+        assert!(!dir.path().join(PARTIAL_TRAJECTORY).exists());
+        assert_eq!(steps(load_partial(&ctx, 100)), [0, 100]);
+        assert_eq!(steps(load_partial(&ctx, 200)), [0, 100, 200]);
+    }
 }

@@ -1,8 +1,9 @@
 //! Forces of Eq. 2.1 on every particle: the 45 intracellular pairs of each cell and the
 //! intercellular pairs of the Verlet list within r_c.
 //!
-//! Parallel over fixed chunks of whole cells, so each chunk writes only its own particles' forces:
-//! no atomics, no reductions across threads.
+//! Parallel over fixed chunks of whole cells: each chunk writes its own cells' intracellular
+//! forces, and each thread adds the intercellular pair forces into its own fixed-point copy of the
+//! slot sums, which a finishing pass adds up as integers; no atomics, no locks contended.
 //!
 //! - **Intracellular**: eight cells at a time, one cell per lane; the 45 pairs (a, b), a < b, of
 //!   all eight cells go through the lanes together in one fixed order, each force added to a and
@@ -63,8 +64,8 @@ pub struct ForceField {
     /// Positions in the list's memory slots, in double and rounded to single precision.
     slot_double: [Vec<f64>; 3],
     slot_single: [Vec<f32>; 3],
-    /// Intracellular forces and each cell's intracellular energy (on its first slot), in slot
-    /// order.
+    /// Per slot: the intracellular force written by the kernel, the total once the finishing pass
+    /// has added the intercellular sums; and each cell's intracellular energy (on its first slot).
     slot_force: [Vec<f64>; 3],
     slot_intra: Vec<f64>,
     /// Fixed-point intercellular forces, one copy per thread; all zero between evaluations (the
