@@ -214,8 +214,11 @@ impl Simulation {
                         if worst.0.is_finite() {
                             *worst = (f64::INFINITY, i);
                         }
-                    } else if d2.min(f64::MAX) > worst.0 {
-                        *worst = (d2.min(f64::MAX), i);
+                    } else {
+                        let finite_d2 = d2.min(f64::MAX);
+                        if finite_d2 > worst.0 {
+                            *worst = (finite_d2, i);
+                        }
                     }
                     if let Some(cap) = cap.filter(|cap| d2 > cap * cap) {
                         let scale = cap / d2.sqrt();

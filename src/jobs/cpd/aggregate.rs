@@ -4,7 +4,7 @@
 //! √(5/3)·Rg for a sphere, √2·Rg⊥ for a cylinder (the thesis's 500-cell sphere and 1,535-cell
 //! cylinder both have R0 ≈ 10.2).
 
-use super::cache::{self, AggregateKey};
+use super::cache::{self, AggregateKey, Scene};
 use super::run::{CheckpointClock, advance_to, slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
@@ -18,7 +18,6 @@ use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::cross_section::cylinder_radius;
 use cpd::integrator::Simulation;
-use cpd::scene::{cylindrical_aggregate_of_cells, spherical_aggregate};
 use cpd::shape::{single_aggregate_radius, uniform_ball_radius};
 use cpd::system::ParticleState;
 use schemars::JsonSchema;
@@ -113,14 +112,17 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .load_checkpoint()
         .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
         .filter(|c| &c.spec == spec);
+    let scene = if cylinder {
+        Scene::CylinderOfCells {
+            cells: s.cells,
+            length: s.length.unwrap_or(20.0),
+        }
+    } else {
+        Scene::Sphere { cells: s.cells }
+    };
     let (state, step, mut records) = match resumed {
         Some(c) => (c.state, c.step, c.records),
-        None if cylinder => (
-            cylindrical_aggregate_of_cells(s.cells, s.length.unwrap_or(20.0), s.seed),
-            0,
-            Vec::new(),
-        ),
-        None => (spherical_aggregate(s.cells, s.seed), 0, Vec::new()),
+        None => (scene.build(s.seed), 0, Vec::new()),
     };
     let mut sim = Simulation::new(state, params, settings, s.seed, step);
     let started = Instant::now();
@@ -153,11 +155,6 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     }
     let elapsed = started.elapsed().as_secs_f64();
     // The same run as a fusion job's equilibration of this aggregate: cache it for them.
-    let scene = if cylinder {
-        format!("cylinder-cells:{}x{:e}", s.cells, s.length.unwrap_or(20.0))
-    } else {
-        format!("sphere:{}", s.cells)
-    };
     let key = AggregateKey {
         scene,
         seed: s.seed,

@@ -8,7 +8,9 @@ use crate::jobs::kind::JobError;
 use crate::store::files::write_atomic;
 use cpd::integrator::IntegratorSettings;
 use cpd::params::ModelParameters;
-use cpd::scene::equilibrate;
+use cpd::scene::{
+    cylindrical_aggregate, cylindrical_aggregate_of_cells, equilibrate, spherical_aggregate,
+};
 use cpd::system::ParticleState;
 use std::path::PathBuf;
 
@@ -31,10 +33,43 @@ fn cache_dir(ctx: &JobContext) -> Option<PathBuf> {
     })?
 }
 
+/// An aggregate as its builder makes it, before equilibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Scene {
+    /// A sphere of `cells` cells.
+    Sphere { cells: usize },
+    /// A cylinder of `cells` cells, periodic with `length` along z.
+    CylinderOfCells { cells: usize, length: f64 },
+    /// A cylinder of `radius`, periodic with `length` along z.
+    Cylinder { radius: f64, length: f64 },
+}
+
+impl Scene {
+    pub fn build(self, seed: u64) -> ParticleState {
+        match self {
+            Scene::Sphere { cells } => spherical_aggregate(cells, seed),
+            Scene::CylinderOfCells { cells, length } => {
+                cylindrical_aggregate_of_cells(cells, length, seed)
+            }
+            Scene::Cylinder { radius, length } => cylindrical_aggregate(radius, length, seed),
+        }
+    }
+
+    /// The scene's part of the cache file name.
+    fn name(self) -> String {
+        match self {
+            Scene::Sphere { cells } => format!("sphere:{cells}"),
+            Scene::CylinderOfCells { cells, length } => {
+                format!("cylinder-cells:{cells}x{length:e}")
+            }
+            Scene::Cylinder { radius, length } => format!("cylinder:{radius:e}x{length:e}"),
+        }
+    }
+}
+
 /// What identifies an equilibrated aggregate.
 pub struct AggregateKey<'a> {
-    /// "sphere:<cells>" or "cylinder:<radius>x<length>".
-    pub scene: String,
+    pub scene: Scene,
     pub seed: u64,
     pub time: f64,
     pub params: &'a ModelParameters,
@@ -45,7 +80,11 @@ impl AggregateKey<'_> {
     fn file_name(&self) -> String {
         let text = format!(
             "v{CACHE_VERSION}|{}|{}|{:e}|{:?}|{:?}",
-            self.scene, self.seed, self.time, self.params, self.settings
+            self.scene.name(),
+            self.seed,
+            self.time,
+            self.params,
+            self.settings
         );
         format!("{:016x}.json", fnv1a(text.as_bytes()))
     }
@@ -63,7 +102,6 @@ pub enum Source {
 pub fn equilibrated(
     ctx: &JobContext,
     key: AggregateKey,
-    build: impl FnOnce() -> ParticleState,
 ) -> Result<(ParticleState, Source), JobError> {
     if let Some(state) = cache_dir(ctx)
         .and_then(|d| std::fs::read(d.join(key.file_name())).ok())
@@ -73,7 +111,7 @@ pub fn equilibrated(
     }
     let cancelled = || ctx.is_cancelled();
     let state = equilibrate(
-        build(),
+        key.scene.build(key.seed),
         *key.params,
         *key.settings,
         key.seed,

@@ -3,7 +3,7 @@
 //! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
 //! fusion engine's conserving law (section 2.4.2).
 
-use super::cache::{AggregateKey, Source, equilibrated};
+use super::cache::{AggregateKey, Scene, Source, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
@@ -17,9 +17,7 @@ use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
-use cpd::scene::{
-    cylindrical_aggregate, cylindrical_aggregate_of_cells, fusion_pair, spherical_aggregate,
-};
+use cpd::scene::fusion_pair;
 use cpd::shape::{
     ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
 };
@@ -68,31 +66,21 @@ pub struct FusionSpec {
 }
 
 impl FusionSpec {
-    /// The cache name of aggregate k (0: the first, larger one).
-    fn aggregate_scene(&self, k: usize) -> String {
-        let l = self.length.unwrap_or(20.0);
+    /// Aggregate k (0: the first, larger one).
+    fn aggregate_scene(&self, k: usize) -> Scene {
+        let length = self.length.unwrap_or(20.0);
         match (self.geometry, self.cells) {
-            (GeometrySpec::Spheres, cells) => format!("sphere:{}", cells.unwrap_or([100, 100])[k]),
-            (GeometrySpec::Cylinders, Some(cells)) => format!("cylinder-cells:{}x{l:e}", cells[k]),
-            (GeometrySpec::Cylinders, None) => {
-                format!("cylinder:{:e}x{l:e}", self.radius.unwrap_or(5.0))
-            }
-        }
-    }
-
-    /// Aggregate k as built, before equilibration.
-    fn build_aggregate(&self, k: usize, seed: u64) -> ParticleState {
-        let l = self.length.unwrap_or(20.0);
-        match (self.geometry, self.cells) {
-            (GeometrySpec::Spheres, cells) => {
-                spherical_aggregate(cells.unwrap_or([100, 100])[k], seed)
-            }
-            (GeometrySpec::Cylinders, Some(cells)) => {
-                cylindrical_aggregate_of_cells(cells[k], l, seed)
-            }
-            (GeometrySpec::Cylinders, None) => {
-                cylindrical_aggregate(self.radius.unwrap_or(5.0), l, seed)
-            }
+            (GeometrySpec::Spheres, cells) => Scene::Sphere {
+                cells: cells.unwrap_or([100, 100])[k],
+            },
+            (GeometrySpec::Cylinders, Some(cells)) => Scene::CylinderOfCells {
+                cells: cells[k],
+                length,
+            },
+            (GeometrySpec::Cylinders, None) => Scene::Cylinder {
+                radius: self.radius.unwrap_or(5.0),
+                length,
+            },
         }
     }
 
@@ -285,7 +273,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             )
         }
         None => {
-            let key = |scene: String, seed: u64| AggregateKey {
+            let key = |scene: Scene, seed: u64| AggregateKey {
                 scene,
                 seed,
                 time: s.equilibration_time,
@@ -295,9 +283,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             let mut aggregates = Vec::with_capacity(2);
             for k in 0..2 {
                 let seed = s.seed.wrapping_add(k as u64);
-                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed), || {
-                    s.build_aggregate(k, seed)
-                })?;
+                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed))?;
                 from_cache += usize::from(source == Source::Cache);
                 aggregates.push(state);
                 ctx.progress(0.05 * (k + 1) as f64);

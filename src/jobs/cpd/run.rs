@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 /// When a running job saves its checkpoint: `every` of wall time after `last`.
 pub struct CheckpointClock {
-    pub every: Duration,
-    pub last: Instant,
+    every: Duration,
+    last: Instant,
 }
 
 impl CheckpointClock {

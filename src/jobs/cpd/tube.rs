@@ -3,7 +3,7 @@
 //! Every frame gives the tube profile (inner and outer radius, roundness, neck fill at the
 //! junctions); snapshots show the transaxial cross section and, for stacked spheres, the side.
 
-use super::cache::{AggregateKey, equilibrated};
+use super::cache::{AggregateKey, Scene, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
@@ -17,7 +17,7 @@ use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::integrator::Simulation;
-use cpd::scene::{cylindrical_aggregate, spherical_aggregate, tube};
+use cpd::scene::tube;
 use cpd::shape::single_aggregate_radius;
 use cpd::system::ParticleState;
 use cpd::tube::{TubeProfile, tube_profile};
@@ -86,29 +86,23 @@ impl TubeSpec {
     fn aggregate(&self, ctx: &JobContext) -> Result<ParticleState, JobError> {
         let params = self.parameters.model();
         let settings = self.parameters.integrator();
-        let key = |scene: String| AggregateKey {
+        let scene = match self.geometry {
+            GeometrySpec::Spheres => Scene::Sphere {
+                cells: self.cells.unwrap_or(100),
+            },
+            GeometrySpec::Cylinders => Scene::Cylinder {
+                radius: self.radius.unwrap_or(5.0),
+                length: self.length.unwrap_or(20.0),
+            },
+        };
+        let key = AggregateKey {
             scene,
             seed: self.seed,
             time: self.equilibration_time,
             params: &params,
             settings: &settings,
         };
-        match self.geometry {
-            GeometrySpec::Spheres => {
-                let cells = self.cells.unwrap_or(100);
-                equilibrated(ctx, key(format!("sphere:{cells}")), || {
-                    spherical_aggregate(cells, self.seed)
-                })
-                .map(|(state, _)| state)
-            }
-            GeometrySpec::Cylinders => {
-                let (r, l) = (self.radius.unwrap_or(5.0), self.length.unwrap_or(20.0));
-                equilibrated(ctx, key(format!("cylinder:{r:e}x{l:e}")), || {
-                    cylindrical_aggregate(r, l, self.seed)
-                })
-                .map(|(state, _)| state)
-            }
-        }
+        equilibrated(ctx, key).map(|(state, _)| state)
     }
 }
 

@@ -139,10 +139,15 @@ impl SlotSums {
 
     #[inline(always)]
     fn add(&mut self, slot: usize, q: [i64; 4]) {
-        let sum = &mut self.force[slot];
-        for axis in 0..4 {
-            sum[axis] = sum[axis].wrapping_add(q[axis]);
-        }
+        add_lanes(&mut self.force[slot], q);
+    }
+}
+
+/// `total += q`, lane by lane, as integers.
+#[inline(always)]
+pub(super) fn add_lanes(total: &mut [i64; 4], q: [i64; 4]) {
+    for axis in 0..4 {
+        total[axis] = total[axis].wrapping_add(q[axis]);
     }
 }
 

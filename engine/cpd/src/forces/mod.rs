@@ -37,7 +37,7 @@ use crate::neighbor::{CHUNK, VerletList};
 use crate::potential::Potentials;
 use crate::system::ParticleState;
 use fixed::FixedPoint;
-use kernel::{Constants, Inputs, Outputs, SlotSums, chunk_kernel};
+use kernel::{Constants, Inputs, Outputs, SlotSums, add_lanes, chunk_kernel};
 use rayon::iter::Either;
 use rayon::prelude::*;
 use real::Real;
@@ -102,14 +102,6 @@ fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
                 oz[k] = convert(values[2][i]);
             }
         });
-}
-
-/// `total += part`, lane by lane, as integers.
-#[inline(always)]
-fn add_into(total: &mut [i64; 4], part: [i64; 4]) {
-    for axis in 0..4 {
-        total[axis] = total[axis].wrapping_add(part[axis]);
-    }
 }
 
 /// Potential energy split (each pair counted once).
@@ -297,7 +289,7 @@ impl ForceField {
                 .zip(other.par_chunks_mut(CHUNK))
                 .for_each(|(total, part)| {
                     for (t, q) in total.iter_mut().zip(part) {
-                        add_into(t, std::mem::take(q));
+                        add_lanes(t, std::mem::take(q));
                     }
                 });
         }
@@ -322,7 +314,7 @@ impl ForceField {
                 for (k, t) in total.iter_mut().enumerate() {
                     let mut t = std::mem::take(t);
                     if let Some(last) = &mut last {
-                        add_into(&mut t, std::mem::take(&mut last[k]));
+                        add_lanes(&mut t, std::mem::take(&mut last[k]));
                     }
                     x[k] += fixed.value(t[0]);
                     y[k] += fixed.value(t[1]);
