@@ -6,7 +6,7 @@
 //! particle-step). A per-particle ChaCha stream with `set_word_pos` gives the same guarantee but
 //! costs more than the whole force evaluation.
 //!
-//! [`fill_gaussian3`] gives the triples of consecutive particles at once, bit for bit what the
+//! [`fill_gaussian3`] gives the triples of a list of particles at once, bit for bit what the
 //! scalar stream gives, about twice as fast on AVX-512 (7 against 14 ns per particle).
 
 mod ziggurat_x;
@@ -78,8 +78,8 @@ impl TryRng for NoiseStream {
     }
 }
 
-/// `out[axis][k] = NoiseStream::new(seed, first + k, step).gaussian3()[axis]` for every k of the
-/// three equally long slices, bit for bit.
+/// `out[axis][k] = NoiseStream::new(seed, particles[k], step).gaussian3()[axis]` for every k of
+/// the three slices, as long as `particles`, bit for bit.
 ///
 /// rand_distr's ziggurat (ZIGNOR) turns one 64-bit draw into x = u · x_i, u in [−1, 1), and
 /// returns it at once when |x| < x_(i+1), about 98.5 % of draws. On AVX-512 (which multiplies
@@ -88,11 +88,11 @@ impl TryRng for NoiseStream {
 /// that test, which is exactly what the scalar sampler returns; the other lanes (4.4 % of 2
 /// million particle-steps) and the remainder of the slices are computed by the scalar stream.
 /// Elsewhere every particle takes the scalar stream.
-pub fn fill_gaussian3(seed: u64, first: u64, step: u64, mut out: [&mut [f64]; 3]) {
-    let n = out[0].len();
+pub fn fill_gaussian3(seed: u64, particles: &[u32], step: u64, mut out: [&mut [f64]; 3]) {
+    let n = particles.len();
     assert!(
         out.iter().all(|v| v.len() == n),
-        "three equally long slices"
+        "three slices as long as the particle list"
     );
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
@@ -100,13 +100,13 @@ pub fn fill_gaussian3(seed: u64, first: u64, step: u64, mut out: [&mut [f64]; 3]
         && std::arch::is_x86_feature_detected!("avx512dq")
     {
         // SAFETY: the CPU has the features the function is compiled for.
-        done = unsafe { fill_batches_avx512(seed, first, step, &mut out) };
+        done = unsafe { fill_batches_avx512(seed, particles, step, &mut out) };
     }
-    for k in done..n {
+    for (k, &particle) in particles.iter().enumerate().skip(done) {
         store(
             &mut out,
             k,
-            NoiseStream::new(seed, first + k as u64, step).gaussian3(),
+            NoiseStream::new(seed, particle as u64, step).gaussian3(),
         );
     }
 }
@@ -126,7 +126,7 @@ const BATCH: usize = 8;
 /// The whole batches of [`fill_gaussian3`]; returns how many particles it filled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq")]
-fn fill_batches_avx512(seed: u64, first: u64, step: u64, out: &mut [&mut [f64]; 3]) -> usize {
+fn fill_batches_avx512(seed: u64, ids: &[u32], step: u64, out: &mut [&mut [f64]; 3]) -> usize {
     use std::arch::x86_64::*;
     let splat = |v: u64| _mm512_set1_epi64(v as i64);
     let mix8 = |z: __m512i| {
@@ -141,7 +141,7 @@ fn fill_batches_avx512(seed: u64, first: u64, step: u64, out: &mut [&mut [f64]; 
         _mm512_xor_si512(z, _mm512_srli_epi64::<31>(z))
     };
     let mixed_step = splat(mix(step.wrapping_add(STEP_OFFSET)));
-    let batches = out[0].len() / BATCH;
+    let batches = ids.len() / BATCH;
     // Lanes with a rejected draw, per block of batches: (batch, accepted-lane mask).
     const BLOCK: usize = 64;
     let mut rejected = [(0u32, 0u8); BLOCK];
@@ -152,8 +152,10 @@ fn fill_batches_avx512(seed: u64, first: u64, step: u64, out: &mut [&mut [f64]; 
         // instead of one long one, so more batches overlap in the pipeline.
         let mut keys = [_mm512_setzero_si512(); BLOCK];
         for (b, key) in (block..end).zip(&mut keys) {
-            let start = splat(first + (b * BATCH) as u64);
-            let particles = _mm512_add_epi64(start, _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7));
+            // SAFETY: the batch's eight ids lie within `ids`.
+            let particles = _mm512_cvtepu32_epi64(unsafe {
+                _mm256_loadu_si256(ids.as_ptr().add(b * BATCH) as *const __m256i)
+            });
             *key = mix8(_mm512_xor_si512(
                 splat(seed),
                 mix8(_mm512_xor_si512(
@@ -193,7 +195,7 @@ fn fill_batches_avx512(seed: u64, first: u64, step: u64, out: &mut [&mut [f64]; 
         for &(b, accepted) in &rejected[..rejected_count] {
             for k in (0..BATCH).filter(|k| accepted & (1 << k) == 0) {
                 let slot = b as usize * BATCH + k;
-                let triple = NoiseStream::new(seed, first + slot as u64, step).gaussian3();
+                let triple = NoiseStream::new(seed, ids[slot] as u64, step).gaussian3();
                 store(out, slot, triple);
             }
         }
@@ -238,17 +240,18 @@ mod tests {
     fn filled_triples_equal_the_scalar_stream() {
         let mut rejected = 0;
         for step in 0..2000u64 {
-            // Lengths 0–20: whole vector batches and scalar remainders.
-            let (seed, first, n) = (
-                step.wrapping_mul(0x1234_5678_9abc),
-                step * 37,
-                step as usize % 21,
-            );
+            // Lengths 0–20: whole vector batches and scalar remainders; ids in no order, up to
+            // the largest u32.
+            let (seed, n) = (step.wrapping_mul(0x1234_5678_9abc), step as usize % 21);
+            let particles: Vec<u32> = (0..n as u64)
+                .map(|k| (mix(step * 64 + k) >> 32) as u32)
+                .collect();
             let mut out = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
             let [x, y, z] = &mut out;
-            fill_gaussian3(seed, first, step, [x, y, z]);
+            fill_gaussian3(seed, &particles, step, [x, y, z]);
             let triples = out[0].iter().zip(&out[1]).zip(&out[2]);
-            for (particle, ((&x, &y), &z)) in (first..).zip(triples) {
+            for (&particle, ((&x, &y), &z)) in particles.iter().zip(triples) {
+                let particle = particle as u64;
                 let mut stream = NoiseStream::new(seed, particle, step);
                 let scalar = stream.gaussian3();
                 assert_eq!(

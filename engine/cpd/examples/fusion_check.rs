@@ -257,8 +257,8 @@ const FRAME_COLUMNS: &str =
     "t,theta1_deg,theta2_deg,radius1,radius2,neck,energy_inter,energy_intra";
 
 fn fit_frame(t: f64, sim: &mut Simulation) -> Result<Frame, Failure> {
-    let positions = sim.state.positions();
-    let labels = sim.state.particle_aggregates();
+    let positions = sim.state().positions();
+    let labels = sim.state().particle_aggregates();
     let s = fit_two_caps(&positions, &labels, ShapeGeometry::Spheres)
         .map_err(|e| format!("shape analysis at t = {t}: {e:?}"))?;
     let e = sim.energies();
@@ -316,9 +316,9 @@ fn engine(o: &Options) -> Result<(), Failure> {
         let until = ((sim.step / frame_steps + 1) * frame_steps).min(total);
         sim.run(until - sim.step, &never, 1000)?;
         // The forces from the running Verlet list against a list built afresh at this frame.
-        let running = sim.forces();
-        let mut fresh = Simulation::new(sim.state.clone(), params, settings, seed, sim.step);
-        let exact = fresh.forces();
+        let (running, _) = sim.forces();
+        let mut fresh = Simulation::new(sim.state().clone(), params, settings, seed, sim.step);
+        let (exact, _) = fresh.forces();
         for (a, b) in running.iter().zip(&exact) {
             for (x, y) in a.iter().zip(b) {
                 list_check = list_check.max((x - y).abs() / (1.0 + y.abs()));

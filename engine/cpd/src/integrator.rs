@@ -15,11 +15,11 @@
 //! displacement above `blowup_displacement` (0.5 σ in one step, far beyond the ~0.01 of a healthy
 //! step) ends the run with the step, the particle and the cause.
 
-use crate::forces::{Energies, ForceField, Precision};
+use crate::forces::{Energies, ForceField, Isa, Precision, SlotPositions};
 use crate::neighbor::{CHUNK, VerletList};
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
-use crate::system::ParticleState;
+use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -86,8 +86,14 @@ impl Default for IntegratorSettings {
 }
 
 /// A running simulation: state, step counter, seed, forces and neighbour list.
+///
+/// While it runs, the positions live in the neighbour list's memory slots (whole cells in space
+/// order, see [`VerletList`]): each step is two parallel passes over them, the force kernels,
+/// then one pass that totals each slot's force, moves the particle and measures its displacement
+/// since the list's build. The state in particle order is brought up to date at each list build
+/// and when the run returns.
 pub struct Simulation {
-    pub state: ParticleState,
+    state: ParticleState,
     pub step: u64,
     pub seed: u64,
     pub params: ModelParameters,
@@ -95,9 +101,181 @@ pub struct Simulation {
     potentials: Potentials,
     list: VerletList,
     forces: ForceField,
-    pub last_energies: Energies,
-    /// Per-chunk (largest deterministic displacement², particle) of the last step.
-    chunk_worst: Vec<(f64, usize)>,
+    /// Per chunk of slots, what its step measured.
+    chunk_steps: Vec<ChunkStep>,
+}
+
+/// What one step measured on one chunk of slots.
+#[derive(Debug, Clone, Copy, Default)]
+struct ChunkStep {
+    /// The largest deterministic displacement² (∞ for a non-finite force) and its particle.
+    worst: (f64, usize),
+    /// The largest displacement since the list's build.
+    displacement: f64,
+}
+
+/// The constants of one Euler–Maruyama step.
+struct EulerStep {
+    mobility_dt: f64,
+    noise_amplitude: f64,
+    /// The start-up cap on the deterministic displacement, while it applies.
+    cap: Option<f64>,
+    seed: u64,
+    step: u64,
+    bounds: SimulationBox,
+    precision: Precision,
+}
+
+/// One chunk of slots as a step moves it.
+struct ChunkSlots<'a> {
+    /// The particle in each slot.
+    particles: &'a [u32],
+    /// The total force on each.
+    force: [&'a [f64]; 3],
+    positions: SlotPositions<'a>,
+    /// The positions at the list's build.
+    reference: [&'a [f64]; 3],
+    /// The displacement since the build, written by the step.
+    moved: &'a mut [f64],
+}
+
+impl EulerStep {
+    /// Moves one chunk of slots by the step's forces and noise, and writes each slot's
+    /// displacement from the reference; returns the largest deterministic displacement and the
+    /// largest displacement from the reference. Each stage is one loop over the chunk that the
+    /// compiler vectorises, for the best instruction set of the CPU (the same bits on each: exact
+    /// IEEE operations, no contraction).
+    fn move_chunk(&self, chunk: ChunkSlots) -> ChunkStep {
+        match Isa::best() {
+            Isa::Portable => self.move_chunk_body(chunk),
+            // SAFETY: `Isa::best` chose these only where the CPU has the features.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.move_chunk_avx2(chunk) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.move_chunk_avx512(chunk) },
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn move_chunk_avx2(&self, chunk: ChunkSlots) -> ChunkStep {
+        self.move_chunk_body(chunk)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
+    fn move_chunk_avx512(&self, chunk: ChunkSlots) -> ChunkStep {
+        self.move_chunk_body(chunk)
+    }
+
+    #[inline(always)]
+    fn move_chunk_body(&self, chunk: ChunkSlots) -> ChunkStep {
+        let ChunkSlots {
+            particles,
+            force,
+            positions,
+            reference,
+            moved,
+        } = chunk;
+        let n = particles.len();
+        let mut eta = [[0.0; CHUNK]; 3];
+        let [ex, ey, ez] = &mut eta;
+        counter_noise::fill_gaussian3(
+            self.seed,
+            particles,
+            self.step,
+            [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
+        );
+        let mut measured = ChunkStep::default();
+        // A non-finite force is the worst (∞); a finite one whose step overflows d² counts as
+        // the largest finite step.
+        let mut d2 = [0.0; CHUNK];
+        for k in 0..n {
+            let f = [force[0][k], force[1][k], force[2][k]];
+            let d = f.map(|v| self.mobility_dt * v);
+            let size = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).min(f64::MAX);
+            d2[k] = if f[0].is_finite() && f[1].is_finite() && f[2].is_finite() {
+                size
+            } else {
+                f64::INFINITY
+            };
+        }
+        for (&size, &particle) in d2[..n].iter().zip(particles) {
+            if worse((size, particle as usize), measured.worst) {
+                measured.worst = (size, particle as usize);
+            }
+        }
+        // The start-up cap rescales |Δt F/μ| to at most `cap` (×1 is exact: no bit changes
+        // below the cap).
+        let mut scale = [1.0; CHUNK];
+        if let Some(cap) = self.cap {
+            for k in 0..n {
+                if d2[k] > cap * cap {
+                    scale[k] = cap / d2[k].sqrt();
+                }
+            }
+        }
+        let SlotPositions { double, single } = positions;
+        let mut moved_sq = [0.0; CHUNK];
+        for axis in 0..3 {
+            let (x, f, eta, origin) =
+                (&mut *double[axis], force[axis], &eta[axis], reference[axis]);
+            let x = &mut x[..n];
+            let b = &self.bounds;
+            if b.periodic[axis] {
+                move_axis(self, x, f, eta, &scale, |v| b.fold(axis, v));
+                displace(x, origin, &mut moved_sq, |d| b.wrap_delta(axis, d));
+            } else {
+                move_axis(self, x, f, eta, &scale, |v| v);
+                displace(x, origin, &mut moved_sq, |d| d);
+            }
+            if self.precision == Precision::Single {
+                for (s, &v) in single[axis].iter_mut().zip(&*x) {
+                    *s = v as f32;
+                }
+            }
+        }
+        // NaN displacements win, so the list is rebuilt (and the force reports them).
+        for (d, &d2) in moved.iter_mut().zip(&moved_sq) {
+            *d = d2.sqrt();
+        }
+        // NaN displacements win, so the list is rebuilt (and the force reports them).
+        measured.displacement = moved
+            .iter()
+            .fold(0.0, |a: f64, &b| if b <= a { a } else { b });
+        measured
+    }
+}
+
+/// x += Δt F/μ · scale + √(2DΔt) η along one axis, then `fold`.
+#[inline(always)]
+fn move_axis(
+    euler: &EulerStep,
+    x: &mut [f64],
+    force: &[f64],
+    eta: &[f64; CHUNK],
+    scale: &[f64; CHUNK],
+    fold: impl Fn(f64) -> f64,
+) {
+    for (k, x) in x.iter_mut().enumerate() {
+        let d = euler.mobility_dt * force[k] * scale[k];
+        *x = fold(*x + d + euler.noise_amplitude * eta[k]);
+    }
+}
+
+/// moved² += (image of x − origin)² along one axis.
+#[inline(always)]
+fn displace(x: &[f64], origin: &[f64], moved_sq: &mut [f64; CHUNK], image: impl Fn(f64) -> f64) {
+    for (k, &x) in x.iter().enumerate() {
+        let d = image(x - origin[k]);
+        moved_sq[k] += d * d;
+    }
+}
+
+/// Whether `b` is a worse (displacement², particle) than `a`: larger, or as large and of a lower
+/// particle (so the particle named does not depend on the memory order).
+fn worse(b: (f64, usize), a: (f64, usize)) -> bool {
+    b.0 > a.0 || (b.0 == a.0 && b.1 < a.1)
 }
 
 impl Simulation {
@@ -119,9 +297,17 @@ impl Simulation {
             potentials,
             list,
             forces: ForceField::default(),
-            last_energies: Energies::default(),
-            chunk_worst: Vec::new(),
+            chunk_steps: Vec::new(),
         }
+    }
+
+    /// The positions (particle order) at the current step.
+    pub fn state(&self) -> &ParticleState {
+        &self.state
+    }
+
+    pub fn into_state(self) -> ParticleState {
+        self.state
     }
 
     pub fn time(&self) -> f64 {
@@ -143,14 +329,17 @@ impl Simulation {
         )
     }
 
-    /// Forces on every particle at the current positions (SoA copies).
-    pub fn forces(&mut self) -> [Vec<f64>; 3] {
-        self.last_energies = self.energies();
-        [
-            self.forces.fx.clone(),
-            self.forces.fy.clone(),
-            self.forces.fz.clone(),
-        ]
+    /// Forces on every particle at the current positions (SoA copies), with the energies.
+    pub fn forces(&mut self) -> ([Vec<f64>; 3], Energies) {
+        let energies = self.energies();
+        (
+            [
+                self.forces.fx.clone(),
+                self.forces.fy.clone(),
+                self.forces.fz.clone(),
+            ],
+            energies,
+        )
     }
 
     /// Advances `steps` steps; `cancelled` is polled every `poll_every` steps.
@@ -160,80 +349,78 @@ impl Simulation {
         cancelled: &(dyn Fn() -> bool + Sync),
         poll_every: u64,
     ) -> Result<(), RunError> {
+        self.list.refresh(&self.state);
+        self.forces
+            .load(&self.state, &self.list, self.settings.precision);
+        let mut result = Ok(());
         for k in 0..steps {
             if k % poll_every.max(1) == 0 && cancelled() {
-                return Err(RunError::Cancelled { step: self.step });
+                result = Err(RunError::Cancelled { step: self.step });
+                break;
             }
-            self.advance()?;
+            if let Err(e) = self.advance() {
+                result = Err(e);
+                break;
+            }
         }
-        Ok(())
+        self.forces.store(&self.list, &mut self.state);
+        result
     }
 
-    /// One Euler–Maruyama step.
-    pub fn advance(&mut self) -> Result<(), RunError> {
-        self.last_energies = self.energies();
+    /// One Euler–Maruyama step on the loaded slot positions; rebuilds the list when the step
+    /// moved some particle too far for it.
+    fn advance(&mut self) -> Result<(), RunError> {
+        let precision = self.settings.precision;
+        let fixed = self.forces.evaluate_loaded(
+            &self.state.bounds,
+            &self.list,
+            &self.potentials,
+            precision,
+        );
         let dt = self.params.time_step;
-        let mobility_dt = dt / self.params.friction;
-        let noise_amplitude = (2.0 * self.params.diffusion * dt).sqrt();
         let cap = (self.step < self.settings.startup_steps)
             .then_some(self.settings.startup_max_displacement);
-        let (seed, step) = (self.seed, self.step);
-        let n = self.state.len();
-        self.chunk_worst.resize(n.div_ceil(CHUNK), (0.0, 0));
-        let (fx, fy, fz) = (&self.forces.fx, &self.forces.fy, &self.forces.fz);
-        let bounds = self.state.bounds;
-        self.state
-            .x
-            .par_chunks_mut(CHUNK)
-            .zip(self.state.y.par_chunks_mut(CHUNK))
-            .zip(self.state.z.par_chunks_mut(CHUNK))
-            .zip(self.chunk_worst.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, (((x, y), z), worst))| {
-                *worst = (0.0, c * CHUNK);
-                let mut eta = [[0.0; CHUNK]; 3];
-                let [ex, ey, ez] = &mut eta;
-                let n = x.len();
-                counter_noise::fill_gaussian3(
-                    seed,
-                    (c * CHUNK) as u64,
-                    step,
-                    [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
-                );
-                for k in 0..n {
-                    let i = c * CHUNK + k;
-                    let mut d = [
-                        mobility_dt * fx[i],
-                        mobility_dt * fy[i],
-                        mobility_dt * fz[i],
-                    ];
-                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    // A non-finite force is the worst (∞, the first such particle); a finite one
-                    // whose step overflows d² counts as the largest finite step.
-                    if !(fx[i].is_finite() && fy[i].is_finite() && fz[i].is_finite()) {
-                        if worst.0.is_finite() {
-                            *worst = (f64::INFINITY, i);
-                        }
-                    } else {
-                        let finite_d2 = d2.min(f64::MAX);
-                        if finite_d2 > worst.0 {
-                            *worst = (finite_d2, i);
-                        }
-                    }
-                    if let Some(cap) = cap.filter(|cap| d2 > cap * cap) {
-                        let scale = cap / d2.sqrt();
-                        d = d.map(|v| v * scale);
-                    }
-                    x[k] = bounds.fold(0, x[k] + d[0] + noise_amplitude * eta[0][k]);
-                    y[k] = bounds.fold(1, y[k] + d[1] + noise_amplitude * eta[1][k]);
-                    z[k] = bounds.fold(2, z[k] + d[2] + noise_amplitude * eta[2][k]);
-                }
-            });
-        let (worst_d2, particle) = self
-            .chunk_worst
+        let euler = EulerStep {
+            mobility_dt: dt / self.params.friction,
+            noise_amplitude: (2.0 * self.params.diffusion * dt).sqrt(),
+            cap,
+            seed: self.seed,
+            step: self.step,
+            bounds: self.state.bounds,
+            precision,
+        };
+        let (reference, particle_at, moved) = self.list.moving();
+        self.forces.update_slots(
+            fixed,
+            moved.par_chunks_mut(CHUNK),
+            |c, force, positions, moved| {
+                let slots = c * CHUNK..c * CHUNK + force[0].len();
+                euler.move_chunk(ChunkSlots {
+                    particles: &particle_at[slots.clone()],
+                    force,
+                    positions,
+                    reference: reference.map(|r| &r[slots.clone()]),
+                    moved,
+                })
+            },
+            &mut self.chunk_steps,
+        );
+        let measured = self
+            .chunk_steps
             .iter()
-            .copied()
-            .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+            .fold(ChunkStep::default(), |a, b| ChunkStep {
+                worst: if worse(b.worst, a.worst) {
+                    b.worst
+                } else {
+                    a.worst
+                },
+                displacement: if b.displacement <= a.displacement {
+                    a.displacement
+                } else {
+                    b.displacement
+                },
+            });
+        let (worst_d2, particle) = measured.worst;
         // A non-finite force ends the run at once, also during start-up (the cap cannot rescale
         // it); a runaway finite displacement only after start-up, where steps are uncapped.
         let limit = self.settings.blowup_displacement.powi(2);
@@ -254,6 +441,11 @@ impl Simulation {
             });
         }
         self.step += 1;
+        if !self.list.accept(measured.displacement) {
+            self.forces.store(&self.list, &mut self.state);
+            self.list.build(&self.state);
+            self.forces.load(&self.state, &self.list, precision);
+        }
         Ok(())
     }
 }

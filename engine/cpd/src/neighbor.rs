@@ -9,21 +9,23 @@
 //! trajectory. The list buffers are kept between builds; the step loop itself never allocates.
 //!
 //! Each particle's partners are grouped into shells by their distance at the build (the
-//! [`SHELLS`] slices of the skin). Between builds the force kernel visits only the shells within
-//! r_c + 2D, D the largest displacement since the build, which no pair farther apart can have
-//! closed: early after a build it visits little more than the pairs in range, so a thick skin
-//! (rare builds) costs little per step. Which out-of-range pairs are visited changes no bit.
+//! [`SHELLS`] slices of the skin). Between builds the force kernel visits only the shells of
+//! particle i within r_c + D_i + D, D_i its own displacement since the build and D the largest,
+//! which no pair farther apart can have closed: early after a build it visits little more than
+//! the pairs in range, so a thick skin (rare builds) costs little per step. Which out-of-range
+//! pairs are visited changes no bit.
 
 use crate::params::PARTICLES_PER_CELL;
 use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
 
-/// Shells of the skin: a pair that was farther than r_c + 2D apart at the build cannot be in range
-/// while no particle has moved more than D, so the force kernel visits only the shells within
-/// r_c + 2D — the whole skin only just before the next build.
+/// Shells of the skin: a pair (i, j) that was farther than r_c + D_i + D_j apart at the build
+/// cannot be in range now (D_i, D_j their displacements since), so the force kernel visits only
+/// the shells of i within r_c + D_i + D (D the largest displacement) — the whole skin only just
+/// before the next build.
 pub const SHELLS: usize = 8;
 
-/// Added to 2D when choosing the shells and when deciding a rebuild, so that every pair a
+/// Added to D_i + D when choosing the shells and to 2D when deciding a rebuild, so that every pair a
 /// single-precision kernel may count within r_c is visited: 1e-4 plus 1e-6 of the largest
 /// coordinate (f32 distances err by under 2.5e-7 of it).
 const REACH_MARGIN: f64 = 1e-4;
@@ -51,6 +53,26 @@ pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
 /// joined only by concatenation.
 const BUILD_CHUNK: usize = 10 * PARTICLES_PER_CELL;
 
+/// The shells of each slot's partners that a force evaluation visits: those within
+/// r_c + D_i + D + margin of it at the build.
+#[derive(Clone, Copy)]
+pub struct ShellReach<'a> {
+    moved: &'a [f64],
+    /// D + margin.
+    base: f64,
+    inverse_width: f64,
+}
+
+impl ShellReach<'_> {
+    /// The last shell to visit for the particle in `slot` (shell k ≥ 1 starts at r_c + (k − 1)w,
+    /// so the shells up to ⌊(D_i + D + margin)/w⌋ + 1 hold every pair that can be in range).
+    #[inline(always)]
+    pub fn last_shell(&self, slot: usize) -> usize {
+        // The float-to-integer cast saturates (∞ gives every shell).
+        (((self.moved[slot] + self.base) * self.inverse_width) as usize + 1).min(SHELLS)
+    }
+}
+
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
     /// CSR over memory slots (see `particle_at`): the partners of the particle in slot s are the
@@ -61,8 +83,10 @@ pub struct VerletList {
     /// partners within r_c at the build, shell k the partners then between r_c + (k − 1)w and
     /// r_c + kw (w = skin/SHELLS). Partners are grouped by shell; within one, in bin order.
     pub shell_end: Vec<[u32; SHELLS + 1]>,
-    /// The shells a force evaluation must visit now (see `refresh`).
-    pub reach: usize,
+    /// Per slot, the displacement D_i since the build (minimum image).
+    moved: Vec<f64>,
+    /// The largest of them, D.
+    largest: f64,
     /// `REACH_MARGIN` for the coordinates of the last build.
     margin: f64,
     /// The particle in each memory slot: whole cells (a cell's ten particles stay consecutive)
@@ -74,6 +98,7 @@ pub struct VerletList {
     chunk_lists: Vec<Vec<u32>>,
     /// Per particle of a chunk, the cumulative partner count at the end of each shell.
     chunk_counts: Vec<Vec<[u32; SHELLS + 1]>>,
+    /// Each slot's position at the last build.
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
     bin_particles: Vec<u32>,
@@ -353,32 +378,58 @@ impl VerletList {
             return;
         }
         let b = &state.bounds;
-        let largest_sq = (0..state.len())
-            .into_par_iter()
+        let (reference, particle_at) = (&self.reference, &self.particle_at);
+        self.moved
+            .par_iter_mut()
             .with_min_len(CHUNK)
-            .map(|i| {
-                let dx = b.wrap_delta(0, state.x[i] - self.reference[0][i]);
-                let dy = b.wrap_delta(1, state.y[i] - self.reference[1][i]);
-                let dz = b.wrap_delta(2, state.z[i] - self.reference[2][i]);
-                dx * dx + dy * dy + dz * dz
-            })
-            .reduce(|| 0.0, f64::max);
-        // NaN positions compare false: rebuild, and let the force report them.
-        let largest = largest_sq.sqrt();
-        if largest.is_nan() || 2.0 * largest + self.margin > self.skin {
+            .enumerate()
+            .for_each(|(s, moved)| {
+                let i = particle_at[s] as usize;
+                let dx = b.wrap_delta(0, state.x[i] - reference[0][s]);
+                let dy = b.wrap_delta(1, state.y[i] - reference[1][s]);
+                let dz = b.wrap_delta(2, state.z[i] - reference[2][s]);
+                *moved = (dx * dx + dy * dy + dz * dz).sqrt();
+            });
+        // NaN displacements win, so the list is rebuilt (and the force reports them).
+        let largest = self
+            .moved
+            .iter()
+            .fold(0.0, |a: f64, &d| if d <= a { a } else { d });
+        if !self.accept(largest) {
             self.build(state);
-        } else {
-            self.reach = self.reach_for(largest);
         }
     }
 
-    /// The shells within r_c + 2D + margin.
-    fn reach_for(&self, largest_displacement: f64) -> usize {
-        let width = self.skin / SHELLS as f64;
-        if width <= 0.0 {
-            return SHELLS;
+    /// Keeps the list for the displacements since the build now in `moved` (of which D is the
+    /// largest), or returns false when it must be rebuilt (D beyond (skin − margin)/2, or NaN).
+    pub fn accept(&mut self, largest_displacement: f64) -> bool {
+        let keep = 2.0 * largest_displacement + self.margin <= self.skin;
+        if keep {
+            self.largest = largest_displacement;
         }
-        (((2.0 * largest_displacement + self.margin) / width).floor() as usize + 1).min(SHELLS)
+        keep
+    }
+
+    /// Each slot's position at the last build, per axis (the origin of the displacements), the
+    /// particle in each slot, and each slot's displacement since the build (for the caller that
+    /// moves the particles to write, before it calls `accept`).
+    pub fn moving(&mut self) -> ([&[f64]; 3], &[u32], &mut [f64]) {
+        let [x, y, z] = &self.reference;
+        ([x, y, z], &self.particle_at, &mut self.moved)
+    }
+
+    /// Which shells of its partners a force evaluation must visit for each slot now.
+    pub fn reach(&self) -> ShellReach<'_> {
+        let width = self.skin / SHELLS as f64;
+        ShellReach {
+            moved: &self.moved,
+            base: self.largest + self.margin,
+            inverse_width: if width > 0.0 {
+                1.0 / width
+            } else {
+                f64::INFINITY
+            },
+        }
     }
 
     pub fn build(&mut self, state: &ParticleState) {
@@ -540,10 +591,12 @@ impl VerletList {
             .flat_map(|c| c.iter())
             .fold(0.0f64, |m, &v| m.max(v.abs()));
         self.margin = REACH_MARGIN + REACH_MARGIN_PER_COORDINATE * (largest_coordinate + self.skin);
-        self.reach = self.reach_for(0.0);
+        self.moved.clear();
+        self.moved.resize(n, 0.0);
+        self.largest = 0.0;
         for (r, c) in self.reference.iter_mut().zip(coords) {
             r.clear();
-            r.extend_from_slice(c);
+            r.extend(self.particle_at.iter().map(|&i| c[i as usize]));
         }
         self.builds += 1;
     }

@@ -227,7 +227,7 @@ pub fn equilibrate(
     let mut sim = Simulation::new(state, params, settings, seed, 0);
     let steps = (time / params.time_step).round() as u64;
     sim.run(steps, cancelled, 500)?;
-    Ok(sim.state)
+    Ok(sim.into_state())
 }
 
 /// The wall of a tube along z built from copies of one aggregate (thesis Fig. 2.16, and the

@@ -27,7 +27,7 @@ fn relaxed(state: ParticleState, steps: u64) -> ParticleState {
         0,
     );
     sim.run(steps, &never, 100).unwrap();
-    sim.state
+    sim.into_state()
 }
 
 fn total_energy(state: &ParticleState) -> f64 {
@@ -60,7 +60,7 @@ fn forces_are_minus_the_energy_gradient() {
         0,
         0,
     );
-    let forces = sim.forces();
+    let (forces, _) = sim.forces();
     let h = 1e-6;
     for &i in &[0usize, 7, 133, 250, 399] {
         for (axis, component) in forces.iter().enumerate() {
@@ -92,7 +92,7 @@ fn run_on(threads: usize, state: ParticleState, steps: u64) -> ParticleState {
             0,
         );
         sim.run(steps, &never, 100).unwrap();
-        sim.state
+        sim.into_state()
     })
 }
 
@@ -128,14 +128,14 @@ fn bitwise_identical_across_a_resume() {
     first.run(230, &never, 100).unwrap();
     // A checkpoint is the state, the step and the seed; the neighbour list is rebuilt.
     let mut resumed = Simulation::new(
-        first.state.clone(),
+        first.state().clone(),
         ModelParameters::default(),
         IntegratorSettings::default(),
         9,
         first.step,
     );
     resumed.run(270, &never, 100).unwrap();
-    assert_eq!(resumed.state, straight.state);
+    assert_eq!(resumed.state(), straight.state());
 }
 
 /// Every pair within r_c is summed, in fixed point, whatever the list holds besides: the skin
@@ -156,7 +156,7 @@ fn the_skin_changes_no_bit() {
         );
         sim.run(400, &never, 100).unwrap();
         let builds = sim.neighbour_builds();
-        (sim.state, builds)
+        (sim.into_state(), builds)
     };
     let (thin, thin_builds) = run_with(0.3);
     let (thick, thick_builds) = run_with(1.0);
@@ -165,6 +165,40 @@ fn the_skin_changes_no_bit() {
         "{thin_builds} vs {thick_builds}"
     );
     assert_eq!(thin, thick);
+}
+
+/// Between builds each particle visits only the shells its own displacement and the largest one
+/// require: at every step of a list's life, the forces equal bit for bit those of a list built
+/// afresh, on an open pair and on a periodic cylinder.
+#[test]
+fn a_list_between_builds_gives_the_forces_of_a_fresh_one() {
+    let settings = IntegratorSettings {
+        skin: 1.0,
+        ..IntegratorSettings::default()
+    };
+    for scene in [
+        relaxed(small_pair(), 500),
+        cylindrical_aggregate(4.0, 12.0, 3),
+    ] {
+        let mut sim = Simulation::new(scene, ModelParameters::default(), settings, 9, 0);
+        sim.run(2200, &never, 100).unwrap();
+        let builds = sim.neighbour_builds();
+        for _ in 0..12 {
+            sim.run(5, &never, 100).unwrap();
+            let (running, running_energy) = sim.forces();
+            let mut fresh = Simulation::new(
+                sim.state().clone(),
+                ModelParameters::default(),
+                settings,
+                9,
+                sim.step,
+            );
+            let (exact, exact_energy) = fresh.forces();
+            assert_eq!(running, exact, "step {}", sim.step);
+            assert_eq!(running_energy, exact_energy, "step {}", sim.step);
+        }
+        assert!(sim.neighbour_builds() - builds <= 2, "the list was kept");
+    }
 }
 
 #[test]
@@ -196,15 +230,16 @@ fn overlapping_particles_start_without_exploding() {
     );
     sim.run(5000, &never, 100).unwrap();
     assert!(
-        sim.state
+        sim.state()
             .x
             .iter()
-            .chain(&sim.state.y)
-            .chain(&sim.state.z)
+            .chain(&sim.state().y)
+            .chain(&sim.state().z)
             .all(|v| v.is_finite())
     );
-    let d = ((sim.state.x[1] - sim.state.x[0]).powi(2) + (sim.state.y[1] - sim.state.y[0]).powi(2))
-        .sqrt();
+    let d = ((sim.state().x[1] - sim.state().x[0]).powi(2)
+        + (sim.state().y[1] - sim.state().y[0]).powi(2))
+    .sqrt();
     assert!(d > 0.5, "overlap not resolved: {d}");
 }
 

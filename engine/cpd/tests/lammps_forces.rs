@@ -203,8 +203,7 @@ fn ours(r: &Reference) -> ([Vec<f64>; 3], cpd::forces::Energies) {
         0,
         0,
     );
-    let f = sim.forces();
-    (f, sim.last_energies)
+    sim.forces()
 }
 
 #[test]

@@ -91,7 +91,7 @@ fn necks_grow_in_a_ring_of_spheres() {
         0,
     );
     sim.run(40_000, &never, 1000).unwrap();
-    let after = tube_profile(&sim.state, 72, 6);
+    let after = tube_profile(sim.state(), 72, 6);
     assert!(
         after.neck_fill > 1.5 * before.neck_fill,
         "necks {before:?} -> {after:?}"

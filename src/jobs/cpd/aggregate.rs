@@ -132,7 +132,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let save = |sim: &Simulation, records: &[[f64; 3]]| -> Result<(), JobError> {
         let c = Checkpoint {
             spec: spec.clone(),
-            state: sim.state.clone(),
+            state: sim.state().clone(),
             step: sim.step,
             records: records.to_vec(),
         };
@@ -149,7 +149,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             &mut clock,
             &mut |sim| save(sim, &records),
         )?;
-        let [radius, _, rg] = radii(&sim.state, cylinder);
+        let [radius, _, rg] = radii(sim.state(), cylinder);
         records.push([sim.time(), radius, rg]);
         clock.save_if_due(&sim, &mut |sim| save(sim, &records))?;
     }
@@ -162,14 +162,14 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         params: &params,
         settings: &settings,
     };
-    cache::store(ctx, &key, &sim.state);
-    let positions = sim.state.positions();
-    let [radius, uniform_radius, rg] = radii(&sim.state, cylinder);
+    cache::store(ctx, &key, sim.state());
+    let positions = sim.state().positions();
+    let [radius, uniform_radius, rg] = radii(sim.state(), cylinder);
     let energies = sim.energies();
-    let labels = sim.state.particle_aggregates();
-    let mut centre = cpd::scene::centre(&sim.state);
+    let labels = sim.state().particle_aggregates();
+    let mut centre = cpd::scene::centre(sim.state());
     if cylinder {
-        centre[2] = 0.5 * sim.state.bounds.lengths[2];
+        centre[2] = 0.5 * sim.state().bounds.lengths[2];
     }
     output::svg(
         ctx,
@@ -239,34 +239,34 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         ctx,
         "positions.csv",
         &["x", "y", "z", "cell"],
-        (0..sim.state.len()).map(|i| {
+        (0..sim.state().len()).map(|i| {
             vec![
-                sim.state.x[i],
-                sim.state.y[i],
-                sim.state.z[i],
+                sim.state().x[i],
+                sim.state().y[i],
+                sim.state().z[i],
                 (i / 10) as f64,
             ]
         }),
     )?;
     let volume = if cylinder {
-        std::f64::consts::PI * radius * radius * sim.state.bounds.lengths[2]
+        std::f64::consts::PI * radius * radius * sim.state().bounds.lengths[2]
     } else {
         4.0 / 3.0 * std::f64::consts::PI * radius.powi(3)
     };
     let summary = json!({
         "geometry": s.geometry.unwrap_or(GeometrySpec::Spheres),
         "cells": s.cells,
-        "length": cylinder.then_some(sim.state.bounds.lengths[2]),
-        "particles": sim.state.len(),
+        "length": cylinder.then_some(sim.state().bounds.lengths[2]),
+        "particles": sim.state().len(),
         "equilibration_time": s.equilibration_time,
         "steps": sim.step,
         "radius": radius,
         "radius_of_gyration": rg,
         "uniform_solid_radius": uniform_radius,
-        "number_density": sim.state.len() as f64 / volume,
+        "number_density": sim.state().len() as f64 / volume,
         "energy_intercellular": energies.intercellular,
         "energy_intracellular": energies.intracellular,
-        "particle_steps_per_s": (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9),
+        "particle_steps_per_s": (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9),
         "compute_s": elapsed,
     });
     output::json(

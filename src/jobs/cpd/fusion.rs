@@ -199,8 +199,8 @@ fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
 }
 
 fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCapShape), JobError> {
-    let positions = sim.state.positions();
-    let labels = sim.state.particle_aggregates();
+    let positions = sim.state().positions();
+    let labels = sim.state().particle_aggregates();
     let shape = fit_two_caps(&positions, &labels, shape_geometry(geometry))
         .map_err(|e| JobError::Failed(format!("shape analysis at t = {}: {e:?}", sim.time())))?;
     let energies = sim.energies();
@@ -225,8 +225,8 @@ fn snapshot(
     shape: &TwoCapShape,
     title: String,
 ) -> Result<String, crate::plots::PlotError> {
-    let positions = sim.state.positions();
-    let labels = sim.state.particle_aggregates();
+    let positions = sim.state().positions();
+    let labels = sim.state().particle_aggregates();
     let contours = if shape.touching {
         let upper = shape.contour(80);
         let mut outline: Vec<[f64; 2]> = upper.clone();
@@ -338,7 +338,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
         to_json(&Checkpoint {
             spec: spec.clone(),
-            state: sim.state.clone(),
+            state: sim.state().clone(),
             step: sim.step,
             initial_radii,
             initial_volume,
@@ -363,7 +363,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
-        (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
+        (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
     // Fit τ, t0 with the conserving law of the fusion engine (b from the equilibrated radii).
     let geometry = s.geometry;
     let b = (initial_radii[0] / initial_radii[1]).clamp(1.0, 10.0);
@@ -530,7 +530,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ),
         ),
     )?;
-    write_trajectory(ctx, &sim.state, &trajectory)?;
+    write_trajectory(ctx, sim.state(), &trajectory)?;
     output::csv(
         ctx,
         "frames.csv",
@@ -565,7 +565,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .ok_or_else(|| JobError::Failed("no frames".into()))?;
     let mut summary = json!({
         "geometry": geometry,
-        "particles": sim.state.len(),
+        "particles": sim.state().len(),
         "steps": sim.step,
         "frames": frames.len(),
         "trajectory_frames": trajectory.len(),

@@ -33,7 +33,7 @@ fn topology(state: &ParticleState) -> traj::Topology {
 }
 
 fn trajectory_frame(sim: &Simulation) -> traj::Frame {
-    let st = &sim.state;
+    let st = sim.state();
     let positions = (0..st.len())
         .flat_map(|i| [st.x[i] as f32, st.y[i] as f32, st.z[i] as f32])
         .collect();
@@ -103,7 +103,7 @@ fn save<F>(
     trajectory: &[traj::Frame],
     checkpoint: &mut CheckpointBytes<F>,
 ) -> Result<(), JobError> {
-    save_partial(ctx, &sim.state, trajectory)?;
+    save_partial(ctx, sim.state(), trajectory)?;
     Ok(ctx.save_checkpoint(&checkpoint(sim, frames)?)?)
 }
 

@@ -198,7 +198,7 @@ fn analyse(sim: &mut Simulation, ring: usize) -> Frame {
     let energies = sim.energies();
     Frame {
         t: sim.time(),
-        profile: tube_profile(&sim.state, SECTORS, ring),
+        profile: tube_profile(sim.state(), SECTORS, ring),
         energy_inter: energies.intercellular,
     }
 }
@@ -212,7 +212,7 @@ fn snapshots(
     profile: &TubeProfile,
     stage: &str,
 ) -> Result<(), JobError> {
-    let st = &sim.state;
+    let st = sim.state();
     let positions = st.positions();
     let labels = st.particle_aggregates();
     let n = st.len().max(1) as f64;
@@ -316,7 +316,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
         to_json(&Checkpoint {
             spec: spec.clone(),
-            state: sim.state.clone(),
+            state: sim.state().clone(),
             step: sim.step,
             aggregate_radius,
             frames: frames.to_vec(),
@@ -333,7 +333,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
-        (sim.step - start_step) as f64 * sim.state.len() as f64 / elapsed.max(1e-9);
+        (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
     ctx.progress(0.96);
     let (first, last) = match (frames.first(), frames.last()) {
         (Some(a), Some(b)) => (*a, *b),
@@ -376,7 +376,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: Some((0.0, 1.05)),
         }),
     )?;
-    write_trajectory(ctx, &sim.state, &trajectory)?;
+    write_trajectory(ctx, sim.state(), &trajectory)?;
     output::csv(
         ctx,
         "frames.csv",
@@ -406,8 +406,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let summary = json!({
         "geometry": s.geometry,
         "aggregates": s.ring * s.layers,
-        "cells": sim.state.cells(),
-        "particles": sim.state.len(),
+        "cells": sim.state().cells(),
+        "particles": sim.state().len(),
         "steps": sim.step,
         "frames": frames.len(),
         "trajectory_frames": trajectory.len(),

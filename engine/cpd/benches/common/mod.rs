@@ -24,5 +24,5 @@ pub fn relaxed_pair() -> ParticleState {
         0,
     );
     warm.run(3000, &never, 1000).expect("start-up");
-    warm.state
+    warm.into_state()
 }

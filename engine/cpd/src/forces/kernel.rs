@@ -2,7 +2,7 @@
 
 use super::fixed::FixedPoint;
 use super::real::{Real, above};
-use crate::neighbor::SHELLS;
+use crate::neighbor::{SHELLS, ShellReach};
 use crate::params::PARTICLES_PER_CELL;
 use crate::potential::{MIN_DISTANCE, Potentials};
 use crate::system::SimulationBox;
@@ -108,9 +108,10 @@ pub(super) struct Inputs<'a, T> {
     pub(super) z: &'a [T],
     pub(super) offsets: &'a [u32],
     pub(super) neighbors: &'a [u32],
-    /// Per slot, the end in `neighbors` of the shells the list reaches now.
+    /// Per slot, the end in `neighbors` of each shell of its partners.
     pub(super) shell_end: &'a [[u32; SHELLS + 1]],
-    pub(super) reach: usize,
+    /// The shells to visit now.
+    pub(super) reach: ShellReach<'a>,
     pub(super) constants: Constants<T>,
 }
 
@@ -273,7 +274,8 @@ fn intercellular<T: Real, const PERIODIC: bool, const WIDE: bool>(
 ) -> usize {
     let c = &inp.constants;
     let (xi, yi, zi) = (inp.x[i], inp.y[i], inp.z[i]);
-    let list = &inp.neighbors[inp.offsets[i] as usize..inp.shell_end[i][inp.reach] as usize];
+    let list =
+        &inp.neighbors[inp.offsets[i] as usize..inp.shell_end[i][inp.reach.last_shell(i)] as usize];
     if cfg!(target_arch = "x86_64") && WIDE {
         #[cfg(target_arch = "x86_64")]
         for group in list.chunks(T::GROUP) {

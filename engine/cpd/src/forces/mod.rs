@@ -35,7 +35,7 @@ mod real;
 
 use crate::neighbor::{CHUNK, VerletList};
 use crate::potential::Potentials;
-use crate::system::ParticleState;
+use crate::system::{ParticleState, SimulationBox};
 use fixed::FixedPoint;
 use kernel::{Constants, Inputs, Outputs, SlotSums, add_lanes, chunk_kernel};
 use rayon::iter::Either;
@@ -61,7 +61,8 @@ pub struct ForceField {
     pub fx: Vec<f64>,
     pub fy: Vec<f64>,
     pub fz: Vec<f64>,
-    /// Positions in the list's memory slots, in double and rounded to single precision.
+    /// Positions in the list's memory slots, in double and rounded to single precision (the
+    /// copy the single-precision kernel reads).
     slot_double: [Vec<f64>; 3],
     slot_single: [Vec<f32>; 3],
     /// Per slot: the intracellular force written by the kernel, the total once the finishing pass
@@ -81,15 +82,15 @@ pub struct ForceField {
 /// `out[axis][k] = convert(values[axis][index[k]])` for the three axes in one parallel pass
 /// over fixed chunks.
 fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
-    out: &mut [Vec<B>; 3],
+    out: [&mut Vec<B>; 3],
     values: [&[A]; 3],
     index: &[u32],
     convert: impl Fn(A) -> B + Sync,
 ) {
-    for v in out.iter_mut() {
+    let [ox, oy, oz] = out;
+    for v in [&mut *ox, &mut *oy, &mut *oz] {
         v.resize(index.len(), B::default());
     }
-    let [ox, oy, oz] = out;
     ox.par_chunks_mut(CHUNK)
         .zip(oy.par_chunks_mut(CHUNK))
         .zip(oz.par_chunks_mut(CHUNK))
@@ -104,6 +105,11 @@ fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
         });
 }
 
+/// The fixed point of one evaluation's intercellular sums, from
+/// [`ForceField::evaluate_loaded`] to [`ForceField::update_slots`].
+#[derive(Clone, Copy)]
+pub struct Fixed(FixedPoint);
+
 /// Potential energy split (each pair counted once).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Energies {
@@ -111,9 +117,18 @@ pub struct Energies {
     pub intracellular: f64,
 }
 
-/// The instruction sets the kernel is compiled for.
+/// The positions of one chunk of slots, as a fused pass updates them (see
+/// [`ForceField::update_slots`]).
+pub struct SlotPositions<'a> {
+    pub double: [&'a mut [f64]; 3],
+    /// The single-precision copy, to be kept equal to the rounded double positions when the
+    /// kernels run in single precision (unused in double).
+    pub single: [&'a mut [f32]; 3],
+}
+
+/// The instruction sets the kernels are compiled for.
 #[derive(Clone, Copy, PartialEq, Eq)]
-enum Isa {
+pub(crate) enum Isa {
     Portable,
     #[cfg(target_arch = "x86_64")]
     Avx2,
@@ -122,7 +137,7 @@ enum Isa {
 }
 
 impl Isa {
-    fn best() -> Isa {
+    pub(crate) fn best() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f")
@@ -215,32 +230,29 @@ impl ForceField {
         precision: Precision,
         isa: Isa,
     ) -> Energies {
-        let n = state.len();
-        for v in &mut self.slot_force {
-            v.resize(n, 0.0);
+        match precision {
+            Precision::Double => gather3(
+                self.slot_double.each_mut(),
+                [&state.x, &state.y, &state.z],
+                &list.particle_at,
+                f64::of,
+            ),
+            Precision::Single => gather3(
+                self.slot_single.each_mut(),
+                [&state.x, &state.y, &state.z],
+                &list.particle_at,
+                f32::of,
+            ),
         }
-        self.slot_intra.resize(n, 0.0);
-        let threads = rayon::current_num_threads();
-        self.thread_sums
-            .resize_with(threads, || Mutex::new(SlotSums::default()));
-        for sums in &mut self.thread_sums {
-            sums.get_mut().expect("no kernel panicked").ensure_len(n);
-        }
-        let fixed = match precision {
-            Precision::Double => {
-                let mut slots = std::mem::take(&mut self.slot_double);
-                let constants = self.run_in_slots(&mut slots, state, list, pot, isa);
-                self.slot_double = slots;
-                constants.fixed
-            }
-            Precision::Single => {
-                let mut slots = std::mem::take(&mut self.slot_single);
-                let constants = self.run_in_slots(&mut slots, state, list, pot, isa);
-                self.slot_single = slots;
-                constants.fixed
-            }
-        };
-        self.finish(fixed, list);
+        let fixed = self.run_kernels(&state.bounds, list, pot, precision, isa);
+        let chunks = list.particle_at.len().div_ceil(CHUNK);
+        self.total_forces(
+            fixed,
+            rayon::iter::repeat_n((), chunks),
+            |_, _, _, _| (),
+            &mut Vec::new(),
+        );
+        self.copy_to_particle_order(list);
         Energies {
             intercellular: fixed.value(
                 self.chunk_inter
@@ -249,6 +261,65 @@ impl ForceField {
             ),
             intracellular: self.chunk_intra.iter().sum(),
         }
+    }
+
+    /// Copies the positions into the list's slot order (both precisions for single-precision
+    /// kernels), for [`ForceField::evaluate_loaded`] and [`ForceField::update_slots`].
+    pub fn load(&mut self, state: &ParticleState, list: &VerletList, precision: Precision) {
+        let positions = [&state.x[..], &state.y[..], &state.z[..]];
+        gather3(
+            self.slot_double.each_mut(),
+            positions,
+            &list.particle_at,
+            f64::of,
+        );
+        if precision == Precision::Single {
+            gather3(
+                self.slot_single.each_mut(),
+                positions,
+                &list.particle_at,
+                f32::of,
+            );
+        }
+    }
+
+    /// Writes the loaded slot positions back into particle order.
+    pub fn store(&self, list: &VerletList, state: &mut ParticleState) {
+        let slots = &self.slot_double;
+        let slot_of = &list.slot_of;
+        gather3(
+            [&mut state.x, &mut state.y, &mut state.z],
+            [&slots[0], &slots[1], &slots[2]],
+            slot_of,
+            |v| v,
+        );
+    }
+
+    /// The kernels on the loaded slot positions in the box `bounds`; returns the fixed point
+    /// of the intercellular sums, which [`ForceField::update_slots`] takes.
+    pub fn evaluate_loaded(
+        &mut self,
+        bounds: &SimulationBox,
+        list: &VerletList,
+        pot: &Potentials,
+        precision: Precision,
+    ) -> Fixed {
+        Fixed(self.run_kernels(bounds, list, pot, precision, Isa::best()))
+    }
+
+    /// One parallel pass over the fixed chunks of slots after [`ForceField::evaluate_loaded`]:
+    /// each slot's total force (its intracellular force plus the threads' intercellular sums,
+    /// which it clears) is handed to `update(chunk, force, positions, item)` with the chunk's
+    /// loaded positions and the chunk's item of `items` (one per chunk), its results collected
+    /// per chunk into `out`.
+    pub fn update_slots<I: IndexedParallelIterator, R: Send>(
+        &mut self,
+        fixed: Fixed,
+        items: I,
+        update: impl Fn(usize, [&[f64]; 3], SlotPositions, I::Item) -> R + Sync,
+        out: &mut Vec<R>,
+    ) {
+        self.total_forces(fixed.0, items, update, out);
     }
 
     fn fixed_point(&mut self, pot: &Potentials) -> FixedPoint {
@@ -262,17 +333,63 @@ impl ForceField {
         }
     }
 
-    /// Two passes over fixed chunks, neither taking a lock (`&mut self`):
-    /// 1. in slot order, the threads' fixed-point sums are added as integers (a third thread's
-    ///    and beyond first, each in a pass of its own), converted once, added to the
-    ///    intracellular force and cleared for the next evaluation: contiguous reads, so the copy
-    ///    a thread on the other core wrote streams in instead of arriving line by line;
-    /// 2. in particle order, each particle takes its slot's force, and each chunk's
-    ///    intracellular energy is summed in particle order.
-    ///
-    /// Integer addition is associative, so no bit depends on the slots or the thread count.
-    fn finish(&mut self, fixed: FixedPoint, list: &VerletList) {
-        let n = list.slot_of.len();
+    /// The intracellular forces and the threads' intercellular sums of the loaded slot
+    /// positions in `precision`; returns the fixed point of the sums.
+    fn run_kernels(
+        &mut self,
+        bounds: &SimulationBox,
+        list: &VerletList,
+        pot: &Potentials,
+        precision: Precision,
+        isa: Isa,
+    ) -> FixedPoint {
+        let n = list.particle_at.len();
+        for v in &mut self.slot_force {
+            v.resize(n, 0.0);
+        }
+        self.slot_intra.resize(n, 0.0);
+        let threads = rayon::current_num_threads();
+        self.thread_sums
+            .resize_with(threads, || Mutex::new(SlotSums::default()));
+        for sums in &mut self.thread_sums {
+            sums.get_mut().expect("no kernel panicked").ensure_len(n);
+        }
+        match precision {
+            Precision::Double => {
+                let slots = std::mem::take(&mut self.slot_double);
+                let constants = self.run_in_slots(&slots, bounds, list, pot, isa);
+                self.slot_double = slots;
+                constants.fixed
+            }
+            Precision::Single => {
+                let slots = std::mem::take(&mut self.slot_single);
+                let constants = self.run_in_slots(&slots, bounds, list, pot, isa);
+                self.slot_single = slots;
+                constants.fixed
+            }
+        }
+    }
+
+    /// The pass of [`ForceField::update_slots`], preceded, with a third thread's sums and
+    /// beyond, by a pass of its own for each of them that adds them into the first thread's.
+    /// Each slot's sums are added as integers (associative: no bit depends on the slots or the
+    /// thread count), converted once and added to the intracellular force in `slot_force`;
+    /// contiguous reads, so the copy a thread on the other core wrote streams in instead of
+    /// arriving line by line.
+    fn total_forces<I: IndexedParallelIterator, R: Send>(
+        &mut self,
+        fixed: FixedPoint,
+        items: I,
+        update: impl Fn(usize, [&[f64]; 3], SlotPositions, I::Item) -> R + Sync,
+        out: &mut Vec<R>,
+    ) {
+        let n = self.slot_force[0].len();
+        for v in &mut self.slot_double {
+            v.resize(n, 0.0);
+        }
+        for v in &mut self.slot_single {
+            v.resize(n, 0.0);
+        }
         let (first, others) = self
             .thread_sums
             .split_first_mut()
@@ -304,23 +421,49 @@ impl ForceField {
             None => Either::Right((0..n.div_ceil(CHUNK)).into_par_iter().map(|_| None)),
         };
         let [sx, sy, sz] = &mut self.slot_force;
-        first
-            .par_chunks_mut(CHUNK)
-            .zip(last_parts)
-            .zip(sx.par_chunks_mut(CHUNK))
-            .zip(sy.par_chunks_mut(CHUNK))
-            .zip(sz.par_chunks_mut(CHUNK))
-            .for_each(|((((total, mut last), x), y), z)| {
-                for (k, t) in total.iter_mut().enumerate() {
-                    let mut t = std::mem::take(t);
-                    if let Some(last) = &mut last {
-                        add_lanes(&mut t, std::mem::take(&mut last[k]));
+        let [px, py, pz] = &mut self.slot_double;
+        let [qx, qy, qz] = &mut self.slot_single;
+        (
+            first.par_chunks_mut(CHUNK),
+            last_parts,
+            sx.par_chunks_mut(CHUNK),
+            sy.par_chunks_mut(CHUNK),
+            sz.par_chunks_mut(CHUNK),
+            px.par_chunks_mut(CHUNK),
+            py.par_chunks_mut(CHUNK),
+            pz.par_chunks_mut(CHUNK),
+            qx.par_chunks_mut(CHUNK),
+            qy.par_chunks_mut(CHUNK),
+            qz.par_chunks_mut(CHUNK),
+            items,
+        )
+            .into_par_iter()
+            .enumerate()
+            .map(
+                |(c, (total, mut last, x, y, z, px, py, pz, qx, qy, qz, item))| {
+                    for (k, t) in total.iter_mut().enumerate() {
+                        let mut t = std::mem::take(t);
+                        if let Some(last) = &mut last {
+                            add_lanes(&mut t, std::mem::take(&mut last[k]));
+                        }
+                        x[k] += fixed.value(t[0]);
+                        y[k] += fixed.value(t[1]);
+                        z[k] += fixed.value(t[2]);
                     }
-                    x[k] += fixed.value(t[0]);
-                    y[k] += fixed.value(t[1]);
-                    z[k] += fixed.value(t[2]);
-                }
-            });
+                    let positions = SlotPositions {
+                        double: [px, py, pz],
+                        single: [qx, qy, qz],
+                    };
+                    update(c, [x, y, z], positions, item)
+                },
+            )
+            .collect_into_vec(out);
+    }
+
+    /// The total forces in particle order, and each chunk's intracellular energy summed in
+    /// particle order.
+    fn copy_to_particle_order(&mut self, list: &VerletList) {
+        let n = list.slot_of.len();
         for v in [&mut self.fx, &mut self.fy, &mut self.fz] {
             v.resize(n, 0.0);
         }
@@ -344,22 +487,16 @@ impl ForceField {
             });
     }
 
-    /// The kernels in precision T on the positions copied into `slots` (the list's slot order);
-    /// returns the constants they ran with.
-    fn run_in_slots<T: Real + Default + Send + Sync>(
+    /// The kernels in precision T on the slot positions `slots`; returns the constants they ran
+    /// with.
+    fn run_in_slots<T: Real + Sync>(
         &mut self,
-        slots: &mut [Vec<T>; 3],
-        state: &ParticleState,
+        slots: &[Vec<T>; 3],
+        bounds: &SimulationBox,
         list: &VerletList,
         pot: &Potentials,
         isa: Isa,
     ) -> Constants<T> {
-        gather3(
-            slots,
-            [&state.x, &state.y, &state.z],
-            &list.particle_at,
-            T::of,
-        );
         let [x, y, z] = slots;
         let inputs = Inputs {
             x,
@@ -368,10 +505,10 @@ impl ForceField {
             offsets: &list.offsets,
             neighbors: &list.neighbors,
             shell_end: &list.shell_end,
-            reach: list.reach,
-            constants: Constants::<T>::new(pot, &state.bounds, self.fixed_point(pot)),
+            reach: list.reach(),
+            constants: Constants::<T>::new(pot, bounds, self.fixed_point(pot)),
         };
-        self.run_chunks(&inputs, isa, state.bounds.periodic.iter().any(|&p| p));
+        self.run_chunks(&inputs, isa, bounds.periodic.iter().any(|&p| p));
         inputs.constants
     }
 
