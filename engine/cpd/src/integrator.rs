@@ -157,13 +157,13 @@ impl EulerStep {
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,popcnt")]
     fn move_chunk_avx2(&self, chunk: ChunkSlots) -> ChunkStep {
         self.move_chunk_body(chunk)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,popcnt")]
     fn move_chunk_avx512(&self, chunk: ChunkSlots) -> ChunkStep {
         self.move_chunk_body(chunk)
     }

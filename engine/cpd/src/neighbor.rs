@@ -229,6 +229,7 @@ impl Candidates<'_> {
         {
             std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("popcnt")
         }
         #[cfg(not(target_arch = "x86_64"))]
         false
@@ -269,7 +270,7 @@ impl Candidates<'_> {
 
     /// `select` for open boxes, eight candidates at a time with compress stores.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl")]
+    #[target_feature(enable = "avx512f,avx512vl,popcnt")]
     unsafe fn select_avx512(
         &self,
         at: [f64; 3],

@@ -7,7 +7,7 @@ use std::arch::x86_64::*;
 
 const NEAREST: i32 = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
 
-#[target_feature(enable = "avx512f,avx512vl")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt")]
 pub(super) unsafe fn compact_f64<const PERIODIC: bool>(
     inp: &Inputs<f64>,
     at: [f64; 3],
@@ -63,7 +63,7 @@ pub(super) unsafe fn compact_f64<const PERIODIC: bool>(
     }
 }
 
-#[target_feature(enable = "avx512f,avx512vl")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt")]
 pub(super) unsafe fn compact_f32<const PERIODIC: bool>(
     inp: &Inputs<f32>,
     at: [f32; 3],

@@ -140,13 +140,15 @@ impl Isa {
     pub(crate) fn best() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f")
+            let popcnt = std::arch::is_x86_feature_detected!("popcnt");
+            if popcnt
+                && std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::arch::is_x86_feature_detected!("avx512dq")
             {
                 return Isa::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if popcnt && std::arch::is_x86_feature_detected!("avx2") {
                 return Isa::Avx2;
             }
         }
@@ -169,8 +171,8 @@ macro_rules! compiled_for {
     };
 }
 
-compiled_for!(chunk_avx2, "avx2", false);
-compiled_for!(chunk_avx512, "avx512f,avx512vl,avx512dq", true);
+compiled_for!(chunk_avx2, "avx2,popcnt", false);
+compiled_for!(chunk_avx512, "avx512f,avx512vl,avx512dq,popcnt", true);
 
 fn chunk<T: Real, const PERIODIC: bool>(
     isa: Isa,
