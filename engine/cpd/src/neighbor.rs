@@ -1,8 +1,9 @@
 //! Verlet list of intercellular pairs with a skin, built from a cell list; rebuilt when some
 //! particle has moved more than half the skin (less a small rounding margin) since the last build.
 //!
-//! The list is a half list over memory slots: a pair appears once, with the particle of the lower
-//! slot, and the force kernel applies it to both (Newton's third law). The kernel sums the pair
+//! The list is a half list over memory slots: a pair appears once, found from the half stencil of
+//! bins (the home bin and the 13 after it, so each pair of bins is searched from one side), and
+//! the force kernel applies it to both particles (Newton's third law). The kernel sums the pair
 //! terms in fixed point (`forces::fixed`), so neither the order of a particle's partners nor the
 //! side that holds a pair changes a bit of the force: the partners are kept in the order the bins
 //! give them, unsorted, and a list rebuilt at another step (a checkpoint resume) gives the same
@@ -76,7 +77,9 @@ impl ShellReach<'_> {
 #[derive(Debug, Default, Clone)]
 pub struct VerletList {
     /// CSR over memory slots (see `particle_at`): the partners of the particle in slot s are the
-    /// slots `neighbors[offsets[s]..offsets[s + 1]]`, all above s and outside its cell.
+    /// slots `neighbors[offsets[s]..offsets[s + 1]]`, outside its cell; each pair once, held by
+    /// the particle in the earlier bin, or in the earlier slot within a bin (or, where a periodic
+    /// axis has fewer than three bins, always by the earlier slot).
     pub offsets: Vec<u32>,
     pub neighbors: Vec<u32>,
     /// Per slot, where each shell of its partners ends in `neighbors`: shell 0 holds the
@@ -101,6 +104,7 @@ pub struct VerletList {
     /// Each slot's position at the last build.
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
+    bin_of: Vec<u32>,
     bin_particles: Vec<u32>,
     /// Positions and slots in bin order, so that a bin's candidates are contiguous in memory.
     binned: [Vec<f64>; 3],
@@ -108,6 +112,36 @@ pub struct VerletList {
     pub builds: usize,
     pub list_cutoff: f64,
     skin: f64,
+}
+
+/// The smallest and largest coordinate along each axis.
+struct Extent {
+    low: [f64; 3],
+    high: [f64; 3],
+}
+
+impl Extent {
+    /// One parallel pass over the positions (minimum and maximum do not depend on the order).
+    fn of(state: &ParticleState) -> Extent {
+        let empty = || Extent {
+            low: [f64::INFINITY; 3],
+            high: [f64::NEG_INFINITY; 3],
+        };
+        (0..state.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .fold(empty, |mut e, i| {
+                for (a, v) in state.position(i).into_iter().enumerate() {
+                    e.low[a] = e.low[a].min(v);
+                    e.high[a] = e.high[a].max(v);
+                }
+                e
+            })
+            .reduce(empty, |a, b| Extent {
+                low: std::array::from_fn(|k| a.low[k].min(b.low[k])),
+                high: std::array::from_fn(|k| a.high[k].max(b.high[k])),
+            })
+    }
 }
 
 /// The bin grid of one build.
@@ -143,36 +177,37 @@ impl Grid {
         }
     }
 
-    /// The candidates of the bins around `home` (itself included), each bin once, as ranges of
-    /// the binned arrays: bins consecutive along x are contiguous there, so each (y, z) row of
-    /// the stencil is one range (two where x wraps). Writes `out` and returns how many.
+    /// Whether each pair of bins can be visited from one side only: every periodic axis has
+    /// three bins or more, so a bin's forward and backward neighbours differ.
+    fn has_half_stencil(&self, bounds: &SimulationBox) -> bool {
+        (0..3).all(|a| !bounds.periodic[a] || self.bins[a] >= 3)
+    }
+
+    /// The candidates of the bins around `home`, as ranges of the binned arrays (bins
+    /// consecutive along x are contiguous there, so each (y, z) row of the stencil is one range,
+    /// two where x wraps). With `half`, only the home bin and the 13 neighbours after it (in z,
+    /// then y, then x) are visited, so a pair of bins is seen from the earlier one only, and
+    /// every candidate outside the particle's cell in a neighbour is a partner; otherwise all 27
+    /// bins, each once, and only candidates in slots after the particle's cell are partners (as
+    /// in the home bin of a half stencil). Writes `out` and returns how many.
     fn stencil(
         &self,
         bounds: &SimulationBox,
         home: [usize; 3],
         bin_start: &[u32],
-        out: &mut [std::ops::Range<usize>; 27],
+        half: bool,
+        out: &mut [StencilRange; 27],
     ) -> usize {
         let periodic = bounds.periodic;
-        // The x bins in increasing order, merged into runs of consecutive bins.
-        let mut xs = [usize::MAX; 3];
-        for (slot, d) in xs.iter_mut().zip(-1..=1) {
-            if let Some(x) = self.neighbour_bin(periodic[0], 0, home[0], d) {
-                *slot = x;
-            }
-        }
-        xs.sort_unstable();
-        let mut runs = [(0usize, 0usize); 3];
-        let mut run_count = 0;
-        for x in xs.into_iter().filter(|&x| x != usize::MAX) {
-            if run_count > 0 && runs[run_count - 1].1 + 1 == x {
-                runs[run_count - 1].1 = x;
-            } else {
-                runs[run_count] = (x, x);
-                run_count += 1;
-            }
-        }
         let mut count = 0;
+        let mut push = |x0: usize, x1: usize, y: usize, z: usize, keeps_lower_slots: bool| {
+            out[count] = StencilRange {
+                candidates: bin_start[self.index([x0, y, z])] as usize
+                    ..bin_start[self.index([x1, y, z]) + 1] as usize,
+                keeps_lower_slots,
+            };
+            count += 1;
+        };
         for dz in -1..=1 {
             let Some(z) = self.neighbour_bin(periodic[2], 2, home[2], dz) else {
                 continue;
@@ -181,15 +216,51 @@ impl Grid {
                 let Some(y) = self.neighbour_bin(periodic[1], 1, home[1], dy) else {
                     continue;
                 };
-                for &(x0, x1) in &runs[..run_count] {
-                    out[count] = bin_start[self.index([x0, y, z])] as usize
-                        ..bin_start[self.index([x1, y, z]) + 1] as usize;
-                    count += 1;
+                if half && (dz, dy) < (0, 0) {
+                    continue;
+                }
+                if half && (dz, dy) == (0, 0) {
+                    push(home[0], home[0], y, z, false);
+                    if let Some(x) = self.neighbour_bin(periodic[0], 0, home[0], 1) {
+                        push(x, x, y, z, true);
+                    }
+                    continue;
+                }
+                // The x bins of the row in increasing order, merged into runs.
+                let mut xs = [usize::MAX; 3];
+                for (slot, d) in xs.iter_mut().zip(-1..=1) {
+                    if let Some(x) = self.neighbour_bin(periodic[0], 0, home[0], d) {
+                        *slot = x;
+                    }
+                }
+                xs.sort_unstable();
+                let mut run: Option<(usize, usize)> = None;
+                for x in xs.into_iter().filter(|&x| x != usize::MAX) {
+                    run = match run {
+                        Some((x0, x1)) if x1 + 1 == x => Some((x0, x)),
+                        Some((x0, x1)) => {
+                            push(x0, x1, y, z, half);
+                            Some((x, x))
+                        }
+                        None => Some((x, x)),
+                    };
+                }
+                if let Some((x0, x1)) = run {
+                    push(x0, x1, y, z, half);
                 }
             }
         }
         count
     }
+}
+
+/// One range of a particle's stencil in the binned arrays.
+#[derive(Clone, Default)]
+struct StencilRange {
+    candidates: std::ops::Range<usize>,
+    /// Whether candidates in slots before the particle's cell are partners too (the neighbour
+    /// bins of a half stencil).
+    keeps_lower_slots: bool,
 }
 
 /// One particle's selected partners during a build: slots and squared distances.
@@ -236,15 +307,15 @@ impl Candidates<'_> {
     }
 
     /// Appends to `out` at `found` the slots and squared distances of the candidates of `range`
-    /// within the list cutoff of `at` and at or above `first_slot` (the slot after the particle's
-    /// cell: the half list, cell-mates excluded); returns the new count. `out` has
-    /// `range.len() + GROUP` free slots. Branch-free: every candidate is written, the count
-    /// advances only for a partner.
+    /// within the list cutoff of `at` and outside the slots `excluded` (the particle's cell, and
+    /// the slots before it where the stencil sees both sides of a pair); returns the new count.
+    /// `out` has `range.len() + GROUP` free slots. Branch-free: every candidate is written, the
+    /// count advances only for a partner.
     #[inline(always)]
     fn select(
         &self,
         at: [f64; 3],
-        first_slot: u32,
+        excluded: std::ops::Range<u32>,
         range: std::ops::Range<usize>,
         out: &mut Selected,
         mut found: usize,
@@ -253,7 +324,7 @@ impl Candidates<'_> {
         #[cfg(target_arch = "x86_64")]
         if wide && !self.bounds.periodic.iter().any(|&p| p) {
             // SAFETY: AVX-512F/VL are present (`wide`), and `out` has the free slots.
-            return unsafe { self.select_avx512(at, first_slot, range, out, found) };
+            return unsafe { self.select_avx512(at, excluded, range, out, found) };
         }
         let b = &self.bounds;
         for m in range {
@@ -261,9 +332,10 @@ impl Candidates<'_> {
             let dy = b.wrap_delta(1, at[1] - self.y[m]);
             let dz = b.wrap_delta(2, at[2] - self.z[m]);
             let r2 = dx * dx + dy * dy + dz * dz;
-            out.slot[found] = self.slot[m];
+            let slot = self.slot[m];
+            out.slot[found] = slot;
             out.r2[found] = r2;
-            found += usize::from(r2 < self.cutoff_sq && self.slot[m] >= first_slot);
+            found += usize::from(r2 < self.cutoff_sq && !excluded.contains(&slot));
         }
         found
     }
@@ -274,7 +346,7 @@ impl Candidates<'_> {
     unsafe fn select_avx512(
         &self,
         at: [f64; 3],
-        first_slot: u32,
+        excluded: std::ops::Range<u32>,
         range: std::ops::Range<usize>,
         out: &mut Selected,
         mut found: usize,
@@ -285,9 +357,10 @@ impl Candidates<'_> {
             _mm512_set1_pd(at[1]),
             _mm512_set1_pd(at[2]),
         );
-        let (cut, first) = (
+        let (cut, below, above) = (
             _mm512_set1_pd(self.cutoff_sq),
-            _mm256_set1_epi32(first_slot as i32),
+            _mm256_set1_epi32(excluded.start as i32),
+            _mm256_set1_epi32(excluded.end as i32),
         );
         let mut m = range.start;
         while m < range.end {
@@ -305,7 +378,8 @@ impl Candidates<'_> {
                 let slots =
                     _mm256_maskz_loadu_epi32(lanes, self.slot.as_ptr().add(m) as *const i32);
                 let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, cut)
-                    & _mm256_cmpge_epu32_mask(slots, first);
+                    & (_mm256_cmplt_epu32_mask(slots, below)
+                        | _mm256_cmpge_epu32_mask(slots, above));
                 _mm256_storeu_si256(
                     out.slot.as_mut_ptr().add(found) as *mut __m256i,
                     _mm256_maskz_compress_epi32(keep, slots),
@@ -438,26 +512,16 @@ impl VerletList {
         let b = state.bounds;
         let rc = self.list_cutoff;
         let coords = [&state.x, &state.y, &state.z];
+        let extent = Extent::of(state);
         let grid = Grid {
-            origin: std::array::from_fn(|a| {
-                if b.periodic[a] {
-                    0.0
-                } else {
-                    coords[a].iter().copied().fold(f64::INFINITY, f64::min)
-                }
-            }),
+            origin: std::array::from_fn(|a| if b.periodic[a] { 0.0 } else { extent.low[a] }),
             bins: std::array::from_fn(|a| {
-                let extent = if b.periodic[a] {
+                let length = if b.periodic[a] {
                     b.lengths[a]
                 } else {
-                    let (lo, hi) = coords[a]
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
-                            (l.min(v), h.max(v))
-                        });
-                    (hi - lo).max(rc)
+                    (extent.high[a] - extent.low[a]).max(rc)
                 };
-                ((extent / rc).floor() as usize).clamp(1, 1024)
+                ((length / rc).floor() as usize).clamp(1, 1024)
             }),
             width: [0.0; 3],
         };
@@ -466,8 +530,8 @@ impl VerletList {
                 if b.periodic[a] {
                     b.lengths[a] / grid.bins[a] as f64
                 } else {
-                    let hi = coords[a].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    ((hi - grid.origin[a]) / grid.bins[a] as f64).max(rc) * (1.0 + 1e-12)
+                    ((extent.high[a] - grid.origin[a]) / grid.bins[a] as f64).max(rc)
+                        * (1.0 + 1e-12)
                 }
             }),
             ..grid
@@ -476,9 +540,12 @@ impl VerletList {
         let total_bins = grid.bins.iter().product::<usize>();
         self.bin_start.clear();
         self.bin_start.resize(total_bins + 1, 0);
-        let bin_of: Vec<u32> = (0..n)
+        let mut bin_of = std::mem::take(&mut self.bin_of);
+        (0..n)
+            .into_par_iter()
+            .with_min_len(CHUNK)
             .map(|i| grid.index(grid.bin_coords(&b, state.position(i))) as u32)
-            .collect();
+            .collect_into_vec(&mut bin_of);
         for &bin in &bin_of {
             self.bin_start[bin as usize + 1] += 1;
         }
@@ -497,6 +564,7 @@ impl VerletList {
             sorted.extend(self.bin_particles.iter().map(|&i| c[i as usize]));
         }
         self.order_cells(&bin_of, &grid, state.cells());
+        self.bin_of = bin_of;
         self.binned_slot.clear();
         self.binned_slot
             .extend(self.bin_particles.iter().map(|&i| self.slot_of[i as usize]));
@@ -515,6 +583,7 @@ impl VerletList {
         let bounds_sq = shell_bounds(rc - self.skin, self.skin / SHELLS as f64);
         let particle_at = &self.particle_at;
         let wide = Candidates::wide_available();
+        let half = grid.has_half_stencil(&b);
         self.chunk_lists
             .par_iter_mut()
             .zip(self.chunk_counts.par_iter_mut())
@@ -525,7 +594,7 @@ impl VerletList {
                 let mut selected = Selected::default();
                 // The stencil's candidate ranges, reused while consecutive particles share a
                 // home bin (slots follow the bins' Morton order, so they mostly do).
-                let mut stencil: [std::ops::Range<usize>; 27] = std::array::from_fn(|_| 0..0);
+                let mut stencil: [StencilRange; 27] = Default::default();
                 let mut ranges = 0;
                 let mut last_home = None;
                 let first = c * BUILD_CHUNK;
@@ -534,19 +603,27 @@ impl VerletList {
                     let i = i as usize;
                     let home = grid.bin_coords(&b, state.position(i));
                     if last_home != Some(home) {
-                        ranges = grid.stencil(&b, home, bin_start, &mut stencil);
-                        let candidates_in_stencil =
-                            stencil[..ranges].iter().map(|r| r.len()).sum::<usize>();
+                        ranges = grid.stencil(&b, home, bin_start, half, &mut stencil);
+                        let candidates_in_stencil = stencil[..ranges]
+                            .iter()
+                            .map(|r| r.candidates.len())
+                            .sum::<usize>();
                         selected.reserve(candidates_in_stencil + Candidates::GROUP);
                         last_home = Some(home);
                     }
-                    let next_cell = (slot / PARTICLES_PER_CELL + 1) * PARTICLES_PER_CELL;
+                    let cell_start = (slot / PARTICLES_PER_CELL * PARTICLES_PER_CELL) as u32;
+                    let next_cell = cell_start + PARTICLES_PER_CELL as u32;
                     let mut found = 0;
                     for range in &stencil[..ranges] {
+                        let excluded = if range.keeps_lower_slots {
+                            cell_start..next_cell
+                        } else {
+                            0..next_cell
+                        };
                         found = candidates.select(
                             state.position(i),
-                            next_cell as u32,
-                            range.clone(),
+                            excluded,
+                            range.candidates.clone(),
                             &mut selected,
                             found,
                             wide,
@@ -575,30 +652,70 @@ impl VerletList {
                     counts.push(ends);
                 }
             });
-        self.offsets.clear();
-        self.offsets.push(0);
-        self.shell_end.clear();
-        self.neighbors.clear();
-        for (list, counts) in self.chunk_lists.iter().zip(&self.chunk_counts) {
-            for ends in counts {
-                let start = *self.offsets.last().expect("starts with 0");
-                self.shell_end.push(ends.map(|e| start + e));
-                self.offsets.push(start + ends[SHELLS]);
-            }
-            self.neighbors.extend_from_slice(list);
-        }
-        let largest_coordinate = coords
-            .iter()
-            .flat_map(|c| c.iter())
-            .fold(0.0f64, |m, &v| m.max(v.abs()));
+        self.concatenate_chunks(n);
+        let largest_coordinate = (0..3)
+            .map(|a| extent.low[a].abs().max(extent.high[a].abs()))
+            .fold(0.0, f64::max);
         self.margin = REACH_MARGIN + REACH_MARGIN_PER_COORDINATE * (largest_coordinate + self.skin);
         self.moved.clear();
         self.moved.resize(n, 0.0);
         self.largest = 0.0;
+        let particle_at = &self.particle_at;
         for (r, c) in self.reference.iter_mut().zip(coords) {
-            r.clear();
-            r.extend(self.particle_at.iter().map(|&i| c[i as usize]));
+            r.resize(n, 0.0);
+            r.par_chunks_mut(CHUNK)
+                .zip(particle_at.par_chunks(CHUNK))
+                .for_each(|(r, slots)| {
+                    for (r, &i) in r.iter_mut().zip(slots) {
+                        *r = c[i as usize];
+                    }
+                });
         }
         self.builds += 1;
+    }
+
+    /// Joins the build tasks' partner lists and shell counts into the CSR arrays, each task's
+    /// part copied in parallel at the offset of the partners of the tasks before it.
+    fn concatenate_chunks(&mut self, n: usize) {
+        let total: usize = self.chunk_lists.iter().map(Vec::len).sum();
+        self.neighbors.resize(total, 0);
+        self.offsets.resize(n + 1, 0);
+        self.offsets[0] = 0;
+        self.shell_end.resize(n, [0; SHELLS + 1]);
+        let mut parts = Vec::with_capacity(self.chunk_lists.len());
+        let (mut neighbors, mut offsets, mut shell_end) = (
+            &mut self.neighbors[..],
+            &mut self.offsets[1..],
+            &mut self.shell_end[..],
+        );
+        let mut base = 0;
+        for (list, counts) in self.chunk_lists.iter().zip(&self.chunk_counts) {
+            let (these_neighbors, rest) = neighbors.split_at_mut(list.len());
+            neighbors = rest;
+            let (these_offsets, rest) = offsets.split_at_mut(counts.len());
+            offsets = rest;
+            let (these_ends, rest) = shell_end.split_at_mut(counts.len());
+            shell_end = rest;
+            parts.push((
+                these_neighbors,
+                these_offsets,
+                these_ends,
+                list,
+                counts,
+                base,
+            ));
+            base += list.len() as u32;
+        }
+        parts
+            .into_par_iter()
+            .for_each(|(neighbors, offsets, shell_end, list, counts, base)| {
+                neighbors.copy_from_slice(list);
+                let mut start = base;
+                for ((offset, shell_end), ends) in offsets.iter_mut().zip(shell_end).zip(counts) {
+                    *shell_end = ends.map(|e| start + e);
+                    start += ends[SHELLS];
+                    *offset = start;
+                }
+            });
     }
 }
