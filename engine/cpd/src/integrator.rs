@@ -15,10 +15,11 @@
 //! displacement above `blowup_displacement` (0.5 σ in one step, far beyond the ~0.01 of a healthy
 //! step) ends the run with the step, the particle and the cause.
 
-use crate::forces::{Energies, ForceField, Isa, Precision, SlotPositions};
+use crate::forces::{Energies, ForceField, Precision, SlotPositions};
 use crate::neighbor::{CHUNK, VerletList};
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
+use crate::simd::{Isa, for_each_isa};
 use crate::system::{ParticleState, SimulationBox};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -139,37 +140,17 @@ struct ChunkSlots<'a> {
     moved: &'a mut [f64],
 }
 
-impl EulerStep {
+for_each_isa! {
     /// Moves one chunk of slots by the step's forces and noise, and writes each slot's
     /// displacement from the reference; returns the largest deterministic displacement and the
     /// largest displacement from the reference. Each stage is one loop over the chunk that the
-    /// compiler vectorises, for the best instruction set of the CPU (the same bits on each: exact
-    /// IEEE operations, no contraction).
-    fn move_chunk(&self, chunk: ChunkSlots) -> ChunkStep {
-        match Isa::best() {
-            Isa::Portable => self.move_chunk_body(chunk),
-            // SAFETY: `Isa::best` chose these only where the CPU has the features.
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { self.move_chunk_avx2(chunk) },
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { self.move_chunk_avx512(chunk) },
-        }
-    }
+    /// compiler vectorises.
+    fn move_chunk(euler: &EulerStep, chunk: ChunkSlots<'_>) -> ChunkStep = EulerStep::move_chunk_body;
+}
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,popcnt")]
-    fn move_chunk_avx2(&self, chunk: ChunkSlots) -> ChunkStep {
-        self.move_chunk_body(chunk)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,popcnt")]
-    fn move_chunk_avx512(&self, chunk: ChunkSlots) -> ChunkStep {
-        self.move_chunk_body(chunk)
-    }
-
+impl EulerStep {
     #[inline(always)]
-    fn move_chunk_body(&self, chunk: ChunkSlots) -> ChunkStep {
+    fn move_chunk_body(&self, chunk: ChunkSlots<'_>) -> ChunkStep {
         let ChunkSlots {
             particles,
             force,
@@ -390,18 +371,23 @@ impl Simulation {
             precision,
         };
         let (reference, particle_at, moved) = self.list.moving();
+        let isa = Isa::best();
         self.forces.update_slots(
             fixed,
             moved.par_chunks_mut(CHUNK),
             |c, force, positions, moved| {
                 let slots = c * CHUNK..c * CHUNK + force[0].len();
-                euler.move_chunk(ChunkSlots {
-                    particles: &particle_at[slots.clone()],
-                    force,
-                    positions,
-                    reference: reference.map(|r| &r[slots.clone()]),
-                    moved,
-                })
+                move_chunk(
+                    isa,
+                    &euler,
+                    ChunkSlots {
+                        particles: &particle_at[slots.clone()],
+                        force,
+                        positions,
+                        reference: reference.map(|r| &r[slots.clone()]),
+                        moved,
+                    },
+                )
             },
             &mut self.chunk_steps,
         );

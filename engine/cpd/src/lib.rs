@@ -16,5 +16,6 @@ pub mod params;
 pub mod potential;
 pub mod scene;
 pub mod shape;
+mod simd;
 pub mod system;
 pub mod tube;

@@ -35,6 +35,7 @@ mod real;
 
 use crate::neighbor::{CHUNK, VerletList};
 use crate::potential::Potentials;
+use crate::simd::{Isa, for_each_isa};
 use crate::system::{ParticleState, SimulationBox};
 use fixed::FixedPoint;
 use kernel::{Constants, Inputs, Outputs, SlotSums, add_lanes, chunk_kernel};
@@ -126,36 +127,6 @@ pub struct SlotPositions<'a> {
     pub single: [&'a mut [f32]; 3],
 }
 
-/// The instruction sets the kernels are compiled for.
-#[derive(Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Isa {
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
-
-impl Isa {
-    pub(crate) fn best() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let popcnt = std::arch::is_x86_feature_detected!("popcnt");
-            if popcnt
-                && std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-                && std::arch::is_x86_feature_detected!("avx512dq")
-            {
-                return Isa::Avx512;
-            }
-            if popcnt && std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
-            }
-        }
-        Isa::Portable
-    }
-}
-
 macro_rules! compiled_for {
     ($name:ident, $features:literal, $wide:literal) => {
         #[cfg(target_arch = "x86_64")]
@@ -189,6 +160,46 @@ fn chunk<T: Real, const PERIODIC: bool>(
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => unsafe { chunk_avx512::<T, PERIODIC>(inp, start, out, sums) },
     }
+}
+
+/// `force += first + last` of one chunk of slots, the sums added as integers and converted
+/// once; clears them.
+#[inline(always)]
+fn add_slot_sums_body(
+    fixed: FixedPoint,
+    first: &mut [[i64; 4]],
+    last: Option<&mut [[i64; 4]]>,
+    force: [&mut [f64]; 3],
+) {
+    let [x, y, z] = force;
+    match last {
+        Some(last) => {
+            for (k, (t, q)) in first.iter_mut().zip(last).enumerate() {
+                let mut t = std::mem::take(t);
+                add_lanes(&mut t, std::mem::take(q));
+                x[k] += fixed.value(t[0]);
+                y[k] += fixed.value(t[1]);
+                z[k] += fixed.value(t[2]);
+            }
+        }
+        None => {
+            for (k, t) in first.iter_mut().enumerate() {
+                let t = std::mem::take(t);
+                x[k] += fixed.value(t[0]);
+                y[k] += fixed.value(t[1]);
+                z[k] += fixed.value(t[2]);
+            }
+        }
+    }
+}
+
+for_each_isa! {
+    fn add_slot_sums(
+        fixed: FixedPoint,
+        first: &mut [[i64; 4]],
+        last: Option<&mut [[i64; 4]]>,
+        force: [&mut [f64]; 3],
+    ) = add_slot_sums_body;
 }
 
 impl ForceField {
@@ -385,6 +396,7 @@ impl ForceField {
         update: impl Fn(usize, [&[f64]; 3], SlotPositions, I::Item) -> R + Sync,
         out: &mut Vec<R>,
     ) {
+        let isa = Isa::best();
         let n = self.slot_force[0].len();
         for v in &mut self.slot_double {
             v.resize(n, 0.0);
@@ -442,16 +454,8 @@ impl ForceField {
             .into_par_iter()
             .enumerate()
             .map(
-                |(c, (total, mut last, x, y, z, px, py, pz, qx, qy, qz, item))| {
-                    for (k, t) in total.iter_mut().enumerate() {
-                        let mut t = std::mem::take(t);
-                        if let Some(last) = &mut last {
-                            add_lanes(&mut t, std::mem::take(&mut last[k]));
-                        }
-                        x[k] += fixed.value(t[0]);
-                        y[k] += fixed.value(t[1]);
-                        z[k] += fixed.value(t[2]);
-                    }
+                |(c, (total, last, x, y, z, px, py, pz, qx, qy, qz, item))| {
+                    add_slot_sums(isa, fixed, total, last, [&mut *x, &mut *y, &mut *z]);
                     let positions = SlotPositions {
                         double: [px, py, pz],
                         single: [qx, qy, qz],
