@@ -64,7 +64,8 @@ impl std::error::Error for RunError {}
 pub struct IntegratorSettings {
     /// Verlet skin (σ): 0.8, with 0.6–1.0 the fastest in the throughput bench on 2 threads (the
     /// Brownian steps trigger a rebuild every ~55 steps at 0.8, ~27 at 0.6; between builds the
-    /// force kernel visits only the skin shells the largest displacement requires).
+    /// force kernel visits only the skin shells each particle's displacement and the largest
+    /// one require).
     pub skin: f64,
     pub startup_steps: u64,
     pub startup_max_displacement: f64,
