@@ -3,7 +3,10 @@
 //!
 //! Parallel over fixed chunks of whole cells: each chunk writes its own cells' intracellular
 //! forces, and each thread adds the intercellular pair forces into its own fixed-point copy of the
-//! slot sums, which a finishing pass adds up as integers; no atomics, no locks contended.
+//! slot sums, which the next pass adds up as integers; no atomics, no locks contended. That pass
+//! is either [`ForceField::update_slots`] (a step of the integrator: each chunk's totals go
+//! straight to its Euler step, on the positions the force field keeps in slot order while a run
+//! goes) or, for [`ForceField::compute_with`], the totals followed by a copy into particle order.
 //!
 //! - **Intracellular**: eight cells at a time, one cell per lane; the 45 pairs (a, b), a < b, of
 //!   all eight cells go through the lanes together in one fixed order, each force added to a and
