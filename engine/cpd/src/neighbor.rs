@@ -322,7 +322,7 @@ impl Candidates<'_> {
         wide: bool,
     ) -> usize {
         #[cfg(target_arch = "x86_64")]
-        if wide && !self.bounds.periodic.iter().any(|&p| p) {
+        if wide {
             // SAFETY: AVX-512F/VL are present (`wide`), and `out` has the free slots.
             return unsafe { self.select_avx512(at, excluded, range, out, found) };
         }
@@ -340,7 +340,9 @@ impl Candidates<'_> {
         found
     }
 
-    /// `select` for open boxes, eight candidates at a time with compress stores.
+    /// `select` eight candidates at a time with compress stores (the minimum image of a periodic
+    /// axis as in `SimulationBox::wrap_delta`, but rounding ties to even: a pair exactly half a
+    /// box apart has the same distance either way).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,popcnt")]
     unsafe fn select_avx512(
@@ -357,6 +359,18 @@ impl Candidates<'_> {
             _mm512_set1_pd(at[1]),
             _mm512_set1_pd(at[2]),
         );
+        let b = &self.bounds;
+        let image = |axis: usize, d: __m512d| {
+            if b.periodic[axis] {
+                let length = _mm512_set1_pd(b.lengths[axis]);
+                let turns = _mm512_roundscale_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+                    _mm512_div_pd(d, length),
+                );
+                _mm512_sub_pd(d, _mm512_mul_pd(length, turns))
+            } else {
+                d
+            }
+        };
         let (cut, below, above) = (
             _mm512_set1_pd(self.cutoff_sq),
             _mm256_set1_epi32(excluded.start as i32),
@@ -368,9 +382,18 @@ impl Candidates<'_> {
             // SAFETY: the masked loads read only indices below range.end; `out` has eight free
             // slots at `found` (the caller's contract).
             unsafe {
-                let dx = _mm512_sub_pd(ax, _mm512_maskz_loadu_pd(lanes, self.x.as_ptr().add(m)));
-                let dy = _mm512_sub_pd(ay, _mm512_maskz_loadu_pd(lanes, self.y.as_ptr().add(m)));
-                let dz = _mm512_sub_pd(az, _mm512_maskz_loadu_pd(lanes, self.z.as_ptr().add(m)));
+                let dx = image(
+                    0,
+                    _mm512_sub_pd(ax, _mm512_maskz_loadu_pd(lanes, self.x.as_ptr().add(m))),
+                );
+                let dy = image(
+                    1,
+                    _mm512_sub_pd(ay, _mm512_maskz_loadu_pd(lanes, self.y.as_ptr().add(m))),
+                );
+                let dz = image(
+                    2,
+                    _mm512_sub_pd(az, _mm512_maskz_loadu_pd(lanes, self.z.as_ptr().add(m))),
+                );
                 let r2 = _mm512_add_pd(
                     _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
                     _mm512_mul_pd(dz, dz),
