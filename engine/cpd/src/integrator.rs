@@ -16,7 +16,7 @@
 //! step) ends the run with the step, the particle and the cause.
 
 use crate::forces::{Energies, ForceField, Precision, SlotPositions};
-use crate::neighbor::{CHUNK, VerletList};
+use crate::neighbor::{CHUNK, VerletList, larger_or_nan};
 use crate::params::ModelParameters;
 use crate::potential::Potentials;
 use crate::simd::{Isa, for_each_isa};
@@ -217,14 +217,10 @@ impl EulerStep {
                 }
             }
         }
-        // NaN displacements win, so the list is rebuilt (and the force reports them).
         for (d, &d2) in moved.iter_mut().zip(&moved_sq) {
             *d = d2.sqrt();
         }
-        // NaN displacements win, so the list is rebuilt (and the force reports them).
-        measured.displacement = moved
-            .iter()
-            .fold(0.0, |a: f64, &b| if b <= a { a } else { b });
+        measured.displacement = moved.iter().copied().fold(0.0, larger_or_nan);
         measured
     }
 }
@@ -401,11 +397,7 @@ impl Simulation {
                 } else {
                     a.worst
                 },
-                displacement: if b.displacement <= a.displacement {
-                    a.displacement
-                } else {
-                    b.displacement
-                },
+                displacement: larger_or_nan(a.displacement, b.displacement),
             });
         let (worst_d2, particle) = measured.worst;
         // A non-finite force ends the run at once, also during start-up (the cap cannot rescale

@@ -45,6 +45,13 @@ fn shell_of(r2: f64, bounds: &[f64; SHELLS]) -> u8 {
     bounds.iter().map(|&b| u8::from(r2 >= b)).sum()
 }
 
+/// The larger of two displacements, NaN if either is (also as the running value of a fold): a NaN
+/// displacement must win, so that the list is rebuilt (and the force reports the NaN position).
+#[inline(always)]
+pub(crate) fn larger_or_nan(a: f64, b: f64) -> f64 {
+    if b.is_nan() || b > a { b } else { a }
+}
+
 /// Particles per parallel chunk: fixed, so the work split never depends on the thread count, and
 /// whole cells, so the per-cell intracellular kernel writes only its own chunk.
 pub const CHUNK: usize = 50 * PARTICLES_PER_CELL;
@@ -104,6 +111,7 @@ pub struct VerletList {
     /// Each slot's position at the last build.
     reference: [Vec<f64>; 3],
     bin_start: Vec<u32>,
+    /// Each particle's bin at the last build.
     bin_of: Vec<u32>,
     bin_particles: Vec<u32>,
     /// Positions and slots in bin order, so that a bin's candidates are contiguous in memory.
@@ -488,11 +496,7 @@ impl VerletList {
                 let dz = b.wrap_delta(2, state.z[i] - reference[2][s]);
                 *moved = (dx * dx + dy * dy + dz * dz).sqrt();
             });
-        // NaN displacements win, so the list is rebuilt (and the force reports them).
-        let largest = self
-            .moved
-            .iter()
-            .fold(0.0, |a: f64, &d| if d <= a { a } else { d });
+        let largest = self.moved.iter().copied().fold(0.0, larger_or_nan);
         if !self.accept(largest) {
             self.build(state);
         }

@@ -69,7 +69,7 @@ pub struct ForceField {
     /// copy the single-precision kernel reads).
     slot_double: [Vec<f64>; 3],
     slot_single: [Vec<f32>; 3],
-    /// Per slot: the intracellular force written by the kernel, the total once the finishing pass
+    /// Per slot: the intracellular force written by the kernel, the total once the totals pass
     /// has added the intercellular sums; and each cell's intracellular energy (on its first slot).
     slot_force: [Vec<f64>; 3],
     slot_intra: Vec<f64>,
@@ -174,25 +174,17 @@ fn add_slot_sums_body(
     last: Option<&mut [[i64; 4]]>,
     force: [&mut [f64]; 3],
 ) {
+    if let Some(last) = last {
+        for (t, q) in first.iter_mut().zip(last) {
+            add_lanes(t, std::mem::take(q));
+        }
+    }
     let [x, y, z] = force;
-    match last {
-        Some(last) => {
-            for (k, (t, q)) in first.iter_mut().zip(last).enumerate() {
-                let mut t = std::mem::take(t);
-                add_lanes(&mut t, std::mem::take(q));
-                x[k] += fixed.value(t[0]);
-                y[k] += fixed.value(t[1]);
-                z[k] += fixed.value(t[2]);
-            }
-        }
-        None => {
-            for (k, t) in first.iter_mut().enumerate() {
-                let t = std::mem::take(t);
-                x[k] += fixed.value(t[0]);
-                y[k] += fixed.value(t[1]);
-                z[k] += fixed.value(t[2]);
-            }
-        }
+    for (k, t) in first.iter_mut().enumerate() {
+        let t = std::mem::take(t);
+        x[k] += fixed.value(t[0]);
+        y[k] += fixed.value(t[1]);
+        z[k] += fixed.value(t[2]);
     }
 }
 
