@@ -55,7 +55,14 @@ struct LimitArgs {
     /// Threads of the rayon pool of each running job (default: all cores).
     #[arg(long, env = "CPDMD_THREADS")]
     threads: Option<usize>,
+    /// How many times the upload limit (`--max-structure-bytes`) a gzip-compressed upload may
+    /// unpack to when a job reads it.
+    #[arg(long, env = "CPDMD_MAX_UNPACKED_FACTOR", default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    max_unpacked_factor: u64,
 }
+
+/// The default of `--max-structure-bytes`.
+const DEFAULT_MAX_STRUCTURE_BYTES: usize = 64 * 1024 * 1024;
 
 #[derive(Args, Clone)]
 struct ServeArgs {
@@ -72,7 +79,7 @@ struct ServeArgs {
     #[arg(long, env = "CPDMD_MAX_BODY_BYTES", default_value = "1048576", value_parser = parse_count)]
     max_body_bytes: usize,
     /// Largest uploaded structure (body of POST /api/structures), in bytes.
-    #[arg(long, env = "CPDMD_MAX_STRUCTURE_BYTES", default_value = "67108864", value_parser = parse_count)]
+    #[arg(long, env = "CPDMD_MAX_STRUCTURE_BYTES", default_value_t = DEFAULT_MAX_STRUCTURE_BYTES, value_parser = parse_count)]
     max_structure_bytes: usize,
     #[command(flatten)]
     limits: LimitArgs,
@@ -107,10 +114,13 @@ fn parse_count(s: &str) -> Result<usize, String> {
 }
 
 impl LimitArgs {
-    fn limits(&self) -> Limits {
+    /// The limits, with uploads of at most `max_structure_bytes`.
+    fn limits(&self, max_structure_bytes: usize) -> Limits {
         Limits {
             max_series_points: self.max_series_points,
             max_job_size: self.max_job_size,
+            max_unpacked_bytes: (max_structure_bytes as u64)
+                .saturating_mul(self.max_unpacked_factor),
         }
     }
 
@@ -187,14 +197,15 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         );
     }
     let registry = Arc::new(Registry::builtin());
-    let queue = Queue::new(store.clone(), registry.clone(), data);
+    let limits = args.limits.limits(args.max_structure_bytes);
+    let queue = Queue::new(store.clone(), registry.clone(), data, limits);
     queue.start(args.workers as usize, args.limits.threads())?;
 
     let state = api::AppState {
         store,
         registry: registry.clone(),
         queue: queue.clone(),
-        limits: args.limits.limits(),
+        limits: args.limits.limits(args.max_structure_bytes),
         max_body_bytes: args.max_body_bytes,
         max_structure_bytes: args.max_structure_bytes,
         token: token.map(Arc::from),
@@ -270,7 +281,7 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     let pool = args.limits.compute_pool()?;
     let summary = jobs::run_local(
         &registry,
-        &args.limits.limits(),
+        &args.limits.limits(DEFAULT_MAX_STRUCTURE_BYTES),
         &spec,
         &out,
         &args.data,

@@ -196,6 +196,8 @@ fn token_guards_post_and_delete() {
         "POST",
         "-H",
         "Authorization: Bearer s3cret",
+        "-H",
+        "Content-Type: application/json",
         "--data-binary",
         body,
         &url,

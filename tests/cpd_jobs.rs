@@ -219,7 +219,92 @@ fn fusion_resumes_after_kill_to_the_same_bits_from_a_cached_aggregate() {
     assert_eq!(aggregates.iter().filter(|&&a| a == 1).count(), 400);
 }
 
-/// A running fusion job stops within a second of its cancel and keeps no result.
+/// A fusion job cancelled after a checkpoint keeps what it computed (frames, plots, the
+/// trajectory so far and a summary saying where it stopped) and its checkpoint; `POST
+/// /api/jobs/{id}/resume` continues it, and it ends with the same frames and trajectory, bit for
+/// bit, as an uninterrupted run.
+#[test]
+fn a_cancelled_fusion_keeps_its_results_and_resumes_to_the_same_bits() {
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, RESUMED_FUSION).unwrap();
+    let out_dir = dir.path().join("out");
+    let (straight, _) = run_cli(&spec_path, &out_dir, &dir.path().join("var"));
+
+    let s = Server::start_with(
+        &dir.path().join("server"),
+        &Options {
+            workers: 1,
+            ..Options::default()
+        },
+    );
+    let id = s.submit(RESUMED_FUSION);
+    s.wait_checkpoint(&id);
+    let r = s.post(&format!("/api/jobs/{id}/cancel"), "");
+    assert!(r.status < 300, "{}", r.text());
+    let job = s.wait_finished(&id, Duration::from_secs(30));
+    if job["status"] == "succeeded" {
+        println!("the job finished before its cancel; nothing to resume");
+        return;
+    }
+    assert_eq!(job["status"], "cancelled", "{job}");
+    let summary = &job["summary"];
+    assert_eq!(summary["stopped"]["reason"], "cancelled", "{summary}");
+    assert_eq!(
+        summary["stopped"]["resumable_from_checkpoint"], true,
+        "{summary}"
+    );
+    assert!(summary["frames"].as_u64().unwrap() >= 1, "{summary}");
+    assert!(
+        summary["stopped_at_step"].as_u64().unwrap() > 0,
+        "{summary}"
+    );
+    s.assert_artifacts(
+        &id,
+        &[
+            "results.json",
+            "frames.csv",
+            "fusion.svg",
+            "trajectory.mcap",
+        ],
+    );
+    let partial = String::from_utf8(s.artifact(&id, "frames.csv")).unwrap();
+    let all = std::fs::read_to_string(out_dir.join("frames.csv")).unwrap();
+    assert!(
+        all.starts_with(&partial),
+        "the partial frames are the run's first frames"
+    );
+
+    // Only a cancelled or failed job resumes; a failed one only with a changed spec.
+    let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+    assert_eq!(r.status, 202, "{}", r.text());
+    let done = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert!(
+        done["summary"]["resumed_from_step"].as_u64().unwrap() > 0,
+        "{done}"
+    );
+    assert!(done["summary"].get("stopped").is_none(), "{done}");
+    for field in ["frames", "final_theta1_deg", "tau", "t0"] {
+        assert_eq!(done["summary"][field], straight[field], "{field}");
+    }
+    assert_eq!(
+        s.artifact(&id, "frames.csv"),
+        all.as_bytes(),
+        "frames.csv differs"
+    );
+    let (_, resumed) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    let (_, uninterrupted) =
+        traj::read_trajectory(&std::fs::read(out_dir.join("trajectory.mcap")).unwrap()).unwrap();
+    assert_eq!(resumed.len(), uninterrupted.len());
+    for (a, b) in resumed.iter().zip(&uninterrupted) {
+        assert_eq!((a.step, &a.positions), (b.step, &b.positions));
+    }
+    let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+    assert_eq!(r.problem(409)["status"], 409);
+}
+
+/// A running fusion job stops within a second of its cancel; its summary says where.
 #[test]
 fn a_running_fusion_job_cancels() {
     let dir = temp_dir();
@@ -238,5 +323,5 @@ fn a_running_fusion_job_cancels() {
         "cancel took {:?}",
         asked.elapsed()
     );
-    assert!(job["summary"].is_null(), "{job}");
+    assert_eq!(job["summary"]["stopped"]["reason"], "cancelled", "{job}");
 }

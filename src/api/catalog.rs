@@ -66,8 +66,16 @@ pub async fn get_preset(
 pub async fn health(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
     let store = state.store.clone();
     let (queued, running) = blocking(move || Ok(store.counts()?)).await?;
+    let store_error = state.queue.store_problem();
     Ok(Json(Health {
-        status: "ok".into(),
+        status: if store_error.is_some() {
+            "degraded"
+        } else {
+            "ok"
+        }
+        .into(),
+        store_writable: store_error.is_none(),
+        store_error,
         version: env!("CARGO_PKG_VERSION").into(),
         workers: state.workers,
         queued,

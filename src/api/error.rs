@@ -24,6 +24,12 @@ pub enum ApiError {
     Conflict(String),
     /// A token is configured and the request lacks it (401).
     Unauthorized,
+    /// A state-changing request from another site's page (403).
+    Forbidden(String),
+    /// The body is not of the media type the route takes (415).
+    UnsupportedMediaType(String),
+    /// The data directory is full (507); nothing was changed.
+    InsufficientStorage(String),
     /// A bug or an I/O failure (500).
     Internal(String),
 }
@@ -55,6 +61,9 @@ impl ApiError {
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
+            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -95,6 +104,21 @@ impl ApiError {
                 "unauthorized",
                 "Unauthorized",
                 "this request needs the header `Authorization: Bearer <CPDMD_TOKEN>`".to_string(),
+                None,
+                None,
+            ),
+            ApiError::Forbidden(what) => ("forbidden", "Forbidden", what.clone(), None, None),
+            ApiError::UnsupportedMediaType(what) => (
+                "unsupported-media-type",
+                "Unsupported media type",
+                what.clone(),
+                None,
+                None,
+            ),
+            ApiError::InsufficientStorage(what) => (
+                "insufficient-storage",
+                "Insufficient storage",
+                what.clone(),
                 None,
                 None,
             ),
@@ -156,7 +180,13 @@ impl From<SpecError> for ApiError {
 
 impl From<rusqlite::Error> for ApiError {
     fn from(e: rusqlite::Error) -> Self {
-        ApiError::Internal(format!("database: {e}"))
+        if crate::store::is_storage_full(&e) {
+            ApiError::InsufficientStorage(format!(
+                "the data directory is full; nothing was changed (delete finished jobs or free space): {e}"
+            ))
+        } else {
+            ApiError::Internal(format!("database: {e}"))
+        }
     }
 }
 
@@ -168,8 +198,43 @@ impl From<tokio::task::JoinError> for ApiError {
 
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
-        ApiError::Internal(format!("I/O: {e}"))
+        if e.kind() == std::io::ErrorKind::StorageFull {
+            ApiError::InsufficientStorage(format!(
+                "the data directory is full; nothing was changed (delete finished jobs or free space): {e}"
+            ))
+        } else {
+            ApiError::Internal(format!("I/O: {e}"))
+        }
     }
+}
+
+/// The problem+json answer for an error response that the framework made (405 of the router,
+/// 400 of a path that is not UTF-8, ...): the same status, its `detail` from the text the
+/// framework wrote, or from the status alone.
+pub fn framework_problem(status: StatusCode, text: &str, method: &str, path: &str) -> Response {
+    let detail = match status {
+        StatusCode::METHOD_NOT_ALLOWED => format!("method {method} is not allowed on {path}"),
+        _ if !text.trim().is_empty() => text.trim().to_string(),
+        _ => status
+            .canonical_reason()
+            .unwrap_or("error")
+            .to_ascii_lowercase(),
+    };
+    let title = status.canonical_reason().unwrap_or("Error");
+    let problem = Problem {
+        type_: format!("/problems/{}", title.to_ascii_lowercase().replace(' ', "-")),
+        title: title.to_string(),
+        status: status.as_u16(),
+        detail,
+        field: None,
+        reason: None,
+    };
+    let body = serde_json::to_vec(&problem).unwrap_or_default();
+    let mut response = (status, body).into_response();
+    response
+        .headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    response
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use super::error::{ApiError, Problem};
@@ -47,15 +47,20 @@ async fn load_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
          headers(("Location" = String, description = "URL of the job"))),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 403, description = "Sent by another site's page", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "The body is not `application/json`", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid spec; `field` names the offending path", body = Problem, content_type = "application/problem+json"),
+        (status = 507, description = "The data directory is full", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = []))
 )]
 pub async fn submit_job(
     State(state): State<AppState>,
+    headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
+    super::require_json(&headers)?;
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::PayloadTooLarge {
@@ -111,7 +116,7 @@ pub async fn list_jobs(
         kind: params.kind.filter(|k| !k.is_empty()),
         status,
         limit,
-        offset: params.offset.unwrap_or(0),
+        offset: super::page_offset(params.offset)?,
     };
     let st = state.clone();
     let q = query.clone();
@@ -229,25 +234,32 @@ pub async fn delete_job(
             let store = state.store.clone();
             let dir = state.queue.job_dir(&id);
             let key = id.clone();
-            let deleted = blocking(move || {
-                if !store.delete_finished(&key)? {
-                    return Ok(false);
+            blocking(move || {
+                // The files go first: on a full disk they free the space the database needs
+                // to delete the row.
+                match store.get_job(&key)? {
+                    Some(job) if job.status.is_finished() => {}
+                    _ => {
+                        return Err(ApiError::Conflict(format!(
+                            "job {key} changed state; try again"
+                        )));
+                    }
                 }
                 match std::fs::remove_dir_all(&dir) {
                     Ok(()) => {}
                     Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                     Err(e) => tracing::warn!("removing {}: {e}", dir.display()),
                 }
-                Ok(true)
+                if store.delete_finished(&key)? {
+                    Ok(())
+                } else {
+                    Err(ApiError::Conflict(format!(
+                        "job {key} changed state; try again"
+                    )))
+                }
             })
             .await?;
-            if deleted {
-                Ok(StatusCode::NO_CONTENT.into_response())
-            } else {
-                Err(ApiError::Conflict(format!(
-                    "job {id} changed state; try again"
-                )))
-            }
+            Ok(StatusCode::NO_CONTENT.into_response())
         }
     }
 }
@@ -277,6 +289,96 @@ pub async fn cancel_job(
             job.status.as_str()
         ))),
     }
+}
+
+/// Continue a cancelled or failed job from its checkpoint.
+///
+/// A cancelled job resumes with its spec (no body) and continues bit for bit where it
+/// stopped. A failed job resumes only with a changed spec (the body: the whole spec, of the
+/// same kind, validated as a new one), changed where the failure demands (a smaller time
+/// step, ...); a kind whose checkpoint does not fit the new spec starts that spec from the
+/// beginning. The artifacts written so far stay until the job rewrites them.
+#[utoipa::path(
+    post, path = "/api/jobs/{id}/resume", tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    request_body(content = Option<JobSpec>, description = "Optional: the changed spec (needed for a failed job)"),
+    responses(
+        (status = 202, description = "Queued again", body = JobView),
+        (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job is not cancelled or failed, or failed and no changed spec was given", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "A body that is not `application/json`", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid spec, another kind, or the spec that failed", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn resume_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge {
+                limit: state.max_body_bytes,
+            }
+        } else {
+            ApiError::MalformedJson(e.body_text())
+        }
+    })?;
+    if !body.is_empty() {
+        super::require_json(&headers)?;
+    }
+    let st = state.clone();
+    let key = id.clone();
+    blocking(move || {
+        let job = st.store.get_job(&key)?.ok_or_else(|| job_not_found(&key))?;
+        if !matches!(job.status, Status::Cancelled | Status::Failed) {
+            return Err(ApiError::Conflict(format!(
+                "job {key} is {}; only cancelled or failed jobs resume",
+                job.status.as_str()
+            )));
+        }
+        let spec = if body.is_empty() {
+            if job.status == Status::Failed {
+                return Err(ApiError::Conflict(format!(
+                    "job {key} failed ({}); it resumes only with a spec changed where the \
+                     failure demands: POST the changed spec as the body",
+                    job.error.as_deref().unwrap_or("no message")
+                )));
+            }
+            job.spec
+        } else {
+            let spec: serde_json::Value = serde_json::from_slice(&body)
+                .map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+            super::structures::check_references(&st.store, &spec)?;
+            let kind = st.registry.validate(&spec, &st.limits)?;
+            if kind.name != job.kind {
+                return Err(ApiError::invalid(
+                    "kind",
+                    format!("the job is a {}; a resumed job keeps its kind", job.kind),
+                ));
+            }
+            if job.status == Status::Failed && spec == job.spec {
+                return Err(ApiError::invalid(
+                    ".",
+                    "this is the spec that failed; change it where the failure demands",
+                ));
+            }
+            spec
+        };
+        if !st.store.requeue_stopped(&key, &spec)? {
+            return Err(ApiError::Conflict(format!(
+                "job {key} changed state; try again"
+            )));
+        }
+        Ok(())
+    })
+    .await?;
+    state.queue.notify();
+    let job = load_job(&state, &id).await?;
+    Ok((StatusCode::ACCEPTED, Json(JobView::from_record(job))).into_response())
 }
 
 /// List the artifacts of a job.

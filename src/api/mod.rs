@@ -58,6 +58,46 @@ pub fn page_limit(limit: Option<u32>) -> Result<u32, ApiError> {
     Ok(limit)
 }
 
+/// The `offset` of a paged listing: 0..=2^63 − 1 (SQLite's integers), default 0.
+pub fn page_offset(offset: Option<u64>) -> Result<u64, ApiError> {
+    let offset = offset.unwrap_or(0);
+    if offset > i64::MAX as u64 {
+        return Err(ApiError::invalid(
+            "offset",
+            format!("{offset} is out of range 0..={}", i64::MAX),
+        ));
+    }
+    Ok(offset)
+}
+
+/// Fails with 415 unless the request says its body is JSON (`Content-Type: application/json`,
+/// parameters allowed). A browser sends `text/plain`, form and multipart bodies to another
+/// site without asking it first; JSON it does not.
+pub fn require_json(headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
+    let value = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    let essence = value.split(';').next().unwrap_or("").trim();
+    if essence.eq_ignore_ascii_case("application/json") {
+        Ok(())
+    } else {
+        Err(ApiError::UnsupportedMediaType(format!(
+            "the body must be JSON with `Content-Type: application/json` (got {})",
+            if value.is_empty() {
+                "no Content-Type".to_string()
+            } else {
+                format!("{value:?}")
+            }
+        )))
+    }
+}
+
+/// Longest request target (path and query) answered, in bytes (414 beyond).
+pub const MAX_URI_BYTES: usize = 8 * 1024;
+/// Largest total size of the request headers, in bytes (431 beyond).
+pub const MAX_HEADER_BYTES: usize = 32 * 1024;
+
 /// Runs blocking work (SQLite, files, validation) off the async executor.
 pub async fn blocking<T, F>(f: F) -> Result<T, ApiError>
 where
@@ -82,6 +122,7 @@ pub fn router(state: AppState) -> Router {
             get(jobs::get_job).delete(jobs::delete_job),
         )
         .route("/api/jobs/{id}/cancel", post(jobs::cancel_job))
+        .route("/api/jobs/{id}/resume", post(jobs::resume_job))
         .route("/api/jobs/{id}/artifacts", get(jobs::list_artifacts))
         .route("/api/jobs/{id}/artifacts/{name}", get(jobs::get_artifact))
         .route(
@@ -104,9 +145,12 @@ pub fn router(state: AppState) -> Router {
         .route("/style.css", get(web::style_css))
         .fallback(not_found)
         .layer(middleware::from_fn_with_state(state.clone(), require_token))
+        .layer(middleware::from_fn(refuse_cross_site))
+        .layer(middleware::from_fn(refuse_oversized_head))
         .layer(DefaultBodyLimit::max(max_body))
         .layer(TraceLayer::new_for_http())
         .layer(CatchPanicLayer::custom(panic_response))
+        .layer(middleware::from_fn(problem_for_every_error))
         .with_state(state)
 }
 
@@ -117,6 +161,113 @@ async fn not_found(method: Method, uri: axum::http::Uri) -> ApiError {
 fn panic_response(panic: Box<dyn std::any::Any + Send + 'static>) -> Response {
     let msg = crate::jobs::worker::panic_message(&panic);
     ApiError::Internal(format!("the request handler panicked: {msg}")).into_response()
+}
+
+/// Every error answer is `application/problem+json`: the ones the framework makes itself (405,
+/// a path that is not UTF-8, a query it cannot split) are rewritten with their status kept.
+async fn problem_for_every_error(request: Request, next: Next) -> Response {
+    let method = request.method().to_string();
+    let path = request.uri().path().to_string();
+    let response = next.run(request).await;
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(error::PROBLEM_JSON.as_bytes()));
+    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+        return response;
+    }
+    let (parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, 64 * 1024)
+        .await
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .unwrap_or_default();
+    let mut problem = error::framework_problem(status, &text, &method, &path);
+    if let Some(allow) = parts.headers.get(header::ALLOW) {
+        problem.headers_mut().insert(header::ALLOW, allow.clone());
+    }
+    problem
+}
+
+/// 414 for a request target over [`MAX_URI_BYTES`], 431 for headers over [`MAX_HEADER_BYTES`],
+/// as problem+json. (Beyond hyper's own limits, 64 KiB of target or 100 headers, hyper answers
+/// with an empty body before the request reaches the service.)
+async fn refuse_oversized_head(request: Request, next: Next) -> Response {
+    let target = request
+        .uri()
+        .path_and_query()
+        .map_or(0, |p| p.as_str().len());
+    if target > MAX_URI_BYTES {
+        return error::framework_problem(
+            axum::http::StatusCode::URI_TOO_LONG,
+            &format!(
+                "the request target is {target} bytes long; at most {MAX_URI_BYTES} are allowed"
+            ),
+            "",
+            "",
+        );
+    }
+    let headers: usize = request
+        .headers()
+        .iter()
+        .map(|(name, value)| name.as_str().len() + value.len() + 4)
+        .sum();
+    if headers > MAX_HEADER_BYTES {
+        return error::framework_problem(
+            axum::http::StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
+            &format!(
+                "the request headers are {headers} bytes; at most {MAX_HEADER_BYTES} are allowed"
+            ),
+            "",
+            "",
+        );
+    }
+    next.run(request).await
+}
+
+/// Refuses (403) a state-changing request that a page of another site sent: its `Origin` is
+/// not this server's own (scheme://Host), or the browser marks it `Sec-Fetch-Site:
+/// cross-site`/`same-site`. Requests without either header (curl, scripts) pass, as do the
+/// server's own page's.
+async fn refuse_cross_site(request: Request, next: Next) -> Response {
+    let changes_state = matches!(
+        *request.method(),
+        Method::POST | Method::PUT | Method::PATCH | Method::DELETE
+    );
+    if changes_state && let Err(why) = same_origin(request.headers()) {
+        return ApiError::Forbidden(why).into_response();
+    }
+    next.run(request).await
+}
+
+fn same_origin(headers: &axum::http::HeaderMap) -> Result<(), String> {
+    let text = |name| {
+        headers
+            .get(name)
+            .and_then(|v: &axum::http::HeaderValue| v.to_str().ok())
+    };
+    if let Some(site) = text("sec-fetch-site")
+        && !(site.eq_ignore_ascii_case("same-origin") || site.eq_ignore_ascii_case("none"))
+    {
+        return Err(format!(
+            "requests that change state are refused from other sites (Sec-Fetch-Site: {site})"
+        ));
+    }
+    let Some(origin) = headers.get(header::ORIGIN) else {
+        return Ok(());
+    };
+    let host = text(header::HOST.as_str()).unwrap_or("");
+    let origin = origin.to_str().unwrap_or("");
+    let origin_host = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"));
+    if !host.is_empty() && origin_host.is_some_and(|o| o.eq_ignore_ascii_case(host)) {
+        Ok(())
+    } else {
+        Err(format!(
+            "requests that change state are refused from other sites (Origin {origin:?} is not this server, {host:?})"
+        ))
+    }
 }
 
 /// Compares in time independent of where the strings differ.
@@ -204,7 +355,12 @@ mod tests {
             schema: || json!({"type": "object"}),
         };
         let registry = Arc::new(Registry::new(vec![kind], Vec::new()));
-        let queue = Queue::new(store.clone(), registry.clone(), dir.to_path_buf());
+        let queue = Queue::new(
+            store.clone(),
+            registry.clone(),
+            dir.to_path_buf(),
+            Limits::default(),
+        );
         router(AppState {
             openapi: Arc::new(openapi::document(&registry)),
             store,
@@ -213,6 +369,7 @@ mod tests {
             limits: Limits {
                 max_series_points: 3,
                 max_job_size: 10,
+                ..Limits::default()
             },
             max_body_bytes: 200,
             max_structure_bytes: 1000,
@@ -229,6 +386,9 @@ mod tests {
         auth: Option<&str>,
     ) -> (StatusCode, Value) {
         let mut req = Request::builder().method(method).uri(uri);
+        if !body.is_empty() {
+            req = req.header("content-type", "application/json");
+        }
         if let Some(a) = auth {
             req = req.header("authorization", a);
         }

@@ -41,6 +41,7 @@ impl utoipa::Modify for BearerAuth {
         super::jobs::get_job,
         super::jobs::delete_job,
         super::jobs::cancel_job,
+        super::jobs::resume_job,
         super::jobs::list_artifacts,
         super::jobs::get_artifact,
         super::catalog::list_kinds,

@@ -396,7 +396,7 @@ pub async fn list_structures(
 ) -> Result<Json<StructurePage>, ApiError> {
     let Query(params) = params.map_err(|e| ApiError::invalid("query", e.body_text()))?;
     let limit = super::page_limit(params.limit)?;
-    let offset = params.offset.unwrap_or(0);
+    let offset = super::page_offset(params.offset)?;
     let store = state.store.clone();
     let (items, total) = blocking(move || Ok(store.list_structures(limit, offset)?)).await?;
     let next = offset + items.len() as u64;

@@ -187,8 +187,13 @@ pub struct PresetView {
 
 #[derive(Debug, Serialize, ToSchema)]
 pub struct Health {
-    /// Always `ok` when the service answers.
+    /// `ok`, or `degraded` while the job store cannot be written (a full disk): the queue is
+    /// paused until a write succeeds again.
     pub status: String,
+    /// Whether the last write to the job store succeeded.
+    pub store_writable: bool,
+    /// Why the store cannot be written, while it cannot.
+    pub store_error: Option<String>,
     pub version: String,
     pub workers: usize,
     pub queued: u64,

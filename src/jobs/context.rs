@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::jobs::kind::JobError;
+use crate::jobs::kind::{JobError, Limits};
 use crate::store::files::{is_valid_artifact_name, write_atomic};
 use crate::store::structures::{canonical_structure_id, find_structure_file};
 use crate::store::{Progress, Rate, Store};
@@ -143,6 +143,10 @@ pub struct JobContext {
     artifacts: Vec<String>,
     /// `cpdmd run`: the data directory whose `structures/` holds uploaded structures.
     data_dir: Option<PathBuf>,
+    /// What a job that stops early (cancelled, failed) had computed, for its record.
+    partial_summary: Option<serde_json::Value>,
+    /// The limits of the server (or of `cpdmd run`) the job runs under.
+    limits: Limits,
 }
 
 const PRINT_EVERY: Duration = Duration::from_millis(250);
@@ -159,6 +163,8 @@ impl JobContext {
             sink: Sink::Store { store },
             artifacts: Vec::new(),
             data_dir: None,
+            partial_summary: None,
+            limits: Limits::default(),
         }
     }
 
@@ -173,6 +179,8 @@ impl JobContext {
             },
             artifacts: Vec::new(),
             data_dir: None,
+            partial_summary: None,
+            limits: Limits::default(),
         }
     }
 
@@ -181,6 +189,17 @@ impl JobContext {
     pub fn with_data_dir(mut self, data_dir: PathBuf) -> Self {
         self.data_dir = Some(data_dir);
         self
+    }
+
+    /// The limits the job runs under (default: [`Limits::default`]).
+    pub fn with_limits(mut self, limits: Limits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    /// The limits the job runs under: `max_unpacked_bytes` bounds what it unpacks.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
     }
 
     /// The file and format of the uploaded structure `id` (what a spec names as
@@ -322,6 +341,43 @@ impl JobContext {
         if let Sink::Store { store } = &self.sink {
             store
                 .put_artifact(&self.job_id, name, content_type, bytes.len() as u64, name)
+                .map_err(std::io::Error::other)?;
+        }
+        if !self.artifacts.iter().any(|a| a == name) {
+            self.artifacts.push(name.to_string());
+        }
+        Ok(())
+    }
+
+    /// Before returning an error: the summary of what the job computed before it stopped (its
+    /// frames so far, a fit of them, ...). The job record keeps it beside why it stopped.
+    pub fn report_partial_summary(&mut self, summary: serde_json::Value) {
+        self.partial_summary = Some(summary);
+    }
+
+    /// The summary [`JobContext::report_partial_summary`] left, once.
+    pub fn take_partial_summary(&mut self) -> Option<serde_json::Value> {
+        self.partial_summary.take()
+    }
+
+    /// Registers as an artifact the file `name` that the job streamed into its directory
+    /// itself (a trajectory written frame by frame), with its size now. Same name rules as
+    /// [`JobContext::write_artifact`].
+    pub fn register_file_artifact(
+        &mut self,
+        name: &str,
+        content_type: &str,
+    ) -> std::io::Result<()> {
+        if !is_valid_artifact_name(name) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("invalid artifact name {name:?}"),
+            ));
+        }
+        let bytes = std::fs::metadata(self.dir.join(name))?.len();
+        if let Sink::Store { store } = &self.sink {
+            store
+                .put_artifact(&self.job_id, name, content_type, bytes, name)
                 .map_err(std::io::Error::other)?;
         }
         if !self.artifacts.iter().any(|a| a == name) {

@@ -12,6 +12,8 @@ pub struct Limits {
     pub max_series_points: usize,
     /// Largest job size (kind-defined: grid cells, steps x particles, ...).
     pub max_job_size: usize,
+    /// Largest size a gzip-compressed upload may unpack to when a job reads it, bytes.
+    pub max_unpacked_bytes: u64,
 }
 
 impl Default for Limits {
@@ -19,6 +21,7 @@ impl Default for Limits {
         Limits {
             max_series_points: 100_000,
             max_job_size: 1_000_000,
+            max_unpacked_bytes: 8 * 64 * 1024 * 1024,
         }
     }
 }

@@ -1,11 +1,14 @@
 //! Jobs: the kind contract, the registry of kinds and presets, the run context and the worker pool.
 
+pub mod artifacts;
 pub mod context;
 pub mod cpd;
 pub mod fusion;
 pub mod kind;
 pub mod md;
 pub mod registry;
+pub mod spec;
+pub mod trajectory;
 pub mod worker;
 
 use std::path::Path;
@@ -48,8 +51,9 @@ pub fn run_local(
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let state = Arc::new(RunState::default());
-    let mut ctx =
-        JobContext::for_terminal("run", out.to_path_buf(), state).with_data_dir(data.to_path_buf());
+    let mut ctx = JobContext::for_terminal("run", out.to_path_buf(), state)
+        .with_data_dir(data.to_path_buf())
+        .with_limits(*limits);
     eprintln!("running {} into {}", kind.name, out.display());
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         pool.install(|| (kind.run)(spec, &mut ctx))
@@ -63,8 +67,17 @@ pub fn run_local(
             }
             Ok(summary)
         }
-        Ok(Err(JobError::Cancelled)) => anyhow::bail!("job cancelled"),
-        Ok(Err(JobError::Failed(msg))) => anyhow::bail!("job failed: {msg}"),
+        Ok(Err(e)) => {
+            // What the job computed before it stopped, and its artifacts, stay; running again
+            // into the same directory resumes from its checkpoint.
+            if let Some(partial) = ctx.take_partial_summary() {
+                println!("{}", serde_json::to_string_pretty(&partial)?);
+            }
+            match e {
+                JobError::Cancelled => anyhow::bail!("job cancelled"),
+                JobError::Failed(msg) => anyhow::bail!("job failed: {msg}"),
+            }
+        }
         Err(panic) => anyhow::bail!("job panicked: {}", worker::panic_message(&panic)),
     }
 }

@@ -12,7 +12,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use crate::jobs::context::{CHECKPOINT_FILE, JobContext, RunState};
-use crate::jobs::kind::JobError;
+use crate::jobs::kind::{JobError, Limits};
 use crate::jobs::registry::Registry;
 use crate::store::{JobRecord, Progress, Status, Store};
 
@@ -44,22 +44,38 @@ pub struct Queue {
     store: Arc<Store>,
     registry: Arc<Registry>,
     data_dir: PathBuf,
+    /// The server's limits, handed to every running job.
+    limits: Limits,
     /// Jobs running now. Claiming a job and registering it here happen under this lock, so a
     /// job that the database calls running is always found here.
     running: Mutex<HashMap<String, Arc<RunState>>>,
     wake: (Mutex<u64>, Condvar),
     shutdown: AtomicBool,
+    /// The last failed write to the store, while writes fail (a full disk): the workers claim
+    /// no job until a write succeeds again, and `/api/health` shows it.
+    store_problem: Mutex<Option<String>>,
 }
 
+/// The first wait after a failed store write; it doubles up to [`STORE_RETRY_MAX`].
+const STORE_RETRY_FIRST: Duration = Duration::from_millis(250);
+const STORE_RETRY_MAX: Duration = Duration::from_secs(8);
+
 impl Queue {
-    pub fn new(store: Arc<Store>, registry: Arc<Registry>, data_dir: PathBuf) -> Arc<Queue> {
+    pub fn new(
+        store: Arc<Store>,
+        registry: Arc<Registry>,
+        data_dir: PathBuf,
+        limits: Limits,
+    ) -> Arc<Queue> {
         Arc::new(Queue {
             store,
             registry,
             data_dir,
+            limits,
             running: Mutex::new(HashMap::new()),
             wake: (Mutex::new(0), Condvar::new()),
             shutdown: AtomicBool::new(false),
+            store_problem: Mutex::new(None),
         })
     }
 
@@ -92,6 +108,23 @@ impl Queue {
     pub fn live_progress(&self, id: &str) -> Option<Progress> {
         let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
         running.get(id).map(|s| s.snapshot())
+    }
+
+    /// Why the store cannot be written now (the last write error), or None when it can.
+    pub fn store_problem(&self) -> Option<String> {
+        self.store_problem
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    /// Remembers the outcome of a write to the store.
+    fn note_store_write<T>(&self, result: &rusqlite::Result<T>) {
+        let mut problem = self.store_problem.lock().unwrap_or_else(|e| e.into_inner());
+        match result {
+            Ok(_) => *problem = None,
+            Err(e) => *problem = Some(format!("the job store cannot be written: {e}")),
+        }
     }
 
     /// Stops claiming new jobs (running ones are left to finish or to be requeued at restart).
@@ -139,11 +172,22 @@ impl Queue {
     }
 
     fn worker_loop(&self, compute: &rayon::ThreadPool) {
+        let mut retry = STORE_RETRY_FIRST;
         while !self.shutdown.load(Ordering::SeqCst) {
             let generation = *self.wake.0.lock().unwrap_or_else(|e| e.into_inner());
-            match self.claim() {
-                Ok(Some((job, state))) => self.run_job(job, state, compute),
+            let claimed = self.claim();
+            // An empty queue writes nothing, so only a claim or its failure tells whether the
+            // store can be written.
+            if !matches!(claimed, Ok(None)) {
+                self.note_store_write(&claimed);
+            }
+            match claimed {
+                Ok(Some((job, state))) => {
+                    retry = STORE_RETRY_FIRST;
+                    self.run_job(job, state, compute)
+                }
                 Ok(None) => {
+                    retry = STORE_RETRY_FIRST;
                     let (lock, cvar) = &self.wake;
                     let guard = lock.lock().unwrap_or_else(|e| e.into_inner());
                     if *guard == generation {
@@ -151,8 +195,11 @@ impl Queue {
                     }
                 }
                 Err(e) => {
-                    tracing::error!("claiming a job failed: {e}");
-                    std::thread::sleep(Duration::from_secs(1));
+                    // The queue pauses while the store cannot be written (a full disk): the
+                    // claim was rolled back, so no job runs unrecorded.
+                    tracing::error!("claiming a job failed, retrying in {retry:?}: {e}");
+                    std::thread::sleep(retry);
+                    retry = (retry * 2).min(STORE_RETRY_MAX);
                 }
             }
         }
@@ -162,6 +209,8 @@ impl Queue {
         let id = job.id.clone();
         let dir = self.job_dir(&id);
         tracing::info!(job = %id, kind = %job.kind, "job started");
+        let mut ctx = JobContext::for_store(&id, dir.clone(), state.clone(), self.store.clone())
+            .with_limits(self.limits);
         let outcome: Result<serde_json::Value, JobError> = match self.registry.kind(&job.kind) {
             None => Err(JobError::Failed(format!(
                 "job kind {} is not available in this build",
@@ -171,8 +220,6 @@ impl Queue {
                 Err(e) => Err(JobError::Failed(format!("creating {}: {e}", dir.display()))),
                 Ok(()) if state.is_cancelled() => Err(JobError::Cancelled),
                 Ok(()) => {
-                    let mut ctx =
-                        JobContext::for_store(&id, dir.clone(), state.clone(), self.store.clone());
                     let run = kind.run;
                     match catch_unwind(AssertUnwindSafe(|| {
                         compute.install(|| run(&job.spec, &mut ctx))
@@ -186,33 +233,60 @@ impl Queue {
                 }
             },
         };
+        let progress = state.progress();
         let (status, summary, error) = match outcome {
             Ok(summary) => (Status::Succeeded, Some(summary), None),
-            Err(JobError::Cancelled) => (Status::Cancelled, None, None),
-            Err(JobError::Failed(msg)) => (Status::Failed, None, Some(msg)),
+            Err(e) => {
+                let (status, message) = match e {
+                    JobError::Cancelled => (Status::Cancelled, None),
+                    JobError::Failed(msg) => (Status::Failed, Some(msg)),
+                };
+                let checkpoint = dir.join(CHECKPOINT_FILE).is_file();
+                let summary = stopped_summary(
+                    ctx.take_partial_summary(),
+                    status,
+                    progress,
+                    checkpoint,
+                    message.as_deref(),
+                );
+                (status, Some(summary), message)
+            }
         };
-        let _ = std::fs::remove_file(dir.join(CHECKPOINT_FILE));
         let rate = state.rate();
-        let mut attempt = 0;
+        // The end is recorded before the checkpoint goes: a server killed in between resumes
+        // the job from its checkpoint instead of losing it. A failed or cancelled job keeps its
+        // checkpoint, so that `POST /api/jobs/{id}/resume` continues it.
+        let mut retry = STORE_RETRY_FIRST;
         loop {
-            match self.store.finish_job(
+            let recorded = self.store.finish_job(
                 &id,
                 status,
                 summary.as_ref(),
                 error.as_deref(),
                 rate.as_ref(),
-            ) {
+            );
+            self.note_store_write(&recorded);
+            match recorded {
                 Ok(_) => break,
-                Err(e) if attempt < 5 => {
-                    attempt += 1;
-                    tracing::warn!(job = %id, "recording the end of the job failed, retrying: {e}");
-                    std::thread::sleep(Duration::from_millis(200));
+                Err(e) if !self.shutdown.load(Ordering::SeqCst) => {
+                    tracing::warn!(
+                        job = %id,
+                        "recording the end of the job failed, retrying in {retry:?}: {e}"
+                    );
+                    std::thread::sleep(retry);
+                    retry = (retry * 2).min(STORE_RETRY_MAX);
                 }
                 Err(e) => {
-                    tracing::error!(job = %id, "recording the end of the job failed: {e}");
-                    break;
+                    tracing::error!(
+                        job = %id,
+                        "recording the end of the job failed at shutdown; it resumes at the next start: {e}"
+                    );
+                    return;
                 }
             }
+        }
+        if status == Status::Succeeded {
+            let _ = std::fs::remove_file(dir.join(CHECKPOINT_FILE));
         }
         self.running
             .lock()
@@ -232,9 +306,40 @@ impl Queue {
                     .map(|(id, s)| (id.clone(), s.snapshot()))
                     .collect()
             };
-            if let Err(e) = self.store.update_progress(&updates) {
+            if updates.is_empty() {
+                continue;
+            }
+            let written = self.store.update_progress(&updates);
+            self.note_store_write(&written);
+            if let Err(e) = written {
                 tracing::warn!("writing progress failed: {e}");
             }
         }
     }
+}
+
+/// The summary of a job that stopped before its end: what it had computed (when the kind
+/// reported it), under `stopped` why, how far it got, and whether it can be resumed from a
+/// checkpoint (`POST /api/jobs/{id}/resume`). The artifacts it wrote stay.
+pub fn stopped_summary(
+    partial: Option<serde_json::Value>,
+    status: Status,
+    progress: f64,
+    checkpoint: bool,
+    message: Option<&str>,
+) -> serde_json::Value {
+    let mut summary = match partial {
+        Some(serde_json::Value::Object(map)) => map,
+        _ => serde_json::Map::new(),
+    };
+    summary.insert(
+        "stopped".into(),
+        serde_json::json!({
+            "reason": status.as_str(),
+            "message": message,
+            "progress": progress,
+            "resumable_from_checkpoint": checkpoint,
+        }),
+    );
+    serde_json::Value::Object(summary)
 }

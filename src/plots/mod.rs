@@ -70,10 +70,59 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
+    // Halves first: hi − lo of values near ±f64::MAX overflows, and an infinite axis range
+    // sends the tick search into an endless loop.
+    let half_span = 0.5 * hi - 0.5 * lo;
     let pad = if hi > lo {
-        0.05 * (hi - lo)
+        0.1 * half_span
     } else {
         0.5 * lo.abs().max(1.0)
     };
-    (lo - pad, hi + pad)
+    let (a, b) = (lo - pad, hi + pad);
+    if a.is_finite() && b.is_finite() {
+        (a, b)
+    } else if lo > 0.0 {
+        (0.5 * lo, hi)
+    } else if hi < 0.0 {
+        (lo, 0.5 * hi)
+    } else {
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod range_tests {
+    use super::*;
+
+    #[test]
+    fn ranges_of_extreme_values_stay_finite_and_render() {
+        for values in [
+            vec![0.1, 1.7976931348623157e308],
+            vec![-f64::MAX, f64::MAX],
+            vec![f64::MAX, f64::MAX],
+            vec![-f64::MAX],
+            vec![f64::NAN, f64::INFINITY],
+        ] {
+            let (lo, hi) = padded_range(values.iter().copied());
+            assert!(
+                lo.is_finite() && hi.is_finite() && lo < hi,
+                "{values:?}: {lo} {hi}"
+            );
+        }
+        let started = std::time::Instant::now();
+        let chart = xy::XyChart {
+            title: "extreme".into(),
+            x_label: "t".into(),
+            y_label: "y".into(),
+            curves: Vec::new(),
+            points: vec![xy::Points {
+                label: "data".into(),
+                points: vec![(0.0, 0.5), (1.0, 1.7976931348623157e308)],
+                errors: None,
+            }],
+            y_range: None,
+        };
+        xy::render(&chart).unwrap();
+        assert!(started.elapsed().as_secs() < 10, "{:?}", started.elapsed());
+    }
 }

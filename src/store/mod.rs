@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
-use rusqlite::{Connection, OptionalExtension, Row, params};
+use rusqlite::{Connection, OptionalExtension, Row, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
 
 /// The numbered migrations, applied in order at start.
@@ -23,6 +23,11 @@ fn migrations() -> Migrations<'static> {
         M::up(include_str!("../../migrations/0002_structures.sql")),
         M::up(include_str!("../../migrations/0003_job_rate.sql")),
     ])
+}
+
+/// Whether a database error means the disk (or the database's quota) is full.
+pub fn is_storage_full(err: &rusqlite::Error) -> bool {
+    err.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull)
 }
 
 /// Milliseconds since the Unix epoch.
@@ -311,21 +316,45 @@ impl Store {
         })
     }
 
-    /// Takes the oldest queued job and marks it running.
+    /// Takes the oldest queued job and marks it running, in one immediate transaction: the job
+    /// is claimed exactly when the commit succeeds. (An autocommit `UPDATE ... RETURNING` hands
+    /// out its row before its commit, so on a full disk the same job was handed out again and
+    /// again while the database kept it queued.)
     pub fn claim_next(&self) -> rusqlite::Result<Option<JobRecord>> {
         let now = now_ms();
         self.write(|c| {
-            c.query_row(
-                &format!(
-                    "UPDATE jobs SET status = 'running', started_at = ?1, eta_s = NULL, rate = NULL, \
-                     rate_unit = NULL \
-                     WHERE seq = (SELECT seq FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1) \
-                     RETURNING {JOB_COLUMNS}"
-                ),
-                [now],
-                job_from_row,
-            )
-            .optional()
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            let job = tx
+                .query_row(
+                    &format!(
+                        "UPDATE jobs SET status = 'running', started_at = ?1, eta_s = NULL, \
+                         rate = NULL, rate_unit = NULL \
+                         WHERE seq = (SELECT seq FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1) \
+                         RETURNING {JOB_COLUMNS}"
+                    ),
+                    [now],
+                    job_from_row,
+                )
+                .optional()?;
+            tx.commit()?;
+            Ok(job)
+        })
+    }
+
+    /// Puts a cancelled or failed job back in the queue to continue from its checkpoint, with
+    /// `spec` as its new spec (the caller has validated it). False when the job is not
+    /// cancelled or failed (any more).
+    pub fn requeue_stopped(&self, id: &str, spec: &serde_json::Value) -> rusqlite::Result<bool> {
+        let spec_text = spec.to_string();
+        self.write(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET status = 'queued', spec = ?2, error = NULL, summary = NULL, \
+                 finished_at = NULL, eta_s = NULL, rate = NULL, rate_unit = NULL, \
+                 cancel_requested = 0 \
+                 WHERE id = ?1 AND status IN ('cancelled', 'failed')",
+                params![id, spec_text],
+            )?;
+            Ok(n == 1)
         })
     }
 

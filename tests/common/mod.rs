@@ -117,6 +117,79 @@ impl Server {
         }
     }
 
+    /// Starts the server with its data directory on a `size_kib` tmpfs of its own, mounted in a
+    /// user and mount namespace of its own (`unshare -rm`), so that a test can fill its disk
+    /// through [`Server::data_from_outside`]. None, with the reason printed, where the platform
+    /// does not allow such a namespace.
+    pub fn start_in_tmpfs(data: &Path, size_kib: u64, opts: &Options<'_>) -> Option<Server> {
+        std::fs::create_dir_all(data).unwrap();
+        let probe = Command::new("unshare")
+            .args(["-rm", "sh", "-c"])
+            .arg("mount -t tmpfs -o size=64k tmpfs \"$0\"")
+            .arg(data)
+            .output();
+        match probe {
+            Ok(out) if out.status.success() => {}
+            Ok(out) => {
+                println!(
+                    "skipped: no tmpfs in a namespace of our own here (unshare -rm): {}",
+                    String::from_utf8_lossy(&out.stderr).trim()
+                );
+                return None;
+            }
+            Err(e) => {
+                println!("skipped: unshare is not available: {e}");
+                return None;
+            }
+        }
+        let log = std::env::temp_dir().join(unique("cpdmd-server") + ".log");
+        let serve = serve_command(data, "127.0.0.1:0", opts, &log);
+        let mut cmd = Command::new("unshare");
+        cmd.args(["-rm", "sh", "-c"])
+            .arg(format!(
+                "mount -t tmpfs -o size={size_kib}k tmpfs \"$0\" && exec \"$@\""
+            ))
+            .arg(data)
+            .arg(serve.get_program())
+            .args(serve.get_args());
+        for (k, v) in serve.get_envs() {
+            match v {
+                Some(v) => cmd.env(k, v),
+                None => cmd.env_remove(k),
+            };
+        }
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).unwrap());
+        let mut child = cmd.spawn().expect("starting cpdmd in a namespace");
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        let Some(base) = line.trim().strip_prefix("cpdmd listening on ") else {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "server did not start in its tmpfs: {line:?}\n{}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            );
+        };
+        let base = base.to_string();
+        Some(Server {
+            base,
+            child,
+            _stdout: stdout,
+            data: data.to_path_buf(),
+            log,
+        })
+    }
+
+    /// The server's data directory as this process reaches it: through `/proc/<pid>/root`
+    /// when the server runs in a mount namespace of its own.
+    pub fn data_from_outside(&self) -> PathBuf {
+        let root = PathBuf::from(format!("/proc/{}/root", self.child.id()));
+        root.join(self.data.strip_prefix("/").unwrap_or(&self.data))
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }

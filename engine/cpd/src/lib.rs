@@ -8,6 +8,12 @@
 //! CPD reduced units (Eq. 2.3): length σ_intra (the CP diameter), time T = σ_intra²/D, energy
 //! E_T = μD; σ_intra = D = μ = 1.
 
+/// The version of the bits this engine produces: bumped by every change that alters any bit of
+/// a trajectory (kernels, summation order, noise, scene builders, integrator). Caches of
+/// equilibrated aggregates are keyed on it; `tests/trajectory_bits.rs` holds the fingerprint
+/// of a short run of this version and fails when the bits change without a bump.
+pub const TRAJECTORY_BITS_VERSION: u32 = 2;
+
 pub mod cross_section;
 pub mod forces;
 pub mod integrator;

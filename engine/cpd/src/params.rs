@@ -51,10 +51,32 @@ impl Default for ModelParameters {
 /// Particles per cell (section 2.2).
 pub const PARTICLES_PER_CELL: usize = 10;
 
+/// The largest time step that stays stable with Table 2.1's parameters: the speed-against-error
+/// benchmark (BENCHMARKS.md) ran 2e-4 without a blow-up and blew up at 4e-4 (the stiff
+/// intracellular core, F ≈ 1100 at r = 0.8 σ, overshoots in one Euler–Maruyama step).
+pub const STABLE_TIME_STEP_TABLE_2_1: f64 = 2e-4;
+
 impl ModelParameters {
+    /// The largest accepted time step for these parameters: [`STABLE_TIME_STEP_TABLE_2_1`]
+    /// scaled by how much slower the stiffest part of the model moves than with Table 2.1's
+    /// values. An Euler step of overdamped motion is stable while Δt · (1/μ) · K stays below a
+    /// bound, with K the core's stiffness, ∝ ε_intra/σ_intra²; so the limit scales with μ and
+    /// σ_intra²/ε_intra. Capped at 1e-2 (a model without a core).
+    pub fn max_stable_time_step(&self) -> f64 {
+        let reference = ModelParameters::default();
+        let stiffness = |p: &ModelParameters| p.epsilon_intra / (p.sigma_intra * p.sigma_intra);
+        let scale = (self.friction / reference.friction) * stiffness(&reference) / stiffness(self);
+        let limit = STABLE_TIME_STEP_TABLE_2_1 * scale;
+        if limit.is_finite() {
+            limit.min(1e-2)
+        } else {
+            1e-2
+        }
+    }
+
     /// Checks every parameter's range; the error names the parameter.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 11] = [
+        let checks: [(&str, f64, f64, f64); 10] = [
             ("epsilon_inter", self.epsilon_inter, 0.0, 1e4),
             ("sigma_inter", self.sigma_inter, 1e-3, 100.0),
             ("delta", self.delta, 0.0, 100.0),
@@ -65,12 +87,20 @@ impl ModelParameters {
             ("cell_diameter", self.cell_diameter, 0.1, 100.0),
             ("diffusion", self.diffusion, 1e-6, 1e3),
             ("friction", self.friction, 1e-6, 1e3),
-            ("time_step", self.time_step, 1e-7, 1e-2),
         ];
         for (name, v, lo, hi) in checks {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err(format!("{name} = {v} is out of range [{lo}, {hi}]"));
             }
+        }
+        let max_step = self.max_stable_time_step();
+        let dt = self.time_step;
+        if !(dt.is_finite() && (1e-7..=max_step).contains(&dt)) {
+            return Err(format!(
+                "time_step = {dt} is out of range [1e-7, {max_step:.3e}]: larger steps are not \
+                 stable for this model (Table 2.1's parameters blow up from 4e-4; the limit \
+                 scales with friction and sigma_intra^2/epsilon_intra)"
+            ));
         }
         Ok(())
     }

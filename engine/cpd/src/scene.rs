@@ -226,7 +226,7 @@ pub fn equilibrate(
 ) -> Result<ParticleState, RunError> {
     let mut sim = Simulation::new(state, params, settings, seed, 0);
     let steps = (time / params.time_step).round() as u64;
-    sim.run(steps, cancelled, 500)?;
+    sim.run(steps, cancelled, 1)?;
     Ok(sim.into_state())
 }
 

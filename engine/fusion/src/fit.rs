@@ -169,6 +169,25 @@ pub struct FusionFit {
     pub goodness: Goodness,
 }
 
+impl FusionFit {
+    /// Whether the data determine τ: its standard error is finite and smaller than τ. A fit
+    /// with τ = 1.2e7 ± 2.7e11 says only that the series does not fix τ.
+    pub fn determines_tau(&self) -> bool {
+        self.tau.error.is_finite() && self.tau.error < self.tau.value
+    }
+
+    /// Why the fit is no result, when [`FusionFit::determines_tau`] is false.
+    pub fn undetermined_reason(&self) -> Option<String> {
+        (!self.determines_tau()).then(|| {
+            format!(
+                "the series does not determine tau: the fit gives tau = {:.4e} +- {:.4e} (the \
+                 error exceeds the value); a longer run, more frames or a smaller time step may",
+                self.tau.value, self.tau.error
+            )
+        })
+    }
+}
+
 /// Options of the (τ, t0) fit.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FitOptions {

@@ -272,9 +272,12 @@ impl SpherePair {
     }
 }
 
-/// Validates τ > 0 and finite.
+/// The largest fusion time the laws take, exclusive, in any time unit.
+pub const TAU_BELOW: f64 = 1e12;
+
+/// Validates 0 < τ < [`TAU_BELOW`].
 pub fn check_tau(tau: f64) -> Result<f64> {
-    if tau.is_finite() && tau > 0.0 && tau < 1e12 {
+    if tau.is_finite() && tau > 0.0 && tau < TAU_BELOW {
         Ok(tau)
     } else {
         Err(FusionError::Parameter {

@@ -92,7 +92,8 @@ fn electrostatics(system: &System, positions: &[Vec3], s: ForceSettings) -> (f64
 }
 
 fn main() {
-    let system = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let system =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let positions = positions();
     let box_nm = system.box_nm;
     let (converged_energy, converged_forces, _) = electrostatics(

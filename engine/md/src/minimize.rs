@@ -44,13 +44,44 @@ fn max_force(forces: &[Vec3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Minimises in place. Fails only if an energy is not finite even at the smallest step.
+/// Why a minimisation stopped without a report.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MinimizeError {
+    /// `cancelled()` was true before iteration `iteration`; the positions are those of the
+    /// last accepted move.
+    Cancelled { iteration: usize },
+    /// An energy is not finite even at the smallest step, or a constraint or force failed.
+    Failed(String),
+}
+
+impl std::fmt::Display for MinimizeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MinimizeError::Cancelled { iteration } => {
+                write!(f, "minimisation cancelled at iteration {iteration}")
+            }
+            MinimizeError::Failed(why) => f.write_str(why),
+        }
+    }
+}
+
+impl std::error::Error for MinimizeError {}
+
+impl From<String> for MinimizeError {
+    fn from(why: String) -> Self {
+        MinimizeError::Failed(why)
+    }
+}
+
+/// Minimises in place, polling `cancelled` before every iteration (one force evaluation).
+/// Fails only if an energy is not finite even at the smallest step.
 pub fn steepest_descent(
     evaluator: &mut ForceEvaluator,
     constraints: &Constraints,
     positions: &mut [Vec3],
     settings: &MinimizeSettings,
-) -> Result<MinimizeReport, String> {
+    cancelled: &dyn Fn() -> bool,
+) -> Result<MinimizeReport, MinimizeError> {
     let n = positions.len();
     let mut current = Evaluation::new(n);
     let mut trial = Evaluation::new(n);
@@ -65,6 +96,11 @@ pub fn steepest_descent(
     let mut candidate = positions.to_vec();
     let mut iterations = 0;
     while iterations < settings.max_iterations {
+        if cancelled() {
+            return Err(MinimizeError::Cancelled {
+                iteration: iterations,
+            });
+        }
         let f_max = max_force(&current.forces);
         if f_max < settings.force_tolerance {
             break;
@@ -96,7 +132,9 @@ pub fn steepest_descent(
             // truncated real-space cutoff: no further descent can be measured.
             if step < 1e-6 {
                 if !energy.is_finite() {
-                    return Err("minimisation: the energy is not finite".into());
+                    return Err(MinimizeError::Failed(
+                        "minimisation: the energy is not finite".into(),
+                    ));
                 }
                 break;
             }

@@ -54,6 +54,11 @@
 //! height of their oxygen — what a force on rigid (SETTLE) waters needs. The prefix operators
 //! bind as tightly as `not`: write the parentheses.
 //!
+//! A selection is at most [`MAX_SELECTION_CHARS`] characters long and nests parentheses and
+//! prefix operators at most [`MAX_SELECTION_NESTING`] deep. Evaluation costs O(atoms) per clause
+//! and operator: value lists are matched once per distinct name of the structure, ranges by
+//! binary search, and `same residue as` by one pass over the atoms.
+//!
 //! # Examples
 //!
 //! ```
@@ -73,6 +78,8 @@
 //! assert_eq!(error.position, 11); // the unclosed (
 //! ```
 
+use std::cell::{OnceCell, RefCell};
+use std::collections::HashMap;
 use std::fmt;
 
 use crate::pdb::PdbStructure;
@@ -84,6 +91,13 @@ use crate::vector::Vec3;
 pub const WATER_RESIDUE_NAMES: [&str; 11] = [
     "H2O", "HHO", "OHH", "HOH", "OH2", "SOL", "WAT", "TIP", "TIP2", "TIP3", "TIP4",
 ];
+
+/// The longest selection text accepted, in characters.
+pub const MAX_SELECTION_CHARS: usize = 4096;
+
+/// The deepest nesting accepted: parentheses and the prefix operators `not`, `same residue as`
+/// and `byres` inside one another.
+pub const MAX_SELECTION_NESTING: usize = 64;
 
 /// A parsed selection; evaluate it on a structure with [`Selection::atoms`].
 #[derive(Clone, Debug, PartialEq)]
@@ -136,12 +150,59 @@ enum Comparison {
     GreaterOrEqual,
 }
 
+/// A `name`/`resname`/`element`/`chain` value list, compiled: literal values (no `*` or `?`)
+/// sorted and deduplicated for lookup, glob patterns as characters. For elements both are ASCII
+/// lower-cased, and so are the atoms' values they are compared with.
+#[derive(Clone, Debug, PartialEq)]
+struct TextMatch {
+    field: TextField,
+    literals: Vec<String>,
+    globs: Vec<Vec<char>>,
+}
+
+impl TextMatch {
+    fn new<'s>(field: TextField, patterns: impl IntoIterator<Item = &'s str>) -> Self {
+        let mut literals = Vec::new();
+        let mut globs = Vec::new();
+        for pattern in patterns {
+            let pattern = if field == TextField::Element {
+                pattern.to_ascii_lowercase()
+            } else {
+                pattern.to_string()
+            };
+            if pattern.contains(['*', '?']) {
+                globs.push(pattern.chars().collect::<Vec<char>>());
+            } else {
+                literals.push(pattern);
+            }
+        }
+        literals.sort_unstable();
+        literals.dedup();
+        globs.sort_unstable();
+        globs.dedup();
+        TextMatch {
+            field,
+            literals,
+            globs,
+        }
+    }
+
+    /// Whether `value` (lower-cased for elements) is one of the values.
+    fn matches(&self, value: &str) -> bool {
+        self.literals
+            .binary_search_by(|l| l.as_str().cmp(value))
+            .is_ok()
+            || self.globs.iter().any(|g| glob_match_chars(g, value))
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 enum Node {
     All,
     None,
-    Water,
-    Text(TextField, Vec<String>),
+    /// Also `water`: residue names [`WATER_RESIDUE_NAMES`].
+    Text(TextMatch),
+    /// Inclusive ranges, sorted and merged (disjoint, not adjacent).
     Number(NumberField, Vec<[i64; 2]>),
     /// Axis 0..3, value in Å.
     Compare(usize, Comparison, f64),
@@ -149,8 +210,10 @@ enum Node {
     Between(usize, f64, f64),
     Not(Box<Node>),
     SameResidue(Box<Node>),
-    And(Box<Node>, Box<Node>),
-    Or(Box<Node>, Box<Node>),
+    /// Two or more operands; a chain `a and b and c` is one node, so that long selections do
+    /// not nest (and recurse) deeply.
+    And(Vec<Node>),
+    Or(Vec<Node>),
 }
 
 impl Node {
@@ -158,20 +221,69 @@ impl Node {
         match self {
             Node::Compare(..) | Node::Between(..) => true,
             Node::Not(a) | Node::SameResidue(a) => a.uses_coordinates(),
-            Node::And(a, b) | Node::Or(a, b) => a.uses_coordinates() || b.uses_coordinates(),
+            Node::And(operands) | Node::Or(operands) => operands.iter().any(Node::uses_coordinates),
             _ => false,
         }
     }
 }
 
+/// `a and b` (or `a or b`) as one flat node: operands that are themselves the same operator
+/// are spliced in.
+fn join(operands: Vec<Node>, and: bool) -> Node {
+    let mut flat = Vec::with_capacity(operands.len());
+    for operand in operands {
+        match (operand, and) {
+            (Node::And(inner), true) | (Node::Or(inner), false) => flat.extend(inner),
+            (operand, _) => flat.push(operand),
+        }
+    }
+    if flat.len() == 1 {
+        return flat.pop().unwrap();
+    }
+    if and { Node::And(flat) } else { Node::Or(flat) }
+}
+
+/// Sorts and merges inclusive ranges into disjoint, non-adjacent ones.
+fn merge_ranges(mut ranges: Vec<[i64; 2]>) -> Vec<[i64; 2]> {
+    ranges.sort_unstable();
+    let mut merged: Vec<[i64; 2]> = Vec::with_capacity(ranges.len());
+    for [low, high] in ranges {
+        match merged.last_mut() {
+            Some(last) if low <= last[1].saturating_add(1) => last[1] = last[1].max(high),
+            _ => merged.push([low, high]),
+        }
+    }
+    merged
+}
+
+/// Whether `value` lies in one of the sorted, disjoint `ranges`.
+fn in_ranges(ranges: &[[i64; 2]], value: i64) -> bool {
+    let k = ranges.partition_point(|r| r[1] < value);
+    k < ranges.len() && ranges[k][0] <= value
+}
+
 impl Selection {
     /// Parses `text` by the grammar in the module documentation.
+    ///
+    /// Texts longer than [`MAX_SELECTION_CHARS`] characters, or nested deeper than
+    /// [`MAX_SELECTION_NESTING`], are refused.
     pub fn parse(text: &str) -> Result<Self, SelectionError> {
+        let length = text.chars().count();
+        if length > MAX_SELECTION_CHARS {
+            return Err(SelectionError {
+                position: MAX_SELECTION_CHARS,
+                message: format!(
+                    "selection is {length} characters long; at most {MAX_SELECTION_CHARS} are \
+                     allowed"
+                ),
+            });
+        }
         let tokens = tokenize(text)?;
         let mut parser = Parser {
             tokens: &tokens,
             next: 0,
-            end: text.chars().count(),
+            end: length,
+            depth: 0,
         };
         if tokens.is_empty() {
             return Err(SelectionError {
@@ -226,9 +338,9 @@ impl Selection {
             );
         }
         let context = Context::new(structure, positions_nm);
-        context
-            .evaluate(&self.root)
-            .iter()
+        let mut mask = vec![false; structure.atoms.len()];
+        context.evaluate(&self.root, &mut mask, Combine::Set);
+        mask.iter()
             .enumerate()
             .filter_map(|(i, &selected)| selected.then_some(i))
             .collect()
@@ -242,100 +354,251 @@ impl fmt::Display for Selection {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Evaluation: one boolean mask per node, atoms in structure order.
+// Evaluation: one boolean mask over the atoms (structure order), which each node sets, or
+// intersects or unites with its own. Each node costs O(atoms) (text clauses add a lookup per
+// distinct value, ranges a binary search per atom), so a selection costs O(atoms × nodes);
+// scratch masks are reused, one per nesting level.
+
+/// How a node's mask goes into the output mask.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Combine {
+    Set,
+    And,
+    Or,
+}
+
+fn combine(out: &mut [bool], how: Combine, test: impl Fn(usize) -> bool) {
+    match how {
+        Combine::Set => {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = test(i);
+            }
+        }
+        Combine::And => {
+            for (i, o) in out.iter_mut().enumerate() {
+                if *o {
+                    *o = test(i);
+                }
+            }
+        }
+        Combine::Or => {
+            for (i, o) in out.iter_mut().enumerate() {
+                if !*o {
+                    *o = test(i);
+                }
+            }
+        }
+    }
+}
+
+/// One text field's distinct values (ASCII lower-cased for elements) and each atom's.
+struct Interned {
+    ids: Vec<u32>,
+    values: Vec<String>,
+    index: HashMap<String, u32>,
+}
+
+impl Interned {
+    fn new<'s>(values_per_atom: impl Iterator<Item = &'s str>, lower_case: bool) -> Self {
+        let mut ids = Vec::with_capacity(values_per_atom.size_hint().0);
+        let mut values = Vec::new();
+        let mut index: HashMap<String, u32> = HashMap::new();
+        let mut key = String::new();
+        let mut last: Option<(&str, u32)> = None;
+        for value in values_per_atom {
+            let id = match last {
+                Some((previous, id)) if previous == value => id,
+                _ => {
+                    key.clear();
+                    if lower_case {
+                        key.extend(value.chars().map(|c| c.to_ascii_lowercase()));
+                    } else {
+                        key.push_str(value);
+                    }
+                    match index.get(&key) {
+                        Some(&id) => id,
+                        None => {
+                            let id = u32::try_from(values.len()).expect("under 2^32 atoms");
+                            values.push(key.clone());
+                            index.insert(key.clone(), id);
+                            id
+                        }
+                    }
+                }
+            };
+            last = Some((value, id));
+            ids.push(id);
+        }
+        Interned { ids, values, index }
+    }
+
+    /// Per distinct value, whether `text` matches it: a lookup per literal when there are
+    /// fewer literals than values and no globs, else a test per value.
+    fn matching(&self, text: &TextMatch) -> Vec<bool> {
+        if text.globs.is_empty() && text.literals.len() < self.values.len() {
+            let mut matched = vec![false; self.values.len()];
+            for literal in &text.literals {
+                if let Some(&id) = self.index.get(literal) {
+                    matched[id as usize] = true;
+                }
+            }
+            matched
+        } else {
+            self.values.iter().map(|v| text.matches(v)).collect()
+        }
+    }
+}
 
 struct Context<'a> {
     structure: &'a PdbStructure,
     positions_nm: &'a [Vec3],
-    residue_of_atom: Vec<usize>,
+    residue_of_atom: OnceCell<Vec<usize>>,
+    /// By [`TextField`] as usize, built when a clause first needs it.
+    text_fields: [OnceCell<Interned>; 4],
+    /// Reused masks for the operands that cannot write into their parent's mask directly.
+    scratch: RefCell<Vec<Vec<bool>>>,
 }
 
 impl<'a> Context<'a> {
     fn new(structure: &'a PdbStructure, positions_nm: &'a [Vec3]) -> Self {
-        let mut residue_of_atom = vec![0; structure.atoms.len()];
-        for (r, residue) in structure.residues.iter().enumerate() {
-            for atom in residue.atoms.clone() {
-                residue_of_atom[atom] = r;
-            }
-        }
         Context {
             structure,
             positions_nm,
-            residue_of_atom,
+            residue_of_atom: OnceCell::new(),
+            text_fields: Default::default(),
+            scratch: RefCell::new(Vec::new()),
         }
     }
 
-    fn mask(&self, test: impl Fn(usize) -> bool) -> Vec<bool> {
-        (0..self.structure.atoms.len()).map(test).collect()
+    fn residue_of_atom(&self) -> &[usize] {
+        self.residue_of_atom.get_or_init(|| {
+            let mut residue_of_atom = vec![0; self.structure.atoms.len()];
+            for (r, residue) in self.structure.residues.iter().enumerate() {
+                for atom in residue.atoms.clone() {
+                    residue_of_atom[atom] = r;
+                }
+            }
+            residue_of_atom
+        })
     }
 
-    fn evaluate(&self, node: &Node) -> Vec<bool> {
+    fn text_field(&self, field: TextField) -> &Interned {
+        self.text_fields[field as usize].get_or_init(|| {
+            let atoms = self.structure.atoms.iter();
+            match field {
+                TextField::Name => Interned::new(atoms.map(|a| a.name.as_str()), false),
+                TextField::ResidueName => {
+                    Interned::new(atoms.map(|a| a.residue_name.as_str()), false)
+                }
+                TextField::Element => Interned::new(atoms.map(|a| a.element.as_str()), true),
+                TextField::Chain => Interned::new(atoms.map(|a| a.chain.as_str()), false),
+            }
+        })
+    }
+
+    /// The node's mask, evaluated into a scratch mask and passed to `f`.
+    fn with_scratch<T>(&self, node: &Node, f: impl FnOnce(&[bool]) -> T) -> T {
+        let n = self.structure.atoms.len();
+        let mut mask = self
+            .scratch
+            .borrow_mut()
+            .pop()
+            .unwrap_or_else(|| vec![false; n]);
+        self.evaluate(node, &mut mask, Combine::Set);
+        let result = f(&mask);
+        self.scratch.borrow_mut().push(mask);
+        result
+    }
+
+    fn evaluate(&self, node: &Node, out: &mut [bool], how: Combine) {
         let atoms = &self.structure.atoms;
         match node {
-            Node::All => vec![true; atoms.len()],
-            Node::None => vec![false; atoms.len()],
-            Node::Water => self.mask(|i| WATER_RESIDUE_NAMES.contains(&&*atoms[i].residue_name)),
-            Node::Text(field, patterns) => self.mask(|i| {
-                let atom = &atoms[i];
-                let (value, ignore_case) = match field {
-                    TextField::Name => (&atom.name, false),
-                    TextField::ResidueName => (&atom.residue_name, false),
-                    TextField::Element => (&atom.element, true),
-                    TextField::Chain => (&atom.chain, false),
-                };
-                patterns.iter().any(|p| glob_match(p, value, ignore_case))
-            }),
-            Node::Number(field, ranges) => self.mask(|i| {
-                let value = match field {
-                    NumberField::Index => i as i64,
-                    NumberField::ResidueIndex => self.residue_of_atom[i] as i64,
-                    NumberField::ResidueNumber => atoms[i].residue_number,
-                };
-                ranges.iter().any(|&[lo, hi]| lo <= value && value <= hi)
-            }),
+            Node::All => {
+                if how != Combine::And {
+                    out.fill(true);
+                }
+            }
+            Node::None => {
+                if how != Combine::Or {
+                    out.fill(false);
+                }
+            }
+            Node::Text(text) => {
+                let field = self.text_field(text.field);
+                let matched = field.matching(text);
+                combine(out, how, |i| matched[field.ids[i] as usize]);
+            }
+            Node::Number(field, ranges) => match field {
+                NumberField::Index => combine(out, how, |i| in_ranges(ranges, i as i64)),
+                NumberField::ResidueIndex => {
+                    let residue_of_atom = self.residue_of_atom();
+                    combine(out, how, |i| in_ranges(ranges, residue_of_atom[i] as i64))
+                }
+                NumberField::ResidueNumber => {
+                    combine(out, how, |i| in_ranges(ranges, atoms[i].residue_number))
+                }
+            },
             Node::Compare(axis, comparison, angstrom) => {
                 let threshold_nm = angstrom * NM_PER_ANGSTROM;
-                self.mask(|i| {
-                    let x = self.positions_nm[i][*axis];
-                    match comparison {
-                        Comparison::Less => x < threshold_nm,
-                        Comparison::LessOrEqual => x <= threshold_nm,
-                        Comparison::Greater => x > threshold_nm,
-                        Comparison::GreaterOrEqual => x >= threshold_nm,
+                let positions = self.positions_nm;
+                match comparison {
+                    Comparison::Less => combine(out, how, |i| positions[i][*axis] < threshold_nm),
+                    Comparison::LessOrEqual => {
+                        combine(out, how, |i| positions[i][*axis] <= threshold_nm)
                     }
-                })
+                    Comparison::Greater => {
+                        combine(out, how, |i| positions[i][*axis] > threshold_nm)
+                    }
+                    Comparison::GreaterOrEqual => {
+                        combine(out, how, |i| positions[i][*axis] >= threshold_nm)
+                    }
+                }
             }
             Node::Between(axis, low, high) => {
                 let (low_nm, high_nm) = (low * NM_PER_ANGSTROM, high * NM_PER_ANGSTROM);
-                self.mask(|i| {
-                    let x = self.positions_nm[i][*axis];
+                let positions = self.positions_nm;
+                combine(out, how, |i| {
+                    let x = positions[i][*axis];
                     low_nm <= x && x <= high_nm
                 })
             }
-            Node::Not(a) => self.evaluate(a).into_iter().map(|s| !s).collect(),
-            Node::SameResidue(a) => {
-                let inner = self.evaluate(a);
-                let mut residue_selected = vec![false; self.structure.residues.len()];
-                for (i, &s) in inner.iter().enumerate() {
-                    if s {
-                        residue_selected[self.residue_of_atom[i]] = true;
+            Node::Not(a) => {
+                if how == Combine::Set {
+                    self.evaluate(a, out, Combine::Set);
+                    for o in out.iter_mut() {
+                        *o = !*o;
                     }
+                } else {
+                    self.with_scratch(a, |inner| combine(out, how, |i| !inner[i]));
                 }
-                self.mask(|i| residue_selected[self.residue_of_atom[i]])
             }
-            Node::And(a, b) => {
-                let mut left = self.evaluate(a);
-                for (l, r) in left.iter_mut().zip(self.evaluate(b)) {
-                    *l &= r;
-                }
-                left
+            Node::SameResidue(a) => {
+                let residue_of_atom = self.residue_of_atom();
+                let residue_selected = self.with_scratch(a, |inner| {
+                    let mut residue_selected = vec![false; self.structure.residues.len()];
+                    for (i, &s) in inner.iter().enumerate() {
+                        if s {
+                            residue_selected[residue_of_atom[i]] = true;
+                        }
+                    }
+                    residue_selected
+                });
+                combine(out, how, |i| residue_selected[residue_of_atom[i]]);
             }
-            Node::Or(a, b) => {
-                let mut left = self.evaluate(a);
-                for (l, r) in left.iter_mut().zip(self.evaluate(b)) {
-                    *l |= r;
+            Node::And(operands) | Node::Or(operands) => {
+                let own = if matches!(node, Node::And(_)) {
+                    Combine::And
+                } else {
+                    Combine::Or
+                };
+                if how == Combine::Set || how == own {
+                    for (k, operand) in operands.iter().enumerate() {
+                        let how = if k == 0 { how } else { own };
+                        self.evaluate(operand, out, how);
+                    }
+                } else {
+                    self.with_scratch(node, |inner| combine(out, how, |i| inner[i]));
                 }
-                left
             }
         }
     }
@@ -343,20 +606,31 @@ impl<'a> Context<'a> {
 
 /// Glob match with `*` (any run, possibly empty) and `?` (one character), by the classic
 /// backtracking to the last star: linear for one star, fine for atom names.
+#[cfg(test)]
 fn glob_match(pattern: &str, value: &str, ignore_case: bool) -> bool {
-    let same = |a: char, b: char| {
-        if ignore_case {
-            a.eq_ignore_ascii_case(&b)
-        } else {
-            a == b
-        }
+    let (pattern, value) = if ignore_case {
+        (pattern.to_ascii_lowercase(), value.to_ascii_lowercase())
+    } else {
+        (pattern.to_string(), value.to_string())
     };
-    let p: Vec<char> = pattern.chars().collect();
-    let v: Vec<char> = value.chars().collect();
+    glob_match_chars(&pattern.chars().collect::<Vec<char>>(), &value)
+}
+
+/// [`glob_match`] for a pattern split into characters, case-sensitive; allocates only for a
+/// non-ASCII value.
+fn glob_match_chars(pattern: &[char], value: &str) -> bool {
+    if value.is_ascii() {
+        glob(pattern, value.as_bytes())
+    } else {
+        glob(pattern, &value.chars().collect::<Vec<char>>())
+    }
+}
+
+fn glob<C: Copy + Into<char>>(p: &[char], v: &[C]) -> bool {
     let (mut pi, mut vi) = (0, 0);
     let mut star: Option<(usize, usize)> = None;
     while vi < v.len() {
-        if pi < p.len() && (p[pi] == '?' || (p[pi] != '*' && same(p[pi], v[vi]))) {
+        if pi < p.len() && (p[pi] == '?' || (p[pi] != '*' && p[pi] == v[vi].into())) {
             pi += 1;
             vi += 1;
         } else if pi < p.len() && p[pi] == '*' {
@@ -506,6 +780,8 @@ struct Parser<'a> {
     next: usize,
     /// Character count of the text: the position reported when it ends too early.
     end: usize,
+    /// Parentheses and prefix operators open around the current token.
+    depth: usize,
 }
 
 impl Parser<'_> {
@@ -533,35 +809,55 @@ impl Parser<'_> {
     }
 
     fn or(&mut self) -> Result<Node, SelectionError> {
-        let mut left = self.and()?;
+        let mut operands = vec![self.and()?];
         while self.peek_keyword("or") {
             self.next += 1;
-            let right = self.and()?;
-            left = Node::Or(Box::new(left), Box::new(right));
+            operands.push(self.and()?);
         }
-        Ok(left)
+        Ok(join(operands, false))
     }
 
     fn and(&mut self) -> Result<Node, SelectionError> {
-        let mut left = self.unary()?;
+        let mut operands = vec![self.unary()?];
         while self.peek_keyword("and") {
             self.next += 1;
-            let right = self.unary()?;
-            left = Node::And(Box::new(left), Box::new(right));
+            operands.push(self.unary()?);
         }
-        Ok(left)
+        Ok(join(operands, true))
+    }
+
+    /// Enters one more level of nesting at the next token, or refuses it past the limit.
+    fn nest(&mut self) -> Result<(), SelectionError> {
+        if self.depth >= MAX_SELECTION_NESTING {
+            return Err(SelectionError {
+                position: self.peek().map_or(self.end, |t| t.position),
+                message: format!(
+                    "the selection is nested more than {MAX_SELECTION_NESTING} deep \
+                     (parentheses and not, same residue as, byres inside one another)"
+                ),
+            });
+        }
+        self.depth += 1;
+        Ok(())
     }
 
     fn unary(&mut self) -> Result<Node, SelectionError> {
         if self.peek_keyword("not") {
+            self.nest()?;
             self.next += 1;
-            return Ok(Node::Not(Box::new(self.unary()?)));
+            let node = Node::Not(Box::new(self.unary()?));
+            self.depth -= 1;
+            return Ok(node);
         }
         if self.peek_keyword("byres") {
+            self.nest()?;
             self.next += 1;
-            return Ok(Node::SameResidue(Box::new(self.unary()?)));
+            let node = Node::SameResidue(Box::new(self.unary()?));
+            self.depth -= 1;
+            return Ok(node);
         }
         if self.peek_keyword("same") {
+            self.nest()?;
             self.next += 1;
             for word in ["residue", "as"] {
                 if !self.peek_keyword(word) {
@@ -571,7 +867,9 @@ impl Parser<'_> {
                 }
                 self.next += 1;
             }
-            return Ok(Node::SameResidue(Box::new(self.unary()?)));
+            let node = Node::SameResidue(Box::new(self.unary()?));
+            self.depth -= 1;
+            return Ok(node);
         }
         self.primary()
     }
@@ -586,11 +884,13 @@ impl Parser<'_> {
         let position = token.position;
         let keyword = match &token.kind {
             TokenKind::LeftParen => {
+                self.nest()?;
                 self.next += 1;
                 let inner = self.or()?;
                 match self.peek() {
                     Some(t) if t.kind == TokenKind::RightParen => {
                         self.next += 1;
+                        self.depth -= 1;
                         return Ok(inner);
                     }
                     Some(_) => return Err(self.error_here("'and', 'or' or ')'")),
@@ -628,15 +928,20 @@ impl Parser<'_> {
         match keyword.as_str() {
             "all" => return Ok(Node::All),
             "none" => return Ok(Node::None),
-            "water" => return Ok(Node::Water),
+            "water" => {
+                return Ok(Node::Text(TextMatch::new(
+                    TextField::ResidueName,
+                    WATER_RESIDUE_NAMES,
+                )));
+            }
             _ => {}
         }
         if let Some(field) = text_field {
             let patterns = self.values(&keyword, "a name or pattern")?;
-            return Ok(Node::Text(
+            return Ok(Node::Text(TextMatch::new(
                 field,
-                patterns.into_iter().map(|(w, _)| w).collect(),
-            ));
+                patterns.iter().map(|(w, _)| w.as_str()),
+            )));
         }
         if let Some(field) = number_field {
             return self.ranges(field, &keyword);
@@ -718,7 +1023,7 @@ impl Parser<'_> {
             }
             ranges.push(range);
         }
-        Ok(Node::Number(field, ranges))
+        Ok(Node::Number(field, merge_ranges(ranges)))
     }
 
     fn coordinate(&mut self, axis: usize, keyword: &str) -> Result<Node, SelectionError> {

@@ -44,21 +44,43 @@ fn error(message: impl Into<String>) -> SystemXmlError {
     SystemXmlError(message.into())
 }
 
-/// Reads a System XML file, plain or gzip-compressed.
-pub fn read_system_xml(path: &Path) -> Result<System, SystemXmlError> {
+/// Reads a System XML file, plain or gzip-compressed; at most `max_decompressed_bytes` of XML
+/// text are accepted (see [`parse_system_xml_bytes`]).
+pub fn read_system_xml(path: &Path, max_decompressed_bytes: u64) -> Result<System, SystemXmlError> {
     let bytes = std::fs::read(path).map_err(|e| error(format!("{}: {e}", path.display())))?;
-    parse_system_xml_bytes(&bytes)
+    parse_system_xml_bytes(&bytes, max_decompressed_bytes)
 }
 
 /// Parses System XML bytes, decompressing them first when they start with the gzip magic.
-pub fn parse_system_xml_bytes(bytes: &[u8]) -> Result<System, SystemXmlError> {
+///
+/// The XML text, decompressed, may be at most `max_decompressed_bytes` long: decompression
+/// stops one byte past the limit with an error (a small gzip can unpack to gigabytes), and a
+/// plain text longer than the limit is refused alike.
+pub fn parse_system_xml_bytes(
+    bytes: &[u8],
+    max_decompressed_bytes: u64,
+) -> Result<System, SystemXmlError> {
+    let too_long = || {
+        error(format!(
+            "the decompressed System XML exceeds the limit of {max_decompressed_bytes} bytes"
+        ))
+    };
     if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut text = String::new();
+        let mut text = Vec::new();
         flate2::read::GzDecoder::new(bytes)
-            .read_to_string(&mut text)
+            .take(max_decompressed_bytes.saturating_add(1))
+            .read_to_end(&mut text)
             .map_err(|e| error(format!("gzip: {e}")))?;
+        if text.len() as u64 > max_decompressed_bytes {
+            return Err(too_long());
+        }
+        let text =
+            String::from_utf8(text).map_err(|e| error(format!("not UTF-8: {}", e.utf8_error())))?;
         parse_system_xml(&text)
     } else {
+        if bytes.len() as u64 > max_decompressed_bytes {
+            return Err(too_long());
+        }
         parse_system_xml(std::str::from_utf8(bytes).map_err(|e| error(format!("not UTF-8: {e}")))?)
     }
 }

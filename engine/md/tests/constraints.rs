@@ -826,9 +826,11 @@ fn results_are_bitwise_identical_on_one_and_two_threads() {
 #[test]
 fn fs_bilayer_waters_are_all_settled() {
     let directory = common::reference_dir();
-    let system =
-        md::system_xml::read_system_xml(&Path::new(&directory).join("fs_system_openmm.xml.gz"))
-            .unwrap();
+    let system = md::system_xml::read_system_xml(
+        &Path::new(&directory).join("fs_system_openmm.xml.gz"),
+        1 << 30,
+    )
+    .unwrap();
     let reference = common::read_npy("fs_positions.npy");
     assert_eq!(reference.len(), system.n_atoms());
     assert_eq!(system.constraints.len(), 21_897);

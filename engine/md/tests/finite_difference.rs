@@ -88,7 +88,8 @@ fn check_derivatives(
 
 #[test]
 fn bonded_1_4_and_exclusion_terms_are_energy_derivatives() {
-    let system = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let system =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let positions = read_npy("fs_positions.npy");
     // A phosphorus, a water oxygen, a carbonyl carbon, a tail hydrogen and a water hydrogen.
     let atoms = [19, 15_104, 30, 100, 20_000];

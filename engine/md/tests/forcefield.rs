@@ -83,7 +83,8 @@ fn compare_terms<T: Clone + std::fmt::Debug, K: Ord + Copy + std::fmt::Debug>(
 #[test]
 fn fs_system_equals_openmm_term_by_term() {
     let built = fs_built();
-    let reference = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let reference =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let n = reference.n_atoms();
     assert_eq!(built.n_atoms(), n);
     assert_eq!(n, 37_001);
@@ -341,8 +342,11 @@ fn bonds_to_hydrogen_become_constraints() {
 
     // OpenMM's own H-bond-constrained System of the same structure (the peers' fast variant, whose
     // HarmonicBondForce holds the bonds and the Urey-Bradley springs together).
-    let fast =
-        read_system_xml(&reference_dir().join("peers/openmm/fs_system_fast.xml.gz")).unwrap();
+    let fast = read_system_xml(
+        &reference_dir().join("peers/openmm/fs_system_fast.xml.gz"),
+        1 << 30,
+    )
+    .unwrap();
     compare_terms(
         "constraints with HBonds",
         &s.constraints,

@@ -417,7 +417,8 @@ struct Fs {
 }
 
 fn fs() -> Fs {
-    let system = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let system =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let positions = read_npy("fs_positions.npy");
     let exclusions = ExclusionTable::new(positions.len(), &system.exclusions);
     Fs {

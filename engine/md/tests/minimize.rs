@@ -48,6 +48,7 @@ fn steepest_descent_removes_an_overlap() {
             max_iterations: 300,
             initial_step_nm: 0.01,
         },
+        &|| false,
     )
     .unwrap();
     println!("{report:?}");

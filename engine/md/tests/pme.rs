@@ -352,8 +352,9 @@ fn read_npz_member(archive: &str, member: &str) -> Vec<Vec3> {
 #[test]
 fn pme_matches_openmm_reference_on_fs() {
     const OPENMM_RECIPROCAL_PLUS_SELF: f64 = -2006321.7150325452;
-    let system = md::system_xml::read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"))
-        .expect("FS system XML");
+    let system =
+        md::system_xml::read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30)
+            .expect("FS system XML");
     let charges = system.charges_e;
     let positions = read_npy("fs_positions.npy");
     let reference_forces = read_npz_member("fs_forces_by_group.npz", "coulomb_reciprocal");

@@ -16,7 +16,8 @@ struct Fixture {
 }
 
 fn fixture() -> Fixture {
-    let system = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let system =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let positions = read_npy("fs_positions.npy");
     let force_rms = rms(&read_npy("fs_forces.npy"));
     Fixture {

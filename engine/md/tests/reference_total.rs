@@ -12,7 +12,8 @@ use md::system_xml::read_system_xml;
 
 #[test]
 fn every_group_and_the_total_match_openmm() {
-    let system = read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz")).unwrap();
+    let system =
+        read_system_xml(&reference_dir().join("fs_system_openmm.xml.gz"), 1 << 30).unwrap();
     let positions = read_npy("fs_positions.npy");
     let n = positions.len();
     let settings = ForceSettings {

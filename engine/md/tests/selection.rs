@@ -347,3 +347,103 @@ fn parse_errors_name_the_position() {
          end of the selection"
     );
 }
+
+/// `clause` repeated, joined with " or ", to exactly `chars` characters (padded with spaces).
+fn repeated(clause: &str, chars: usize) -> String {
+    let mut text = clause.to_string();
+    while text.len() + 4 + clause.len() <= chars {
+        text.push_str(" or ");
+        text.push_str(clause);
+    }
+    while text.len() < chars {
+        text.push(' ');
+    }
+    text
+}
+
+#[test]
+fn longest_selection_evaluates_quickly() {
+    use md::selection::MAX_SELECTION_CHARS;
+    assert_eq!(MAX_SELECTION_CHARS, 4096);
+    let (pdb, positions) = fs();
+    for (clause, expected) in [
+        ("name P N", select("name P N")),
+        (
+            "resname DMP and name C2*",
+            select("resname DMP and name C2*"),
+        ),
+        (
+            "same residue as (water and name O and z > 60) or name P N C21 C3?",
+            select("same residue as (water and name O and z > 60) or name P N C21 C3?"),
+        ),
+    ] {
+        let text = repeated(clause, MAX_SELECTION_CHARS);
+        assert_eq!(text.chars().count(), MAX_SELECTION_CHARS);
+        let start = std::time::Instant::now();
+        let selection = Selection::parse(&text).unwrap();
+        let atoms = selection.atoms(pdb, positions);
+        let elapsed = start.elapsed();
+        println!(
+            "{clause:?} × {}: {elapsed:?}",
+            text.matches(" or ").count() + 1
+        );
+        assert_eq!(atoms, expected, "{clause}");
+        assert!(elapsed.as_secs_f64() < 2.0, "{clause}: {elapsed:?}");
+    }
+    // One clause with every value: a long literal list and a long glob list.
+    let mut names = String::from("name");
+    while names.len() + 4 <= MAX_SELECTION_CHARS {
+        names.push_str(" P N");
+    }
+    let start = std::time::Instant::now();
+    assert_eq!(select(&names), select("name P N"));
+    let mut globs = String::from("name");
+    while globs.len() + 7 <= MAX_SELECTION_CHARS {
+        globs.push_str(" C2* H?");
+    }
+    assert_eq!(select(&globs), select("name C2* H?"));
+    let elapsed = start.elapsed();
+    println!("one long value list: {elapsed:?}");
+    assert!(elapsed.as_secs_f64() < 2.0, "{elapsed:?}");
+}
+
+#[test]
+fn overlong_selection_is_refused() {
+    let text = repeated("name P N", 4097);
+    let error = Selection::parse(&text).unwrap_err();
+    assert_eq!(
+        error.message,
+        "selection is 4097 characters long; at most 4096 are allowed"
+    );
+    // Characters, not bytes: 4096 two-byte characters are accepted by the length check.
+    let wide = format!("name {}", "Å".repeat(4091));
+    assert_eq!(wide.chars().count(), 4096);
+    assert_eq!(count(&wide), 0);
+}
+
+#[test]
+fn deep_nesting_is_refused() {
+    // Within the limit.
+    assert_eq!(
+        count(&format!("{}name P{}", "(".repeat(64), ")".repeat(64))),
+        N_LIPIDS
+    );
+    assert_eq!(count(&format!("{}all", "not ".repeat(64))), N_ATOMS);
+    for text in [
+        format!("{}name P{}", "(".repeat(65), ")".repeat(65)),
+        format!("{}all", "not ".repeat(65)),
+        format!("{}name P", "byres ".repeat(65)),
+        format!("{}name P", "not (".repeat(40)),
+        "(".repeat(4000),
+        "not ".repeat(1024),
+    ] {
+        let error = Selection::parse(&text).expect_err(&text);
+        assert!(
+            error.message.contains("nested more than 64 deep"),
+            "{error}"
+        );
+    }
+    // Long flat chains are not nesting.
+    let flat = repeated("all", 4096);
+    assert_eq!(count(&flat), N_ATOMS);
+}

@@ -27,7 +27,8 @@
 //! a cancelled job is still a valid trajectory of the frames written so far; [`DcdWriter::finish`]
 //! flushes and hands the sink back.
 
-use std::io::{self, Seek, SeekFrom, Write};
+use std::fs::File;
+use std::io::{self, Read, Seek, SeekFrom, Write};
 
 /// ps per AKMA time unit (CHARMM's TIMFAC 0.0488882 ps; MDAnalysis uses 4.888821e-14 s).
 pub const PS_PER_AKMA: f64 = 0.048_888_21;
@@ -192,6 +193,12 @@ impl<W: Write + Seek> DcdWriter<W> {
         })
     }
 
+    /// Bytes of one frame of `n_atoms` atoms: the unit cell record and three coordinate
+    /// records.
+    pub fn frame_bytes(n_atoms: usize) -> u64 {
+        (4 + 48 + 4) + 3 * (4 + 4 * n_atoms as u64 + 4)
+    }
+
     /// Frames written so far.
     pub fn frames(&self) -> usize {
         self.frames as usize
@@ -248,6 +255,11 @@ impl<W: Write + Seek> DcdWriter<W> {
         Ok(self.sink)
     }
 
+    /// The sink (for a file: to make it durable with `sync_data`).
+    pub fn sink(&self) -> &W {
+        &self.sink
+    }
+
     fn write_cell(&mut self, box_nm: [f64; 3]) -> io::Result<()> {
         if box_nm.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err(invalid(format!("DCD: box {box_nm:?} nm is not valid")));
@@ -290,5 +302,72 @@ impl<W: Write + Seek> DcdWriter<W> {
         self.sink.write_all(&last_step.to_le_bytes())?;
         self.sink.seek(SeekFrom::Start(end))?;
         Ok(())
+    }
+}
+
+impl DcdWriter<File> {
+    /// Continues `file`, a DCD this writer started with the same settings and default title,
+    /// after its first `frames` frames (the count a checkpoint recorded): checks that the
+    /// header is the one these settings write, cuts the file after those frames (dropping what
+    /// a killed or stopped run wrote after its checkpoint) and appends from there. Fails with
+    /// `InvalidData` when the file is another run's or holds fewer whole frames.
+    pub fn resume(
+        mut file: File,
+        n_atoms: usize,
+        timestep_ps: f64,
+        save_interval_steps: u64,
+        first_step: u64,
+        frames: usize,
+    ) -> io::Result<DcdWriter<File>> {
+        let mut expected = io::Cursor::new(Vec::new());
+        let fresh = DcdWriter::new(
+            &mut expected,
+            n_atoms,
+            timestep_ps,
+            save_interval_steps,
+            first_step,
+        )?;
+        let (first_step, save_interval_steps) = (fresh.first_step, fresh.save_interval_steps);
+        drop(fresh);
+        let expected = expected.into_inner();
+        let mut header = vec![0u8; expected.len()];
+        file.seek(SeekFrom::Start(0))?;
+        file.read_exact(&mut header)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("DCD header: {e}")))?;
+        // NSET and NSTEP are the counts patched per frame; every other byte must agree.
+        let counts = |k: usize| {
+            (NSET_OFFSET as usize..NSET_OFFSET as usize + 4).contains(&k)
+                || (NSTEP_OFFSET as usize..NSTEP_OFFSET as usize + 4).contains(&k)
+        };
+        if let Some(k) = (0..header.len()).find(|&k| !counts(k) && header[k] != expected[k]) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("DCD: the file is not this run's trajectory (header byte {k} differs)"),
+            ));
+        }
+        let end = expected.len() as u64 + frames as u64 * Self::frame_bytes(n_atoms);
+        let len = file.metadata()?.len();
+        if len < end {
+            let whole = (len.saturating_sub(expected.len() as u64)) / Self::frame_bytes(n_atoms);
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("DCD: the file holds {whole} whole frames; the checkpoint needs {frames}"),
+            ));
+        }
+        file.set_len(end)?;
+        file.seek(SeekFrom::Start(end))?;
+        let frames = i32::try_from(frames)
+            .map_err(|_| invalid(format!("DCD: {frames} frames exceed 32 bits")))?;
+        let mut writer = DcdWriter {
+            sink: file,
+            n_atoms,
+            first_step,
+            save_interval_steps,
+            frames,
+            axis: Vec::with_capacity(n_atoms),
+            bytes: Vec::with_capacity(4 * n_atoms),
+        };
+        writer.patch_header()?;
+        Ok(writer)
     }
 }

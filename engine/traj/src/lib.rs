@@ -8,10 +8,17 @@
 //!
 //! Message times: `log_time` is the simulation time in nanoseconds of the engine's time unit
 //! (CPD: T; MD: ps), i.e. one time unit reads as one second in a viewer.
+//!
+//! Written for streaming: [`TrajectoryWriter`] closes a chunk after every frame and flushes it
+//! to its sink, so memory does not grow with the number of frames, a file cut short (a killed
+//! process) reads up to its last whole frame with [`stream_frames`] (or `mcap recover`), and
+//! the bytes depend only on the frames, never on when the writer was flushed: a run that was
+//! stopped and continued by copying its first frames into a new file ([`stream_frames`] into a
+//! new writer) writes the same file as one that never stopped.
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::{Seek, Write};
+use std::io::{Read, Seek, Write};
 
 pub mod dcd;
 
@@ -94,7 +101,10 @@ impl<W: Write + Seek> TrajectoryWriter<W> {
             sink,
             mcap::WriteOptions::new()
                 .profile("cpdmd")
-                .compression(Some(mcap::Compression::Zstd)),
+                .compression(Some(mcap::Compression::Zstd))
+                // Single-threaded zstd: the same bytes on any machine, and no threads taken
+                // from the engine.
+                .compression_threads(0),
         )?;
         let topology_schema =
             writer.add_schema("cpdmd.Topology", "jsonschema", TOPOLOGY_SCHEMA.as_bytes())?;
@@ -137,8 +147,15 @@ impl<W: Write + Seek> TrajectoryWriter<W> {
         };
         self.writer
             .write_to_known_channel(&header, &serde_json::to_vec(frame)?)?;
+        // One chunk per frame, flushed to the sink: see the module docs.
+        self.writer.flush()?;
         self.sequence += 1;
         Ok(())
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> usize {
+        self.sequence as usize
     }
 
     pub fn finish(mut self) -> Result<(), TrajError> {
@@ -162,6 +179,51 @@ pub fn write_trajectory(
         writer.finish()?;
     }
     Ok(buffer.into_inner())
+}
+
+/// Reads the topology and the first `max_frames` frames of a trajectory from `source`, one
+/// chunk at a time (memory does not grow with the file), handing each frame to `on_frame`.
+/// Stops after `max_frames` frames without reading further, so a file cut short after them
+/// (a killed writer) reads as well as a complete one. Returns the topology and the number of
+/// frames read: fewer than `max_frames` when the file holds fewer readable frames.
+pub fn stream_frames<R: Read>(
+    source: R,
+    max_frames: usize,
+    mut on_frame: impl FnMut(Frame) -> Result<(), TrajError>,
+) -> Result<(Topology, usize), TrajError> {
+    let mut topology = None;
+    let mut frames = 0;
+    if max_frames > 0 {
+        for message in mcap::io::MessageReader::new(source) {
+            let message = match message {
+                Ok(m) => m,
+                // A truncated tail after the last whole frame ends the file.
+                Err(_) if topology.is_some() => break,
+                Err(e) => return Err(e.into()),
+            };
+            match message.channel.topic.as_str() {
+                TOPOLOGY_TOPIC => topology = Some(serde_json::from_slice(&message.data)?),
+                FRAMES_TOPIC => {
+                    on_frame(serde_json::from_slice(&message.data)?)?;
+                    frames += 1;
+                    if frames == max_frames {
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+    } else {
+        for message in mcap::io::MessageReader::new(source) {
+            let message = message?;
+            if message.channel.topic == TOPOLOGY_TOPIC {
+                topology = Some(serde_json::from_slice(&message.data)?);
+                break;
+            }
+        }
+    }
+    let topology = topology.ok_or_else(|| TrajError::Format("no topology message".into()))?;
+    Ok((topology, frames))
 }
 
 /// Reads a trajectory written by this crate.
@@ -206,6 +268,54 @@ mod tests {
         let (t, f) = read_trajectory(&bytes).unwrap();
         assert_eq!(t, topology);
         assert_eq!(f, frames);
+    }
+
+    /// A file cut anywhere after a frame's chunk reads up to that frame; copying its first
+    /// frames into a new writer and continuing gives the bytes of an uninterrupted file.
+    #[test]
+    fn a_file_cut_short_reads_to_its_last_frame_and_continues_to_the_same_bytes() {
+        let topology = Topology {
+            description: "test".into(),
+            particle: vec![0, 1, 2],
+            labels: BTreeMap::new(),
+        };
+        let frames: Vec<Frame> = (0..6)
+            .map(|k| Frame {
+                time: k as f64,
+                step: k * 10,
+                positions: (0..9).map(|i| (i * k) as f32 * 0.25).collect(),
+            })
+            .collect();
+        let whole = write_trajectory(&topology, &frames, &BTreeMap::new()).unwrap();
+        // The file as it stood after four frames, and a few bytes of the fifth.
+        let mut sink = std::io::Cursor::new(Vec::new());
+        let mut writer = TrajectoryWriter::new(&mut sink, &topology, &BTreeMap::new()).unwrap();
+        for f in &frames[..4] {
+            writer.write_frame(f).unwrap();
+        }
+        // A killed process runs no destructor: the writer must not finish the file.
+        std::mem::forget(writer);
+        let mut cut = sink.into_inner();
+        cut.extend_from_slice(&whole[cut.len()..cut.len() + 7]);
+        let mut read = Vec::new();
+        let (t, n) = stream_frames(&cut[..], 4, |f| {
+            read.push(f);
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((t, n), (topology.clone(), 4));
+        assert_eq!(read, frames[..4]);
+        let (_, n) = stream_frames(&cut[..], 100, |_| Ok(())).unwrap();
+        assert_eq!(n, 4, "only whole frames are read");
+        let mut continued = std::io::Cursor::new(Vec::new());
+        let mut writer =
+            TrajectoryWriter::new(&mut continued, &topology, &BTreeMap::new()).unwrap();
+        stream_frames(&cut[..], 4, |f| writer.write_frame(&f)).unwrap();
+        for f in &frames[4..] {
+            writer.write_frame(f).unwrap();
+        }
+        writer.finish().unwrap();
+        assert_eq!(continued.into_inner(), whole);
     }
 
     #[test]

@@ -313,3 +313,59 @@ fn sample_for_external_readers() {
     }
     writer.finish().unwrap();
 }
+
+/// A run stopped after its checkpoint (at 2 frames) that wrote a frame and part of another
+/// before it stopped continues from the checkpoint to the bytes of an uninterrupted file; a
+/// file of other settings, or with fewer frames than the checkpoint, is refused.
+#[test]
+fn a_resumed_file_continues_to_the_bytes_of_an_uninterrupted_one() {
+    let frame = |k: usize| -> Vec<f32> { (0..12).map(|i| (i * k) as f32 * 0.01).collect() };
+    let box_nm = [3.0, 3.0, 4.0];
+    let dir = tempfile::tempdir().unwrap();
+    let whole_path = dir.path().join("whole.dcd");
+    let mut whole =
+        DcdWriter::new(std::fs::File::create(&whole_path).unwrap(), 4, 0.001, 10, 0).unwrap();
+    for k in 0..5 {
+        whole.write_frame_f32(&frame(k), box_nm).unwrap();
+    }
+    whole.finish().unwrap();
+
+    let path = dir.path().join("stopped.dcd");
+    let mut stopped =
+        DcdWriter::new(std::fs::File::create(&path).unwrap(), 4, 0.001, 10, 0).unwrap();
+    for k in 0..3 {
+        stopped.write_frame_f32(&frame(k), box_nm).unwrap();
+    }
+    let mut file = stopped.finish().unwrap();
+    file.write_all(&[7u8; 25]).unwrap();
+    drop(file);
+    let reopen = || {
+        std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .unwrap()
+    };
+    let mut resumed = DcdWriter::resume(reopen(), 4, 0.001, 10, 0, 2).unwrap();
+    assert_eq!(resumed.frames(), 2);
+    for k in 2..5 {
+        resumed.write_frame_f32(&frame(k), box_nm).unwrap();
+    }
+    resumed.finish().unwrap();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        std::fs::read(&whole_path).unwrap()
+    );
+
+    let other = DcdWriter::resume(reopen(), 4, 0.002, 10, 0, 2)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(other.to_string().contains("not this run's"), "{other}");
+    let short = DcdWriter::resume(reopen(), 4, 0.001, 10, 0, 9)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(
+        short.to_string().contains("holds 5 whole frames"),
+        "{short}"
+    );
+}

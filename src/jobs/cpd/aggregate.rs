@@ -10,10 +10,10 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_seed, steps_for,
 };
+use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
-use crate::jobs::fusion::output::{self, check_cancel};
-use crate::jobs::fusion::spec::{GeometrySpec, check, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{GeometrySpec, check, parse};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::cross_section::cylinder_radius;
@@ -79,7 +79,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         s.cells * 10,
         limits.max_job_size,
     )?;
-    crate::jobs::fusion::spec::check_positive("record_interval", s.record_interval, 1e6)
+    crate::jobs::spec::check_positive("record_interval", s.record_interval, 1e6)
 }
 
 #[derive(Serialize, Deserialize)]

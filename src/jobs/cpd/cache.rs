@@ -1,5 +1,7 @@
-//! Equilibrated aggregates cached by (scene, cells or size, seed, equilibration time,
-//! parameters), so that fusion jobs of the same aggregates do not equilibrate them again.
+//! Equilibrated aggregates cached by everything that determines their bits (the engine's
+//! [`cpd::TRAJECTORY_BITS_VERSION`], scene, cells or size, seed, equilibration time, model
+//! parameters, integrator settings), so that fusion jobs of the same aggregates do not
+//! equilibrate them again and no job is served aggregates of other bits.
 //! Server jobs share `<data>/cache/aggregates/`, which `cpd.aggregate` jobs fill too (their
 //! equilibration is the same run, bit for bit); `cpdmd run` keeps no cache.
 
@@ -14,15 +16,7 @@ use cpd::scene::{
 use cpd::system::ParticleState;
 use std::path::PathBuf;
 
-/// Bumped whenever the builders or the integrator change what an equilibrated aggregate is.
-const CACHE_VERSION: u32 = 1;
-
-/// FNV-1a, stable across Rust versions (unlike `DefaultHasher`).
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf29ce484222325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x100000001b3)
-    })
-}
+use sha2::{Digest, Sha256};
 
 fn cache_dir(ctx: &JobContext) -> Option<PathBuf> {
     (ctx.job_id() != "run").then(|| {
@@ -78,15 +72,20 @@ pub struct AggregateKey<'a> {
 
 impl AggregateKey<'_> {
     fn file_name(&self) -> String {
+        // Debug prints every f64 with the digits that round-trip, so distinct values give
+        // distinct text.
         let text = format!(
-            "v{CACHE_VERSION}|{}|{}|{:e}|{:?}|{:?}",
+            "bits-v{}|{}|{}|{:e}|{:?}|{:?}",
+            cpd::TRAJECTORY_BITS_VERSION,
             self.scene.name(),
             self.seed,
             self.time,
             self.params,
             self.settings
         );
-        format!("{:016x}.json", fnv1a(text.as_bytes()))
+        let digest = Sha256::digest(text.as_bytes());
+        let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
+        format!("{hex}.json")
     }
 }
 
@@ -129,5 +128,57 @@ pub fn store(ctx: &JobContext, key: &AggregateKey, state: &ParticleState) {
         && let Ok(bytes) = serde_json::to_vec(state)
     {
         let _ = write_atomic(&dir, &key.file_name(), &bytes);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_input_of_the_bits_changes_the_key() {
+        let params = ModelParameters::default();
+        let settings = IntegratorSettings::default();
+        let key = |scene, seed, time, params, settings| {
+            AggregateKey {
+                scene,
+                seed,
+                time,
+                params,
+                settings,
+            }
+            .file_name()
+        };
+        let sphere = Scene::Sphere { cells: 100 };
+        let base = key(sphere, 1, 50.0, &params, &settings);
+        assert_eq!(base, key(sphere, 1, 50.0, &params, &settings));
+        let other_params = ModelParameters {
+            epsilon_intra: params.epsilon_intra * (1.0 + f64::EPSILON),
+            ..params
+        };
+        let other_settings = IntegratorSettings {
+            skin: settings.skin + 0.1,
+            ..settings
+        };
+        for changed in [
+            key(Scene::Sphere { cells: 101 }, 1, 50.0, &params, &settings),
+            key(
+                Scene::CylinderOfCells {
+                    cells: 100,
+                    length: 10.0,
+                },
+                1,
+                50.0,
+                &params,
+                &settings,
+            ),
+            key(sphere, 2, 50.0, &params, &settings),
+            key(sphere, 1, 50.000001, &params, &settings),
+            key(sphere, 1, 50.0, &other_params, &settings),
+            key(sphere, 1, 50.0, &params, &other_settings),
+        ] {
+            assert_ne!(changed, base);
+        }
+        assert!(base.ends_with(".json") && base.len() == 32 + 5, "{base}");
     }
 }

@@ -9,11 +9,11 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_gap, default_seed, default_trajectory_every, steps_for,
 };
-use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
+use super::trajectory::{FrameRun, FrameSchedule, run_frames, write_trajectory};
+use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::context::JobContext;
-use crate::jobs::fusion::output::{self, check_cancel, linspace};
-use crate::jobs::fusion::spec::{GeometrySpec, check, check_positive, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{GeometrySpec, check, check_positive, parse};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::Simulation;
@@ -352,7 +352,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         last_shape = Some(shape);
         Ok(frame)
     };
-    let trajectory = run_frames(
+    // A cancel or a blow-up ends the loop with the frames so far: they are analysed, fitted and
+    // written like a complete run's, and the job then ends with the error (its checkpoint kept).
+    let FrameRun {
+        trajectory,
+        stopped,
+    } = run_frames(
         &mut sim,
         ctx,
         &schedule,
@@ -360,7 +365,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         &mut frames,
         &mut checkpoint,
         &mut shapes,
-    )?;
+    );
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
@@ -387,7 +392,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let theta2: Vec<f64> = frames.iter().map(|f| f.theta2).collect();
     let uneven = geometry == GeometrySpec::Spheres && b > 1.05;
     let series = contact_angle_series(observable, &t, &theta1, uneven.then_some(&theta2[..]));
-    let fit = fit_simulated_fusion(&model, &series);
+    let fitted = fit_simulated_fusion(&model, &series);
+    let no_fit_reason = fitted.as_ref().and_then(|f| f.undetermined_reason());
+    let fit = fitted.filter(|f| f.determines_tau());
     ctx.progress(0.97);
     // Figures.
     let q_label = if geometry == GeometrySpec::Spheres {
@@ -513,24 +520,28 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: None,
         }),
     )?;
-    // A job resumed from a checkpoint after its last frame has no shape of this run yet.
-    let shape = match last_shape {
-        Some(shape) => shape,
-        None => analyse(&mut sim, s.geometry)?.1,
-    };
-    output::svg(
-        ctx,
-        "snapshot_end.svg",
-        snapshot(
-            &sim,
-            &shape,
-            format!(
-                "t = {:.1}: slab through the axis, fitted contour",
-                sim.time()
+    // A job resumed from a checkpoint after its last frame has no shape of this run yet. After
+    // a blow-up the state is not worth a snapshot: the frames before it are the result.
+    let blown_up = matches!(stopped, Some(JobError::Failed(_)));
+    if !blown_up {
+        let shape = match last_shape {
+            Some(shape) => shape,
+            None => analyse(&mut sim, s.geometry)?.1,
+        };
+        output::svg(
+            ctx,
+            "snapshot_end.svg",
+            snapshot(
+                &sim,
+                &shape,
+                format!(
+                    "t = {:.1}: slab through the axis, fitted contour",
+                    sim.time()
+                ),
             ),
-        ),
-    )?;
-    write_trajectory(ctx, sim.state(), &trajectory)?;
+        )?;
+    }
+    write_trajectory(ctx, sim.state(), &trajectory, stopped.is_some())?;
     output::csv(
         ctx,
         "frames.csv",
@@ -581,6 +592,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "aggregates_from_cache": from_cache,
         "resumed_from_step": start_step,
     });
+    if let (Some(reason), Some(map)) = (&no_fit_reason, summary.as_object_mut()) {
+        map.insert("no_fit".into(), json!(reason));
+    }
     if let (Some(f), Some(map)) = (&fit, summary.as_object_mut()) {
         map.insert("tau".into(), json!(f.tau.value));
         map.insert("tau_err".into(), json!(f.tau.error));
@@ -590,11 +604,20 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
         map.insert("r_squared".into(), json!(f.goodness.r_squared));
     }
+    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
+        map.insert("stopped_at_step".into(), json!(sim.step));
+        map.insert("stopped_at_time".into(), json!(sim.time()));
+        map.insert("stopped_because".into(), json!(why.to_string()));
+    }
     output::json(
         ctx,
         "results.json",
         &json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
     )?;
+    if let Some(why) = stopped {
+        ctx.report_partial_summary(summary);
+        return Err(why);
+    }
     ctx.progress(1.0);
     Ok(summary)
 }

@@ -21,9 +21,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: aggregate::validate,
             run: aggregate::run,
             schema: || {
-                crate::jobs::fusion::spec::schema_with_kind::<aggregate::AggregateSpec>(
-                    "cpd.aggregate",
-                )
+                crate::jobs::spec::schema_with_kind::<aggregate::AggregateSpec>("cpd.aggregate")
             },
         },
         JobKind {
@@ -31,16 +29,14 @@ pub fn kinds() -> Vec<JobKind> {
             description: "CPD fusion of two spheres or two periodic cylinders one CP diameter apart: contact angles, radii, neck, volume and mixing per frame, and the fitted tau and t0.",
             validate: fusion::validate,
             run: fusion::run,
-            schema: || {
-                crate::jobs::fusion::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion")
-            },
+            schema: || crate::jobs::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion"),
         },
         JobKind {
             name: "cpd.tube",
             description: "CPD fusion of a tube wall built from many aggregates (Fig. 2.16): rings of spheres stacked in layers, or a ring of periodic cylinders; inner and outer radius, roundness and neck fill per frame, cross-section snapshots.",
             validate: tube::validate,
             run: tube::run,
-            schema: || crate::jobs::fusion::spec::schema_with_kind::<tube::TubeSpec>("cpd.tube"),
+            schema: || crate::jobs::spec::schema_with_kind::<tube::TubeSpec>("cpd.tube"),
         },
     ]
 }

@@ -62,7 +62,7 @@ pub fn advance_to(
     let cancelled = || ctx.is_cancelled();
     while sim.step < until {
         let block = BLOCK.min(until - sim.step);
-        sim.run(block, &cancelled, 100)?;
+        sim.run(block, &cancelled, 1)?;
         let done = sim.step as f64 / total.max(1) as f64;
         ctx.progress(from + span * done.min(1.0));
         if sim.step < until {

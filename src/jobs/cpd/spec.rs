@@ -1,7 +1,7 @@
 //! Specs of the CPD job kinds: Table 2.1 overrides, integration settings, scenes.
 
-use crate::jobs::fusion::spec::{check, check_count};
 use crate::jobs::kind::FieldError;
+use crate::jobs::spec::{check, check_count};
 use cpd::forces::Precision;
 use cpd::integrator::IntegratorSettings;
 use cpd::params::ModelParameters;

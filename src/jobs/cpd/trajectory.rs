@@ -110,12 +110,19 @@ fn save<F>(
 /// The checkpoint of a frame loop: its bytes from the simulation and the frames so far.
 pub type CheckpointBytes<'a, F> = dyn FnMut(&Simulation, &[F]) -> Result<Vec<u8>, JobError> + 'a;
 
+/// What a frame loop leaves: the trajectory frames kept, and why it stopped early (cancelled,
+/// or a blow-up) when it did. The caller writes its outputs from the frames it has either way.
+pub struct FrameRun {
+    pub trajectory: Vec<traj::Frame>,
+    pub stopped: Option<JobError>,
+}
+
 /// The frame loop of `cpd.fusion` and `cpd.tube`, after the caller has analysed the first frame
 /// (a fresh run: the trajectory starts with the current state) or restored `frames` from a
 /// checkpoint (`resumed`: the trajectory continues from the copy saved beside it). Runs to step
 /// `total`; checkpoints (`checkpoint` gives their bytes) as `advance_to` schedules them, each with
-/// the trajectory so far. Returns the trajectory; `trajectory.mcap` is written by
-/// [`write_trajectory`].
+/// the trajectory so far. A cancel or a blow-up ends the loop with the frames analysed so far;
+/// `trajectory.mcap` is written by [`write_trajectory`].
 pub fn run_frames<F: Clone>(
     sim: &mut Simulation,
     ctx: &JobContext,
@@ -124,7 +131,7 @@ pub fn run_frames<F: Clone>(
     frames: &mut Vec<F>,
     checkpoint: &mut CheckpointBytes<F>,
     analyse: &mut dyn FnMut(&mut Simulation) -> Result<F, JobError>,
-) -> Result<Vec<traj::Frame>, JobError> {
+) -> FrameRun {
     let keep = |frames: &[F]| {
         schedule.trajectory_every > 0
             && (frames.len() - 1).is_multiple_of(schedule.trajectory_every)
@@ -137,33 +144,42 @@ pub fn run_frames<F: Clone>(
         Vec::new()
     };
     let mut clock = CheckpointClock::new(schedule.checkpoint_every);
-    while sim.step < schedule.total {
-        let until =
-            ((sim.step / schedule.frame_steps + 1) * schedule.frame_steps).min(schedule.total);
-        advance_to(
-            sim,
-            until,
-            ctx,
-            (0.1, 0.85, schedule.total),
-            &mut clock,
-            &mut |sim| save(ctx, sim, frames, &trajectory, checkpoint),
-        )?;
-        frames.push(analyse(sim)?);
-        if keep(frames) {
-            trajectory.push(trajectory_frame(sim));
+    let mut frame_loop = || -> Result<(), JobError> {
+        while sim.step < schedule.total {
+            let until =
+                ((sim.step / schedule.frame_steps + 1) * schedule.frame_steps).min(schedule.total);
+            advance_to(
+                sim,
+                until,
+                ctx,
+                (0.1, 0.85, schedule.total),
+                &mut clock,
+                &mut |sim| save(ctx, sim, frames, &trajectory, checkpoint),
+            )?;
+            frames.push(analyse(sim)?);
+            if keep(frames) {
+                trajectory.push(trajectory_frame(sim));
+            }
+            clock.save_if_due(sim, &mut |sim| {
+                save(ctx, sim, frames, &trajectory, checkpoint)
+            })?;
         }
-        clock.save_if_due(sim, &mut |sim| {
-            save(ctx, sim, frames, &trajectory, checkpoint)
-        })?;
+        Ok(())
+    };
+    let stopped = frame_loop().err();
+    FrameRun {
+        trajectory,
+        stopped,
     }
-    Ok(trajectory)
 }
 
-/// Writes `trajectory.mcap` (when there are frames) and drops the partial copy.
+/// Writes `trajectory.mcap` (when there are frames). The partial copy beside the checkpoint is
+/// dropped when the run is complete and kept when it `stopped` early, for its resume.
 pub fn write_trajectory(
     ctx: &mut JobContext,
     state: &ParticleState,
     trajectory: &[traj::Frame],
+    stopped: bool,
 ) -> Result<(), JobError> {
     if !trajectory.is_empty() {
         ctx.write_artifact(
@@ -171,7 +187,9 @@ pub fn write_trajectory(
             "application/x-mcap",
             &encode_trajectory(state, trajectory)?,
         )?;
-        let _ = std::fs::remove_file(ctx.dir().join(PARTIAL_TRAJECTORY));
+        if !stopped {
+            let _ = std::fs::remove_file(ctx.dir().join(PARTIAL_TRAJECTORY));
+        }
     }
     Ok(())
 }
@@ -206,7 +224,7 @@ mod tests {
         let steps = |f: Vec<traj::Frame>| f.iter().map(|f| f.step).collect::<Vec<_>>();
         assert_eq!(steps(load_partial(&ctx, 150)), [0, 100]);
         // Killed after trajectory.mcap replaced the partial copy, before the job finished.
-        write_trajectory(&mut ctx, &state, &frames).unwrap();
+        write_trajectory(&mut ctx, &state, &frames, false).unwrap();
         assert!(!dir.path().join(PARTIAL_TRAJECTORY).exists());
         assert_eq!(steps(load_partial(&ctx, 100)), [0, 100]);
         assert_eq!(steps(load_partial(&ctx, 200)), [0, 100, 200]);

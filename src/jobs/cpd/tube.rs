@@ -9,11 +9,11 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_gap, default_seed, default_trajectory_every, steps_for,
 };
-use super::trajectory::{FrameSchedule, run_frames, write_trajectory};
+use super::trajectory::{FrameRun, FrameSchedule, run_frames, write_trajectory};
+use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
-use crate::jobs::fusion::output::{self, check_cancel};
-use crate::jobs::fusion::spec::{GeometrySpec, check, check_count, check_positive, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{GeometrySpec, check, check_count, check_positive, parse};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, XyChart};
 use cpd::integrator::Simulation;
@@ -322,7 +322,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             frames: frames.to_vec(),
         })
     };
-    let trajectory = run_frames(
+    let FrameRun {
+        trajectory,
+        stopped,
+    } = run_frames(
         &mut sim,
         ctx,
         &schedule,
@@ -330,7 +333,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         &mut frames,
         &mut checkpoint,
         &mut |sim| Ok(analyse(sim, s.ring)),
-    )?;
+    );
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
@@ -339,7 +342,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         (Some(a), Some(b)) => (*a, *b),
         _ => return Err(JobError::Failed("no frames".into())),
     };
-    snapshots(ctx, &sim, &last.profile, "end")?;
+    // After a blow-up the state is not worth a snapshot: the frames before it are the result.
+    if !matches!(stopped, Some(JobError::Failed(_))) {
+        snapshots(ctx, &sim, &last.profile, "end")?;
+    }
     let series = |label: &str, value: fn(&Frame) -> f64, dashed: bool| Curve {
         label: label.into(),
         points: frames.iter().map(|f| (f.t, value(f))).collect(),
@@ -376,7 +382,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: Some((0.0, 1.05)),
         }),
     )?;
-    write_trajectory(ctx, sim.state(), &trajectory)?;
+    write_trajectory(ctx, sim.state(), &trajectory, stopped.is_some())?;
     output::csv(
         ctx,
         "frames.csv",
@@ -403,7 +409,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ]
         }),
     )?;
-    let summary = json!({
+    let mut summary = json!({
         "geometry": s.geometry,
         "aggregates": s.ring * s.layers,
         "cells": sim.state().cells(),
@@ -422,11 +428,20 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particle_steps_per_s": particle_steps_per_s,
         "compute_s": elapsed,
     });
+    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
+        map.insert("stopped_at_step".into(), json!(sim.step));
+        map.insert("stopped_at_time".into(), json!(sim.time()));
+        map.insert("stopped_because".into(), json!(why.to_string()));
+    }
     output::json(
         ctx,
         "results.json",
         &json!({"kind": "cpd.tube", "spec": spec, "summary": summary, "frames": frames}),
     )?;
+    if let Some(why) = stopped {
+        ctx.report_partial_summary(summary);
+        return Err(why);
+    }
     ctx.progress(1.0);
     Ok(summary)
 }

@@ -1,10 +1,11 @@
 //! `fusion.curve`: model curves for given parameters — θ, the reported curve, radii, neck, volume
 //! and length against time, and τ* when the model has volume or length laws.
 
-use super::output::{self, check_cancel, linspace};
-use super::spec::{AccuracySpec, ModelSpec, TimeUnit, check, check_count, check_positive, parse};
+use super::spec::{AccuracySpec, ModelSpec, TimeUnit, check_tau};
+use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{check, check_count, parse};
 use crate::plots::xy::{Curve, XyChart};
 use fusion::Geometry;
 use fusion::effective_time::{Protocol, effective_fusion_time};
@@ -41,7 +42,7 @@ pub struct CurveSpec {
 pub fn validate(spec: &serde_json::Value, limits: &Limits) -> Result<(), FieldError> {
     let s: CurveSpec = parse(spec)?;
     s.model.validate("model")?;
-    check_positive("tau", s.tau, 1e12)?;
+    check_tau("tau", s.tau)?;
     check("t0", s.t0, -1e12, 1e12)?;
     check("t_end", s.t_end, -1e12, 1e12)?;
     if s.t_end <= s.t0 {

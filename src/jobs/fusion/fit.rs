@@ -2,13 +2,11 @@
 //! fitting (a0, λa) to volume data and (b0, λb) to length data when the model leaves them open.
 //! Plots in the manner of Figs 2.4–2.7 and 2.11–2.14.
 
-use super::output::{self, check_cancel, linspace};
-use super::spec::{
-    AccuracySpec, AggregateSpec, ModelSpec, ObservableSpec, TimeUnit, check, check_count,
-    check_finite, check_positive, parse,
-};
+use super::spec::{AccuracySpec, AggregateSpec, ModelSpec, ObservableSpec, TimeUnit, check_tau};
+use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{check, check_count, check_each, parse};
 use crate::plots::xy::{Curve, Points, XyChart};
 use fusion::effective_time::{Protocol, effective_fusion_time};
 use fusion::fit::{
@@ -82,36 +80,42 @@ pub struct FitSpec {
     pub accuracy: AccuracySpec,
 }
 
+/// Times of measurements, in either time unit.
+const TIME_RANGE: (f64, f64) = (-1e12, 1e12);
+/// Ratios to an initial value (V/V0, L/L0, R/R0).
+const RATIO_RANGE: (f64, f64) = (0.0, 100.0);
+
 fn validate_law_data(path: &str, d: &LawDataSpec, limits: &Limits) -> Result<(), FieldError> {
     check_count(&format!("{path}.t"), d.t.len(), 3, limits.max_series_points)?;
-    check_finite(&format!("{path}.t"), &d.t)?;
+    check_each(&format!("{path}.t"), &d.t, TIME_RANGE.0, TIME_RANGE.1)?;
     if d.value.len() != d.t.len() {
         return Err(FieldError::new(
             format!("{path}.value"),
             format!("needs {} values, one per time", d.t.len()),
         ));
     }
-    check_finite(&format!("{path}.value"), &d.value)?;
+    check_each(
+        &format!("{path}.value"),
+        &d.value,
+        RATIO_RANGE.0,
+        RATIO_RANGE.1,
+    )?;
     if let Some(s) = &d.sigma {
-        validate_sigma(&format!("{path}.sigma"), s, d.t.len())?;
+        validate_sigma(&format!("{path}.sigma"), s, d.t.len(), 1.0)?;
     }
     Ok(())
 }
 
-fn validate_sigma(path: &str, sigma: &[f64], n: usize) -> Result<(), FieldError> {
+/// One-sigma errors of values of full scale `scale`: in [1e-9, 10] × scale (a smaller one
+/// would weigh its point by more than 1e18; a larger one says nothing).
+fn validate_sigma(path: &str, sigma: &[f64], n: usize, scale: f64) -> Result<(), FieldError> {
     if sigma.len() != n {
         return Err(FieldError::new(
             path,
             format!("needs {n} errors, one per time"),
         ));
     }
-    match sigma.iter().position(|e| !(e.is_finite() && *e > 0.0)) {
-        Some(i) => Err(FieldError::new(
-            format!("{path}[{i}]"),
-            "must be a finite number > 0",
-        )),
-        None => Ok(()),
-    }
+    check_each(path, sigma, 1e-9 * scale, 10.0 * scale)
 }
 
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
@@ -124,7 +128,8 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         let n = series.t.len();
         total += n;
         check_count(&format!("{p}.t"), n, 1, limits.max_series_points)?;
-        check_finite(&format!("{p}.t"), &series.t)?;
+        check_each(&format!("{p}.t"), &series.t, TIME_RANGE.0, TIME_RANGE.1)?;
+        let (lo, hi) = series.observable.measurable_range();
         match (&series.y, &series.replicates) {
             (Some(y), None) => {
                 if y.len() != n {
@@ -133,9 +138,9 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                         format!("needs {n} values, one per time"),
                     ));
                 }
-                check_finite(&format!("{p}.y"), y)?;
+                check_each(&format!("{p}.y"), y, lo, hi)?;
                 if let Some(sigma) = &series.sigma {
-                    validate_sigma(&format!("{p}.sigma"), sigma, n)?;
+                    validate_sigma(&format!("{p}.sigma"), sigma, n, series.observable.scale())?;
                 }
             }
             (None, Some(reps)) => {
@@ -147,7 +152,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                             format!("needs {n} values, one per time"),
                         ));
                     }
-                    check_finite(&format!("{p}.replicates[{j}]"), r)?;
+                    check_each(&format!("{p}.replicates[{j}]"), r, lo, hi)?;
                 }
                 if series.sigma.is_some() {
                     return Err(FieldError::new(
@@ -185,14 +190,19 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     }
     if let Some(r) = &s.radius_data {
         check_count("radius_data.t", r.t.len(), 1, limits.max_series_points)?;
-        check_finite("radius_data.t", &r.t)?;
+        check_each("radius_data.t", &r.t, TIME_RANGE.0, TIME_RANGE.1)?;
         if r.r_over_r0.len() != r.t.len() {
             return Err(FieldError::new(
                 "radius_data.r_over_r0",
                 "needs one value per time",
             ));
         }
-        check_finite("radius_data.r_over_r0", &r.r_over_r0)?;
+        check_each(
+            "radius_data.r_over_r0",
+            &r.r_over_r0,
+            RATIO_RANGE.0,
+            RATIO_RANGE.1,
+        )?;
     }
     for (name, v) in [("fixed_t0", s.fixed_t0), ("initial_t0", s.initial_t0)] {
         if let Some(v) = v {
@@ -200,7 +210,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         }
     }
     if let Some(tau) = s.initial_tau {
-        check_positive("initial_tau", tau, 1e12)?;
+        check_tau("initial_tau", tau)?;
     }
     s.accuracy.validate("accuracy")
 }
@@ -333,6 +343,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         initial_t0: s.initial_t0,
     };
     let fit = fit_fusion(&model, &series, options)?;
+    if let Some(reason) = fit.undetermined_reason() {
+        return Err(JobError::Failed(reason));
+    }
     ctx.progress(0.5);
     check_cancel(ctx)?;
     insert_estimate(

@@ -3,10 +3,9 @@
 
 mod curve;
 mod fit;
-pub mod output;
 mod predict;
 mod presets;
-pub mod spec;
+mod spec;
 mod sweep;
 
 use crate::jobs::kind::{JobKind, Preset};
@@ -18,28 +17,30 @@ pub fn kinds() -> Vec<JobKind> {
             description: "Model curves of a fusion law (spheres even/uneven, volume loss; cylinders with volume loss and length contraction) for given tau and t0.",
             validate: curve::validate,
             run: curve::run,
-            schema: || spec::schema_with_kind::<curve::CurveSpec>("fusion.curve"),
+            schema: || crate::jobs::spec::schema_with_kind::<curve::CurveSpec>("fusion.curve"),
         },
         JobKind {
             name: "fusion.fit",
             description: "Least-squares fit of tau and t0 (with standard errors) to contact-angle series, after (a0, lambda_a) and (b0, lambda_b) from volume and length data.",
             validate: fit::validate,
             run: fit::run,
-            schema: || spec::schema_with_kind::<fit::FitSpec>("fusion.fit"),
+            schema: || crate::jobs::spec::schema_with_kind::<fit::FitSpec>("fusion.fit"),
         },
         JobKind {
             name: "fusion.predict",
             description: "Calibration of the CPD time unit (T1, T2 by Eqs 2.29-2.32 or the six steps of 2.5.4) and the predicted contour timeline of an experiment.",
             validate: predict::validate,
             run: predict::run,
-            schema: || spec::schema_with_kind::<predict::PredictSpec>("fusion.predict"),
+            schema: || {
+                crate::jobs::spec::schema_with_kind::<predict::PredictSpec>("fusion.predict")
+            },
         },
         JobKind {
             name: "fusion.sweep",
             description: "Effective fusion time ratio tau*/tau over a grid of a0 x lambda_a tau (spheres) or b0 x lambda_b tau_c (cylinders), as a heat map; checkpoints per row.",
             validate: sweep::validate,
             run: sweep::run,
-            schema: || spec::schema_with_kind::<sweep::SweepSpec>("fusion.sweep"),
+            schema: || crate::jobs::spec::schema_with_kind::<sweep::SweepSpec>("fusion.sweep"),
         },
     ]
 }

@@ -6,13 +6,11 @@
 //! of S2 are drawn at the requested experimental times with T2. Cylinders: the six steps of
 //! section 2.5.4, then the contours of the cylinder simulation with T2.
 
-use super::output::{self, check_cancel};
-use super::spec::{
-    AccuracySpec, GeometrySpec, LengthLawSpec, VolumeLawSpec, check, check_count, check_positive,
-    parse,
-};
+use super::spec::{AccuracySpec, LengthLawSpec, VolumeLawSpec, check_tau};
+use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{GeometrySpec, check, check_count, check_positive, parse};
 use crate::plots::contours::{Outline, OutlineChart};
 use crate::plots::xy::{Curve, XyChart};
 use fusion::calibration::{
@@ -136,7 +134,7 @@ pub struct PredictSpec {
 
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: PredictSpec = parse(spec)?;
-    check_positive("s1.tau", s.s1.tau, 1e12)?;
+    check_tau("s1.tau", s.s1.tau)?;
     check_positive("s1.r0", s.s1.r0, 1e9)?;
     check_positive("e1.r0_um", s.e1.r0_um, 1e9)?;
     if let Some(v) = &s.e1.volume {
@@ -152,7 +150,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
             ));
         }
     }
-    check_positive("s2.tau", s.s2.tau, 1e12)?;
+    check_tau("s2.tau", s.s2.tau)?;
     check("s2.t0", s.s2.t0, -1e12, 1e12)?;
     check_positive("s2.r10", s.s2.r10, 1e9)?;
     check("s2.b", s.s2.b, 1.0, 10.0)?;
@@ -377,7 +375,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     // The predicted reported curve in experimental hours.
     let t_end = s.times_h.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let onset_h = s.shift_h + t2_h * s.s2.t0;
-    let hours = super::output::linspace(onset_h, t_end.max(onset_h + 1e-9), 200);
+    let hours = crate::jobs::artifacts::linspace(onset_h, t_end.max(onset_h + 1e-9), 200);
     let sim_times: Vec<f64> = hours.iter().map(|h| (h - s.shift_h) / t2_h).collect();
     let reported = model.reported(&sim_times, s.s2.tau, s.s2.t0)?;
     let q_name = if s.geometry == GeometrySpec::Spheres {

@@ -1,66 +1,12 @@
-//! Job specs shared by the fusion kinds: the model, the time unit and the numerical accuracy,
-//! with serde parsing that names the field path and range checks that name the allowed range.
+//! Job specs shared by the fusion kinds: the model, the time unit and the numerical accuracy.
 
 use crate::jobs::kind::FieldError;
+pub use crate::jobs::spec::GeometrySpec;
+use crate::jobs::spec::{check, check_count, check_positive};
 use fusion::model::Accuracy;
-use fusion::{FusionError, FusionModel, Geometry, Relaxation};
+use fusion::{FusionError, FusionModel, Relaxation};
 use schemars::JsonSchema;
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-
-/// Parses a whole spec (its `kind` tag removed) into `T`, naming the failing field.
-pub fn parse<T: DeserializeOwned>(spec: &serde_json::Value) -> Result<T, FieldError> {
-    let mut body = spec.clone();
-    if let Some(object) = body.as_object_mut() {
-        object.remove("kind");
-    }
-    serde_path_to_error::deserialize(&body).map_err(FieldError::from_serde)
-}
-
-/// `lo <= value <= hi` and finite, or a field error naming the range.
-pub fn check(path: &str, value: f64, lo: f64, hi: f64) -> Result<(), FieldError> {
-    if value.is_finite() && value >= lo && value <= hi {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            path,
-            format!("must be a finite number in [{lo}, {hi}] (got {value})"),
-        ))
-    }
-}
-
-/// `value > lo`, `value <= hi` and finite.
-pub fn check_positive(path: &str, value: f64, hi: f64) -> Result<(), FieldError> {
-    if value.is_finite() && value > 0.0 && value <= hi {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            path,
-            format!("must be a finite number in (0, {hi}] (got {value})"),
-        ))
-    }
-}
-
-pub fn check_count(path: &str, n: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
-    if (lo..=hi).contains(&n) {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            path,
-            format!("must hold between {lo} and {hi} entries (got {n})"),
-        ))
-    }
-}
-
-pub fn check_finite(path: &str, values: &[f64]) -> Result<(), FieldError> {
-    match values.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(FieldError::new(
-            format!("{path}[{i}]"),
-            "must be a finite number",
-        )),
-        None => Ok(()),
-    }
-}
 
 /// The time unit of every time-like number of a job: experimental hours or CPD time units.
 /// Summary names carry it (`tau_h` for hours, `tau` for CPD units).
@@ -85,22 +31,6 @@ impl TimeUnit {
         match self {
             TimeUnit::H => "h",
             TimeUnit::Cpd => "CPD time units",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum GeometrySpec {
-    Spheres,
-    Cylinders,
-}
-
-impl From<GeometrySpec> for Geometry {
-    fn from(g: GeometrySpec) -> Self {
-        match g {
-            GeometrySpec::Spheres => Geometry::Spheres,
-            GeometrySpec::Cylinders => Geometry::Cylinders,
         }
     }
 }
@@ -266,20 +196,6 @@ impl AccuracySpec {
     }
 }
 
-/// The JSON schema of a spec type, with the `kind` tag it is posted under.
-pub fn schema_with_kind<T: JsonSchema>(kind: &str) -> serde_json::Value {
-    let mut schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
-    if let Some(object) = schema.as_object_mut() {
-        if let Some(props) = object.get_mut("properties").and_then(|p| p.as_object_mut()) {
-            props.insert("kind".into(), serde_json::json!({ "const": kind }));
-        }
-        if let Some(required) = object.get_mut("required").and_then(|r| r.as_array_mut()) {
-            required.insert(0, serde_json::json!("kind"));
-        }
-    }
-    schema
-}
-
 /// What a series measures (fusion::fit::Observable).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -288,6 +204,29 @@ pub enum ObservableSpec {
     SinTheta,
     ThetaRad,
     ThetaDeg,
+}
+
+impl ObservableSpec {
+    /// The values a measurement of this observable can take, with room for noise: sin²θ and
+    /// sin θ in [−1, 2], θ in [−π, 2π] rad or [−180, 360]°. Anything beyond is not a
+    /// measurement (a value near 1.8e308 overflowed the fit's squares and hung its plots).
+    pub fn measurable_range(self) -> (f64, f64) {
+        match self {
+            ObservableSpec::Sin2Theta | ObservableSpec::SinTheta => (-1.0, 2.0),
+            ObservableSpec::ThetaRad => (-std::f64::consts::PI, 2.0 * std::f64::consts::PI),
+            ObservableSpec::ThetaDeg => (-180.0, 360.0),
+        }
+    }
+
+    /// The full scale of the observable (1, π or 180): one-sigma errors lie in
+    /// [1e-9, 10] times it.
+    pub fn scale(self) -> f64 {
+        match self {
+            ObservableSpec::Sin2Theta | ObservableSpec::SinTheta => 1.0,
+            ObservableSpec::ThetaRad => std::f64::consts::PI,
+            ObservableSpec::ThetaDeg => 180.0,
+        }
+    }
 }
 
 impl From<ObservableSpec> for fusion::fit::Observable {
@@ -317,5 +256,19 @@ impl From<AggregateSpec> for fusion::fit::Aggregate {
             AggregateSpec::Larger => fusion::fit::Aggregate::Larger,
             AggregateSpec::Smaller => fusion::fit::Aggregate::Smaller,
         }
+    }
+}
+
+/// A fusion time τ (or a starting guess for one): 0 < τ < 1e12, the range the laws take
+/// (`fusion::spheres::check_tau`), so that a spec the engine would refuse is a 422 at submit.
+pub fn check_tau(path: &str, tau: f64) -> Result<(), FieldError> {
+    use fusion::spheres::TAU_BELOW;
+    if tau.is_finite() && tau > 0.0 && tau < TAU_BELOW {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number with 0 < tau < {TAU_BELOW:e} (got {tau})"),
+        ))
     }
 }

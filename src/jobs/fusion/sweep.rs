@@ -3,10 +3,11 @@
 //! drawn as a heat map. Progress and a checkpoint after every grid row; a resumed job continues
 //! from the last finished row and gives the same numbers.
 
-use super::output::{self, check_cancel, linspace};
-use super::spec::{AccuracySpec, GeometrySpec, check, check_count, parse};
+use super::spec::AccuracySpec;
+use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{GeometrySpec, check, check_count, parse};
 use crate::plots::heatmap::HeatMap;
 use fusion::effective_time::{Protocol, effective_fusion_time};
 use fusion::model::Accuracy;

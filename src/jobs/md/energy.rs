@@ -3,10 +3,10 @@
 
 use super::load::load;
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
+use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
-use crate::jobs::fusion::output;
-use crate::jobs::fusion::spec::parse;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::parse;
 use md::evaluator::{Evaluation, ForceEvaluator, ForceGroup};
 use md::units::KJ_PER_KCAL;
 use schemars::JsonSchema;

@@ -63,8 +63,9 @@ pub fn load(
         }
         ParametersSpec::SystemXml(upload) => {
             let bytes = read_upload(ctx, &upload.upload, "System XML")?;
-            let system = md::system_xml::parse_system_xml_bytes(&bytes)
-                .map_err(|e| failed(e.to_string()))?;
+            let system =
+                md::system_xml::parse_system_xml_bytes(&bytes, ctx.limits().max_unpacked_bytes)
+                    .map_err(|e| failed(e.to_string()))?;
             if system.n_atoms() != pdb.atoms.len() {
                 return Err(failed(format!(
                     "the System XML has {} particles but the structure {} atoms",

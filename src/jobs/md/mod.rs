@@ -16,16 +16,14 @@ pub fn kinds() -> Vec<JobKind> {
             description: "Single-point CHARMM36 evaluation of a structure (preset, uploaded PDB, or PDB + OpenMM System XML): every term's energy in kJ/mol and kcal/mol, the virial, and the forces as .npy.",
             validate: energy::validate,
             run: energy::run,
-            schema: || {
-                crate::jobs::fusion::spec::schema_with_kind::<energy::EnergySpec>("md.energy")
-            },
+            schema: || crate::jobs::spec::schema_with_kind::<energy::EnergySpec>("md.energy"),
         },
         JobKind {
             name: "md.run",
             description: "All-atom MD (CHARMM36, TIP3P, PME, switched LJ) with the thesis's defaults: Langevin 303 K, 5/ps, 1 fs steps with short-range forces every 2 fs and PME every 4 fs; energy, temperature and pressure series, an MCAP and DCD trajectory of an atom selection, checkpoints with exact resume.",
             validate: run::validate,
             run: run::run,
-            schema: || crate::jobs::fusion::spec::schema_with_kind::<run::RunSpec>("md.run"),
+            schema: || crate::jobs::spec::schema_with_kind::<run::RunSpec>("md.run"),
         },
     ]
 }

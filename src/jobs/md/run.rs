@@ -5,15 +5,15 @@
 
 use super::load::{Loaded, load};
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
+use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
-use crate::jobs::fusion::output::{self, check_cancel};
-use crate::jobs::fusion::spec::{check, check_count, parse};
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::spec::{check, check_count, parse};
 use crate::plots::xy::{Curve, XyChart};
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Observables, Thermostat};
-use md::minimize::{MinimizeSettings, steepest_descent};
+use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
 use md::restraints::{ConstantForce, PositionRestraints};
 use md::selection::Selection;
 use md::units::KJ_PER_KCAL;
@@ -598,8 +598,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                         max_iterations: s.minimize.max_iterations,
                         initial_step_nm: 0.01,
                     },
+                    &|| ctx.is_cancelled(),
                 )
-                .map_err(failed)?;
+                .map_err(|e| match e {
+                    MinimizeError::Cancelled { .. } => JobError::Cancelled,
+                    MinimizeError::Failed(why) => JobError::Failed(why),
+                })?;
                 Some(json!({
                     "iterations": report.iterations,
                     "initial_energy_kJ_mol": report.initial_energy_kj,

@@ -1,8 +1,8 @@
 //! Specs shared by the MD job kinds. Lengths are in Å (as NAMD and the thesis state them) and
 //! converted to the engine's nm here; energies are reported in kJ/mol and kcal/mol.
 
-use crate::jobs::fusion::spec::{check, check_count};
 use crate::jobs::kind::FieldError;
+use crate::jobs::spec::{check, check_count};
 use md::evaluator::{Electrostatics, ForceSettings};
 use md::forcefield::BuildOptions;
 use md::nonbonded::LennardJonesSwitch;

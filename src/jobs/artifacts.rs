@@ -1,4 +1,5 @@
-//! Writing the artifacts of a fusion job: JSON, CSV tables and SVG plots.
+//! Writing the artifacts of every job kind: JSON, CSV tables, SVG plots and binary files,
+//! each atomically through the job context.
 
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;

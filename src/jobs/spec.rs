@@ -1,0 +1,101 @@
+//! Spec parsing and range checks shared by every job kind: serde parsing that names the field
+//! path, range checks that name the allowed range, the JSON schema of a spec, and the geometry
+//! of a pair of aggregates (fusion theory and CPD scenes).
+
+use crate::jobs::kind::FieldError;
+use fusion::Geometry;
+use schemars::JsonSchema;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// Parses a whole spec (its `kind` tag removed) into `T`, naming the failing field.
+pub fn parse<T: DeserializeOwned>(spec: &serde_json::Value) -> Result<T, FieldError> {
+    let mut body = spec.clone();
+    if let Some(object) = body.as_object_mut() {
+        object.remove("kind");
+    }
+    serde_path_to_error::deserialize(&body).map_err(FieldError::from_serde)
+}
+
+/// `lo <= value <= hi` and finite, or a field error naming the range.
+pub fn check(path: &str, value: f64, lo: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number in [{lo}, {hi}] (got {value})"),
+        ))
+    }
+}
+
+/// `value > lo`, `value <= hi` and finite.
+pub fn check_positive(path: &str, value: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value > 0.0 && value <= hi {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number in (0, {hi}] (got {value})"),
+        ))
+    }
+}
+
+pub fn check_count(path: &str, n: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
+    if (lo..=hi).contains(&n) {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            path,
+            format!("must hold between {lo} and {hi} entries (got {n})"),
+        ))
+    }
+}
+
+/// Every value finite and in [lo, hi], or a field error naming the first that is not.
+pub fn check_each(path: &str, values: &[f64], lo: f64, hi: f64) -> Result<(), FieldError> {
+    match values
+        .iter()
+        .position(|v| !(v.is_finite() && *v >= lo && *v <= hi))
+    {
+        Some(i) => Err(FieldError::new(
+            format!("{path}[{i}]"),
+            format!(
+                "must be a finite number in [{lo}, {hi}] (got {})",
+                values[i]
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The JSON schema of a spec type, with the `kind` tag it is posted under.
+pub fn schema_with_kind<T: JsonSchema>(kind: &str) -> serde_json::Value {
+    let mut schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
+    if let Some(object) = schema.as_object_mut() {
+        if let Some(props) = object.get_mut("properties").and_then(|p| p.as_object_mut()) {
+            props.insert("kind".into(), serde_json::json!({ "const": kind }));
+        }
+        if let Some(required) = object.get_mut("required").and_then(|r| r.as_array_mut()) {
+            required.insert(0, serde_json::json!("kind"));
+        }
+    }
+    schema
+}
+
+/// The shape of the fusing aggregates: spheres or cylinders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GeometrySpec {
+    Spheres,
+    Cylinders,
+}
+
+impl From<GeometrySpec> for Geometry {
+    fn from(g: GeometrySpec) -> Self {
+        match g {
+            GeometrySpec::Spheres => Geometry::Spheres,
+            GeometrySpec::Cylinders => Geometry::Cylinders,
+        }
+    }
+}
