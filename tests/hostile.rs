@@ -454,6 +454,30 @@ fn values_the_engines_cannot_take_are_refused_at_submit() {
     assert!(p["reason"].as_str().unwrap().contains("stable"), "{p}");
     let step = r#"{"kind": "cpd.aggregate", "cells": 20, "parameters": {"time_step": 4e-4}}"#;
     s.post("/api/jobs", step).problem(422);
+    // A trajectory selection is at most 4096 characters; one that long validates in a
+    // fraction of a second on the 37,001-atom bilayer (16 KB took 8.6 s before).
+    let clause = "name P N or ";
+    let long = clause.repeat(4096 / clause.len() - 1) + "name P";
+    assert!(long.len() <= 4096);
+    let spec = |selection: &str| {
+        json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 0.1,
+               "trajectory": {"interval_ps": 0.1, "selection": selection}})
+        .to_string()
+    };
+    let started = Instant::now();
+    let r = s.post("/api/jobs", &spec(&long));
+    assert_eq!(r.status, 202, "{}", r.text());
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    s.post(&format!("/api/jobs/{id}/cancel"), "");
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        started.elapsed()
+    );
+    let too_long = format!("{long} or name C21");
+    let p = s.post("/api/jobs", &spec(&too_long)).problem(422);
+    assert_eq!(p["field"], "trajectory.selection", "{p}");
+    assert!(p["reason"].as_str().unwrap().contains("4096"), "{p}");
     // Slower particles (friction 4) take a 4x larger step.
     let slow = r#"{"kind": "cpd.aggregate", "cells": 20, "equilibration_time": 0.1, "parameters": {"time_step": 4e-4, "friction": 4.0}}"#;
     let r = s.post("/api/jobs", slow);

@@ -340,6 +340,96 @@ fn a_17_megabyte_pdb_uploads_with_the_default_limit() {
     );
 }
 
+/// A 10⁶-atom PDB (56 MB, the probe's size) is checked line by line at upload: the server's
+/// peak memory grows by the body it holds and a few bytes per atom, not by a parsed structure
+/// (640 MB before the streaming scanner; the bound here is generous).
+#[test]
+fn a_million_atom_pdb_uploads_in_bounded_memory() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let atoms = 1_000_000;
+    let mut text = String::with_capacity(atoms * 56 + 100);
+    text += "CRYST1  400.000  400.000  400.000  90.00  90.00  90.00 P 1           1\n";
+    for i in 0..atoms {
+        let (x, y, z) = (
+            (i % 100) as f64 * 3.9,
+            ((i / 100) % 100) as f64 * 3.9,
+            (i / 10_000) as f64 * 3.9,
+        );
+        text += &format!(
+            "ATOM  {:>5}  O   HOH {:>4}    {x:>8.3}{y:>8.3}{z:>8.3}\n",
+            (i + 1) % 100_000,
+            (i / 3 + 1) % 10_000
+        );
+    }
+    let before = s.peak_rss_bytes();
+    let r = upload_text(&s, dir.path(), "name=million", &text);
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.json()["atoms"], atoms);
+    if let (Some(before), Some(after)) = (before, s.peak_rss_bytes()) {
+        let grown = after.saturating_sub(before);
+        println!(
+            "{} MB uploaded; peak RSS {} MB -> {} MB (+{} MB)",
+            text.len() >> 20,
+            before >> 20,
+            after >> 20,
+            grown >> 20
+        );
+        assert!(grown < 400 << 20, "the upload took {} MB", grown >> 20);
+    }
+}
+
+/// Non-finite coordinates, NaN angles and empty or negative boxes are refused naming the line.
+#[test]
+fn pdb_numbers_that_are_no_numbers_are_refused() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let atom = |x: &str| format!("ATOM      1  O   HOH     1    {x:>8}   0.000   0.000\n");
+    for (text, line) in [
+        (atom("nan"), 1),
+        (atom("inf"), 1),
+        (format!("{}{}", atom("1.0"), atom("-infinity")), 2),
+        (
+            format!(
+                "CRYST1  NaN      10.000   10.000  90.00  90.00  90.00 P 1\n{}",
+                atom("1.0")
+            ),
+            1,
+        ),
+        (
+            format!(
+                "CRYST1   10.000   10.000   10.000    NaN  90.00  90.00 P 1\n{}",
+                atom("1.0")
+            ),
+            1,
+        ),
+        (
+            format!(
+                "CRYST1    0.000   10.000   10.000  90.00  90.00  90.00 P 1\n{}",
+                atom("1.0")
+            ),
+            1,
+        ),
+        (
+            format!(
+                "CRYST1  -10.000   10.000   10.000  90.00  90.00  90.00 P 1\n{}",
+                atom("1.0")
+            ),
+            1,
+        ),
+    ] {
+        let r = upload_text(&s, dir.path(), "", &text);
+        let p = r.problem(422);
+        assert!(
+            p["detail"]
+                .as_str()
+                .unwrap()
+                .contains(&format!("PDB line {line}")),
+            "{text:?}: {p}"
+        );
+    }
+}
+
 #[test]
 fn uploads_and_deletes_need_the_token() {
     let dir = temp_dir();

@@ -18,6 +18,8 @@ pub enum ApiError {
     Invalid { field: String, reason: String },
     /// The body exceeds the configured limit (413).
     PayloadTooLarge { limit: usize },
+    /// A compressed upload unpacks to more than the limit (413).
+    UnpackedTooLarge { limit: u64 },
     /// No such job, artifact, preset or route (404).
     NotFound(String),
     /// The job is in a state that does not allow the request (409).
@@ -57,7 +59,9 @@ impl ApiError {
         match self {
             ApiError::MalformedJson(_) => StatusCode::BAD_REQUEST,
             ApiError::Invalid { .. } => StatusCode::UNPROCESSABLE_ENTITY,
-            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::PayloadTooLarge { .. } | ApiError::UnpackedTooLarge { .. } => {
+                StatusCode::PAYLOAD_TOO_LARGE
+            }
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
@@ -95,6 +99,16 @@ impl ApiError {
                 "payload-too-large",
                 "Payload too large",
                 format!("the request body exceeds the limit of {limit} bytes"),
+                None,
+                None,
+            ),
+            ApiError::UnpackedTooLarge { limit } => (
+                "payload-too-large",
+                "Payload too large",
+                format!(
+                    "the gzip-compressed file unpacks to more than the limit of {limit} bytes \
+                     (--max-unpacked-factor times --max-structure-bytes)"
+                ),
                 None,
                 None,
             ),

@@ -157,7 +157,8 @@ fn is_gzip(bytes: &[u8]) -> bool {
     bytes.starts_with(&[0x1f, 0x8b])
 }
 
-/// Atoms and CRYST1 box (Å) of a PDB file, parsed by the MD engine's reader.
+/// Atoms and CRYST1 box (Å) of a PDB file, checked line by line by the MD engine's streaming
+/// scanner with the checks of its parser (keeping a few bytes per atom, not the atoms).
 fn inspect_pdb(bytes: &[u8]) -> Result<(u64, Option<[f64; 3]>), ApiError> {
     if is_gzip(bytes) {
         return Err(invalid_body(
@@ -165,22 +166,8 @@ fn inspect_pdb(bytes: &[u8]) -> Result<(u64, Option<[f64; 3]>), ApiError> {
              be gzipped)",
         ));
     }
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        invalid_body(format!(
-            "PDB line {}: the file is not UTF-8 text (invalid byte at offset {})",
-            line_at(bytes, e.valid_up_to()),
-            e.valid_up_to()
-        ))
-    })?;
-    let pdb = md::pdb::PdbStructure::parse(text).map_err(|e| invalid_body(e.to_string()))?;
-    if pdb.atoms.is_empty() {
-        return Err(invalid_body("the PDB file has no ATOM or HETATM records"));
-    }
-    // CRYST1 has three decimals; rounding to 1e-6 Å undoes the nm round trip.
-    let box_angstrom = pdb
-        .box_nm
-        .map(|b| b.map(|v| (v / md::units::NM_PER_ANGSTROM * 1e6).round() / 1e6));
-    Ok((pdb.atoms.len() as u64, box_angstrom))
+    let summary = md::pdb::scan_pdb(bytes).map_err(|e| invalid_body(e.to_string()))?;
+    Ok((summary.atoms as u64, summary.box_angstrom))
 }
 
 /// Checks that `text` (the start of a document) begins with a `<System` element, after an
@@ -216,7 +203,10 @@ fn starts_with_system_element(text: &str) -> Result<(), String> {
 
 /// Checks an OpenMM System XML upload: gzip or UTF-8 text, starting with a `<System` element.
 /// Returns whether it is gzip-compressed. Deep validation happens when a job reads it.
-fn inspect_system_xml(bytes: &[u8]) -> Result<bool, ApiError> {
+///
+/// A gzip file is decompressed to its end (counting, not keeping, the bytes) and refused with
+/// 413 when it unpacks to more than `max_unpacked_bytes`: a job would refuse it anyway.
+fn inspect_system_xml(bytes: &[u8], max_unpacked_bytes: u64) -> Result<bool, ApiError> {
     let not_system = |why: String| {
         invalid_body(format!(
             "not an OpenMM System XML (XmlSerializer output): {why}"
@@ -242,6 +232,16 @@ fn inspect_system_xml(bytes: &[u8]) -> Result<bool, ApiError> {
             }
         };
         starts_with_system_element(text).map_err(not_system)?;
+        let unpacked = std::io::copy(
+            &mut flate2::read::GzDecoder::new(bytes).take(max_unpacked_bytes + 1),
+            &mut std::io::sink(),
+        )
+        .map_err(|e| invalid_body(format!("the file is not a valid gzip stream: {e}")))?;
+        if unpacked > max_unpacked_bytes {
+            return Err(ApiError::UnpackedTooLarge {
+                limit: max_unpacked_bytes,
+            });
+        }
         Ok(true)
     } else {
         let text = std::str::from_utf8(bytes).map_err(|e| {
@@ -349,6 +349,7 @@ pub async fn upload_structure(
         ));
     }
     let store = state.store.clone();
+    let max_unpacked = state.limits.max_unpacked_bytes;
     let record = blocking(move || {
         let (format, atoms, box_angstrom) = match format {
             StructureFormat::Pdb => {
@@ -356,7 +357,7 @@ pub async fn upload_structure(
                 (format, Some(atoms), box_angstrom)
             }
             _ => {
-                let format = if inspect_system_xml(&body)? {
+                let format = if inspect_system_xml(&body, max_unpacked)? {
                     StructureFormat::SystemXmlGzip
                 } else {
                     StructureFormat::SystemXml
@@ -561,7 +562,7 @@ mod tests {
     fn system_xml_uploads_are_checked_at_their_start() {
         let xml =
             "<?xml version=\"1.0\" ?>\n<!-- c -->\n<System openmmVersion=\"8.6.1\">\n</System>\n";
-        assert!(!inspect_system_xml(xml.as_bytes()).unwrap());
+        assert!(!inspect_system_xml(xml.as_bytes(), 1 << 30).unwrap());
         let mut gz = Vec::new();
         {
             use std::io::Write;
@@ -569,20 +570,51 @@ mod tests {
             enc.write_all(xml.as_bytes()).unwrap();
             enc.finish().unwrap();
         }
-        assert!(inspect_system_xml(&gz).unwrap());
+        assert!(inspect_system_xml(&gz, 1 << 30).unwrap());
         assert!(starts_with_system_element("\u{feff}<System>").is_ok());
         for bad in ["<Systems>", "<ForceField>", "", "<?xml"] {
             assert!(starts_with_system_element(bad).is_err(), "{bad}");
         }
-        let r = reason(inspect_system_xml(b"<ForceField/>").unwrap_err());
+        let r = reason(inspect_system_xml(b"<ForceField/>", 1 << 30).unwrap_err());
         assert!(r.contains("<System>"), "{r}");
-        let r = reason(inspect_system_xml(b"\x1f\x8bnot gzip").unwrap_err());
+        let r = reason(inspect_system_xml(b"\x1f\x8bnot gzip", 1 << 30).unwrap_err());
         assert!(r.contains("gzip"), "{r}");
-        let r = reason(inspect_system_xml(b"<System>\xff").unwrap_err());
+        let r = reason(inspect_system_xml(b"<System>\xff", 1 << 30).unwrap_err());
         assert!(r.contains("UTF-8"), "{r}");
         let real = std::fs::read("../shared/reference/md/fs_system_openmm.xml.gz");
         if let Ok(real) = real {
-            assert!(inspect_system_xml(&real).unwrap());
+            assert!(inspect_system_xml(&real, 1 << 30).unwrap());
         }
+    }
+
+    /// A gzip bomb (a 20 MB document of spaces after a `<System>` tag) is refused at upload
+    /// with the limit, in well under a second, without keeping what it unpacks to.
+    #[test]
+    fn a_gzip_bomb_is_refused_with_the_limit() {
+        use std::io::Write;
+        let mut gz = Vec::new();
+        {
+            let mut enc = flate2::write::GzEncoder::new(&mut gz, flate2::Compression::best());
+            enc.write_all(b"<System>").unwrap();
+            let spaces = vec![b' '; 1 << 20];
+            for _ in 0..20 {
+                enc.write_all(&spaces).unwrap();
+            }
+            enc.finish().unwrap();
+        }
+        assert!(gz.len() < 100_000, "{} bytes compressed", gz.len());
+        let started = std::time::Instant::now();
+        let err = inspect_system_xml(&gz, 1 << 20).unwrap_err();
+        assert_eq!(err, ApiError::UnpackedTooLarge { limit: 1 << 20 });
+        assert!(err.to_string().contains("1048576 bytes"), "{err}");
+        assert!(
+            started.elapsed().as_secs_f64() < 1.0,
+            "{:?}",
+            started.elapsed()
+        );
+        assert!(
+            inspect_system_xml(&gz, 1 << 30).unwrap(),
+            "under the limit it passes"
+        );
     }
 }

@@ -190,6 +190,14 @@ impl Server {
         root.join(self.data.strip_prefix("/").unwrap_or(&self.data))
     }
 
+    /// The server's peak resident memory so far (VmHWM), bytes; None off Linux.
+    pub fn peak_rss_bytes(&self) -> Option<u64> {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).ok()?;
+        let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+        let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kib * 1024)
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }

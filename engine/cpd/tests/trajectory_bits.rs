@@ -47,4 +47,4 @@ fn trajectory_bits_match_the_version() {
     );
 }
 
-const FINGERPRINTS_V2: [u64; 2] = [0, 0];
+const FINGERPRINTS_V2: [u64; 2] = [0xcd15027ed3c42408, 0xf95a69f46d5977f9];

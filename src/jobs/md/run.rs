@@ -221,6 +221,9 @@ pub struct RunSpec {
     pub checkpoint_interval_s: f64,
 }
 
+/// Most restraint or constant-force terms a run takes.
+const MAX_EXTERNAL_TERMS: usize = 64;
+
 fn checkpoint_interval() -> f64 {
     120.0
 }
@@ -332,6 +335,33 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     )?;
     Selection::parse(&s.trajectory.selection)
         .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
+    check_count("restraints", s.restraints.len(), 0, MAX_EXTERNAL_TERMS)?;
+    for (i, r) in s.restraints.iter().enumerate() {
+        let path = format!("restraints[{i}]");
+        Selection::parse(&r.selection)
+            .map_err(|e| FieldError::new(format!("{path}.selection"), e.to_string()))?;
+        check(
+            &format!("{path}.k_kcal_mol_angstrom2"),
+            r.k_kcal_mol_angstrom2,
+            0.0,
+            1e6,
+        )?;
+        axes(&r.axes).map_err(|e| FieldError::new(format!("{path}.axes"), e))?;
+    }
+    check_count("forces", s.forces.len(), 0, MAX_EXTERNAL_TERMS)?;
+    for (i, f) in s.forces.iter().enumerate() {
+        let path = format!("forces[{i}]");
+        Selection::parse(&f.selection)
+            .map_err(|e| FieldError::new(format!("{path}.selection"), e.to_string()))?;
+        for (a, v) in f.force_kcal_mol_angstrom.iter().enumerate() {
+            check(
+                &format!("{path}.force_kcal_mol_angstrom[{a}]"),
+                *v,
+                -1e4,
+                1e4,
+            )?;
+        }
+    }
     // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
     // Presets are checked here; uploads when the job has loaded them.
     let preset = match &s.structure {
