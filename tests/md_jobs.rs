@@ -201,6 +201,186 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
     let live = s.job(&id);
     assert_eq!(live["rate"]["unit"], "ns/day", "{live}");
     assert!(live["rate"]["value"].as_f64().unwrap() > 0.0, "{live}");
-    let (_, summary) = s.kill_and_resume(&id, &opts);
+    let (s, summary) = s.kill_and_resume(&id, &opts);
     assert_eq!(summary["final"], straight["final"], "resumed run differs");
+    assert_same_files(&s, &id, &dir.path().join("out"));
+}
+
+/// The streamed trajectories, the series and the final state of a job are the bytes of the
+/// uninterrupted run in `out`.
+fn assert_same_files(s: &Server, id: &str, out: &std::path::Path) {
+    for name in [
+        "trajectory.mcap",
+        "trajectory.dcd",
+        "series.csv",
+        "final_state.json",
+    ] {
+        assert!(
+            s.artifact(id, name) == std::fs::read(out.join(name)).unwrap(),
+            "{name} differs from the uninterrupted run's"
+        );
+    }
+}
+
+/// A run cancelled after a checkpoint keeps its series, trajectory (valid files of the frames
+/// so far), results and final state, and `POST /api/jobs/{id}/resume` finishes it to the bytes
+/// of an uninterrupted run.
+#[test]
+fn md_run_cancelled_keeps_its_results_and_resumes_to_the_same_bits() {
+    let spec = water_run(1.0);
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+    let out = dir.path().join("out");
+    run_cli(&spec_path, &out, &dir.path().join("var"));
+    let opts = Options {
+        workers: 1,
+        ..Options::default()
+    };
+    let s = Server::start_with(&dir.path().join("server"), &opts);
+    let id = s.submit(&spec.to_string());
+    s.wait_checkpoint(&id);
+    s.post(&format!("/api/jobs/{id}/cancel"), "");
+    let job = s.wait_finished(&id, Duration::from_secs(60));
+    if job["status"] == "succeeded" {
+        println!("the run ended before its cancel; nothing to resume");
+        return;
+    }
+    assert_eq!(job["status"], "cancelled", "{job}");
+    let summary = &job["summary"];
+    assert_eq!(
+        summary["stopped"]["resumable_from_checkpoint"], true,
+        "{summary}"
+    );
+    let frames = summary["trajectory"]["frames"].as_u64().unwrap();
+    let (_, stored) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    assert_eq!(
+        stored.len() as u64,
+        frames,
+        "the partial MCAP is a valid file"
+    );
+    let dcd = s.artifact(&id, "trajectory.dcd");
+    assert_eq!(
+        i32::from_le_bytes(dcd[8..12].try_into().unwrap()) as u64,
+        frames,
+        "the partial DCD counts its frames"
+    );
+    let series = String::from_utf8(s.artifact(&id, "series.csv")).unwrap();
+    let all = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    assert!(
+        all.starts_with(&series),
+        "the partial series is the run's first rows"
+    );
+    s.assert_artifacts(&id, &["results.json", "final_state.json", "energy.svg"]);
+    let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+    assert_eq!(r.status, 202, "{}", r.text());
+    let done = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_same_files(&s, &id, &out);
+}
+
+/// A run that blows up (a force of 10⁴ kcal/mol/Å on some oxygens) fails naming the step,
+/// the atom and the cause, and keeps its series and the frames before the failing step; it has
+/// no final state to continue from, and resumes only with a changed spec.
+#[test]
+fn md_run_blow_up_keeps_the_frames_before_it() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let spec = json!({"kind": "md.run", "structure": {"preset": "water-box"},
+           "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1},
+           "duration_ps": 0.2, "report_interval_ps": 0.01,
+           "trajectory": {"interval_ps": 0.01, "selection": "element O"},
+           "forces": [{"selection": "element O and z > 10", "force_kcal_mol_angstrom": [0.0, 0.0, 1.0e4]}]});
+    let id = s.submit(&spec.to_string());
+    let job = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(job["status"], "failed", "{job}");
+    let error = job["error"].as_str().unwrap();
+    assert!(error.contains("blow-up at step"), "{error}");
+    assert!(error.contains("HOH") || error.contains("atom"), "{error}");
+    let failing: u64 = error
+        .split("blow-up at step ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|n| n.trim().parse().ok())
+        .expect("the step in the message");
+    let (_, frames) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    assert!(!frames.is_empty());
+    assert!(
+        frames.iter().all(|f| f.step < failing),
+        "frames up to step {failing}"
+    );
+    assert_eq!(
+        job["summary"]["trajectory"]["frames"].as_u64().unwrap(),
+        frames.len() as u64
+    );
+    assert!(
+        s.get(&format!("/api/jobs/{id}/artifacts/final_state.json"))
+            .status
+            == 404
+    );
+    let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+    assert_eq!(r.problem(409)["status"], 409);
+    let r = s.post(&format!("/api/jobs/{id}/resume"), &spec.to_string());
+    assert_eq!(r.problem(422)["field"], ".");
+}
+
+/// A run started from another's final state continues the dynamics: 0.1 ps and then 0.1 ps
+/// more end bit for bit where one 0.2 ps run ends. A run from a frame of a trajectory of all
+/// atoms starts there with new velocities; job references that cannot work are 422.
+#[test]
+fn chained_runs_continue_the_dynamics_bit_for_bit() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let run = |duration: f64, structure: Value| {
+        let mut spec = water_run(120.0);
+        spec["duration_ps"] = json!(duration);
+        spec["structure"] = structure;
+        spec["trajectory"] = json!({"interval_ps": 0.05, "selection": "all"});
+        spec
+    };
+    let long = s.submit(&run(0.2, json!({"preset": "water-box"})).to_string());
+    let first = s.submit(&run(0.1, json!({"preset": "water-box"})).to_string());
+    let first_done = s.wait_finished(&first, Duration::from_secs(120));
+    assert_eq!(first_done["status"], "succeeded", "{first_done}");
+    let second = s.submit(&run(0.1, json!({"job": first})).to_string());
+    let from_frame = s.submit(&run(0.1, json!({"job": first, "frame": 1})).to_string());
+    for id in [&long, &second, &from_frame] {
+        let done = s.wait_finished(id, Duration::from_secs(120));
+        assert_eq!(done["status"], "succeeded", "{done}");
+    }
+    let state = |id: &str| -> Value {
+        serde_json::from_slice(&s.artifact(id, "final_state.json")).unwrap()
+    };
+    let (a, b) = (state(&long), state(&second));
+    assert_eq!(a["step"], 100);
+    assert_eq!(b["step"], 100);
+    for key in ["positions_nm", "velocities_nm_per_ps"] {
+        assert!(
+            a[key] == b[key],
+            "{key} of the chained run differ from the long run's"
+        );
+    }
+    let chained = s.job(&second);
+    assert_eq!(chained["summary"]["first_step"], 50, "{chained}");
+    assert!(
+        chained["summary"]["source"]
+            .as_str()
+            .unwrap()
+            .contains(&first)
+    );
+    let from_frame = s.job(&from_frame);
+    assert_eq!(from_frame["summary"]["first_step"], 0, "{from_frame}");
+
+    for (structure, why) in [
+        (
+            json!({"job": "00000000-0000-4000-8000-000000000000"}),
+            "no job",
+        ),
+        (json!({"job": first, "preset": "water-box"}), "exactly one"),
+        (json!({"frame": 1}), "needs a `job`"),
+    ] {
+        let r = s.post("/api/jobs", &run(0.1, structure).to_string());
+        let p = r.problem(422);
+        assert!(p["detail"].as_str().unwrap().contains(why), "{p}");
+    }
 }

@@ -38,6 +38,75 @@ async fn load_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
     job.ok_or_else(|| job_not_found(id))
 }
 
+/// Every `{"job": "<id>"}` (with an optional `"frame"`) in a spec names a finished md.run
+/// (succeeded or cancelled) that left what the reference starts from: its final state, or a
+/// trajectory. 422 naming the `job` key's path otherwise.
+fn check_job_references(state: &AppState, spec: &serde_json::Value) -> Result<(), ApiError> {
+    fn walk(value: &serde_json::Value, path: String, found: &mut Vec<(String, serde_json::Value)>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                if map.contains_key("job") {
+                    found.push((path.clone(), value.clone()));
+                }
+                for (key, child) in map {
+                    let child_path = if path.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{path}.{key}")
+                    };
+                    walk(child, child_path, found);
+                }
+            }
+            serde_json::Value::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    walk(item, format!("{path}[{i}]"), found);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut found = Vec::new();
+    walk(spec, String::new(), &mut found);
+    for (path, reference) in found {
+        let field = if path.is_empty() {
+            "job".to_string()
+        } else {
+            format!("{path}.job")
+        };
+        let Some(id) = reference["job"].as_str() else {
+            continue;
+        };
+        let job = state.store.get_job(id)?.ok_or_else(|| {
+            ApiError::invalid(
+                &field,
+                format!("no job with id {id:?} (GET /api/jobs lists them)"),
+            )
+        })?;
+        if job.kind != "md.run" || !matches!(job.status, Status::Succeeded | Status::Cancelled) {
+            return Err(ApiError::invalid(
+                &field,
+                format!(
+                    "job {id} is a {} that is {}; a run starts from a succeeded or cancelled md.run",
+                    job.kind,
+                    job.status.as_str()
+                ),
+            ));
+        }
+        let needed = if reference.get("frame").is_some_and(|f| !f.is_null()) {
+            crate::jobs::trajectory::MCAP
+        } else {
+            crate::jobs::md::state::FINAL_STATE
+        };
+        if state.store.get_artifact(id, needed)?.is_none() {
+            return Err(ApiError::invalid(
+                &field,
+                format!("job {id} has no {needed} to start from"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Submit a job.
 #[utoipa::path(
     post, path = "/api/jobs", tag = "jobs",
@@ -76,6 +145,7 @@ pub async fn submit_job(
             serde_json::from_slice(&body).map_err(|e| ApiError::MalformedJson(e.to_string()))?;
         // Before the kind's validation, so that a missing upload is named for every kind.
         super::structures::check_references(&st.store, &spec)?;
+        check_job_references(&st, &spec)?;
         let kind = st.registry.validate(&spec, &st.limits)?;
         let id = uuid::Uuid::new_v4().to_string();
         Ok(st.store.insert_job(&id, kind.name, &spec)?)
@@ -353,6 +423,7 @@ pub async fn resume_job(
             let spec: serde_json::Value = serde_json::from_slice(&body)
                 .map_err(|e| ApiError::MalformedJson(e.to_string()))?;
             super::structures::check_references(&st.store, &spec)?;
+            check_job_references(&st, &spec)?;
             let kind = st.registry.validate(&spec, &st.limits)?;
             if kind.name != job.kind {
                 return Err(ApiError::invalid(

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use crate::jobs::kind::{JobError, Limits};
 use crate::store::files::{is_valid_artifact_name, write_atomic};
 use crate::store::structures::{canonical_structure_id, find_structure_file};
-use crate::store::{Progress, Rate, Store};
+use crate::store::{Progress, Rate, Status, Store};
 
 pub use crate::store::structures::StructureFormat;
 
@@ -246,6 +246,33 @@ impl JobContext {
                 })
             }
         }
+    }
+
+    /// The directory of job `id`, a finished (succeeded or cancelled) job of this server whose
+    /// artifacts a chained run reads, and its spec. `cpdmd run` has no jobs to read.
+    pub fn finished_job(&self, id: &str) -> Result<(serde_json::Value, PathBuf), JobError> {
+        let Sink::Store { store } = &self.sink else {
+            return Err(JobError::Failed(format!(
+                "structure.job: starting from job {id} needs the server's job store (cpdmd \
+                 serve); cpdmd run has none"
+            )));
+        };
+        let job = store
+            .get_job(id)
+            .map_err(|e| JobError::Failed(format!("looking up job {id}: {e}")))?
+            .ok_or_else(|| JobError::Failed(format!("structure.job: no job with id {id}")))?;
+        if !matches!(job.status, Status::Succeeded | Status::Cancelled) {
+            return Err(JobError::Failed(format!(
+                "structure.job: job {id} is {}; a run starts only from a succeeded or cancelled one",
+                job.status.as_str()
+            )));
+        }
+        Ok((job.spec, store.data_dir().join("jobs").join(id)))
+    }
+
+    /// The directory of the finished job `id` (see [`JobContext::finished_job`]).
+    pub fn finished_job_dir(&self, id: &str) -> Result<PathBuf, JobError> {
+        self.finished_job(id).map(|(_, dir)| dir)
     }
 
     /// The job id (a UUID for the server, `run` for `cpdmd run`).

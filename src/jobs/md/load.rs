@@ -1,6 +1,7 @@
 //! Resolving a job's structure and parameters into an engine `System` with positions.
 
 use super::spec::{ConstraintsSpec, ParametersSpec, StructurePreset, StructureSpec};
+use super::state::{Start, start_from};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use md::forcefield::{ForceField, build_system};
@@ -14,6 +15,54 @@ pub struct Loaded {
     pub positions: Vec<Vec3>,
     /// Where the structure and parameters came from, for the summary.
     pub source: String,
+    /// For a structure from another job: its final state to continue, or a frame's positions.
+    /// `positions` are what restraints and coordinate selections refer to: the frame's, or
+    /// those the continued run referred to.
+    pub start: Option<Start>,
+}
+
+/// Most links in a chain of runs each started from the one before.
+const MAX_CHAIN: usize = 256;
+
+/// The PDB text and its name of a structure; a job's structure is that job's own, followed
+/// back through the chain to a preset or an upload.
+fn structure_text(
+    structure: &StructureSpec,
+    ctx: &JobContext,
+    links: usize,
+) -> Result<(String, String), JobError> {
+    Ok(match structure {
+        StructureSpec::Preset(StructurePreset::FsBilayer) => (
+            md::structures::FS_BILAYER_PDB.to_string(),
+            "preset fs-bilayer".to_string(),
+        ),
+        StructureSpec::Preset(StructurePreset::WaterBox) => (
+            md::structures::WATER_BOX_PDB.to_string(),
+            "preset water-box".to_string(),
+        ),
+        StructureSpec::Upload(id) => {
+            let bytes = read_upload(ctx, id, "structure")?;
+            let text = String::from_utf8(bytes)
+                .map_err(|_| failed(format!("uploaded structure {id} is not UTF-8 text")))?;
+            (text, format!("upload {id}"))
+        }
+        StructureSpec::Job { id, frame } => {
+            if links >= MAX_CHAIN {
+                return Err(failed(format!(
+                    "structure.job: a chain of more than {MAX_CHAIN} runs"
+                )));
+            }
+            let (spec, _) = ctx.finished_job(id)?;
+            let source: StructureSpec = serde_json::from_value(spec["structure"].clone())
+                .map_err(|e| failed(format!("structure.job: job {id} has no MD structure: {e}")))?;
+            let (text, name) = structure_text(&source, ctx, links + 1)?;
+            let start = match frame {
+                Some(k) => format!("frame {k} of job {id}"),
+                None => format!("the final state of job {id}"),
+            };
+            (text, format!("{start} ({name})"))
+        }
+    })
 }
 
 fn failed(message: impl Into<String>) -> JobError {
@@ -31,22 +80,7 @@ pub fn load(
     constraints: &ConstraintsSpec,
     ctx: &JobContext,
 ) -> Result<Loaded, JobError> {
-    let (text, structure_name) = match structure {
-        StructureSpec::Preset(StructurePreset::FsBilayer) => (
-            md::structures::FS_BILAYER_PDB.to_string(),
-            "preset fs-bilayer".to_string(),
-        ),
-        StructureSpec::Preset(StructurePreset::WaterBox) => (
-            md::structures::WATER_BOX_PDB.to_string(),
-            "preset water-box".to_string(),
-        ),
-        StructureSpec::Upload(id) => {
-            let bytes = read_upload(ctx, id, "structure")?;
-            let text = String::from_utf8(bytes)
-                .map_err(|_| failed(format!("uploaded structure {id} is not UTF-8 text")))?;
-            (text, format!("upload {id}"))
-        }
-    };
+    let (text, structure_name) = structure_text(structure, ctx, 0)?;
     let pdb = PdbStructure::parse(&text).map_err(|e| failed(format!("structure: {e}")))?;
     if pdb.atoms.is_empty() {
         return Err(failed("structure: the PDB has no atoms"));
@@ -79,11 +113,23 @@ pub fn load(
             )
         }
     };
-    let positions = pdb.positions_nm();
+    let mut positions = pdb.positions_nm();
+    let start = match structure {
+        StructureSpec::Job { id, frame } => {
+            let start = start_from(ctx, id, *frame, pdb.atoms.len())?;
+            match &start {
+                Start::Positions(p) => positions.clone_from(p),
+                Start::Continue(state) => positions.clone_from(&state.reference_positions_nm),
+            }
+            Some(start)
+        }
+        _ => None,
+    };
     Ok(Loaded {
         pdb,
         system,
         positions,
         source: format!("{structure_name}; {parameters_name}"),
+        start,
     })
 }

@@ -5,6 +5,7 @@ mod energy;
 mod load;
 mod run;
 mod spec;
+pub mod state;
 
 use crate::jobs::kind::{JobKind, Preset};
 use serde_json::json;

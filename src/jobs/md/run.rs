@@ -5,10 +5,12 @@
 
 use super::load::{Loaded, load};
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
+use super::state::{FINAL_STATE, FinalState, Start};
 use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{check, check_count, parse};
+use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use crate::plots::xy::{Curve, XyChart};
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
@@ -25,7 +27,6 @@ use std::time::{Duration, Instant};
 /// The most coordinates (atoms × frames × 3) a trajectory may hold in memory.
 const MAX_TRAJECTORY_FLOATS: f64 = 6e7;
 /// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
-const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
 #[serde(rename_all = "lowercase")]
@@ -371,7 +372,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => {
             Some(md::structures::WATER_BOX_PDB)
         }
-        StructureSpec::Upload(_) => None,
+        StructureSpec::Upload(_) | StructureSpec::Job { .. } => None,
     };
     if let Some(text) = preset {
         let pdb = md::pdb::PdbStructure::parse(text)
@@ -448,7 +449,10 @@ struct Checkpoint {
     spec: Value,
     state: DynamicsState,
     reports: Vec<Report>,
+    /// Trajectory frames in the files at this checkpoint.
     frames: usize,
+    /// The step the run started from (0, or the final step of the job it continues).
+    first_step: u64,
     minimisation: Option<Value>,
     /// Positions of the last pair-list build: the mixed-precision sum depends on the list's
     /// tiles, so a resume rebuilds the list from them to continue bitwise.
@@ -565,15 +569,10 @@ fn topology(loaded: &Loaded, atoms: &[usize], selection: &str) -> traj::Topology
     }
 }
 
-fn mcap(topology: &traj::Topology, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
-    traj::write_trajectory(topology, frames, &Default::default())
-        .map_err(|e| failed(format!("writing the trajectory: {e}")))
-}
-
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: RunSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
     let plan = plan(&s).map_err(|e| failed(e.to_string()))?;
-    let loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
+    let mut loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
     let n = loaded.system.n_atoms();
     let selection = Selection::parse(&s.trajectory.selection)
         .map_err(|e| failed(format!("trajectory.selection: {e}")))?;
@@ -594,78 +593,65 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
         .and_then(|e| e.with_external(restraints, forces))
         .map_err(failed)?;
-    let partial_path = ctx.dir().join(PARTIAL_TRAJECTORY);
     let resumed = ctx
         .load_checkpoint()
         .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
         .filter(|c| &c.spec == spec);
     let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
     let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
-    let (mut dynamics, mut reports, mut frames, minimisation) = match resumed {
+    // A run continued from another job's final state counts its steps on from that state's.
+    let first_step = match (&resumed, &loaded.start) {
+        (Some(c), _) => c.first_step,
+        (None, Some(Start::Continue(state))) => state.step,
+        _ => 0,
+    };
+    let end_step = first_step + plan.total_steps;
+    let dcd_layout = s.trajectory.dcd.then_some(DcdLayout {
+        atoms: stored_atoms.len(),
+        timestep_ps: plan.settings.dt_ps,
+        frame_steps: plan.frame_steps.max(1),
+        first_step,
+        box_nm,
+    });
+    let (mut dynamics, mut reports, mut trajectory, minimisation) = match resumed {
         Some(c) => {
-            let mut frames: Vec<traj::Frame> = std::fs::read(&partial_path)
-                .ok()
-                .and_then(|b| traj::read_trajectory(&b).ok())
-                .map(|t| t.1)
-                .unwrap_or_default();
-            frames.truncate(c.frames);
+            let trajectory = (plan.frame_steps > 0)
+                .then(|| TrajectoryFiles::resume(ctx.dir(), &topology, dcd_layout, c.frames))
+                .transpose()?;
             if let Some(reference) = &c.pair_list_reference {
                 evaluator.restore_pair_list(reference).map_err(failed)?;
             }
             let dynamics =
                 Dynamics::resume(evaluator, constraints, plan.settings, c.state).map_err(failed)?;
-            (dynamics, c.reports, frames, c.minimisation)
+            (dynamics, c.reports, trajectory, c.minimisation)
         }
         None => {
-            let mut positions = loaded.positions.clone();
-            let minimisation = if s.minimize.max_iterations > 0 {
-                let report = steepest_descent(
-                    &mut evaluator,
-                    &constraints,
-                    &mut positions,
-                    &MinimizeSettings {
-                        force_tolerance: s.minimize.force_tolerance_kj_mol_nm,
-                        max_iterations: s.minimize.max_iterations,
-                        initial_step_nm: 0.01,
-                    },
-                    &|| ctx.is_cancelled(),
-                )
-                .map_err(|e| match e {
-                    MinimizeError::Cancelled { .. } => JobError::Cancelled,
-                    MinimizeError::Failed(why) => JobError::Failed(why),
-                })?;
-                Some(json!({
-                    "iterations": report.iterations,
-                    "initial_energy_kJ_mol": report.initial_energy_kj,
-                    "final_energy_kJ_mol": report.final_energy_kj,
-                    "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
-                    "converged": report.converged,
-                }))
-            } else {
-                None
+            let (dynamics, minimisation) = match loaded.start.take() {
+                Some(Start::Continue(state)) => {
+                    if let Some(reference) = &state.pair_list_reference {
+                        evaluator.restore_pair_list(reference).map_err(failed)?;
+                    }
+                    let state = DynamicsState {
+                        step: state.step,
+                        positions_nm: state.positions_nm,
+                        velocities_nm_per_ps: state.velocities_nm_per_ps,
+                    };
+                    let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, state)
+                        .map_err(failed)?;
+                    (dynamics, None)
+                }
+                _ => fresh_start(&s, &plan, &loaded, evaluator, constraints, ctx)?,
             };
-            let velocities = md::velocities::maxwell_boltzmann(
-                &loaded.system.masses_amu,
-                &positions,
-                &constraints,
-                s.integrator.temperature_k,
-                s.integrator.seed,
-            )
-            .map_err(failed)?;
-            let state = DynamicsState {
-                step: 0,
-                positions_nm: positions,
-                velocities_nm_per_ps: velocities,
-            };
-            let dynamics =
-                Dynamics::start(evaluator, constraints, plan.settings, state).map_err(failed)?;
-            (dynamics, Vec::new(), Vec::new(), minimisation)
+            let trajectory = (plan.frame_steps > 0)
+                .then(|| TrajectoryFiles::create(ctx.dir(), &topology, dcd_layout))
+                .transpose()?;
+            (dynamics, Vec::new(), trajectory, minimisation)
         }
     };
     if reports.is_empty() {
         reports.push(Report::from(&dynamics.observables()));
-        if plan.frame_steps > 0 {
-            frames.push(frame(&dynamics, &stored_atoms));
+        if let Some(t) = &mut trajectory {
+            t.append(&frame(&dynamics, &stored_atoms))?;
         }
     }
     let started = Instant::now();
@@ -679,93 +665,105 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             0.0
         }
     };
-    while dynamics.state.step < plan.total_steps {
-        if dynamics.state.step.is_multiple_of(10) {
-            check_cancel(ctx)?;
-            let fraction = dynamics.state.step as f64 / plan.total_steps as f64;
-            let done = dynamics.state.step - start_step;
-            if done > 0 {
-                // Since this run started or resumed (checkpoint writes included).
-                let rate = ns_per_day_of(done, started.elapsed().as_secs_f64());
-                ctx.progress_with_rate(fraction, rate, "ns/day");
-            } else {
-                ctx.progress(fraction);
+    let mut blown_up = false;
+    // A cancel or a blow-up ends the loop; the series, trajectory and summary so far are
+    // written like a complete run's, and the job then ends with the error (checkpoint kept).
+    let mut advance = || -> Result<(), JobError> {
+        while dynamics.state.step < end_step {
+            let done = dynamics.state.step - first_step;
+            if done.is_multiple_of(10) {
+                check_cancel(ctx)?;
+                let fraction = done as f64 / plan.total_steps as f64;
+                let this_run = dynamics.state.step - start_step;
+                if this_run > 0 {
+                    // Since this run started or resumed (checkpoint writes included).
+                    let rate = ns_per_day_of(this_run, started.elapsed().as_secs_f64());
+                    ctx.progress_with_rate(fraction, rate, "ns/day");
+                } else {
+                    ctx.progress(fraction);
+                }
+            }
+            dynamics.step().map_err(|b| {
+                blown_up = true;
+                failed(format!(
+                    "blow-up at step {}: {}: {}",
+                    b.step,
+                    describe_atom(&loaded, b.atom),
+                    b.cause
+                ))
+            })?;
+            let step = dynamics.state.step;
+            if step.is_multiple_of(plan.report_steps) {
+                reports.push(Report::from(&dynamics.observables()));
+            }
+            if let Some(t) = &mut trajectory
+                && step.is_multiple_of(plan.frame_steps)
+            {
+                t.append(&frame(&dynamics, &stored_atoms))?;
+            }
+            if last_checkpoint.elapsed() >= checkpoint_every && step < end_step {
+                let frames = match &mut trajectory {
+                    Some(t) => {
+                        t.sync()?;
+                        t.frames()
+                    }
+                    None => 0,
+                };
+                let checkpoint = Checkpoint {
+                    spec: spec.clone(),
+                    state: dynamics.state.clone(),
+                    reports: reports.clone(),
+                    frames,
+                    first_step,
+                    minimisation: minimisation.clone(),
+                    pair_list_reference: dynamics
+                        .evaluator
+                        .pair_list_reference()
+                        .map(<[_]>::to_vec),
+                };
+                let bytes = serde_json::to_vec(&checkpoint)
+                    .map_err(|e| failed(format!("checkpoint: {e}")))?;
+                ctx.save_checkpoint(&bytes)?;
+                last_checkpoint = Instant::now();
             }
         }
-        dynamics.step().map_err(|b| {
-            failed(format!(
-                "blow-up at step {}: {}: {}",
-                b.step,
-                describe_atom(&loaded, b.atom),
-                b.cause
-            ))
-        })?;
-        let step = dynamics.state.step;
-        if step.is_multiple_of(plan.report_steps) {
-            reports.push(Report::from(&dynamics.observables()));
-        }
-        if plan.frame_steps > 0 && step.is_multiple_of(plan.frame_steps) {
-            frames.push(frame(&dynamics, &stored_atoms));
-        }
-        if last_checkpoint.elapsed() >= checkpoint_every && step < plan.total_steps {
-            std::fs::write(&partial_path, mcap(&topology, &frames)?)?;
-            let checkpoint = Checkpoint {
-                spec: spec.clone(),
-                state: dynamics.state.clone(),
-                reports: reports.clone(),
-                frames: frames.len(),
-                minimisation: minimisation.clone(),
-                pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
-            };
-            let bytes =
-                serde_json::to_vec(&checkpoint).map_err(|e| failed(format!("checkpoint: {e}")))?;
-            ctx.save_checkpoint(&bytes)?;
-            last_checkpoint = Instant::now();
-        }
-    }
+        Ok(())
+    };
+    let stopped = advance().err();
     let wall_s = started.elapsed().as_secs_f64();
     let ns_per_day = ns_per_day_of(dynamics.state.step - start_step, wall_s);
     write_series(ctx, &reports)?;
-    if plan.frame_steps > 0 {
-        let bytes = mcap(&topology, &frames)?;
-        ctx.write_artifact("trajectory.mcap", "application/octet-stream", &bytes)?;
-        if s.trajectory.dcd {
-            let mut cursor = std::io::Cursor::new(Vec::new());
-            let mut dcd = traj::dcd::DcdWriter::new(
-                &mut cursor,
-                stored_atoms.len(),
-                plan.settings.dt_ps,
-                plan.frame_steps,
-                0,
-            )
-            .map_err(|e| failed(format!("DCD: {e}")))?;
-            for f in &frames {
-                dcd.write_frame_f32(&f.positions, box_nm)
-                    .map_err(|e| failed(format!("DCD: {e}")))?;
-            }
-            dcd.finish().map_err(|e| failed(format!("DCD: {e}")))?;
-            ctx.write_artifact(
-                "trajectory.dcd",
-                "application/octet-stream",
-                &cursor.into_inner(),
-            )?;
-        }
+    let trajectory_frames = trajectory.as_ref().map_or(0, TrajectoryFiles::frames);
+    if let Some(t) = trajectory {
+        t.finish(ctx)?;
     }
-    let _ = std::fs::remove_file(&partial_path);
+    // After a blow-up the state is no state to continue from.
+    if !blown_up {
+        let state = FinalState {
+            step: dynamics.state.step,
+            time_ps: dynamics.state.step as f64 * plan.settings.dt_ps,
+            timestep_ps: plan.settings.dt_ps,
+            seed: s.integrator.seed,
+            box_nm,
+            positions_nm: dynamics.state.positions_nm.clone(),
+            velocities_nm_per_ps: dynamics.state.velocities_nm_per_ps.clone(),
+            pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
+            reference_positions_nm: loaded.positions.clone(),
+        };
+        let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
+        ctx.write_artifact(FINAL_STATE, "application/json", &bytes)?;
+    }
     let last = dynamics.observables();
     let tail = &reports[reports.len() / 2..];
     let mean = |f: fn(&Report) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
-    if dynamics.state.step > start_step {
-        ctx.progress_with_rate(1.0, ns_per_day, "ns/day");
-    } else {
-        ctx.progress(1.0);
-    }
-    Ok(json!({
+    let mut summary = json!({
         "atoms": n,
         "source": loaded.source,
+        "first_step": first_step,
         "steps": dynamics.state.step,
         "resumed_from_step": resumed_from_step,
-        "simulated_ps": dynamics.state.step as f64 * plan.settings.dt_ps,
+        "simulated_ps": (dynamics.state.step - first_step) as f64 * plan.settings.dt_ps,
+        "time_ps": dynamics.state.step as f64 * plan.settings.dt_ps,
         "ns_per_day": ns_per_day,
         "wall_seconds": wall_s,
         "degrees_of_freedom": dynamics.degrees_of_freedom(),
@@ -785,11 +783,84 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         },
         "minimisation": minimisation,
         "trajectory": {
-            "frames": frames.len(),
+            "frames": trajectory_frames,
             "atoms": stored_atoms.len(),
             "selection": s.trajectory.selection,
         },
-    }))
+    });
+    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
+        map.insert("stopped_at_step".into(), json!(dynamics.state.step));
+        map.insert("stopped_because".into(), json!(why.to_string()));
+    }
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "md.run", "spec": spec, "summary": summary, "series": reports}),
+    )?;
+    if let Some(why) = stopped {
+        ctx.report_partial_summary(summary);
+        return Err(why);
+    }
+    if dynamics.state.step > start_step {
+        ctx.progress_with_rate(1.0, ns_per_day, "ns/day");
+    } else {
+        ctx.progress(1.0);
+    }
+    Ok(summary)
+}
+
+/// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
+/// velocities at the thermostat's temperature from the run's seed.
+fn fresh_start(
+    s: &RunSpec,
+    plan: &Plan,
+    loaded: &Loaded,
+    mut evaluator: ForceEvaluator,
+    constraints: Constraints,
+    ctx: &JobContext,
+) -> Result<(Dynamics, Option<Value>), JobError> {
+    let mut positions = loaded.positions.clone();
+    let minimisation = if s.minimize.max_iterations > 0 {
+        let report = steepest_descent(
+            &mut evaluator,
+            &constraints,
+            &mut positions,
+            &MinimizeSettings {
+                force_tolerance: s.minimize.force_tolerance_kj_mol_nm,
+                max_iterations: s.minimize.max_iterations,
+                initial_step_nm: 0.01,
+            },
+            &|| ctx.is_cancelled(),
+        )
+        .map_err(|e| match e {
+            MinimizeError::Cancelled { .. } => JobError::Cancelled,
+            MinimizeError::Failed(why) => JobError::Failed(why),
+        })?;
+        Some(json!({
+            "iterations": report.iterations,
+            "initial_energy_kJ_mol": report.initial_energy_kj,
+            "final_energy_kJ_mol": report.final_energy_kj,
+            "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
+            "converged": report.converged,
+        }))
+    } else {
+        None
+    };
+    let velocities = md::velocities::maxwell_boltzmann(
+        &loaded.system.masses_amu,
+        &positions,
+        &constraints,
+        s.integrator.temperature_k,
+        s.integrator.seed,
+    )
+    .map_err(failed)?;
+    let state = DynamicsState {
+        step: 0,
+        positions_nm: positions,
+        velocities_nm_per_ps: velocities,
+    };
+    let dynamics = Dynamics::start(evaluator, constraints, plan.settings, state).map_err(failed)?;
+    Ok((dynamics, minimisation))
 }
 
 fn write_series(ctx: &mut JobContext, reports: &[Report]) -> Result<(), JobError> {

@@ -21,13 +21,74 @@ pub enum StructurePreset {
     WaterBox,
 }
 
-/// Where the coordinates come from: `{"preset": "fs-bilayer"}` or `{"upload": "<id>"}` (an id
-/// returned by `POST /api/structures`).
+/// Where the coordinates come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(try_from = "StructureSource", into = "StructureSource")]
 pub enum StructureSpec {
+    /// `{"preset": "fs-bilayer"}`: a structure vendored with the service.
     Preset(StructurePreset),
+    /// `{"upload": "<id>"}`: an id returned by `POST /api/structures`.
     Upload(String),
+    /// `{"job": "<id>"}`: the final state of a finished `md.run` (positions, velocities, step,
+    /// pair list): the dynamics continue from it, bit for bit as one longer run would.
+    /// `{"job": "<id>", "frame": k}`: frame k of its trajectory, which must hold every atom;
+    /// the velocities are drawn anew. The topology is that job's structure's.
+    Job { id: String, frame: Option<usize> },
+}
+
+/// The JSON of a [`StructureSpec`]: exactly one of `preset`, `upload` or `job` (with an
+/// optional `frame`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StructureSource {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<StructurePreset>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upload: Option<String>,
+    /// A finished md.run's id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job: Option<String>,
+    /// With `job`: the trajectory frame to start from (0 = its first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<usize>,
+}
+
+impl TryFrom<StructureSource> for StructureSpec {
+    type Error = String;
+
+    fn try_from(s: StructureSource) -> Result<Self, String> {
+        match (s.preset, s.upload, s.job, s.frame) {
+            (Some(p), None, None, None) => Ok(StructureSpec::Preset(p)),
+            (None, Some(id), None, None) => Ok(StructureSpec::Upload(id)),
+            (None, None, Some(id), frame) => Ok(StructureSpec::Job { id, frame }),
+            (None, None, None, Some(_)) => Err("`frame` needs a `job`".into()),
+            _ => Err(
+                "give exactly one of {\"preset\": \"fs-bilayer\" | \"water-box\"}, \
+                 {\"upload\": \"<id>\"} or {\"job\": \"<id>\"} (with an optional \"frame\")"
+                    .into(),
+            ),
+        }
+    }
+}
+
+impl From<StructureSpec> for StructureSource {
+    fn from(s: StructureSpec) -> Self {
+        match s {
+            StructureSpec::Preset(p) => StructureSource {
+                preset: Some(p),
+                ..Default::default()
+            },
+            StructureSpec::Upload(id) => StructureSource {
+                upload: Some(id),
+                ..Default::default()
+            },
+            StructureSpec::Job { id, frame } => StructureSource {
+                job: Some(id),
+                frame,
+                ..Default::default()
+            },
+        }
+    }
 }
 
 /// An uploaded file: `{"upload": "<id>"}`.
