@@ -4,7 +4,7 @@ use axum::Json;
 use axum::extract::{Path, State};
 
 use super::error::{ApiError, Problem};
-use super::views::{Health, KindView, PresetView};
+use super::views::{ArtifactDocView, Health, KindView, PresetView};
 use super::{AppState, blocking};
 use crate::jobs::kind::Preset;
 
@@ -30,6 +30,14 @@ pub async fn list_kinds(State(state): State<AppState>) -> Json<Vec<KindView>> {
                 name: k.name.to_string(),
                 description: k.description.to_string(),
                 schema: (k.schema)(),
+                artifacts: k
+                    .artifacts
+                    .iter()
+                    .map(|a| ArtifactDocView {
+                        name: a.name.to_string(),
+                        when: a.when.map(str::to_string),
+                    })
+                    .collect(),
             })
             .collect(),
     )

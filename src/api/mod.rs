@@ -353,6 +353,7 @@ mod tests {
             validate: validate_count,
             run: run_nothing,
             schema: || json!({"type": "object"}),
+            artifacts: &[],
         };
         let registry = Arc::new(Registry::new(vec![kind], Vec::new()));
         let queue = Queue::new(

@@ -11,8 +11,8 @@ use super::AppState;
 use super::error::Problem;
 use super::structures::{StructureFormatName, StructurePage, StructureView};
 use super::views::{
-    ArtifactList, ArtifactView, Health, JobPage, JobSpec, JobStatus, JobView, KindView, PresetView,
-    RateView,
+    ArtifactDocView, ArtifactList, ArtifactView, Health, JobPage, JobSpec, JobStatus, JobView,
+    KindView, PresetView, RateView,
 };
 use crate::jobs::registry::Registry;
 
@@ -56,6 +56,7 @@ impl utoipa::Modify for BearerAuth {
     ),
     components(schemas(
         JobSpec, JobView, JobStatus, JobPage, ArtifactView, ArtifactList, KindView, PresetView,
+        ArtifactDocView,
         RateView, Health, Problem, StructureView, StructurePage, StructureFormatName
     )),
     modifiers(&BearerAuth),
@@ -215,6 +216,7 @@ mod tests {
                 "$defs": {"Model": {"type": "object", "properties": {"r": {"$ref": "#/$defs/Range"}}},
                           "Range": {"type": "number"}}})
             },
+            artifacts: &[],
         };
         let b = JobKind {
             name: "t.b",

@@ -166,6 +166,13 @@ fn inspect_pdb(bytes: &[u8]) -> Result<(u64, Option<[f64; 3]>), ApiError> {
              be gzipped)",
         ));
     }
+    if let Err(e) = std::str::from_utf8(bytes) {
+        return Err(invalid_body(format!(
+            "PDB line {}: the file is not UTF-8 text (invalid byte at offset {})",
+            line_at(bytes, e.valid_up_to()),
+            e.valid_up_to()
+        )));
+    }
     let summary = md::pdb::scan_pdb(bytes).map_err(|e| invalid_body(e.to_string()))?;
     Ok((summary.atoms as u64, summary.box_angstrom))
 }

@@ -173,6 +173,15 @@ pub struct KindView {
     pub description: String,
     #[schema(value_type = Object)]
     pub schema: serde_json::Value,
+    /// The artifacts a job of this kind writes.
+    pub artifacts: Vec<ArtifactDocView>,
+}
+
+/// An artifact a kind writes, and when (null: every run, also one that stops early).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ArtifactDocView {
+    pub name: String,
+    pub when: Option<String>,
 }
 
 /// A named spec, ready to POST to /api/jobs.

@@ -86,6 +86,27 @@ impl From<std::io::Error> for JobError {
     }
 }
 
+/// An artifact a kind writes: its file name and when it is written (`None`: by every run,
+/// also one that stops early, except where `when` says otherwise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArtifactDoc {
+    pub name: &'static str,
+    pub when: Option<&'static str>,
+}
+
+/// An artifact every run writes.
+pub const fn always(name: &'static str) -> ArtifactDoc {
+    ArtifactDoc { name, when: None }
+}
+
+/// An artifact written only `when`.
+pub const fn only(name: &'static str, when: &'static str) -> ArtifactDoc {
+    ArtifactDoc {
+        name,
+        when: Some(when),
+    }
+}
+
 /// One job kind, as registered in the [`crate::jobs::registry::Registry`].
 #[derive(Clone, Copy)]
 pub struct JobKind {
@@ -99,6 +120,9 @@ pub struct JobKind {
     pub run: fn(&serde_json::Value, &mut JobContext) -> Result<serde_json::Value, JobError>,
     /// JSON schema of the spec (for /api/kinds and openapi.json).
     pub schema: fn() -> serde_json::Value,
+    /// What it writes (for /api/kinds and the README's table, checked by the tests against
+    /// what runs write).
+    pub artifacts: &'static [ArtifactDoc],
 }
 
 impl std::fmt::Debug for JobKind {

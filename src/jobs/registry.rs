@@ -56,6 +56,33 @@ impl Registry {
         self.kinds.iter().find(|k| k.name == name)
     }
 
+    /// The README's table of the artifacts of every kind (between its `artifacts` markers).
+    #[cfg(test)]
+    pub fn artifacts_table(&self) -> String {
+        let mut table =
+            String::from("| Kind | Artifacts (always) | Artifacts (when) |\n|---|---|---|\n");
+        for kind in &self.kinds {
+            let always: Vec<String> = kind
+                .artifacts
+                .iter()
+                .filter(|a| a.when.is_none())
+                .map(|a| format!("`{}`", a.name))
+                .collect();
+            let sometimes: Vec<String> = kind
+                .artifacts
+                .iter()
+                .filter_map(|a| a.when.map(|w| format!("`{}` ({w})", a.name)))
+                .collect();
+            table.push_str(&format!(
+                "| `{}` | {} | {} |\n",
+                kind.name,
+                always.join(", "),
+                sometimes.join(", ")
+            ));
+        }
+        table
+    }
+
     pub fn presets(&self) -> &[Preset] {
         &self.presets
     }
@@ -123,6 +150,32 @@ impl Registry {
 
 #[cfg(test)]
 mod tests {
+
+    /// The README's artifact table is the one the kinds declare (regenerate it from this
+    /// test's message), and every kind declares results.json and at least one SVG with a CSV.
+    #[test]
+    fn the_readme_lists_the_artifacts_the_kinds_declare() {
+        let registry = Registry::builtin();
+        let table = registry.artifacts_table();
+        let readme = include_str!("../../README.md");
+        let begin = "<!-- artifacts:begin -->\n";
+        let end = "<!-- artifacts:end -->";
+        let inside = readme
+            .split_once(begin)
+            .and_then(|(_, rest)| rest.split_once(end))
+            .map(|(inside, _)| inside);
+        assert_eq!(
+            inside,
+            Some(table.as_str()),
+            "README.md's artifact table differs from the code's; put this between the markers:\n{table}"
+        );
+        for kind in registry.kinds() {
+            let names: Vec<&str> = kind.artifacts.iter().map(|a| a.name).collect();
+            assert!(names.contains(&"results.json"), "{}", kind.name);
+            assert!(names.iter().any(|n| n.ends_with(".svg")), "{}", kind.name);
+            assert!(names.iter().any(|n| n.ends_with(".csv")), "{}", kind.name);
+        }
+    }
     use super::*;
     use crate::jobs::context::JobContext;
     use crate::jobs::kind::JobError;
@@ -157,6 +210,7 @@ mod tests {
             validate: validate_echo,
             run: run_echo,
             schema: || json!({"type": "object"}),
+            artifacts: &[],
         };
         let panics = JobKind {
             name: "test.panics",

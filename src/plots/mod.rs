@@ -1,6 +1,7 @@
 //! SVG figures drawn with plotters' SVG backend (text is emitted as SVG `<text>`, so no system
 //! fonts are needed). One file per figure family; each returns the SVG document as a string.
 
+pub mod bars;
 pub mod contours;
 pub mod heatmap;
 pub mod snapshot;

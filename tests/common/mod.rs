@@ -315,13 +315,59 @@ impl Server {
         }
     }
 
+    /// Asserts that job `id` wrote only artifacts its kind declares (`GET /api/kinds`), and
+    /// every one the kind writes always when it succeeded.
+    pub fn assert_declared_artifacts(&self, id: &str) {
+        let job = self.job(id);
+        let kinds = self.get("/api/kinds").json();
+        let kind = kinds
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|k| k["name"] == job["kind"])
+            .expect("the job's kind");
+        let declared: Vec<(&str, bool)> = kind["artifacts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| (a["name"].as_str().unwrap(), a["when"].is_null()))
+            .collect();
+        let list = self.get(&format!("/api/jobs/{id}/artifacts")).json();
+        let written: Vec<&str> = list["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["name"].as_str().unwrap())
+            .collect();
+        for name in &written {
+            assert!(
+                declared.iter().any(|(d, _)| d == name),
+                "{} wrote {name}, which it does not declare: {declared:?}",
+                job["kind"]
+            );
+        }
+        if job["status"] == "succeeded" {
+            for (name, always) in &declared {
+                assert!(
+                    !always || written.contains(name),
+                    "{} did not write {name}: {written:?}",
+                    job["kind"]
+                );
+            }
+        }
+    }
+
+    /// Waits until job `id` has finished and checks its artifacts against its kind's
+    /// declaration ([`Server::assert_declared_artifacts`]).
     pub fn wait_finished(&self, id: &str, timeout: Duration) -> Value {
-        self.wait_job(id, timeout, |j| {
+        let job = self.wait_job(id, timeout, |j| {
             matches!(
                 j["status"].as_str(),
                 Some("succeeded" | "failed" | "cancelled")
             )
-        })
+        });
+        self.assert_declared_artifacts(id);
+        job
     }
 }
 

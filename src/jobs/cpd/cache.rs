@@ -5,16 +5,18 @@
 //! Server jobs share `<data>/cache/aggregates/`, which `cpd.aggregate` jobs fill too (their
 //! equilibration is the same run, bit for bit); `cpdmd run` keeps no cache.
 
+use super::run::{CheckpointClock, advance_to, to_json};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use crate::store::files::write_atomic;
 use cpd::integrator::IntegratorSettings;
+use cpd::integrator::Simulation;
 use cpd::params::ModelParameters;
-use cpd::scene::{
-    cylindrical_aggregate, cylindrical_aggregate_of_cells, equilibrate, spherical_aggregate,
-};
+use cpd::scene::{cylindrical_aggregate, cylindrical_aggregate_of_cells, spherical_aggregate};
 use cpd::system::ParticleState;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use std::time::Duration;
 
 use sha2::{Digest, Sha256};
 
@@ -96,27 +98,67 @@ pub enum Source {
     Equilibrated,
 }
 
+/// The job's checkpoint while it equilibrates an aggregate: the aggregate's key, its state and
+/// step. A resumed job continues the equilibration bit for bit (the noise is a function of the
+/// seed, step and particle).
+#[derive(Serialize, Deserialize)]
+struct EquilibrationCheckpoint {
+    aggregate: String,
+    step: u64,
+    state: ParticleState,
+}
+
+/// The part of the job's progress an equilibration reports (`from`, `span`), and how often it
+/// checkpoints.
+#[derive(Debug, Clone, Copy)]
+pub struct EquilibrationProgress {
+    pub from: f64,
+    pub span: f64,
+    pub checkpoint_every: Duration,
+}
+
 /// The equilibrated aggregate for `key`: from the cache, or built and equilibrated now (and
-/// cached).
+/// cached), reporting progress and checkpointing as the job's main run does, and polling
+/// cancel at every step.
 pub fn equilibrated(
     ctx: &JobContext,
     key: AggregateKey,
+    progress: EquilibrationProgress,
 ) -> Result<(ParticleState, Source), JobError> {
+    let name = key.file_name();
     if let Some(state) = cache_dir(ctx)
-        .and_then(|d| std::fs::read(d.join(key.file_name())).ok())
+        .and_then(|d| std::fs::read(d.join(&name)).ok())
         .and_then(|b| serde_json::from_slice(&b).ok())
     {
         return Ok((state, Source::Cache));
     }
-    let cancelled = || ctx.is_cancelled();
-    let state = equilibrate(
-        key.scene.build(key.seed),
-        *key.params,
-        *key.settings,
-        key.seed,
-        key.time,
-        &cancelled,
+    let resumed = ctx
+        .load_checkpoint()
+        .and_then(|b| serde_json::from_slice::<EquilibrationCheckpoint>(&b).ok())
+        .filter(|c| c.aggregate == name);
+    let (state, step) = match resumed {
+        Some(c) => (c.state, c.step),
+        None => (key.scene.build(key.seed), 0),
+    };
+    let mut sim = Simulation::new(state, *key.params, *key.settings, key.seed, step);
+    let total = (key.time / key.params.time_step).round() as u64;
+    let mut clock = CheckpointClock::new(progress.checkpoint_every);
+    advance_to(
+        &mut sim,
+        total,
+        ctx,
+        (progress.from, progress.span, total),
+        &mut clock,
+        &mut |sim| {
+            let checkpoint = EquilibrationCheckpoint {
+                aggregate: name.clone(),
+                step: sim.step,
+                state: sim.state().clone(),
+            };
+            Ok(ctx.save_checkpoint(&to_json(&checkpoint)?)?)
+        },
     )?;
+    let state = sim.into_state();
     store(ctx, &key, &state);
     Ok((state, Source::Equilibrated))
 }
@@ -134,6 +176,58 @@ pub fn store(ctx: &JobContext, key: &AggregateKey, state: &ParticleState) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::jobs::context::RunState;
+    use std::sync::Arc;
+
+    /// An equilibration cancelled after a checkpoint resumes from it to the bits of one that
+    /// never stopped, and reports its progress in the span it was given.
+    #[test]
+    fn a_cancelled_equilibration_resumes_to_the_same_bits() {
+        let params = ModelParameters::default();
+        let settings = IntegratorSettings::default();
+        let key = || AggregateKey {
+            scene: Scene::Sphere { cells: 40 },
+            seed: 3,
+            time: 0.5,
+            params: &params,
+            settings: &settings,
+        };
+        let progress = EquilibrationProgress {
+            from: 0.2,
+            span: 0.1,
+            checkpoint_every: Duration::ZERO,
+        };
+        let straight_dir = tempfile::tempdir().unwrap();
+        let state = Arc::new(RunState::default());
+        let ctx = JobContext::for_terminal("run", straight_dir.path().into(), state.clone());
+        let (straight, source) = equilibrated(&ctx, key(), progress).unwrap();
+        assert_eq!(source, Source::Equilibrated);
+        assert!(
+            (state.progress() - 0.3).abs() < 1e-12,
+            "{}",
+            state.progress()
+        );
+
+        let dir = tempfile::tempdir().unwrap();
+        let state = Arc::new(RunState::default());
+        let ctx = JobContext::for_terminal("run", dir.path().into(), state.clone());
+        let watcher = {
+            let state = state.clone();
+            let checkpoint = dir.path().join(crate::jobs::context::CHECKPOINT_FILE);
+            std::thread::spawn(move || {
+                while !checkpoint.exists() {
+                    std::thread::yield_now();
+                }
+                state.cancel();
+            })
+        };
+        let stopped = equilibrated(&ctx, key(), progress).map(|_| ());
+        watcher.join().unwrap();
+        assert_eq!(stopped, Err(JobError::Cancelled));
+        let ctx = JobContext::for_terminal("run", dir.path().into(), Arc::new(RunState::default()));
+        let (resumed, _) = equilibrated(&ctx, key(), progress).unwrap();
+        assert!(resumed.x == straight.x && resumed.y == straight.y && resumed.z == straight.z);
+    }
 
     #[test]
     fn every_input_of_the_bits_changes_the_key() {

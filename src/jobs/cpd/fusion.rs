@@ -3,7 +3,7 @@
 //! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
 //! fusion engine's conserving law (section 2.4.2).
 
-use super::cache::{AggregateKey, Scene, Source, equilibrated};
+use super::cache::{AggregateKey, EquilibrationProgress, Scene, Source, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
@@ -28,7 +28,7 @@ use fusion::{FusionModel, Relaxation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -283,7 +283,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             let mut aggregates = Vec::with_capacity(2);
             for k in 0..2 {
                 let seed = s.seed.wrapping_add(k as u64);
-                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed))?;
+                let progress = EquilibrationProgress {
+                    from: 0.05 * k as f64,
+                    span: 0.05,
+                    checkpoint_every: Duration::from_secs_f64(s.checkpoint_interval_s),
+                };
+                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed), progress)?;
                 from_cache += usize::from(source == Source::Cache);
                 aggregates.push(state);
                 ctx.progress(0.05 * (k + 1) as f64);
@@ -365,7 +370,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         &mut frames,
         &mut checkpoint,
         &mut shapes,
-    );
+    )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
@@ -541,7 +546,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ),
         )?;
     }
-    write_trajectory(ctx, sim.state(), &trajectory, stopped.is_some())?;
+    let trajectory_frames = write_trajectory(ctx, trajectory)?;
     output::csv(
         ctx,
         "frames.csv",
@@ -579,7 +584,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particles": sim.state().len(),
         "steps": sim.step,
         "frames": frames.len(),
-        "trajectory_frames": trajectory.len(),
+        "trajectory_frames": trajectory_frames,
         "r10": initial_radii[0],
         "r20": initial_radii[1],
         "b": b,

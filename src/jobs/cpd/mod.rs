@@ -10,7 +10,7 @@ mod spec;
 mod trajectory;
 mod tube;
 
-use crate::jobs::kind::{JobKind, Preset};
+use crate::jobs::kind::{ArtifactDoc, JobKind, Preset, always, only};
 use serde_json::json;
 
 pub fn kinds() -> Vec<JobKind> {
@@ -23,6 +23,7 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || {
                 crate::jobs::spec::schema_with_kind::<aggregate::AggregateSpec>("cpd.aggregate")
             },
+            artifacts: CPD_AGGREGATE_ARTIFACTS,
         },
         JobKind {
             name: "cpd.fusion",
@@ -30,6 +31,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: fusion::validate,
             run: fusion::run,
             schema: || crate::jobs::spec::schema_with_kind::<fusion::FusionSpec>("cpd.fusion"),
+            artifacts: CPD_FUSION_ARTIFACTS,
         },
         JobKind {
             name: "cpd.tube",
@@ -37,6 +39,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: tube::validate,
             run: tube::run,
             schema: || crate::jobs::spec::schema_with_kind::<tube::TubeSpec>("cpd.tube"),
+            artifacts: CPD_TUBE_ARTIFACTS,
         },
     ]
 }
@@ -125,3 +128,37 @@ pub fn presets() -> Vec<Preset> {
         ),
     ]
 }
+
+/// What `cpd.aggregate` writes.
+const CPD_AGGREGATE_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("radius.svg"),
+    always("radius.csv"),
+    always("snapshot.svg"),
+    always("positions.csv"),
+];
+
+/// What `cpd.fusion` writes.
+const CPD_FUSION_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("frames.csv"),
+    always("fusion.svg"),
+    always("radius.svg"),
+    always("volume.svg"),
+    always("snapshot_start.svg"),
+    only("snapshot_end.svg", "unless it blew up"),
+    only("trajectory.mcap", "with trajectory_every > 0"),
+];
+
+/// What `cpd.tube` writes.
+const CPD_TUBE_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("frames.csv"),
+    always("radii.svg"),
+    always("fusion.svg"),
+    always("cross_section_start.svg"),
+    only("cross_section_end.svg", "unless it blew up"),
+    only("side_start.svg", "spheres"),
+    only("side_end.svg", "spheres, unless it blew up"),
+    only("trajectory.mcap", "with trajectory_every > 0"),
+];

@@ -1,17 +1,13 @@
-//! The MCAP trajectory of a CPD job: decimated frames of every particle with cell and aggregate
-//! labels, kept beside the checkpoint while the job runs so that a resumed job continues it.
+//! The frame loop of the CPD fusion kinds and their MCAP trajectory: decimated frames of every
+//! particle with cell and aggregate labels, streamed to `trajectory.mcap` as they are taken
+//! (`jobs::trajectory`), so that a resumed job continues the file from its checkpoint's frames.
 
 use super::run::{CheckpointClock, advance_to};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
-use crate::store::files::write_atomic;
+use crate::jobs::trajectory::TrajectoryFiles;
 use cpd::integrator::Simulation;
 use cpd::system::ParticleState;
-
-/// The partial trajectory kept beside the checkpoint, so that a resumed job continues it.
-const PARTIAL_TRAJECTORY: &str = "trajectory.partial.mcap";
-/// The finished trajectory artifact.
-const TRAJECTORY: &str = "trajectory.mcap";
 
 fn topology(state: &ParticleState) -> traj::Topology {
     let n = state.len();
@@ -44,47 +40,6 @@ fn trajectory_frame(sim: &Simulation) -> traj::Frame {
     }
 }
 
-fn encode_trajectory(state: &ParticleState, frames: &[traj::Frame]) -> Result<Vec<u8>, JobError> {
-    traj::write_trajectory(&topology(state), frames, &std::collections::BTreeMap::new())
-        .map_err(|e| JobError::Failed(e.to_string()))
-}
-
-/// Writes the frames so far beside the checkpoint, atomically (a resumed job continues from
-/// them).
-fn save_partial(
-    ctx: &JobContext,
-    state: &ParticleState,
-    frames: &[traj::Frame],
-) -> Result<(), JobError> {
-    if frames.is_empty() {
-        return Ok(());
-    }
-    write_atomic(
-        ctx.dir(),
-        PARTIAL_TRAJECTORY,
-        &encode_trajectory(state, frames)?,
-    )
-    .map_err(|e| JobError::Failed(format!("partial trajectory: {e}")))
-}
-
-/// The frames saved by `save_partial` up to the checkpoint's step, or none. The copy is written
-/// just before the checkpoint: after a kill between the two it holds frames past the checkpoint,
-/// which the resumed run records again. A job killed after writing `trajectory.mcap` (which
-/// drops the copy) but before it finished resumes from that file, cut the same way.
-fn load_partial(ctx: &JobContext, checkpoint_step: u64) -> Vec<traj::Frame> {
-    let read = |name: &str| {
-        std::fs::read(ctx.dir().join(name))
-            .ok()
-            .and_then(|b| traj::read_trajectory(&b).ok())
-            .map(|t| t.1)
-    };
-    let mut frames = read(PARTIAL_TRAJECTORY)
-        .or_else(|| read(TRAJECTORY))
-        .unwrap_or_default();
-    frames.retain(|f| f.step <= checkpoint_step);
-    frames
-}
-
 /// How a CPD job samples its run: a frame analysed every `frame_steps` up to step `total`,
 /// every `trajectory_every`-th of them kept in the trajectory (0: none).
 pub struct FrameSchedule {
@@ -95,34 +50,47 @@ pub struct FrameSchedule {
     pub checkpoint_every: std::time::Duration,
 }
 
-/// Saves the checkpoint of a frame loop, the trajectory so far beside it.
+/// Trajectory frames among the first `analysed` analysed frames: the first, then every
+/// `trajectory_every`-th.
+fn kept_frames(analysed: usize, trajectory_every: usize) -> usize {
+    if trajectory_every == 0 || analysed == 0 {
+        0
+    } else {
+        (analysed - 1) / trajectory_every + 1
+    }
+}
+
+/// Saves the checkpoint of a frame loop, after making the trajectory so far durable.
 fn save<F>(
     ctx: &JobContext,
     sim: &Simulation,
     frames: &[F],
-    trajectory: &[traj::Frame],
+    trajectory: &mut Option<TrajectoryFiles>,
     checkpoint: &mut CheckpointBytes<F>,
 ) -> Result<(), JobError> {
-    save_partial(ctx, sim.state(), trajectory)?;
+    if let Some(t) = trajectory {
+        t.sync()?;
+    }
     Ok(ctx.save_checkpoint(&checkpoint(sim, frames)?)?)
 }
 
 /// The checkpoint of a frame loop: its bytes from the simulation and the frames so far.
 pub type CheckpointBytes<'a, F> = dyn FnMut(&Simulation, &[F]) -> Result<Vec<u8>, JobError> + 'a;
 
-/// What a frame loop leaves: the trajectory frames kept, and why it stopped early (cancelled,
-/// or a blow-up) when it did. The caller writes its outputs from the frames it has either way.
+/// What a frame loop leaves: the trajectory files (when the job keeps one), and why it stopped
+/// early (cancelled, or a blow-up) when it did. The caller writes its outputs from the frames
+/// it has either way.
 pub struct FrameRun {
-    pub trajectory: Vec<traj::Frame>,
+    pub trajectory: Option<TrajectoryFiles>,
     pub stopped: Option<JobError>,
 }
 
 /// The frame loop of `cpd.fusion` and `cpd.tube`, after the caller has analysed the first frame
 /// (a fresh run: the trajectory starts with the current state) or restored `frames` from a
-/// checkpoint (`resumed`: the trajectory continues from the copy saved beside it). Runs to step
-/// `total`; checkpoints (`checkpoint` gives their bytes) as `advance_to` schedules them, each with
-/// the trajectory so far. A cancel or a blow-up ends the loop with the frames analysed so far;
-/// `trajectory.mcap` is written by [`write_trajectory`].
+/// checkpoint (`resumed`: the trajectory continues from the frames it held then). Runs to step
+/// `total`; checkpoints (`checkpoint` gives their bytes) as `advance_to` schedules them. A
+/// cancel or a blow-up ends the loop with the frames analysed so far; a trajectory that cannot
+/// be opened or continued fails the job before it runs.
 pub fn run_frames<F: Clone>(
     sim: &mut Simulation,
     ctx: &JobContext,
@@ -131,17 +99,25 @@ pub fn run_frames<F: Clone>(
     frames: &mut Vec<F>,
     checkpoint: &mut CheckpointBytes<F>,
     analyse: &mut dyn FnMut(&mut Simulation) -> Result<F, JobError>,
-) -> FrameRun {
+) -> Result<FrameRun, JobError> {
     let keep = |frames: &[F]| {
         schedule.trajectory_every > 0
             && (frames.len() - 1).is_multiple_of(schedule.trajectory_every)
     };
-    let mut trajectory = if resumed {
-        load_partial(ctx, sim.step)
-    } else if schedule.trajectory_every > 0 {
-        vec![trajectory_frame(sim)]
+    let mut trajectory = if schedule.trajectory_every == 0 {
+        None
+    } else if resumed {
+        let kept = kept_frames(frames.len(), schedule.trajectory_every);
+        Some(TrajectoryFiles::resume(
+            ctx.dir(),
+            &topology(sim.state()),
+            None,
+            kept,
+        )?)
     } else {
-        Vec::new()
+        let mut files = TrajectoryFiles::create(ctx.dir(), &topology(sim.state()), None)?;
+        files.append(&trajectory_frame(sim))?;
+        Some(files)
     };
     let mut clock = CheckpointClock::new(schedule.checkpoint_every);
     let mut frame_loop = || -> Result<(), JobError> {
@@ -154,79 +130,55 @@ pub fn run_frames<F: Clone>(
                 ctx,
                 (0.1, 0.85, schedule.total),
                 &mut clock,
-                &mut |sim| save(ctx, sim, frames, &trajectory, checkpoint),
+                &mut |sim| save(ctx, sim, frames, &mut trajectory, checkpoint),
             )?;
             frames.push(analyse(sim)?);
-            if keep(frames) {
-                trajectory.push(trajectory_frame(sim));
+            if keep(frames)
+                && let Some(t) = &mut trajectory
+            {
+                t.append(&trajectory_frame(sim))?;
             }
             clock.save_if_due(sim, &mut |sim| {
-                save(ctx, sim, frames, &trajectory, checkpoint)
+                save(ctx, sim, frames, &mut trajectory, checkpoint)
             })?;
         }
         Ok(())
     };
     let stopped = frame_loop().err();
-    FrameRun {
+    Ok(FrameRun {
         trajectory,
         stopped,
-    }
+    })
 }
 
-/// Writes `trajectory.mcap` (when there are frames). The partial copy beside the checkpoint is
-/// dropped when the run is complete and kept when it `stopped` early, for its resume.
+/// Completes `trajectory.mcap` (when the job keeps one) and registers it; a job that stopped
+/// early completes it too, with its frames so far.
 pub fn write_trajectory(
     ctx: &mut JobContext,
-    state: &ParticleState,
-    trajectory: &[traj::Frame],
-    stopped: bool,
-) -> Result<(), JobError> {
-    if !trajectory.is_empty() {
-        ctx.write_artifact(
-            TRAJECTORY,
-            "application/x-mcap",
-            &encode_trajectory(state, trajectory)?,
-        )?;
-        if !stopped {
-            let _ = std::fs::remove_file(ctx.dir().join(PARTIAL_TRAJECTORY));
+    trajectory: Option<TrajectoryFiles>,
+) -> Result<usize, JobError> {
+    match trajectory {
+        Some(t) => {
+            let frames = t.frames();
+            t.finish(ctx)?;
+            Ok(frames)
         }
+        None => Ok(0),
     }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::jobs::context::RunState;
-    use std::sync::Arc;
 
-    fn frame(step: u64) -> traj::Frame {
-        traj::Frame {
-            time: step as f64 * 1e-4,
-            step,
-            positions: vec![step as f32; 30],
-        }
-    }
-
-    /// A resume reads the partial copy, or the finished trajectory where the job got that far,
-    /// and keeps only the frames up to the checkpoint's step.
     #[test]
-    fn a_resume_keeps_the_frames_up_to_the_checkpoint() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut ctx = JobContext::for_terminal(
-            "run",
-            dir.path().to_path_buf(),
-            Arc::new(RunState::default()),
-        );
-        let state = cpd::scene::spherical_aggregate(1, 1);
-        let frames: Vec<_> = [0, 100, 200].map(frame).into();
-        save_partial(&ctx, &state, &frames).unwrap();
-        let steps = |f: Vec<traj::Frame>| f.iter().map(|f| f.step).collect::<Vec<_>>();
-        assert_eq!(steps(load_partial(&ctx, 150)), [0, 100]);
-        // Killed after trajectory.mcap replaced the partial copy, before the job finished.
-        write_trajectory(&mut ctx, &state, &frames, false).unwrap();
-        assert!(!dir.path().join(PARTIAL_TRAJECTORY).exists());
-        assert_eq!(steps(load_partial(&ctx, 100)), [0, 100]);
-        assert_eq!(steps(load_partial(&ctx, 200)), [0, 100, 200]);
+    fn the_first_and_every_nth_analysed_frame_is_kept() {
+        assert_eq!(kept_frames(0, 2), 0);
+        assert_eq!(kept_frames(1, 2), 1);
+        assert_eq!(kept_frames(2, 2), 1);
+        assert_eq!(kept_frames(3, 2), 2);
+        assert_eq!(kept_frames(7, 2), 4);
+        assert_eq!(kept_frames(7, 0), 0);
+        assert_eq!(kept_frames(7, 1), 7);
     }
 }

@@ -3,7 +3,7 @@
 //! Every frame gives the tube profile (inner and outer radius, roundness, neck fill at the
 //! junctions); snapshots show the transaxial cross section and, for stacked spheres, the side.
 
-use super::cache::{AggregateKey, Scene, equilibrated};
+use super::cache::{AggregateKey, EquilibrationProgress, Scene, equilibrated};
 use super::run::{slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
@@ -24,7 +24,7 @@ use cpd::tube::{TubeProfile, tube_profile};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Azimuthal sectors of the tube profile.
 const SECTORS: usize = 72;
@@ -102,7 +102,12 @@ impl TubeSpec {
             params: &params,
             settings: &settings,
         };
-        equilibrated(ctx, key).map(|(state, _)| state)
+        let progress = EquilibrationProgress {
+            from: 0.0,
+            span: 0.1,
+            checkpoint_every: Duration::from_secs_f64(self.checkpoint_interval_s),
+        };
+        equilibrated(ctx, key, progress).map(|(state, _)| state)
     }
 }
 
@@ -333,7 +338,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         &mut frames,
         &mut checkpoint,
         &mut |sim| Ok(analyse(sim, s.ring)),
-    );
+    )?;
     let elapsed = started.elapsed().as_secs_f64();
     let particle_steps_per_s =
         (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
@@ -382,7 +387,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             y_range: Some((0.0, 1.05)),
         }),
     )?;
-    write_trajectory(ctx, sim.state(), &trajectory, stopped.is_some())?;
+    let trajectory_frames = write_trajectory(ctx, trajectory)?;
     output::csv(
         ctx,
         "frames.csv",
@@ -416,7 +421,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particles": sim.state().len(),
         "steps": sim.step,
         "frames": frames.len(),
-        "trajectory_frames": trajectory.len(),
+        "trajectory_frames": trajectory_frames,
         "aggregate_radius": aggregate_radius,
         "inner_radius_start": first.profile.inner_radius,
         "inner_radius_end": last.profile.inner_radius,

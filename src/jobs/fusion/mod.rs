@@ -8,7 +8,7 @@ mod presets;
 mod spec;
 mod sweep;
 
-use crate::jobs::kind::{JobKind, Preset};
+use crate::jobs::kind::{ArtifactDoc, JobKind, Preset, always, only};
 
 pub fn kinds() -> Vec<JobKind> {
     vec![
@@ -18,6 +18,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: curve::validate,
             run: curve::run,
             schema: || crate::jobs::spec::schema_with_kind::<curve::CurveSpec>("fusion.curve"),
+            artifacts: FUSION_CURVE_ARTIFACTS,
         },
         JobKind {
             name: "fusion.fit",
@@ -25,6 +26,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: fit::validate,
             run: fit::run,
             schema: || crate::jobs::spec::schema_with_kind::<fit::FitSpec>("fusion.fit"),
+            artifacts: FUSION_FIT_ARTIFACTS,
         },
         JobKind {
             name: "fusion.predict",
@@ -34,6 +36,7 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || {
                 crate::jobs::spec::schema_with_kind::<predict::PredictSpec>("fusion.predict")
             },
+            artifacts: FUSION_PREDICT_ARTIFACTS,
         },
         JobKind {
             name: "fusion.sweep",
@@ -41,6 +44,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: sweep::validate,
             run: sweep::run,
             schema: || crate::jobs::spec::schema_with_kind::<sweep::SweepSpec>("fusion.sweep"),
+            artifacts: FUSION_SWEEP_ARTIFACTS,
         },
     ]
 }
@@ -48,3 +52,41 @@ pub fn kinds() -> Vec<JobKind> {
 pub fn presets() -> Vec<Preset> {
     presets::presets()
 }
+
+/// What `fusion.curve` writes.
+const FUSION_CURVE_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("curve.svg"),
+    always("radius.svg"),
+    always("curve.csv"),
+];
+
+/// What `fusion.fit` writes.
+const FUSION_FIT_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("fit.svg"),
+    always("fit_data.csv"),
+    always("fit_curve.csv"),
+    always("radius.svg"),
+    only("volume.svg", "with volume_data"),
+    only("volume.csv", "with volume_data"),
+    only("length.svg", "with length_data"),
+    only("length.csv", "with length_data"),
+];
+
+/// What `fusion.predict` writes.
+const FUSION_PREDICT_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("predicted_curve.svg"),
+    always("predicted_curve.csv"),
+    always("contours.svg"),
+    always("contours.csv"),
+    always("timeline.csv"),
+];
+
+/// What `fusion.sweep` writes.
+const FUSION_SWEEP_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("sweep.svg"),
+    always("sweep.csv"),
+];

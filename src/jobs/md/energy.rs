@@ -93,10 +93,22 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         e.total() / KJ_PER_KCAL
     ));
     ctx.write_artifact("energies.csv", "text/csv", csv.as_bytes())?;
+    output::svg(
+        ctx,
+        "energies.svg",
+        crate::plots::bars::render(&crate::plots::bars::BarChart {
+            title: format!("Energy terms, total {:.1} kJ/mol", e.total()),
+            x_label: "kJ/mol".into(),
+            bars: e
+                .named()
+                .iter()
+                .map(|(name, kj)| (name.to_string(), *kj))
+                .collect(),
+        }),
+    )?;
     let npy = md::npy::vectors_to_npy(&out.forces)?;
     ctx.write_artifact("forces.npy", "application/octet-stream", &npy)?;
-    ctx.progress(1.0);
-    Ok(json!({
+    let summary = json!({
         "atoms": n,
         "source": loaded.source,
         "box_angstrom": evaluator.system.box_nm.map(|x| x * 10.0),
@@ -108,5 +120,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "pme_order": order,
         "evaluation_seconds": seconds,
         "forces": "forces.npy: N x 3 float64, kJ/mol/nm, atom order of the structure",
-    }))
+    });
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "md.energy", "spec": spec, "summary": summary, "energies": energies}),
+    )?;
+    ctx.progress(1.0);
+    Ok(summary)
 }

@@ -7,7 +7,7 @@ mod run;
 mod spec;
 pub mod state;
 
-use crate::jobs::kind::{JobKind, Preset};
+use crate::jobs::kind::{ArtifactDoc, JobKind, Preset, always, only};
 use serde_json::json;
 
 pub fn kinds() -> Vec<JobKind> {
@@ -18,6 +18,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: energy::validate,
             run: energy::run,
             schema: || crate::jobs::spec::schema_with_kind::<energy::EnergySpec>("md.energy"),
+            artifacts: MD_ENERGY_ARTIFACTS,
         },
         JobKind {
             name: "md.run",
@@ -25,6 +26,7 @@ pub fn kinds() -> Vec<JobKind> {
             validate: run::validate,
             run: run::run,
             schema: || crate::jobs::spec::schema_with_kind::<run::RunSpec>("md.run"),
+            artifacts: MD_RUN_ARTIFACTS,
         },
     ]
 }
@@ -63,3 +65,27 @@ pub fn presets() -> Vec<Preset> {
         ),
     ]
 }
+
+/// What `md.energy` writes.
+const MD_ENERGY_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("energies.json"),
+    always("energies.svg"),
+    always("energies.csv"),
+    always("forces.npy"),
+];
+
+/// What `md.run` writes.
+const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("series.csv"),
+    always("energy.svg"),
+    always("temperature.svg"),
+    always("pressure.svg"),
+    only("final_state.json", "unless it blew up"),
+    only("trajectory.mcap", "with trajectory.interval_ps > 0"),
+    only(
+        "trajectory.dcd",
+        "with trajectory.interval_ps > 0 and trajectory.dcd",
+    ),
+];
