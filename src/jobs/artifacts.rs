@@ -14,7 +14,10 @@ impl From<PlotError> for JobError {
 
 impl From<FusionError> for JobError {
     fn from(err: FusionError) -> Self {
-        JobError::Failed(err.to_string())
+        match err {
+            FusionError::Cancelled => JobError::Cancelled,
+            other => JobError::Failed(other.to_string()),
+        }
     }
 }
 

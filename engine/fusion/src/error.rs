@@ -21,6 +21,8 @@ pub enum FusionError {
     },
     /// An iteration did not converge or an integration left its domain.
     Numerical(String),
+    /// The caller's cancel test was true during an iteration.
+    Cancelled,
 }
 
 impl fmt::Display for FusionError {
@@ -37,6 +39,7 @@ impl fmt::Display for FusionError {
                 )
             }
             FusionError::Series(msg) => write!(f, "bad series: {msg}"),
+            FusionError::Cancelled => f.write_str("cancelled"),
             FusionError::NoRealSolution { t_over_tau, detail } => {
                 write!(
                     f,

@@ -322,6 +322,30 @@ pub fn fit_fusion(
     series: &[Series],
     options: FitOptions,
 ) -> Result<FusionFit> {
+    fit_fusion_until(model, series, options, &|| false)
+}
+
+/// [`fit_fusion`], polling `cancelled` at every evaluation of the residuals (each a solve of
+/// the law at every time): `FusionError::Cancelled` once it is true.
+pub fn fit_fusion_until(
+    model: &FusionModel,
+    series: &[Series],
+    options: FitOptions,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<FusionFit> {
+    let result = fit_fusion_polling(model, series, options, cancelled);
+    if cancelled() {
+        return Err(FusionError::Cancelled);
+    }
+    result
+}
+
+fn fit_fusion_polling(
+    model: &FusionModel,
+    series: &[Series],
+    options: FitOptions,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<FusionFit> {
     if series.is_empty() {
         return Err(FusionError::Series("no series to fit".into()));
     }
@@ -336,6 +360,9 @@ pub fn fit_fusion(
     let span = (t_max - t_min).max(1e-12);
     let cache = CurveCache::new(model, &refs);
     let weighted = |tau: f64, t0: f64| -> Result<DVector<f64>> {
+        if cancelled() {
+            return Err(FusionError::Cancelled);
+        }
         let raw = cache.residuals(&refs, tau, t0)?;
         Ok(DVector::from_iterator(
             raw.len(),
@@ -347,6 +374,9 @@ pub fn fit_fusion(
     let coarse_model = model.with_ode_tolerance(1e-6)?;
     let coarse_cache = CurveCache::new(&coarse_model, &refs);
     let coarse = |tau: f64, t0: f64| -> Result<f64> {
+        if cancelled() {
+            return Err(FusionError::Cancelled);
+        }
         let raw = coarse_cache.residuals(&refs, tau, t0)?;
         Ok(raw.iter().zip(&w).map(|(r, w)| (r * w).powi(2)).sum())
     };
@@ -612,6 +642,28 @@ mod tests {
     use crate::model::Accuracy;
 
     /// A simulated even pair: θ1 only; no fit before four frames in contact, τ recovered after.
+    /// A cancel during a fit ends it with `Cancelled`, after as many residual evaluations as
+    /// it took to notice, never with a result.
+    #[test]
+    fn a_fit_stops_when_cancelled() {
+        let model = FusionModel::spheres(1.0, Relaxation::NONE, Accuracy::default()).unwrap();
+        let t: Vec<f64> = (0..40).map(|k| k as f64).collect();
+        let states = model.states(&t, 12.0, 2.0).unwrap();
+        let theta1: Vec<f64> = states.iter().map(|s| s.theta1).collect();
+        let series = contact_angle_series(Observable::Sin2Theta, &t, &theta1, None);
+        for n in [0, 5, 60] {
+            let calls = std::cell::Cell::new(0);
+            let cancelled = || {
+                calls.set(calls.get() + 1);
+                calls.get() > n
+            };
+            let result = fit_fusion_until(&model, &series, FitOptions::default(), &cancelled);
+            assert_eq!(result.map(|_| ()), Err(FusionError::Cancelled), "after {n}");
+        }
+        let done = fit_fusion_until(&model, &series, FitOptions::default(), &|| false).unwrap();
+        assert!((done.tau.value - 12.0).abs() < 1e-6 * 12.0);
+    }
+
     #[test]
     fn simulated_fusion_is_fitted_once_in_contact() {
         let model = FusionModel::spheres(1.0, Relaxation::NONE, Accuracy::default()).unwrap();

@@ -10,7 +10,7 @@ use crate::jobs::spec::{check, check_count, check_each, parse};
 use crate::plots::xy::{Curve, Points, XyChart};
 use fusion::effective_time::{Protocol, effective_fusion_time};
 use fusion::fit::{
-    Aggregate, FitOptions, Observable, RelaxationFit, Series, fit_fusion, fit_relaxation,
+    Aggregate, FitOptions, Observable, RelaxationFit, Series, fit_fusion_until, fit_relaxation,
 };
 use fusion::{Geometry, Relaxation};
 use schemars::JsonSchema;
@@ -342,7 +342,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         initial_tau: s.initial_tau,
         initial_t0: s.initial_t0,
     };
-    let fit = fit_fusion(&model, &series, options)?;
+    let fit = fit_fusion_until(&model, &series, options, &|| ctx.is_cancelled())?;
     if let Some(reason) = fit.undetermined_reason() {
         return Err(JobError::Failed(reason));
     }
@@ -379,7 +379,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let e = effective_fusion_time(&model, fit.tau.value, Protocol::default(), accuracy)?;
         summary.insert(unit.name("tau_star"), json!(e.tau_star));
         summary.insert("tau_star_over_tau".into(), json!(e.ratio));
-        let cf = fit_fusion(&conserving, &series, options)?;
+        let cf = fit_fusion_until(&conserving, &series, options, &|| ctx.is_cancelled())?;
         insert_estimate(
             &mut summary,
             &unit.name("tau_conserving_fit"),
