@@ -108,7 +108,7 @@ fn main() {
             Electrostatics::None => [0; 3],
         },
         rayon::current_num_threads(),
-        equilibration.observables().temperature_k,
+        equilibration.thermodynamic_state().temperature_k,
     );
     drop(equilibration);
 
@@ -163,7 +163,7 @@ fn main() {
             d.step().unwrap();
             stepping += t0.elapsed();
             if d.state.step.is_multiple_of(sample_every) {
-                let o = d.observables();
+                let o = d.thermodynamic_state();
                 samples.push((o.time_ps, o.potential_kj + o.kinetic_kj));
                 temperature += o.temperature_k;
             }

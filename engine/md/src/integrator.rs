@@ -88,9 +88,9 @@ pub struct DynamicsState {
     pub velocities_nm_per_ps: Vec<Vec3>,
 }
 
-/// Instantaneous observables at a full step.
+/// The thermodynamic state at a full step: energies, temperature, pressure tensor.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Observables {
+pub struct ThermodynamicState {
     pub step: u64,
     pub time_ps: f64,
     pub potential_kj: f64,
@@ -459,9 +459,9 @@ impl Dynamics {
         Ok(virial)
     }
 
-    /// Observables at the current step. The potential energy and virial sum the latest
+    /// The thermodynamic state at the current step. The potential energy and virial sum the latest
     /// evaluation of each group (under MTS the slow groups are those of their last evaluation).
-    pub fn observables(&self) -> Observables {
+    pub fn thermodynamic_state(&self) -> ThermodynamicState {
         let mut energies = EnergyTerms::default();
         let mut virial = [[0.0; 3]; 3];
         let mut forces = vec![[0.0; 3]; self.state.positions_nm.len()];
@@ -486,7 +486,7 @@ impl Dynamics {
                 BAR_PER_KJ_MOL_NM3 * (kinetic_tensor[a][b] + virial[a][b]) / volume
             })
         });
-        Observables {
+        ThermodynamicState {
             step: self.state.step,
             time_ps: self.state.step as f64 * self.settings.dt_ps,
             potential_kj: energies.total(),

@@ -118,7 +118,7 @@ fn energy_drift(settings: IntegratorSettings, steps: u64) -> (f64, f64, f64) {
     for _ in 0..steps {
         d.step().unwrap();
         if d.state.step.is_multiple_of(settings.long_range_every) {
-            let o = d.observables();
+            let o = d.thermodynamic_state();
             samples.push((o.time_ps, o.potential_kj + o.kinetic_kj));
         }
     }
@@ -126,7 +126,7 @@ fn energy_drift(settings: IntegratorSettings, steps: u64) -> (f64, f64, f64) {
     (
         drift.per_ns_per_dof(d.degrees_of_freedom()),
         drift.rms_kj_per_mol,
-        d.observables().temperature_k,
+        d.thermodynamic_state().temperature_k,
     )
 }
 
@@ -158,7 +158,7 @@ fn langevin_holds_the_temperature() {
     let mut pressures = Vec::new();
     for _ in 0..500 {
         d.step().unwrap();
-        let o = d.observables();
+        let o = d.thermodynamic_state();
         temperatures.push(o.temperature_k);
         pressures.push((o.pressure_bar[0][0] + o.pressure_bar[1][1] + o.pressure_bar[2][2]) / 3.0);
     }

@@ -5,11 +5,11 @@
 //! cylinder both have R0 ≈ 10.2).
 
 use super::cache::{self, AggregateKey, Scene};
-use super::run::{CheckpointClock, advance_to, slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_seed, steps_for,
 };
+use super::stepping::{CheckpointClock, advance_to, slab_projection, to_json};
 use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};

@@ -5,7 +5,7 @@
 //! Server jobs share `<data>/cache/aggregates/`, which `cpd.aggregate` jobs fill too (their
 //! equilibration is the same run, bit for bit); `cpdmd run` keeps no cache.
 
-use super::run::{CheckpointClock, advance_to, to_json};
+use super::stepping::{CheckpointClock, advance_to, to_json};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use crate::store::files::write_atomic;

@@ -5,8 +5,8 @@
 mod aggregate;
 mod cache;
 mod fusion;
-mod run;
 mod spec;
+mod stepping;
 mod trajectory;
 mod tube;
 

@@ -2,7 +2,7 @@
 //! particle with cell and aggregate labels, streamed to `trajectory.mcap` as they are taken
 //! (`jobs::trajectory`), so that a resumed job continues the file from its checkpoint's frames.
 
-use super::run::{CheckpointClock, advance_to};
+use super::stepping::{CheckpointClock, advance_to};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use crate::jobs::trajectory::TrajectoryFiles;

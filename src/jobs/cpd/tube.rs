@@ -4,11 +4,11 @@
 //! junctions); snapshots show the transaxial cross section and, for stacked spheres, the side.
 
 use super::cache::{AggregateKey, EquilibrationProgress, Scene, equilibrated};
-use super::run::{slab_projection, to_json};
 use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_gap, default_seed, default_trajectory_every, steps_for,
 };
+use super::stepping::{slab_projection, to_json};
 use super::trajectory::{FrameRun, FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;

@@ -14,7 +14,7 @@ use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use crate::plots::xy::{Curve, XyChart};
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
-use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Observables, Thermostat};
+use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, ThermodynamicState, Thermostat};
 use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
 use md::restraints::{ConstantForce, PositionRestraints};
 use md::selection::Selection;
@@ -47,16 +47,18 @@ fn thesis_temperature() -> f64 {
 fn thesis_friction() -> f64 {
     5.0
 }
-fn two() -> u64 {
+/// Multiple time stepping of section 3.2.1: short-range forces every 2 fs, PME every 4 fs, at
+/// 1 fs steps.
+fn thesis_short_range_every() -> u64 {
     2
 }
-fn four() -> u64 {
+fn thesis_long_range_every() -> u64 {
     4
 }
-fn hundred() -> u64 {
+fn thesis_remove_com_every() -> u64 {
     100
 }
-fn one() -> u64 {
+fn default_seed() -> u64 {
     1
 }
 
@@ -76,16 +78,16 @@ pub struct IntegratorSpec {
     #[serde(default = "thesis_friction")]
     pub friction_per_ps: f64,
     /// Short-range (LJ + real-space) forces every this many steps (default 2: every 2 fs).
-    #[serde(default = "two")]
+    #[serde(default = "thesis_short_range_every")]
     pub short_range_every: u64,
     /// PME every this many steps, a multiple of `short_range_every` (default 4: every 4 fs).
-    #[serde(default = "four")]
+    #[serde(default = "thesis_long_range_every")]
     pub long_range_every: u64,
     /// Remove centre-of-mass motion every this many steps (0: never; default 100).
-    #[serde(default = "hundred")]
+    #[serde(default = "thesis_remove_com_every")]
     pub remove_com_every: u64,
     /// Seed of the initial velocities and the Langevin noise.
-    #[serde(default = "one")]
+    #[serde(default = "default_seed")]
     pub seed: u64,
 }
 
@@ -123,10 +125,10 @@ impl Default for MinimizeSpec {
 fn thesis_frame_interval() -> f64 {
     5.0
 }
-fn all() -> String {
+fn every_atom() -> String {
     "all".into()
 }
-fn yes() -> bool {
+fn with_dcd() -> bool {
     true
 }
 
@@ -138,10 +140,10 @@ pub struct TrajectorySpec {
     #[serde(default = "thesis_frame_interval")]
     pub interval_ps: f64,
     /// Which atoms to store, e.g. `"all"`, `"not water"`, `"resname DMP and name P N"`.
-    #[serde(default = "all")]
+    #[serde(default = "every_atom")]
     pub selection: String,
     /// Also write the frames as a CHARMM/NAMD DCD file (default true).
-    #[serde(default = "yes")]
+    #[serde(default = "with_dcd")]
     pub dcd: bool,
 }
 
@@ -149,7 +151,7 @@ impl Default for TrajectorySpec {
     fn default() -> Self {
         Self {
             interval_ps: thesis_frame_interval(),
-            selection: all(),
+            selection: every_atom(),
             dcd: true,
         }
     }
@@ -158,7 +160,7 @@ impl Default for TrajectorySpec {
 fn thesis_restraint() -> f64 {
     20.0
 }
-fn xyz() -> String {
+fn all_axes() -> String {
     "xyz".into()
 }
 
@@ -173,7 +175,7 @@ pub struct RestraintSpec {
     #[serde(default = "thesis_restraint")]
     pub k_kcal_mol_angstrom2: f64,
     /// Restrained axes: any of "x", "y", "z" (default "xyz").
-    #[serde(default = "xyz")]
+    #[serde(default = "all_axes")]
     pub axes: String,
 }
 
@@ -430,8 +432,8 @@ struct Report {
     pressure_diagonal_bar: [f64; 3],
 }
 
-impl From<&Observables> for Report {
-    fn from(o: &Observables) -> Self {
+impl From<&ThermodynamicState> for Report {
+    fn from(o: &ThermodynamicState) -> Self {
         let p = o.pressure_bar;
         Report {
             time_ps: o.time_ps,
@@ -649,7 +651,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     };
     if reports.is_empty() {
-        reports.push(Report::from(&dynamics.observables()));
+        reports.push(Report::from(&dynamics.thermodynamic_state()));
         if let Some(t) = &mut trajectory {
             t.append(&frame(&dynamics, &stored_atoms))?;
         }
@@ -694,7 +696,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             })?;
             let step = dynamics.state.step;
             if step.is_multiple_of(plan.report_steps) {
-                reports.push(Report::from(&dynamics.observables()));
+                reports.push(Report::from(&dynamics.thermodynamic_state()));
             }
             if let Some(t) = &mut trajectory
                 && step.is_multiple_of(plan.frame_steps)
@@ -753,7 +755,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
         ctx.write_artifact(FINAL_STATE, "application/json", &bytes)?;
     }
-    let last = dynamics.observables();
+    let last = dynamics.thermodynamic_state();
     let tail = &reports[reports.len() / 2..];
     let mean = |f: fn(&Report) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
     let mut summary = json!({
