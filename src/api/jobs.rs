@@ -38,6 +38,22 @@ async fn load_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
     job.ok_or_else(|| job_not_found(id))
 }
 
+/// The request body, or the problem of its rejection: 413 over `--max-body-bytes`, else 400.
+fn body_or_problem(
+    state: &AppState,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Bytes, ApiError> {
+    body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge {
+                limit: state.max_body_bytes,
+            }
+        } else {
+            ApiError::MalformedJson(e.body_text())
+        }
+    })
+}
+
 /// Every `{"job": "<id>"}` (with an optional `"frame"`) in a spec names a finished md.run
 /// (succeeded or cancelled) that left what the reference starts from: its final state, or a
 /// trajectory. 422 naming the `job` key's path otherwise.
@@ -130,15 +146,7 @@ pub async fn submit_job(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     super::require_json(&headers)?;
-    let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::PayloadTooLarge {
-                limit: state.max_body_bytes,
-            }
-        } else {
-            ApiError::MalformedJson(e.body_text())
-        }
-    })?;
+    let body = body_or_problem(&state, body)?;
     let st = state.clone();
     let job = blocking(move || {
         let spec: serde_json::Value =
@@ -388,15 +396,7 @@ pub async fn resume_job(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::PayloadTooLarge {
-                limit: state.max_body_bytes,
-            }
-        } else {
-            ApiError::MalformedJson(e.body_text())
-        }
-    })?;
+    let body = body_or_problem(&state, body)?;
     if !body.is_empty() {
         super::require_json(&headers)?;
     }

@@ -1,6 +1,7 @@
 //! Jobs: the kind contract, the registry of kinds and presets, the run context and the worker pool.
 
 pub mod artifacts;
+pub mod checkpoint;
 pub mod context;
 pub mod cpd;
 pub mod fusion;

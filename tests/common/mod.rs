@@ -94,9 +94,14 @@ impl Server {
     /// Starts the server on 127.0.0.1 with an OS-chosen port and waits until it listens.
     pub fn start_with(data: &Path, opts: &Options<'_>) -> Server {
         let log = std::env::temp_dir().join(unique("cpdmd-server") + ".log");
-        let mut child = serve_command(data, "127.0.0.1:0", opts, &log)
+        let child = serve_command(data, "127.0.0.1:0", opts, &log)
             .spawn()
             .expect("starting cpdmd");
+        Server::listening(child, data, log)
+    }
+
+    /// Waits until the started `child` prints the address it listens on.
+    fn listening(mut child: Child, data: &Path, log: PathBuf) -> Server {
         let mut stdout = BufReader::new(child.stdout.take().unwrap());
         let mut line = String::new();
         stdout.read_line(&mut line).unwrap();
@@ -161,26 +166,8 @@ impl Server {
         cmd.stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).unwrap());
-        let mut child = cmd.spawn().expect("starting cpdmd in a namespace");
-        let mut stdout = BufReader::new(child.stdout.take().unwrap());
-        let mut line = String::new();
-        stdout.read_line(&mut line).unwrap();
-        let Some(base) = line.trim().strip_prefix("cpdmd listening on ") else {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "server did not start in its tmpfs: {line:?}\n{}",
-                std::fs::read_to_string(&log).unwrap_or_default()
-            );
-        };
-        let base = base.to_string();
-        Some(Server {
-            base,
-            child,
-            _stdout: stdout,
-            data: data.to_path_buf(),
-            log,
-        })
+        let child = cmd.spawn().expect("starting cpdmd in a namespace");
+        Some(Server::listening(child, data, log))
     }
 
     /// The server's data directory as this process reaches it: through `/proc/<pid>/root`

@@ -9,8 +9,9 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_seed, steps_for,
 };
-use super::stepping::{CheckpointClock, advance_to, slab_projection, to_json};
+use super::stepping::{CheckpointClock, advance_to, slab_projection};
 use crate::jobs::artifacts::{self as output, check_cancel};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{GeometrySpec, check, parse};
@@ -84,7 +85,6 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
-    spec: Value,
     state: ParticleState,
     step: u64,
     records: Vec<[f64; 3]>,
@@ -108,10 +108,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let settings = s.parameters.integrator();
     let total = (s.equilibration_time / params.time_step).round() as u64;
     let record_steps = ((s.record_interval / params.time_step).round() as u64).max(1);
-    let resumed = ctx
-        .load_checkpoint()
-        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
-        .filter(|c| &c.spec == spec);
+    let resumed = checkpoint::load::<Checkpoint>(ctx, spec, "run")?;
     let scene = if cylinder {
         Scene::CylinderOfCells {
             cells: s.cells,
@@ -131,12 +128,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         CheckpointClock::new(std::time::Duration::from_secs_f64(s.checkpoint_interval_s));
     let save = |sim: &Simulation, records: &[[f64; 3]]| -> Result<(), JobError> {
         let c = Checkpoint {
-            spec: spec.clone(),
             state: sim.state().clone(),
             step: sim.step,
             records: records.to_vec(),
         };
-        Ok(ctx.save_checkpoint(&to_json(&c)?)?)
+        checkpoint::save(ctx, spec, "run", &c)
     };
     while sim.step < total {
         check_cancel(ctx)?;

@@ -5,7 +5,8 @@
 //! Server jobs share `<data>/cache/aggregates/`, which `cpd.aggregate` jobs fill too (their
 //! equilibration is the same run, bit for bit); `cpdmd run` keeps no cache.
 
-use super::stepping::{CheckpointClock, advance_to, to_json};
+use super::stepping::{CheckpointClock, advance_to};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use crate::store::files::write_atomic;
@@ -103,7 +104,6 @@ pub enum Source {
 /// seed, step and particle).
 #[derive(Serialize, Deserialize)]
 struct EquilibrationCheckpoint {
-    aggregate: String,
     step: u64,
     state: ParticleState,
 }
@@ -122,6 +122,7 @@ pub struct EquilibrationProgress {
 /// cancel at every step.
 pub fn equilibrated(
     ctx: &JobContext,
+    spec: &serde_json::Value,
     key: AggregateKey,
     progress: EquilibrationProgress,
 ) -> Result<(ParticleState, Source), JobError> {
@@ -132,10 +133,8 @@ pub fn equilibrated(
     {
         return Ok((state, Source::Cache));
     }
-    let resumed = ctx
-        .load_checkpoint()
-        .and_then(|b| serde_json::from_slice::<EquilibrationCheckpoint>(&b).ok())
-        .filter(|c| c.aggregate == name);
+    let stage = format!("equilibration of {name}");
+    let resumed = checkpoint::load::<EquilibrationCheckpoint>(ctx, spec, &stage)?;
     let (state, step) = match resumed {
         Some(c) => (c.state, c.step),
         None => (key.scene.build(key.seed), 0),
@@ -150,12 +149,11 @@ pub fn equilibrated(
         (progress.from, progress.span, total),
         &mut clock,
         &mut |sim| {
-            let checkpoint = EquilibrationCheckpoint {
-                aggregate: name.clone(),
+            let state = EquilibrationCheckpoint {
                 step: sim.step,
                 state: sim.state().clone(),
             };
-            Ok(ctx.save_checkpoint(&to_json(&checkpoint)?)?)
+            checkpoint::save(ctx, spec, &stage, &state)
         },
     )?;
     let state = sim.into_state();
@@ -200,7 +198,8 @@ mod tests {
         let straight_dir = tempfile::tempdir().unwrap();
         let state = Arc::new(RunState::default());
         let ctx = JobContext::for_terminal("run", straight_dir.path().into(), state.clone());
-        let (straight, source) = equilibrated(&ctx, key(), progress).unwrap();
+        let (straight, source) =
+            equilibrated(&ctx, &serde_json::json!({}), key(), progress).unwrap();
         assert_eq!(source, Source::Equilibrated);
         assert!(
             (state.progress() - 0.3).abs() < 1e-12,
@@ -221,11 +220,11 @@ mod tests {
                 state.cancel();
             })
         };
-        let stopped = equilibrated(&ctx, key(), progress).map(|_| ());
+        let stopped = equilibrated(&ctx, &serde_json::json!({}), key(), progress).map(|_| ());
         watcher.join().unwrap();
         assert_eq!(stopped, Err(JobError::Cancelled));
         let ctx = JobContext::for_terminal("run", dir.path().into(), Arc::new(RunState::default()));
-        let (resumed, _) = equilibrated(&ctx, key(), progress).unwrap();
+        let (resumed, _) = equilibrated(&ctx, &serde_json::json!({}), key(), progress).unwrap();
         assert!(resumed.x == straight.x && resumed.y == straight.y && resumed.z == straight.z);
     }
 

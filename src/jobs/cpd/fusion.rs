@@ -8,9 +8,10 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_gap, default_seed, default_trajectory_every, steps_for,
 };
-use super::stepping::{slab_projection, to_json};
+use super::stepping::slab_projection;
 use super::trajectory::{FrameRun, FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::artifacts::{self as output, check_cancel, linspace};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{GeometrySpec, check, check_positive, parse};
@@ -180,7 +181,6 @@ struct Frame {
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
-    spec: Value,
     state: ParticleState,
     step: u64,
     initial_radii: [f64; 2],
@@ -256,10 +256,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
-    let resumed = ctx
-        .load_checkpoint()
-        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
-        .filter(|c| &c.spec == spec);
+    let resumed = checkpoint::load::<Checkpoint>(ctx, spec, "run")?;
     let started = Instant::now();
     let mut from_cache = 0;
     let (mut sim, initial_radii, mut initial_volume, mut frames) = match resumed {
@@ -288,7 +285,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     span: 0.05,
                     checkpoint_every: Duration::from_secs_f64(s.checkpoint_interval_s),
                 };
-                let (state, source) = equilibrated(ctx, key(s.aggregate_scene(k), seed), progress)?;
+                let (state, source) =
+                    equilibrated(ctx, spec, key(s.aggregate_scene(k), seed), progress)?;
                 from_cache += usize::from(source == Source::Cache);
                 aggregates.push(state);
                 ctx.progress(0.05 * (k + 1) as f64);
@@ -341,15 +339,18 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         initial_radii = [frames[0].radius1, frames[0].radius2];
     }
     let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
-        to_json(&Checkpoint {
-            spec: spec.clone(),
-            state: sim.state().clone(),
-            step: sim.step,
-            initial_radii,
-            initial_volume,
-            frames: frames.to_vec(),
-            aggregates_from_cache: from_cache,
-        })
+        checkpoint::encode(
+            spec,
+            "run",
+            &Checkpoint {
+                state: sim.state().clone(),
+                step: sim.step,
+                initial_radii,
+                initial_volume,
+                frames: frames.to_vec(),
+                aggregates_from_cache: from_cache,
+            },
+        )
     };
     let mut last_shape = None;
     let mut shapes = |sim: &mut Simulation| -> Result<Frame, JobError> {

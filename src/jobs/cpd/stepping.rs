@@ -96,10 +96,6 @@ pub fn slab_projection(
         .collect()
 }
 
-pub fn to_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, JobError> {
-    serde_json::to_vec(value).map_err(|e| JobError::Failed(format!("checkpoint: {e}")))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

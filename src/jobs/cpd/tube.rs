@@ -8,9 +8,10 @@ use super::spec::{
     ParametersSpec, check_cells, check_checkpoint_interval, default_checkpoint_interval,
     default_gap, default_seed, default_trajectory_every, steps_for,
 };
-use super::stepping::{slab_projection, to_json};
+use super::stepping::slab_projection;
 use super::trajectory::{FrameRun, FrameSchedule, run_frames, write_trajectory};
 use crate::jobs::artifacts::{self as output, check_cancel};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{GeometrySpec, check, check_count, check_positive, parse};
@@ -83,7 +84,7 @@ impl TubeSpec {
         }
     }
 
-    fn aggregate(&self, ctx: &JobContext) -> Result<ParticleState, JobError> {
+    fn aggregate(&self, ctx: &JobContext, spec: &Value) -> Result<ParticleState, JobError> {
         let params = self.parameters.model();
         let settings = self.parameters.integrator();
         let scene = match self.geometry {
@@ -107,7 +108,7 @@ impl TubeSpec {
             span: 0.1,
             checkpoint_every: Duration::from_secs_f64(self.checkpoint_interval_s),
         };
-        equilibrated(ctx, key, progress).map(|(state, _)| state)
+        equilibrated(ctx, spec, key, progress).map(|(state, _)| state)
     }
 }
 
@@ -192,7 +193,6 @@ struct Frame {
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
-    spec: Value,
     state: ParticleState,
     step: u64,
     aggregate_radius: f64,
@@ -278,10 +278,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: TubeSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
-    let resumed = ctx
-        .load_checkpoint()
-        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
-        .filter(|c| &c.spec == spec);
+    let resumed = checkpoint::load::<Checkpoint>(ctx, spec, "run")?;
     let started = Instant::now();
     let (mut sim, aggregate_radius, mut frames) = match resumed {
         Some(c) => (
@@ -290,7 +287,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             c.frames,
         ),
         None => {
-            let aggregate = s.aggregate(ctx)?;
+            let aggregate = s.aggregate(ctx, spec)?;
             ctx.progress(0.1);
             let radius = match s.geometry {
                 GeometrySpec::Spheres => single_aggregate_radius(&aggregate.positions()).0,
@@ -319,13 +316,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     }
     let start_step = sim.step;
     let mut checkpoint = |sim: &Simulation, frames: &[Frame]| {
-        to_json(&Checkpoint {
-            spec: spec.clone(),
-            state: sim.state().clone(),
-            step: sim.step,
-            aggregate_radius,
-            frames: frames.to_vec(),
-        })
+        checkpoint::encode(
+            spec,
+            "run",
+            &Checkpoint {
+                state: sim.state().clone(),
+                step: sim.step,
+                aggregate_radius,
+                frames: frames.to_vec(),
+            },
+        )
     };
     let FrameRun {
         trajectory,

@@ -5,6 +5,7 @@
 
 use super::spec::AccuracySpec;
 use crate::jobs::artifacts::{self as output, check_cancel, linspace};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{GeometrySpec, check, check_count, parse};
@@ -182,7 +183,6 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
-    spec: Value,
     rows: Vec<Vec<f64>>,
 }
 
@@ -190,10 +190,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: SweepSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let accuracy = s.accuracy.accuracy();
     let grid = s.grid();
-    let mut rows: Vec<Vec<f64>> = ctx
-        .load_checkpoint()
-        .and_then(|bytes| serde_json::from_slice::<Checkpoint>(&bytes).ok())
-        .filter(|c| &c.spec == spec)
+    let mut rows: Vec<Vec<f64>> = checkpoint::load::<Checkpoint>(ctx, spec, "run")?
         .map(|c| c.rows)
         .unwrap_or_default();
     let resumed_rows = rows.len();
@@ -215,13 +212,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             .collect();
         check_cancel(ctx)?;
         rows.push(row);
-        let checkpoint = Checkpoint {
-            spec: spec.clone(),
-            rows: rows.clone(),
-        };
-        ctx.save_checkpoint(
-            &serde_json::to_vec(&checkpoint).map_err(|e| JobError::Failed(e.to_string()))?,
-        )?;
+        checkpoint::save(ctx, spec, "run", &Checkpoint { rows: rows.clone() })?;
         ctx.progress((iy + 1) as f64 / grid.y.len() as f64 * 0.95);
     }
     let (ratio_name, geometry_text) = match s.geometry {

@@ -7,6 +7,7 @@ use super::load::{Loaded, load};
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
 use super::state::{FINAL_STATE, FinalState, Start};
 use crate::jobs::artifacts::{self as output, check_cancel};
+use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{check, check_count, parse};
@@ -448,7 +449,6 @@ impl From<&ThermodynamicState> for Report {
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
-    spec: Value,
     state: DynamicsState,
     reports: Vec<Report>,
     /// Trajectory frames in the files at this checkpoint.
@@ -595,10 +595,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
         .and_then(|e| e.with_external(restraints, forces))
         .map_err(failed)?;
-    let resumed = ctx
-        .load_checkpoint()
-        .and_then(|b| serde_json::from_slice::<Checkpoint>(&b).ok())
-        .filter(|c| &c.spec == spec);
+    let resumed = checkpoint::load::<Checkpoint>(ctx, spec, "run")?;
     let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
     let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
     // A run continued from another job's final state counts its steps on from that state's.
@@ -711,8 +708,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     }
                     None => 0,
                 };
-                let checkpoint = Checkpoint {
-                    spec: spec.clone(),
+                let state = Checkpoint {
                     state: dynamics.state.clone(),
                     reports: reports.clone(),
                     frames,
@@ -723,9 +719,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                         .pair_list_reference()
                         .map(<[_]>::to_vec),
                 };
-                let bytes = serde_json::to_vec(&checkpoint)
-                    .map_err(|e| failed(format!("checkpoint: {e}")))?;
-                ctx.save_checkpoint(&bytes)?;
+                checkpoint::save(ctx, spec, "run", &state)?;
                 last_checkpoint = Instant::now();
             }
         }
