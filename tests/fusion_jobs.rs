@@ -118,6 +118,18 @@ fn cancel_a_running_job() {
         "cancel took {:?}",
         t0.elapsed()
     );
+    // The rows done before the cancel are kept: the map so far, its table and results.json.
+    let summary = &job["summary"];
+    let rows = summary["rows_done"].as_u64().unwrap();
+    assert!(rows >= 1 && rows < 96, "{summary}");
+    assert_eq!(summary["stopped"]["reason"], "cancelled", "{summary}");
+    let table = String::from_utf8(s.artifact(&id, "sweep.csv")).unwrap();
+    assert_eq!(
+        table.lines().count() as u64,
+        1 + rows * 96,
+        "one line per cell done"
+    );
+    s.assert_artifacts(&id, &["results.json", "sweep.svg"]);
 
     s.post(&format!("/api/jobs/{id}/cancel"), "").problem(409);
     assert_eq!(s.delete(&format!("/api/jobs/{id}")).status, 204);

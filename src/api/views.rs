@@ -177,7 +177,8 @@ pub struct KindView {
     pub artifacts: Vec<ArtifactDocView>,
 }
 
-/// An artifact a kind writes, and when (null: every run, also one that stops early).
+/// An artifact a kind writes, and when (null: every successful run; a job that stops early
+/// writes those it got to).
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ArtifactDocView {
     pub name: String,

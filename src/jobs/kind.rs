@@ -86,8 +86,8 @@ impl From<std::io::Error> for JobError {
     }
 }
 
-/// An artifact a kind writes: its file name and when it is written (`None`: by every run,
-/// also one that stops early, except where `when` says otherwise).
+/// An artifact a kind writes: its file name and when it is written (`None`: by every run that
+/// succeeds; a run that stops early writes those it got to).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ArtifactDoc {
     pub name: &'static str,

@@ -195,49 +195,61 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .unwrap_or_default();
     let resumed_rows = rows.len();
     let started = std::time::Instant::now();
-    for iy in rows.len()..grid.y.len() {
-        check_cancel(ctx)?;
-        let y = grid.y[iy];
-        // Cells of a row in parallel; each is an independent fit, so the order cannot change a value.
-        let row: Vec<f64> = grid
-            .x
-            .par_iter()
-            .map(|&x| {
-                if ctx.is_cancelled() {
-                    f64::NAN
-                } else {
-                    s.ratio(x, y, accuracy).unwrap_or(f64::NAN)
-                }
-            })
-            .collect();
-        check_cancel(ctx)?;
-        rows.push(row);
-        checkpoint::save(ctx, spec, "run", &Checkpoint { rows: rows.clone() })?;
-        ctx.progress((iy + 1) as f64 / grid.y.len() as f64 * 0.95);
-    }
+    // A cancel ends the loop with the rows done so far: they are written like a complete
+    // map's (the rows not computed left out), and the job then ends cancelled, its checkpoint
+    // kept for a resume.
+    let mut sweep_rows = || -> Result<(), JobError> {
+        for iy in rows.len()..grid.y.len() {
+            check_cancel(ctx)?;
+            let y = grid.y[iy];
+            // Cells of a row in parallel; each is an independent fit, so the order cannot
+            // change a value.
+            let row: Vec<f64> = grid
+                .x
+                .par_iter()
+                .map(|&x| {
+                    if ctx.is_cancelled() {
+                        f64::NAN
+                    } else {
+                        s.ratio(x, y, accuracy).unwrap_or(f64::NAN)
+                    }
+                })
+                .collect();
+            check_cancel(ctx)?;
+            rows.push(row);
+            checkpoint::save(ctx, spec, "run", &Checkpoint { rows: rows.clone() })?;
+            ctx.progress((iy + 1) as f64 / grid.y.len() as f64 * 0.95);
+        }
+        Ok(())
+    };
+    let stopped = sweep_rows().err();
+    let rows_done = rows.len();
+    let y_done = &grid.y[..rows_done];
     let (ratio_name, geometry_text) = match s.geometry {
         GeometrySpec::Spheres => ("tau_star_over_tau", "spheres"),
         GeometrySpec::Cylinders => ("tau_c_star_over_tau_c", "cylinders"),
     };
-    output::svg(
-        ctx,
-        "sweep.svg",
-        crate::plots::heatmap::render(&HeatMap {
-            title: match s.geometry {
-                GeometrySpec::Spheres => format!("τ*/τ of spheres (b = {})", s.b),
-                GeometrySpec::Cylinders => format!(
-                    "τc*/τc of cylinders (a0 = {}, λa·τc = {})",
-                    s.a0.min, s.lambda_a_tau.min
-                ),
-            },
-            x_label: grid.x_name.replace('_', " "),
-            y_label: grid.y_name.into(),
-            x: grid.x.clone(),
-            y: grid.y.clone(),
-            values: rows.clone(),
-            value_label: "τ*/τ".into(),
-        }),
-    )?;
+    if rows_done > 0 {
+        output::svg(
+            ctx,
+            "sweep.svg",
+            crate::plots::heatmap::render(&HeatMap {
+                title: match s.geometry {
+                    GeometrySpec::Spheres => format!("τ*/τ of spheres (b = {})", s.b),
+                    GeometrySpec::Cylinders => format!(
+                        "τc*/τc of cylinders (a0 = {}, λa·τc = {})",
+                        s.a0.min, s.lambda_a_tau.min
+                    ),
+                },
+                x_label: grid.x_name.replace('_', " "),
+                y_label: grid.y_name.into(),
+                x: grid.x.clone(),
+                y: y_done.to_vec(),
+                values: rows.clone(),
+                value_label: "τ*/τ".into(),
+            }),
+        )?;
+    }
     let table = rows.iter().enumerate().flat_map(|(iy, row)| {
         let (gx, gy) = (&grid.x, &grid.y);
         row.iter()
@@ -257,9 +269,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .filter(|v| v.is_finite())
         .collect();
     let failed = rows.iter().flatten().count() - finite.len();
-    let summary = json!({
+    let mut summary = json!({
         "geometry": geometry_text,
         "cells": grid.x.len() * grid.y.len(),
+        "rows_done": rows_done,
         "failed_cells": failed,
         "resumed_rows": resumed_rows,
         "min_ratio": finite.iter().copied().fold(f64::INFINITY, f64::min),
@@ -271,10 +284,17 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "spec": spec,
         "summary": summary,
         grid.x_name: grid.x,
-        grid.y_name: grid.y,
+        grid.y_name: y_done,
         ratio_name: rows,
     });
     output::json(ctx, "results.json", &results)?;
+    if let Some(why) = stopped {
+        if let Some(map) = summary.as_object_mut() {
+            map.insert("stopped_because".into(), json!(why.to_string()));
+        }
+        ctx.report_partial_summary(summary);
+        return Err(why);
+    }
     ctx.progress(1.0);
     Ok(summary)
 }
