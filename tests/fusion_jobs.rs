@@ -121,7 +121,7 @@ fn cancel_a_running_job() {
     // The rows done before the cancel are kept: the map so far, its table and results.json.
     let summary = &job["summary"];
     let rows = summary["rows_done"].as_u64().unwrap();
-    assert!(rows >= 1 && rows < 96, "{summary}");
+    assert!((1..96).contains(&rows), "{summary}");
     assert_eq!(summary["stopped"]["reason"], "cancelled", "{summary}");
     let table = String::from_utf8(s.artifact(&id, "sweep.csv")).unwrap();
     assert_eq!(

@@ -192,12 +192,17 @@ impl From<SpecError> for ApiError {
     }
 }
 
+/// 507: the data directory is full (`why`, the store's or the file system's error).
+fn storage_full(why: impl std::fmt::Display) -> ApiError {
+    ApiError::InsufficientStorage(format!(
+        "the data directory is full; nothing was changed (delete finished jobs or free space): {why}"
+    ))
+}
+
 impl From<rusqlite::Error> for ApiError {
     fn from(e: rusqlite::Error) -> Self {
         if crate::store::is_storage_full(&e) {
-            ApiError::InsufficientStorage(format!(
-                "the data directory is full; nothing was changed (delete finished jobs or free space): {e}"
-            ))
+            storage_full(e)
         } else {
             ApiError::Internal(format!("database: {e}"))
         }
@@ -213,26 +218,24 @@ impl From<tokio::task::JoinError> for ApiError {
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
         if e.kind() == std::io::ErrorKind::StorageFull {
-            ApiError::InsufficientStorage(format!(
-                "the data directory is full; nothing was changed (delete finished jobs or free space): {e}"
-            ))
+            storage_full(e)
         } else {
             ApiError::Internal(format!("I/O: {e}"))
         }
     }
 }
 
-/// The problem+json answer for an error response that the framework made (405 of the router,
-/// 400 of a path that is not UTF-8, ...): the same status, its `detail` from the text the
-/// framework wrote, or from the status alone.
-pub fn framework_problem(status: StatusCode, text: &str, method: &str, path: &str) -> Response {
-    let detail = match status {
-        StatusCode::METHOD_NOT_ALLOWED => format!("method {method} is not allowed on {path}"),
-        _ if !text.trim().is_empty() => text.trim().to_string(),
-        _ => status
+/// A problem+json answer of a status the error enum does not name (405 of the router, 400 of
+/// a path that is not UTF-8, 414, 431): the title from the status, `detail` as given or, when
+/// empty, from the status alone.
+pub fn status_problem(status: StatusCode, detail: &str) -> Response {
+    let detail = if detail.trim().is_empty() {
+        status
             .canonical_reason()
             .unwrap_or("error")
-            .to_ascii_lowercase(),
+            .to_ascii_lowercase()
+    } else {
+        detail.trim().to_string()
     };
     let title = status.canonical_reason().unwrap_or("Error");
     let problem = Problem {

@@ -58,40 +58,7 @@ fn body_or_problem(
 /// (succeeded or cancelled) that left what the reference starts from: its final state, or a
 /// trajectory. 422 naming the `job` key's path otherwise.
 fn check_job_references(state: &AppState, spec: &serde_json::Value) -> Result<(), ApiError> {
-    fn walk(value: &serde_json::Value, path: String, found: &mut Vec<(String, serde_json::Value)>) {
-        match value {
-            serde_json::Value::Object(map) => {
-                if map.contains_key("job") {
-                    found.push((path.clone(), value.clone()));
-                }
-                for (key, child) in map {
-                    let child_path = if path.is_empty() {
-                        key.clone()
-                    } else {
-                        format!("{path}.{key}")
-                    };
-                    walk(child, child_path, found);
-                }
-            }
-            serde_json::Value::Array(items) => {
-                for (i, item) in items.iter().enumerate() {
-                    walk(item, format!("{path}[{i}]"), found);
-                }
-            }
-            _ => {}
-        }
-    }
-    let mut found = Vec::new();
-    walk(spec, String::new(), &mut found);
-    for (path, reference) in found {
-        let field = if path.is_empty() {
-            "job".to_string()
-        } else {
-            format!("{path}.job")
-        };
-        let Some(id) = reference["job"].as_str() else {
-            continue;
-        };
+    for (field, id, reference) in crate::jobs::spec::string_fields(spec, "job") {
         let job = state.store.get_job(id)?.ok_or_else(|| {
             ApiError::invalid(
                 &field,

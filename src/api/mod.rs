@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::{Method, header};
+use axum::http::{Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -182,7 +182,12 @@ async fn problem_for_every_error(request: Request, next: Next) -> Response {
         .await
         .map(|b| String::from_utf8_lossy(&b).into_owned())
         .unwrap_or_default();
-    let mut problem = error::framework_problem(status, &text, &method, &path);
+    let detail = if status == StatusCode::METHOD_NOT_ALLOWED {
+        format!("method {method} is not allowed on {path}")
+    } else {
+        text
+    };
+    let mut problem = error::status_problem(status, &detail);
     if let Some(allow) = parts.headers.get(header::ALLOW) {
         problem.headers_mut().insert(header::ALLOW, allow.clone());
     }
@@ -198,13 +203,11 @@ async fn refuse_oversized_head(request: Request, next: Next) -> Response {
         .path_and_query()
         .map_or(0, |p| p.as_str().len());
     if target > MAX_URI_BYTES {
-        return error::framework_problem(
-            axum::http::StatusCode::URI_TOO_LONG,
+        return error::status_problem(
+            StatusCode::URI_TOO_LONG,
             &format!(
                 "the request target is {target} bytes long; at most {MAX_URI_BYTES} are allowed"
             ),
-            "",
-            "",
         );
     }
     let headers: usize = request
@@ -213,13 +216,11 @@ async fn refuse_oversized_head(request: Request, next: Next) -> Response {
         .map(|(name, value)| name.as_str().len() + value.len() + 4)
         .sum();
     if headers > MAX_HEADER_BYTES {
-        return error::framework_problem(
-            axum::http::StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
+        return error::status_problem(
+            StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
             &format!(
                 "the request headers are {headers} bytes; at most {MAX_HEADER_BYTES} are allowed"
             ),
-            "",
-            "",
         );
     }
     next.run(request).await

@@ -54,6 +54,33 @@ pub fn csv(
     Ok(())
 }
 
+/// Ends a run: writes `results.json` (built by `results` from the final summary) and returns
+/// the summary, or, for a run that `stopped` early (at step `stopped_at_step` where the kind
+/// counts steps), marks the summary with where and why, keeps it as the job's partial summary
+/// and returns the error. The worker adds the `stopped` object.
+pub fn conclude(
+    ctx: &mut JobContext,
+    mut summary: serde_json::Value,
+    stopped: Option<JobError>,
+    stopped_at_step: Option<u64>,
+    results: impl FnOnce(&serde_json::Value) -> serde_json::Value,
+) -> Result<serde_json::Value, JobError> {
+    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
+        if let Some(step) = stopped_at_step {
+            map.insert("stopped_at_step".into(), step.into());
+        }
+        map.insert("stopped_because".into(), why.to_string().into());
+    }
+    json(ctx, "results.json", &results(&summary))?;
+    match stopped {
+        Some(why) => {
+            ctx.report_partial_summary(summary);
+            Err(why)
+        }
+        None => Ok(summary),
+    }
+}
+
 /// Fails with `JobError::Cancelled` once the user has cancelled.
 pub fn check_cancel(ctx: &JobContext) -> Result<(), JobError> {
     if ctx.is_cancelled() {

@@ -270,11 +270,6 @@ impl JobContext {
         Ok((job.spec, store.data_dir().join("jobs").join(id)))
     }
 
-    /// The directory of the finished job `id` (see [`JobContext::finished_job`]).
-    pub fn finished_job_dir(&self, id: &str) -> Result<PathBuf, JobError> {
-        self.finished_job(id).map(|(_, dir)| dir)
-    }
-
     /// The job id (a UUID for the server, `run` for `cpdmd run`).
     #[allow(dead_code)] // part of the API offered to job kinds
     pub fn job_id(&self) -> &str {

@@ -69,6 +69,60 @@ pub fn check_each(path: &str, values: &[f64], lo: f64, hi: f64) -> Result<(), Fi
     }
 }
 
+/// Every string field named `key` in a spec, at any depth: its JSON path (as
+/// serde_path_to_error writes paths, e.g. `structure.upload` or `systems[1].upload`), its value
+/// and the object that holds it.
+pub fn string_fields<'a>(
+    spec: &'a serde_json::Value,
+    key: &str,
+) -> Vec<(
+    String,
+    &'a str,
+    &'a serde_json::Map<String, serde_json::Value>,
+)> {
+    fn walk<'a>(
+        value: &'a serde_json::Value,
+        key: &str,
+        path: &mut String,
+        found: &mut Vec<(
+            String,
+            &'a str,
+            &'a serde_json::Map<String, serde_json::Value>,
+        )>,
+    ) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for (name, child) in map {
+                    let len = path.len();
+                    if !path.is_empty() {
+                        path.push('.');
+                    }
+                    path.push_str(name);
+                    match child {
+                        serde_json::Value::String(text) if name == key => {
+                            found.push((path.clone(), text, map));
+                        }
+                        _ => walk(child, key, path, found),
+                    }
+                    path.truncate(len);
+                }
+            }
+            serde_json::Value::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    let len = path.len();
+                    path.push_str(&format!("[{i}]"));
+                    walk(item, key, path, found);
+                    path.truncate(len);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut found = Vec::new();
+    walk(spec, key, &mut String::new(), &mut found);
+    found
+}
+
 /// The JSON schema of a spec type, with the `kind` tag it is posted under.
 pub fn schema_with_kind<T: JsonSchema>(kind: &str) -> serde_json::Value {
     let mut schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();

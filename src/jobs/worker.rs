@@ -56,9 +56,24 @@ pub struct Queue {
     store_problem: Mutex<Option<String>>,
 }
 
-/// The first wait after a failed store write; it doubles up to [`STORE_RETRY_MAX`].
-const STORE_RETRY_FIRST: Duration = Duration::from_millis(250);
-const STORE_RETRY_MAX: Duration = Duration::from_secs(8);
+/// The wait before retrying a failed store write: 0.25 s, doubling up to 8 s.
+struct Backoff(Duration);
+
+impl Backoff {
+    const FIRST: Duration = Duration::from_millis(250);
+    const MAX: Duration = Duration::from_secs(8);
+
+    fn new() -> Self {
+        Backoff(Self::FIRST)
+    }
+
+    /// The wait now, doubling the next.
+    fn next(&mut self) -> Duration {
+        let wait = self.0;
+        self.0 = (self.0 * 2).min(Self::MAX);
+        wait
+    }
+}
 
 impl Queue {
     pub fn new(
@@ -172,7 +187,7 @@ impl Queue {
     }
 
     fn worker_loop(&self, compute: &rayon::ThreadPool) {
-        let mut retry = STORE_RETRY_FIRST;
+        let mut retry = Backoff::new();
         while !self.shutdown.load(Ordering::SeqCst) {
             let generation = *self.wake.0.lock().unwrap_or_else(|e| e.into_inner());
             let claimed = self.claim();
@@ -183,11 +198,11 @@ impl Queue {
             }
             match claimed {
                 Ok(Some((job, state))) => {
-                    retry = STORE_RETRY_FIRST;
+                    retry = Backoff::new();
                     self.run_job(job, state, compute)
                 }
                 Ok(None) => {
-                    retry = STORE_RETRY_FIRST;
+                    retry = Backoff::new();
                     let (lock, cvar) = &self.wake;
                     let guard = lock.lock().unwrap_or_else(|e| e.into_inner());
                     if *guard == generation {
@@ -197,9 +212,9 @@ impl Queue {
                 Err(e) => {
                     // The queue pauses while the store cannot be written (a full disk): the
                     // claim was rolled back, so no job runs unrecorded.
-                    tracing::error!("claiming a job failed, retrying in {retry:?}: {e}");
-                    std::thread::sleep(retry);
-                    retry = (retry * 2).min(STORE_RETRY_MAX);
+                    let wait = retry.next();
+                    tracing::error!("claiming a job failed, retrying in {wait:?}: {e}");
+                    std::thread::sleep(wait);
                 }
             }
         }
@@ -256,7 +271,7 @@ impl Queue {
         // The end is recorded before the checkpoint goes: a server killed in between resumes
         // the job from its checkpoint instead of losing it. A failed or cancelled job keeps its
         // checkpoint, so that `POST /api/jobs/{id}/resume` continues it.
-        let mut retry = STORE_RETRY_FIRST;
+        let mut retry = Backoff::new();
         loop {
             let recorded = self.store.finish_job(
                 &id,
@@ -269,12 +284,12 @@ impl Queue {
             match recorded {
                 Ok(_) => break,
                 Err(e) if !self.shutdown.load(Ordering::SeqCst) => {
+                    let wait = retry.next();
                     tracing::warn!(
                         job = %id,
-                        "recording the end of the job failed, retrying in {retry:?}: {e}"
+                        "recording the end of the job failed, retrying in {wait:?}: {e}"
                     );
-                    std::thread::sleep(retry);
-                    retry = (retry * 2).min(STORE_RETRY_MAX);
+                    std::thread::sleep(wait);
                 }
                 Err(e) => {
                     tracing::error!(
@@ -321,7 +336,7 @@ impl Queue {
 /// The summary of a job that stopped before its end: what it had computed (when the kind
 /// reported it), under `stopped` why, how far it got, and whether it can be resumed from a
 /// checkpoint (`POST /api/jobs/{id}/resume`). The artifacts it wrote stay.
-pub fn stopped_summary(
+fn stopped_summary(
     partial: Option<serde_json::Value>,
     status: Status,
     progress: f64,

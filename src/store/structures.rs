@@ -125,38 +125,10 @@ pub fn find_structure_file(data_dir: &Path, id: &str) -> Option<(PathBuf, Struct
 /// (as serde_path_to_error writes paths, e.g. `structure.upload` or `systems[1].upload`) and
 /// the id as written.
 pub fn referenced_structures(spec: &serde_json::Value) -> Vec<(String, String)> {
-    fn walk(value: &serde_json::Value, path: &mut String, found: &mut Vec<(String, String)>) {
-        match value {
-            serde_json::Value::Object(map) => {
-                for (key, child) in map {
-                    let len = path.len();
-                    if !path.is_empty() {
-                        path.push('.');
-                    }
-                    path.push_str(key);
-                    match child {
-                        serde_json::Value::String(id) if key == "upload" => {
-                            found.push((path.clone(), id.clone()));
-                        }
-                        _ => walk(child, path, found),
-                    }
-                    path.truncate(len);
-                }
-            }
-            serde_json::Value::Array(items) => {
-                for (i, item) in items.iter().enumerate() {
-                    let len = path.len();
-                    path.push_str(&format!("[{i}]"));
-                    walk(item, path, found);
-                    path.truncate(len);
-                }
-            }
-            _ => {}
-        }
-    }
-    let mut found = Vec::new();
-    walk(spec, &mut String::new(), &mut found);
-    found
+    crate::jobs::spec::string_fields(spec, "upload")
+        .into_iter()
+        .map(|(path, id, _)| (path, id.to_string()))
+        .collect()
 }
 
 /// Why a structure could not be deleted.

@@ -1,6 +1,6 @@
 //! Memory of a streamed trajectory: writing 10⁵ frames to a file keeps the process's peak
 //! resident memory at the MCAP writer's chunk index (kept for the summary section, so that
-//! viewers can seek), about 0.55 kB per frame whatever the frame's size; the frames themselves
+//! viewers can seek), about 0.57 kB per frame whatever the frame's size; the frames themselves
 //! go to disk as they are written. This file holds one test, so the process's peak is this
 //! test's. `FRAMES=n` sets the count.
 
@@ -66,7 +66,7 @@ fn a_hundred_thousand_frames_stream_in_bounded_memory() {
             after as f64 / 1e6,
             grown as f64 / 1e6
         );
-        // The chunk index: one small record per frame (measured 0.55 kB at 10³-10⁵ frames);
+        // The chunk index: one small record per frame (measured slope 0.57 kB between 3·10⁴ and 10⁵ frames);
         // generous bound 1 kB per frame plus 8 MB.
         let bound = frames * 1024 + (8 << 20);
         assert!(grown < bound, "writing grew the peak by {} MB", grown >> 20);

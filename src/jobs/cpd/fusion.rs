@@ -610,20 +610,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
         map.insert("r_squared".into(), json!(f.goodness.r_squared));
     }
-    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
-        map.insert("stopped_at_step".into(), json!(sim.step));
-        map.insert("stopped_at_time".into(), json!(sim.time()));
-        map.insert("stopped_because".into(), json!(why.to_string()));
-    }
-    output::json(
+    let summary = output::conclude(
         ctx,
-        "results.json",
-        &json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
+        summary,
+        stopped,
+        Some(sim.step),
+        |summary| json!({"kind": "cpd.fusion", "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
     )?;
-    if let Some(why) = stopped {
-        ctx.report_partial_summary(summary);
-        return Err(why);
-    }
     ctx.progress(1.0);
     Ok(summary)
 }

@@ -414,7 +414,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ]
         }),
     )?;
-    let mut summary = json!({
+    let summary = json!({
         "geometry": s.geometry,
         "aggregates": s.ring * s.layers,
         "cells": sim.state().cells(),
@@ -433,20 +433,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "particle_steps_per_s": particle_steps_per_s,
         "compute_s": elapsed,
     });
-    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
-        map.insert("stopped_at_step".into(), json!(sim.step));
-        map.insert("stopped_at_time".into(), json!(sim.time()));
-        map.insert("stopped_because".into(), json!(why.to_string()));
-    }
-    output::json(
+    let summary = output::conclude(
         ctx,
-        "results.json",
-        &json!({"kind": "cpd.tube", "spec": spec, "summary": summary, "frames": frames}),
+        summary,
+        stopped,
+        Some(sim.step),
+        |summary| json!({"kind": "cpd.tube", "spec": spec, "summary": summary, "frames": frames}),
     )?;
-    if let Some(why) = stopped {
-        ctx.report_partial_summary(summary);
-        return Err(why);
-    }
     ctx.progress(1.0);
     Ok(summary)
 }

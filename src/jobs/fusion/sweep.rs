@@ -269,7 +269,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .filter(|v| v.is_finite())
         .collect();
     let failed = rows.iter().flatten().count() - finite.len();
-    let mut summary = json!({
+    let summary = json!({
         "geometry": geometry_text,
         "cells": grid.x.len() * grid.y.len(),
         "rows_done": rows_done,
@@ -279,22 +279,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "max_ratio": finite.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         "compute_s": started.elapsed().as_secs_f64(),
     });
-    let results = json!({
-        "kind": "fusion.sweep",
-        "spec": spec,
-        "summary": summary,
-        grid.x_name: grid.x,
-        grid.y_name: y_done,
-        ratio_name: rows,
-    });
-    output::json(ctx, "results.json", &results)?;
-    if let Some(why) = stopped {
-        if let Some(map) = summary.as_object_mut() {
-            map.insert("stopped_because".into(), json!(why.to_string()));
-        }
-        ctx.report_partial_summary(summary);
-        return Err(why);
-    }
+    let summary = output::conclude(ctx, summary, stopped, None, |summary| {
+        json!({
+            "kind": "fusion.sweep",
+            "spec": spec,
+            "summary": summary,
+            grid.x_name: grid.x,
+            grid.y_name: y_done,
+            ratio_name: rows,
+        })
+    })?;
     ctx.progress(1.0);
     Ok(summary)
 }

@@ -752,7 +752,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let last = dynamics.thermodynamic_state();
     let tail = &reports[reports.len() / 2..];
     let mean = |f: fn(&Report) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
-    let mut summary = json!({
+    let summary = json!({
         "atoms": n,
         "source": loaded.source,
         "first_step": first_step,
@@ -784,19 +784,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             "selection": s.trajectory.selection,
         },
     });
-    if let (Some(why), Some(map)) = (&stopped, summary.as_object_mut()) {
-        map.insert("stopped_at_step".into(), json!(dynamics.state.step));
-        map.insert("stopped_because".into(), json!(why.to_string()));
-    }
-    output::json(
+    let summary = output::conclude(
         ctx,
-        "results.json",
-        &json!({"kind": "md.run", "spec": spec, "summary": summary, "series": reports}),
+        summary,
+        stopped,
+        Some(dynamics.state.step),
+        |summary| json!({"kind": "md.run", "spec": spec, "summary": summary, "series": reports}),
     )?;
-    if let Some(why) = stopped {
-        ctx.report_partial_summary(summary);
-        return Err(why);
-    }
     if dynamics.state.step > start_step {
         ctx.progress_with_rate(1.0, ns_per_day, "ns/day");
     } else {

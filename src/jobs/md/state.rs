@@ -49,7 +49,7 @@ pub fn start_from(
     frame: Option<usize>,
     atoms: usize,
 ) -> Result<Start, JobError> {
-    let dir = ctx.finished_job_dir(id)?;
+    let (_, dir) = ctx.finished_job(id)?;
     match frame {
         None => {
             let bytes = std::fs::read(dir.join(FINAL_STATE)).map_err(|e| {
