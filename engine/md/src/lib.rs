@@ -7,6 +7,7 @@ pub mod bonded;
 pub mod constraints;
 pub mod evaluator;
 pub mod ewald;
+pub mod export;
 pub mod forcefield;
 pub mod integrator;
 pub mod minimize;

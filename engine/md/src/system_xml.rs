@@ -4,7 +4,8 @@
 //! Supported forces, mapped onto [`System`]:
 //! - `HarmonicBondForce`: bonds; one named `UreyBradley` goes to the Urey–Bradley list.
 //! - `HarmonicAngleForce`, `PeriodicTorsionForce`.
-//! - `CustomTorsionForce` with energy `k*(theta-theta0)^2` (CHARMM impropers; per-torsion k, theta0).
+//! - `CustomTorsionForce` with energy `k*(theta-theta0)^2` or [`WRAPPED_IMPROPER_ENERGY`] (CHARMM
+//!   impropers; per-torsion k, theta0).
 //! - `NonbondedForce`: charges; per-particle σ, ε (used when no CustomNonbondedForce carries the
 //!   Lennard-Jones term); exceptions give exclusions and the 1-4 charge products (and 1-4 σ, ε when
 //!   they carry them).
@@ -28,6 +29,10 @@ use crate::system::{
     DistanceConstraint, HarmonicAngle, HarmonicBond, HarmonicImproper, LennardJonesTable, Pair14,
     PeriodicTorsion, System,
 };
+
+/// CHARMM's improper energy with ψ − ψ0 wrapped into [−π, π), as this engine computes it; needed
+/// where ψ0 ≠ 0 (OpenMM's `k*(theta-theta0)^2` does not wrap). Read as an improper as well.
+pub const WRAPPED_IMPROPER_ENERGY: &str = "k*dtheta^2; dtheta = theta-theta0-6.283185307179586*floor((theta-theta0+3.141592653589793)/6.283185307179586)";
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SystemXmlError(pub String);
@@ -323,7 +328,12 @@ fn force_section(a: &Attributes) -> Result<Section, SystemXmlError> {
         },
         "HarmonicAngleForce" => Section::Angles,
         "PeriodicTorsionForce" => Section::Torsions,
-        "CustomTorsionForce" if energy == "k*(theta-theta0)^2" => Section::Impropers,
+        "CustomTorsionForce"
+            if energy == "k*(theta-theta0)^2"
+                || energy == WRAPPED_IMPROPER_ENERGY.replace(' ', "") =>
+        {
+            Section::Impropers
+        }
         "NonbondedForce" => Section::Nonbonded,
         "CustomNonbondedForce" if energy == "acoef(type1,type2)/r^12-bcoef(type1,type2)/r^6;" => {
             Section::TabulatedLennardJones
