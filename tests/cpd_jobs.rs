@@ -1,7 +1,8 @@
 //! End-to-end CPD jobs through the real server: a small aggregate equilibrates, a small fusion
 //! pair gives its frames and plots, a small tube wall (in single precision) its profile and
-//! snapshots; a fusion job killed mid-run resumes to the same bits, from a cached aggregate; a
-//! running job cancels; a bad CPD spec is a 422 naming the field.
+//! snapshots; cpd.export writes a fusion scene's LAMMPS deck; a fusion job killed mid-run
+//! resumes to the same bits, from a cached aggregate; a running job cancels; a bad CPD spec is a
+//! 422 naming the field.
 
 mod common;
 
@@ -42,6 +43,70 @@ fn aggregate_and_fusion_jobs_write_their_artifacts() {
             "snapshot_end.svg",
         ],
     );
+}
+
+const EXPORT: &str = r#"{"kind": "cpd.export", "geometry": "spheres", "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25}"#;
+
+/// cpd.export writes the LAMMPS deck of the scene its cpd.fusion spec names (220 particles,
+/// 45 bonds per cell, the fusion seed 2 + 2 for fix brownian, a dump every frame); the same
+/// spec again takes both aggregates from the cache and gives the same bytes; a seed LAMMPS
+/// cannot take is a 422 naming it.
+#[test]
+fn export_writes_the_lammps_deck_of_a_fusion_scene() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let first = s.submit(EXPORT);
+    let job = s.wait_finished(&first, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["summary"]["particles"], 220, "{job}");
+    assert_eq!(job["summary"]["lammps_seed"], 4, "{job}");
+    s.assert_artifacts(
+        &first,
+        &[
+            "results.json",
+            "README.md",
+            "lammps_data.cpd",
+            "lammps_bond_table.txt",
+            "lammps_in.cpd",
+        ],
+    );
+    let data = String::from_utf8(s.artifact(&first, "lammps_data.cpd")).unwrap();
+    assert!(
+        data.contains("\n220 atoms\n2 atom types\n990 bonds\n"),
+        "{data}"
+    );
+    let atoms = data
+        .split("Atoms # bond\n\n")
+        .nth(1)
+        .and_then(|rest| rest.split("\n\nBonds").next())
+        .unwrap();
+    assert_eq!(atoms.lines().count(), 220);
+    let input = String::from_utf8(s.artifact(&first, "lammps_in.cpd")).unwrap();
+    for line in [
+        "read_data lammps_data.cpd",
+        "bond_coeff 1 lammps_bond_table.txt CPD_INTRA",
+        "fix cpd all brownian 1 4 gamma_t 1 rng gaussian",
+        "dump trajectory all custom 2500 lammps_trajectory.dump id mol x y z",
+        "run 10000",
+    ] {
+        assert!(input.contains(line), "{line:?} missing:\n{input}");
+    }
+    let readme = String::from_utf8(s.artifact(&first, "README.md")).unwrap();
+    assert!(
+        readme.contains("## Differs") && readme.contains("streams"),
+        "{readme}"
+    );
+
+    let again = s.submit(EXPORT);
+    let job = s.wait_finished(&again, Duration::from_secs(120));
+    assert_eq!(job["summary"]["aggregates_from_cache"], 2, "{job}");
+    assert_eq!(s.artifact(&again, "lammps_data.cpd"), data.as_bytes());
+
+    let r = s.post(
+        "/api/jobs",
+        &EXPORT.replace(r#""seed": 2"#, r#""seed": 899999999"#),
+    );
+    assert_eq!(r.problem(422)["field"], "seed");
 }
 
 const TUBE: &str = r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 10, "ring": 5, "layers": 2, "seed": 4, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25, "parameters": {"precision": "single"}}"#;

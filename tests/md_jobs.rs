@@ -612,3 +612,105 @@ fn md_run_pressure_profiles_add_up_to_the_series_pressure() {
     });
     assert_eq!(r.problem(422)["field"], "pressure_profile.interval_ps");
 }
+
+/// `gmx` (or the binary CPDMD_GMX names, which must then work); `None` with a printed reason
+/// when GROMACS is absent.
+fn gromacs() -> Option<String> {
+    let named = std::env::var("CPDMD_GMX").ok();
+    let candidate = named.clone().unwrap_or_else(|| "gmx".into());
+    let works = std::process::Command::new(&candidate)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    match (works, named) {
+        (true, _) => Some(candidate),
+        (false, Some(_)) => panic!("CPDMD_GMX={candidate} does not run"),
+        (false, None) => {
+            println!("skipped the GROMACS run: gmx not found (install Debian's gromacs)");
+            None
+        }
+    }
+}
+
+#[test]
+fn md_export_hands_a_continued_run_with_restraints_and_forces_to_gromacs() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let mut first = water_run(120.0);
+    first["duration_ps"] = json!(0.02);
+    let first = s.submit(&first.to_string());
+    let done = s.wait_finished(&first, Duration::from_secs(120));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let mut spec = water_run(120.0);
+    spec["kind"] = json!("md.export");
+    spec["structure"] = json!({"job": first});
+    spec["duration_ps"] = json!(0.04);
+    spec["restraints"] = json!([{"selection": "resid 1 to 3", "axes": "z"}]);
+    spec["forces"] =
+        json!([{"selection": "resid 10 to 20", "force_kcal_mol_angstrom": [0, 0, -0.5]}]);
+    let id = s.submit(&spec.to_string());
+    let job = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    s.assert_declared_artifacts(&id);
+    // The continued run's velocities travel in conf.gro: 9 columns after the names.
+    let gro = String::from_utf8(s.artifact(&id, "conf.gro")).unwrap();
+    let atom_line = gro.lines().nth(2).unwrap();
+    assert_eq!(atom_line.len(), 20 + 6 * 14, "{atom_line:?}");
+    let mdp = String::from_utf8(s.artifact(&id, "grompp.mdp")).unwrap();
+    for line in [
+        "continuation             = yes",
+        "pull                     = yes",
+    ] {
+        assert!(mdp.contains(line), "{line} not in\n{mdp}");
+    }
+    // The archive holds every file under md_export/.
+    let archive = s.artifact(&id, "md_export.tar.gz");
+    let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(&archive[..]));
+    let names: Vec<String> = tar
+        .entries()
+        .unwrap()
+        .map(|e| e.unwrap().path().unwrap().display().to_string())
+        .collect();
+    for file in job["summary"]["files"].as_array().unwrap() {
+        let want = format!("md_export/{}", file.as_str().unwrap());
+        assert!(names.contains(&want), "{want} not in {names:?}");
+    }
+    let bad = s.post(
+        "/api/jobs",
+        &json!({"kind": "md.export", "structure": {"preset": "water-box"}, "duration_ps": 0.0})
+            .to_string(),
+    );
+    assert_eq!(bad.problem(422)["field"], "duration_ps");
+
+    let Some(gmx) = gromacs() else { return };
+    let deck = dir.path().join("deck");
+    std::fs::create_dir_all(&deck).unwrap();
+    for name in [
+        "topol.top",
+        "conf.gro",
+        "posre.gro",
+        "grompp.mdp",
+        "index.ndx",
+    ] {
+        std::fs::write(deck.join(name), s.artifact(&id, name)).unwrap();
+    }
+    let commands = job["summary"]["gromacs_commands"].as_array().unwrap();
+    for command in commands {
+        let mut words = command.as_str().unwrap().split_whitespace().skip(1);
+        let mut args: Vec<&str> = words.by_ref().collect();
+        if args[0] == "mdrun" {
+            args.extend(["-nt", "2"]);
+        }
+        let out = std::process::Command::new(&gmx)
+            .args(&args)
+            .current_dir(&deck)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "gmx {args:?}:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert!(deck.join("run.xtc").exists() && deck.join("run.gro").exists());
+}

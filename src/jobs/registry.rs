@@ -173,6 +173,10 @@ mod tests {
         for kind in registry.kinds() {
             let names: Vec<&str> = kind.artifacts.iter().map(|a| a.name).collect();
             assert!(names.contains(&"results.json"), "{}", kind.name);
+            // An export hands a model to another engine: it computes nothing to plot.
+            if kind.name.ends_with(".export") {
+                continue;
+            }
             assert!(names.iter().any(|n| n.ends_with(".svg")), "{}", kind.name);
             assert!(names.iter().any(|n| n.ends_with(".csv")), "{}", kind.name);
         }

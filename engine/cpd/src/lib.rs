@@ -17,6 +17,7 @@ pub const TRAJECTORY_BITS_VERSION: u32 = 2;
 pub mod cross_section;
 pub mod forces;
 pub mod integrator;
+pub mod lammps_export;
 pub mod neighbor;
 pub mod params;
 pub mod potential;

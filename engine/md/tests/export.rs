@@ -99,6 +99,26 @@ fn energies(
     out
 }
 
+/// A minimal PDB (OpenMM reads the topology from it; positions come from conf.gro).
+fn pdb_text(pdb: &PdbStructure) -> String {
+    let mut text = String::new();
+    for (i, a) in pdb.atoms.iter().enumerate() {
+        let r = a.position_nm.map(|x| x * 10.0);
+        text.push_str(&format!(
+            "ATOM  {:>5} {:<4} {:<4}{:>5}    {:8.3}{:8.3}{:8.3}  1.00  0.00\n",
+            (i + 1) % 100_000,
+            a.name,
+            a.residue_name,
+            a.residue_number % 10_000,
+            r[0],
+            r[1],
+            r[2]
+        ));
+    }
+    text.push_str("END\n");
+    text
+}
+
 fn write_files(dir: &Path, files: &[(&str, String)]) {
     std::fs::create_dir_all(dir).unwrap();
     for (name, text) in files {
@@ -211,16 +231,33 @@ fn the_gromacs_topology_writes_each_molecule_type_once() {
     assert!(top.contains("[ settles ]"));
 }
 
-/// `gmx_d`, or the binary CPDMD_GMX names; `None` (with a printed reason) when absent.
-fn gromacs_binary() -> Option<String> {
-    let candidate = std::env::var("CPDMD_GMX").unwrap_or_else(|_| "gmx_d".into());
-    match Command::new(&candidate).arg("--version").output() {
-        Ok(out) if out.status.success() => Some(candidate),
-        _ => {
-            println!("skipped: {candidate} not found (install Debian's gromacs or set CPDMD_GMX)");
+/// A peer program: the one the environment variable `variable` names (which must then work:
+/// `scripts/test` sets it after installing the peer), else `default`; `None` with a printed
+/// reason when the default is absent.
+fn peer(variable: &str, default: &str, probe: &[&str], install: &str) -> Option<String> {
+    let named = std::env::var(variable).ok();
+    let candidate = named.clone().unwrap_or_else(|| default.into());
+    let works = Command::new(&candidate)
+        .args(probe)
+        .output()
+        .is_ok_and(|out| out.status.success());
+    match (works, named) {
+        (true, _) => Some(candidate),
+        (false, Some(_)) => panic!("{variable}={candidate} does not work ({probe:?} failed)"),
+        (false, None) => {
+            println!("skipped: {candidate} not found ({install}, or set {variable})");
             None
         }
     }
+}
+
+fn gromacs_binary() -> Option<String> {
+    peer(
+        "CPDMD_GMX",
+        "gmx_d",
+        &["--version"],
+        "install Debian's gromacs",
+    )
 }
 
 fn run(dir: &Path, program: &str, args: &[&str]) -> String {
@@ -410,21 +447,33 @@ fn gromacs_rerun_gives_every_term_of_this_engine() {
     }
 }
 
-/// Python with OpenMM, or the interpreter CPDMD_PYTHON names.
 fn openmm_python() -> Option<String> {
-    let candidate = std::env::var("CPDMD_PYTHON").unwrap_or_else(|_| "python3".into());
-    match Command::new(&candidate)
-        .args(["-c", "import openmm"])
-        .output()
-    {
-        Ok(out) if out.status.success() => Some(candidate),
-        _ => {
-            println!(
-                "skipped: {candidate} cannot import openmm (pip install openmm, or set CPDMD_PYTHON)"
-            );
-            None
-        }
-    }
+    peer(
+        "CPDMD_PYTHON",
+        "python3",
+        &["-c", "import openmm"],
+        "pip install openmm",
+    )
+}
+
+/// Eight lipids and 600 waters of the FS bilayer, in its box, parameterised by this engine's
+/// CHARMM36 (OpenMM's Reference platform takes 40 s for all 37,001 atoms).
+fn fs_patch() -> (PdbStructure, System) {
+    let full = fs_structure();
+    let lipids = full.residues.iter().filter(|r| r.name == "DMP").take(8);
+    let waters = full.residues.iter().filter(|r| r.name == "HOH").take(600);
+    let atoms: Vec<usize> = lipids.chain(waters).flat_map(|r| r.atoms.clone()).collect();
+    let pdb = full.subset(&atoms);
+    let system = md::forcefield::build_system(
+        &pdb,
+        &md::forcefield::ForceField::charmm36_dmpc_tip3p(),
+        &md::forcefield::BuildOptions {
+            rigid_water: true,
+            constrain_bonds_to_hydrogen: true,
+        },
+    )
+    .unwrap();
+    (pdb, system)
 }
 
 #[test]
@@ -432,8 +481,8 @@ fn openmm_reference_gives_every_term_of_this_engine() {
     let Some(python) = openmm_python() else {
         return;
     };
-    let system = fs_system();
-    let pdb = fs_structure();
+    let (pdb, system) = fs_patch();
+    assert!(!system.impropers.is_empty() && !system.urey_bradley.is_empty());
     let names = names(&pdb);
     let positions = rounded(&pdb.positions_nm());
     let model = Model {
@@ -452,7 +501,7 @@ fn openmm_reference_gives_every_term_of_this_engine() {
         &dir,
         &[
             ("system.xml", openmm::system_xml(&model).unwrap()),
-            ("structure.pdb", md::structures::FS_BILAYER_PDB.to_string()),
+            ("structure.pdb", pdb_text(&pdb)),
             (
                 "conf.gro",
                 gromacs::coordinates("FS", &names, &positions, None, system.box_nm),

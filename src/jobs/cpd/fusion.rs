@@ -94,6 +94,12 @@ impl FusionSpec {
         }
     }
 
+    /// The seed of the fusion run's noise (the aggregates are built and equilibrated with
+    /// `seed` and `seed + 1`).
+    pub(super) fn dynamics_seed(&self) -> u64 {
+        self.seed.wrapping_add(2)
+    }
+
     fn particles(&self) -> usize {
         match (self.geometry, self.cells, self.radius, self.length) {
             (_, Some([a, b]), _, _) => 10 * (a + b),
@@ -284,7 +290,7 @@ fn snapshot(
 /// The two aggregates of the fusion, from the jobs `aggregates` names or built and equilibrated
 /// (from the cache when an earlier job equilibrated the same), with how many came from the
 /// cache.
-fn aggregates(
+pub(super) fn aggregates(
     s: &FusionSpec,
     spec: &Value,
     ctx: &JobContext,
@@ -346,7 +352,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     c.state,
                     params,
                     settings,
-                    s.seed.wrapping_add(2),
+                    s.dynamics_seed(),
                     c.step * rebase,
                 ),
                 c.initial_radii,
@@ -367,7 +373,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 };
                 let pair = fusion_pair(first, second, s.gap);
                 (
-                    Simulation::new(pair, params, settings, s.seed.wrapping_add(2), 0),
+                    Simulation::new(pair, params, settings, s.dynamics_seed(), 0),
                     radii,
                     f64::NAN,
                     Vec::new(),

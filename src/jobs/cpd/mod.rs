@@ -1,9 +1,11 @@
 //! The CPD job kinds: `cpd.aggregate` (build and equilibrate one aggregate), `cpd.fusion`
-//! (two aggregates fusing, with the shape analysis and the τ, t0 fit) and `cpd.tube` (the wall
-//! of a tube of many aggregates fusing, Fig. 2.16).
+//! (two aggregates fusing, with the shape analysis and the τ, t0 fit), `cpd.tube` (the wall
+//! of a tube of many aggregates fusing, Fig. 2.16) and `cpd.export` (a fusion scene as a LAMMPS
+//! deck).
 
 mod aggregate;
 mod cache;
+mod export;
 mod fusion;
 mod resume;
 mod spec;
@@ -42,6 +44,14 @@ pub fn kinds() -> Vec<JobKind> {
             run: tube::run,
             schema: || crate::jobs::spec::schema_with_kind::<tube::TubeSpec>("cpd.tube"),
             artifacts: CPD_TUBE_ARTIFACTS,
+        },
+        JobKind {
+            name: "cpd.export",
+            description: "The LAMMPS deck of the scene a cpd.fusion spec names: data file, analytic bond table and input script (lj/expand, table bonds, fix brownian with the fusion's seed, a dump every frame), with a README of what carries over exactly and what differs.",
+            validate: export::validate,
+            run: export::run,
+            schema: || crate::jobs::spec::schema_with_kind::<fusion::FusionSpec>("cpd.export"),
+            artifacts: CPD_EXPORT_ARTIFACTS,
         },
     ]
 }
@@ -82,6 +92,11 @@ pub fn presets() -> Vec<Preset> {
             "cpd-cylinders-S2",
             "S2 (Table 2.5): two cylinders of 1,535 cells each (R0 = 10.2 in the thesis), periodic length 41.4 (about 4 R0) along z, 3000 T.",
             json!({"kind": "cpd.fusion", "geometry": "cylinders", "cells": [1535, 1535], "length": 41.4, "seed": 1, "equilibration_time": 50.0, "time": 3000.0, "frame_interval": 25.0}),
+        ),
+        Preset::new(
+            "cpd-export-spheres-S1",
+            "S1 as a LAMMPS deck: the two 500-cell spheres of cpd-spheres-S1 (equilibrated here, 50 T each), the data file, bond table and input script for its 3500 T with a dump every 25 T.",
+            json!({"kind": "cpd.export", "geometry": "spheres", "cells": [500, 500], "seed": 1, "equilibration_time": 50.0, "time": 3500.0, "frame_interval": 25.0}),
         ),
         Preset::new(
             "cpd-spheres-S1-small",
@@ -164,4 +179,13 @@ const CPD_TUBE_ARTIFACTS: &[ArtifactDoc] = &[
     only("side_start.svg", "spheres"),
     only("side_end.svg", "spheres, unless it blew up"),
     only("trajectory.mcap", "with trajectory_every > 0"),
+];
+
+/// What `cpd.export` writes.
+const CPD_EXPORT_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always(export::README),
+    always(cpd::lammps_export::DATA_FILE),
+    always(cpd::lammps_export::BOND_TABLE_FILE),
+    always(cpd::lammps_export::INPUT_FILE),
 ];

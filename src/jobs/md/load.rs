@@ -11,6 +11,8 @@ use md::vector::Vec3;
 
 pub struct Loaded {
     pub pdb: PdbStructure,
+    /// The structure's PDB text, as uploaded or as the preset holds it.
+    pub pdb_text: String,
     pub system: System,
     pub positions: Vec<Vec3>,
     /// Where the structure and parameters came from, for the summary.
@@ -134,6 +136,7 @@ pub fn load(
     };
     Ok(Loaded {
         pdb,
+        pdb_text: text,
         system,
         positions,
         source: format!("{structure_name}; {parameters_name}"),

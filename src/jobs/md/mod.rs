@@ -1,7 +1,9 @@
-//! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy) and
-//! `md.run` (dynamics with the thesis's settings, trajectories, series and checkpoints).
+//! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy),
+//! `md.run` (dynamics with the thesis's settings, trajectories, series and checkpoints) and
+//! `md.export` (an md.run's model as a GROMACS deck and an OpenMM System with its script).
 
 mod energy;
+mod export;
 mod load;
 pub mod pressure;
 mod reporters;
@@ -64,6 +66,14 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || crate::jobs::spec::schema_with_kind::<run::RunSpec>("md.run"),
             artifacts: MD_RUN_ARTIFACTS,
         },
+        JobKind {
+            name: "md.export",
+            description: "An md.run spec handed to GROMACS and OpenMM: the same model (every CHARMM36 parameter as this engine uses it, restraints, constant forces, a chained start) as a GROMACS deck (topol.top, conf.gro, grompp.mdp, index.ndx) and an OpenMM System XML with a runnable script, one archive, and a README of what differs.",
+            validate: export::validate,
+            run: export::run,
+            schema: || crate::jobs::spec::schema_with_kind::<run::RunSpec>("md.export"),
+            artifacts: MD_EXPORT_ARTIFACTS,
+        },
     ]
 }
 
@@ -109,6 +119,22 @@ const MD_ENERGY_ARTIFACTS: &[ArtifactDoc] = &[
     always("energies.svg"),
     always("energies.csv"),
     always("forces.npy"),
+];
+
+/// What `md.export` writes.
+const MD_EXPORT_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always(export::ARCHIVE),
+    always("README.md"),
+    always("topol.top"),
+    always("conf.gro"),
+    only("posre.gro", "with restraints"),
+    always("grompp.mdp"),
+    always("index.ndx"),
+    always("system.xml"),
+    always("structure.pdb"),
+    always("openmm_run.json"),
+    always("run_openmm.py"),
 ];
 
 /// What `md.run` writes.

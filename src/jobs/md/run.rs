@@ -259,13 +259,13 @@ fn steps(path: &str, interval_ps: f64, dt_ps: f64) -> Result<u64, FieldError> {
     Ok(steps as u64)
 }
 
-struct Plan {
-    total_steps: u64,
-    report_steps: u64,
-    frame_steps: u64,
+pub(super) struct Plan {
+    pub(super) total_steps: u64,
+    pub(super) report_steps: u64,
+    pub(super) frame_steps: u64,
     /// Steps between pressure profiles (0: none).
     profile_steps: u64,
-    settings: IntegratorSettings,
+    pub(super) settings: IntegratorSettings,
 }
 
 impl Plan {
@@ -351,6 +351,33 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
 
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
+    let plan = checked_plan(&s)?;
+    // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
+    // Presets are checked here; uploads when the job has loaded them.
+    let preset = match &s.structure {
+        StructureSpec::Preset(super::spec::StructurePreset::FsBilayer) => {
+            Some(md::structures::FS_BILAYER_PDB)
+        }
+        StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => {
+            Some(md::structures::WATER_BOX_PDB)
+        }
+        StructureSpec::Upload(_) | StructureSpec::Job { .. } => None,
+    };
+    if let Some(text) = preset {
+        let pdb = md::pdb::PdbStructure::parse(text)
+            .map_err(|e| FieldError::new("structure", e.to_string()))?;
+        let selection = Selection::parse(&s.trajectory.selection)
+            .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
+        let stored = selection.atoms(&pdb, &pdb.positions_nm()).len();
+        check_job_size(pdb.atoms.len(), &plan, limits)?;
+        check_trajectory(stored, &plan)?;
+    }
+    Ok(())
+}
+
+/// Every check of an md.run spec that does not depend on the server's limits or the structure's
+/// size (what `md.export` shares), and the step plan.
+pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
     s.nonbonded.validate("nonbonded")?;
     check_count(
         "minimize.max_iterations",
@@ -364,7 +391,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         1e-3,
         1e7,
     )?;
-    let plan = plan(&s)?;
+    let plan = plan(s)?;
     check(
         "checkpoint_interval_s",
         s.checkpoint_interval_s,
@@ -400,27 +427,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
             )?;
         }
     }
-    // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
-    // Presets are checked here; uploads when the job has loaded them.
-    let preset = match &s.structure {
-        StructureSpec::Preset(super::spec::StructurePreset::FsBilayer) => {
-            Some(md::structures::FS_BILAYER_PDB)
-        }
-        StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => {
-            Some(md::structures::WATER_BOX_PDB)
-        }
-        StructureSpec::Upload(_) | StructureSpec::Job { .. } => None,
-    };
-    if let Some(text) = preset {
-        let pdb = md::pdb::PdbStructure::parse(text)
-            .map_err(|e| FieldError::new("structure", e.to_string()))?;
-        let selection = Selection::parse(&s.trajectory.selection)
-            .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
-        let stored = selection.atoms(&pdb, &pdb.positions_nm()).len();
-        check_job_size(pdb.atoms.len(), &plan, limits)?;
-        check_trajectory(stored, &plan)?;
-    }
-    Ok(())
+    Ok(plan)
 }
 
 /// The job-size limit, in 1e9 atom-steps (checked for presets at submission; the size of an
@@ -440,7 +447,7 @@ fn check_job_size(atoms: usize, plan: &Plan, limits: &Limits) -> Result<(), Fiel
 }
 
 /// The trajectory's size cap.
-fn check_trajectory(stored_atoms: usize, plan: &Plan) -> Result<(), FieldError> {
+pub(super) fn check_trajectory(stored_atoms: usize, plan: &Plan) -> Result<(), FieldError> {
     if let Some(frames) = plan.total_steps.checked_div(plan.frame_steps) {
         let floats = stored_atoms as f64 * 3.0 * (frames + 1) as f64;
         if floats > MAX_TRAJECTORY_FLOATS {
@@ -477,7 +484,7 @@ const KJ_NM2_PER_KCAL_A2: f64 = KJ_PER_KCAL * 100.0;
 const KJ_NM_PER_KCAL_A: f64 = KJ_PER_KCAL * 10.0;
 
 /// The restraints and forces of the spec on this structure (references: its input positions).
-fn external(
+pub(super) fn external(
     s: &RunSpec,
     loaded: &Loaded,
 ) -> Result<(Vec<PositionRestraints>, Vec<ConstantForce>), JobError> {

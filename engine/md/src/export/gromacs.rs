@@ -40,9 +40,13 @@ pub fn deck(model: &Model, dynamics: &Dynamics) -> Result<Deck, ExportError> {
     let (restraints, references) = model.merged_restraints()?;
     let labels = model.labels();
     let split = molecules(model.system, &labels, &restraints);
+    let settled = settled_type(model.system, &split);
+    let triangles = split.types.iter().enumerate().any(|(t, &m)| {
+        settled != Some(t) && settle_distances(model.system, &split.molecules[m]).is_some()
+    });
     let pull = pull_groups(model);
     let mut files = vec![
-        ("topol.top", topology(model, &split, &restraints)),
+        ("topol.top", topology(model, &split, &restraints, settled)),
         (
             "conf.gro",
             coordinates(
@@ -53,7 +57,7 @@ pub fn deck(model: &Model, dynamics: &Dynamics) -> Result<Deck, ExportError> {
                 model.system.box_nm,
             ),
         ),
-        ("grompp.mdp", parameters(model, dynamics, &pull)),
+        ("grompp.mdp", parameters(model, dynamics, &pull, triangles)),
         ("index.ndx", index(model, dynamics, &pull)),
     ];
     let mut grompp = "gmx grompp -f grompp.mdp -c conf.gro -p topol.top -n index.ndx".to_string();
@@ -69,6 +73,11 @@ pub fn deck(model: &Model, dynamics: &Dynamics) -> Result<Deck, ExportError> {
             ),
         ));
         grompp.push_str(" -r posre.gro");
+    }
+    // grompp warns that an absolute pull reference and centre-of-mass removal together give
+    // artifacts: this engine removes the centre-of-mass motion under the same forces too.
+    if !pull.is_empty() && dynamics.remove_com_every > 0 {
+        grompp.push_str(" -maxwarn 1");
     }
     grompp.push_str(" -o run.tpr");
     Ok(Deck {
@@ -147,6 +156,7 @@ fn topology(
     model: &Model,
     split: &Molecules,
     restraints: &[super::molecules::AtomRestraint],
+    settled: Option<usize>,
 ) -> String {
     let system = model.system;
     let mut out = String::from(
@@ -156,7 +166,15 @@ fn topology(
     lennard_jones_types(system, &mut out);
     let names = type_names(model, split);
     for (t, &m) in split.types.iter().enumerate() {
-        molecule_type(model, &split.molecules[m], &names[t], restraints, &mut out);
+        let molecule = &split.molecules[m];
+        molecule_type(
+            model,
+            molecule,
+            &names[t],
+            restraints,
+            settled == Some(t),
+            &mut out,
+        );
     }
     out.push_str("[ system ]\ncpdmd export\n\n[ molecules ]\n; name  count\n");
     for run in &split.runs {
@@ -187,11 +205,31 @@ fn settle_distances(system: &System, m: &Molecule) -> Option<(f64, f64)> {
     }
 }
 
+/// The one molecule type GROMACS may SETTLE: mdrun allows `[ settles ]` in a single block of
+/// `[ molecules ]`, so the rigid-water type with the most molecules in one block (a type that
+/// restraints split into several blocks cannot be it). Other rigid waters get three
+/// constraints.
+fn settled_type(system: &System, split: &Molecules) -> Option<usize> {
+    split
+        .types
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| settle_distances(system, &split.molecules[**m]).is_some())
+        .filter_map(|(t, _)| {
+            let mut runs = split.runs.iter().filter(|r| r.type_index == t);
+            let run = runs.next()?;
+            runs.next().is_none().then_some((run.count, t))
+        })
+        .max()
+        .map(|(_, t)| t)
+}
+
 fn molecule_type(
     model: &Model,
     m: &Molecule,
     name: &str,
     restraints: &[super::molecules::AtomRestraint],
+    settle: bool,
     out: &mut String,
 ) {
     let system = model.system;
@@ -300,7 +338,7 @@ fn molecule_type(
         )
     });
     section(out, "dihedrals", propers.chain(impropers).collect());
-    match settle_distances(system, m) {
+    match settle_distances(system, m).filter(|_| settle) {
         Some((d_oh, d_hh)) => section(
             out,
             "settles",
@@ -391,6 +429,8 @@ pub fn coordinates(
 pub struct PullGroup {
     pub name: String,
     pub atoms: Vec<usize>,
+    /// The group's atom nearest its centre (minimum image from its first atom).
+    pub central_atom: usize,
     /// Total force on the group, kJ/mol/nm.
     pub force_kj_per_mol_nm: Vec3,
 }
@@ -406,16 +446,47 @@ fn pull_groups(model: &Model) -> Vec<PullGroup> {
                 None => by_mass.push((mass, vec![atom])),
             }
         }
+        if term.force_kj_per_mol_nm == [0.0; 3] {
+            continue;
+        }
         for (g, (_, atoms)) in by_mass.into_iter().enumerate() {
             let n = atoms.len() as f64;
             groups.push(PullGroup {
                 name: format!("Force{}_mass{}", f + 1, g + 1),
+                central_atom: central_atom(&atoms, model.positions_nm, model.system.box_nm),
                 force_kj_per_mol_nm: term.force_kj_per_mol_nm.map(|x| x * n),
                 atoms,
             });
         }
     }
     groups
+}
+
+/// The atom of `atoms` nearest their centre, positions taken as minimum images of the first.
+fn central_atom(atoms: &[usize], positions: &[Vec3], box_nm: Vec3) -> usize {
+    let origin = positions[atoms[0]];
+    let image = |i: usize| -> Vec3 {
+        std::array::from_fn(|a| {
+            let d = positions[i][a] - origin[a];
+            d - box_nm[a] * (d / box_nm[a]).round()
+        })
+    };
+    let n = atoms.len() as f64;
+    let mut centre = [0.0; 3];
+    for &i in atoms {
+        let r = image(i);
+        for a in 0..3 {
+            centre[a] += r[a] / n;
+        }
+    }
+    let distance2 = |i: usize| {
+        let r = image(i);
+        (0..3).map(|a| (r[a] - centre[a]).powi(2)).sum::<f64>()
+    };
+    *atoms
+        .iter()
+        .min_by(|&&i, &&j| distance2(i).total_cmp(&distance2(j)))
+        .expect("a pull group has atoms")
 }
 
 fn index(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String {
@@ -442,7 +513,13 @@ fn index(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String {
     out
 }
 
-fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String {
+/// A run setting (a cutoff, a temperature) to 12 significant digits: 1.2, not the
+/// 1.2000000000000002 of 12 Å × 0.1.
+fn setting(x: f64) -> String {
+    exact(format!("{x:.11e}").parse().unwrap_or(x))
+}
+
+fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup], triangles: bool) -> String {
     let s = &model.settings;
     let mut out = String::from("; GROMACS run parameters written by cpdmd's md.export\n");
     let mut set = |key: &str, value: String| {
@@ -454,8 +531,8 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
         Thermostat::Langevin => {
             set("integrator", "sd".into());
             set("tc-grps", "System".into());
-            set("tau-t", exact(1.0 / dynamics.friction_per_ps));
-            set("ref-t", exact(dynamics.temperature_k));
+            set("tau-t", setting(1.0 / dynamics.friction_per_ps));
+            set("ref-t", setting(dynamics.temperature_k));
             set("ld-seed", (dynamics.seed % (i32::MAX as u64)).to_string());
         }
         Thermostat::None => {
@@ -463,7 +540,7 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
             set("tcoupl", "no".into());
         }
     }
-    set("dt", exact(dt));
+    set("dt", setting(dt));
     set("nsteps", dynamics.steps.to_string());
     if dynamics.long_range_every > 1 {
         let level2 = if mts_factor > 1 {
@@ -491,7 +568,7 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
         }
         None => {
             set("gen-vel", "yes".into());
-            set("gen-temp", exact(dynamics.temperature_k));
+            set("gen-temp", setting(dynamics.temperature_k));
             set("gen-seed", (dynamics.seed % (i32::MAX as u64)).to_string());
         }
     }
@@ -510,13 +587,13 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
     }
     set("pbc", "xyz".into());
     set("cutoff-scheme", "Verlet".into());
-    set("rcoulomb", exact(s.cutoff_nm));
-    set("rvdw", exact(s.cutoff_nm));
+    set("rcoulomb", setting(s.cutoff_nm));
+    set("rvdw", setting(s.cutoff_nm));
     set("vdwtype", "Cut-off".into());
     match s.switch {
         LennardJonesSwitch::Potential { switch_nm } | LennardJonesSwitch::Namd { switch_nm } => {
             set("vdw-modifier", "Potential-switch".into());
-            set("rvdw-switch", exact(switch_nm));
+            set("rvdw-switch", setting(switch_nm));
         }
         LennardJonesSwitch::None => set("vdw-modifier", "None".into()),
     }
@@ -530,7 +607,7 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
             set("coulombtype", "PME".into());
             // No shift of the real-space Coulomb at the cutoff: this engine has none.
             set("coulomb-modifier", "None".into());
-            set("ewald-rtol", exact(ewald_tolerance));
+            set("ewald-rtol", setting(ewald_tolerance));
             set("pme-order", order.to_string());
             set("fourier-nx", grid[0].to_string());
             set("fourier-ny", grid[1].to_string());
@@ -543,11 +620,17 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
     }
     set("constraints", "none".into());
     set("constraint-algorithm", "lincs".into());
+    if triangles {
+        // Rigid waters beyond the SETTLE block are constraint triangles.
+        set("lincs-order", "8".into());
+        set("lincs-iter", "2".into());
+    }
     if !model.restraints.is_empty() {
         set("refcoord-scaling", "no".into());
     }
     if !pull.is_empty() {
         set("pull", "yes".into());
+        set("pull-pbc-ref-prev-step-com", "yes".into());
         set("pull-ngroups", pull.len().to_string());
         set("pull-ncoords", pull.len().to_string());
         for (g, p) in pull.iter().enumerate() {
@@ -555,6 +638,12 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String 
             let f = p.force_kj_per_mol_nm;
             let magnitude = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
             set(&format!("pull-group{n}-name"), p.name.clone());
+            // A group may span the box: its centre is followed from the previous step's, with
+            // the atom nearest its centre as the first reference.
+            set(
+                &format!("pull-group{n}-pbcatom"),
+                (p.central_atom + 1).to_string(),
+            );
             set(&format!("pull-coord{n}-type"), "constant-force".into());
             set(&format!("pull-coord{n}-geometry"), "direction".into());
             set(&format!("pull-coord{n}-groups"), format!("0 {n}"));
