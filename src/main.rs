@@ -59,6 +59,18 @@ struct LimitArgs {
     /// unpack to when a job reads it.
     #[arg(long, env = "CPDMD_MAX_UNPACKED_FACTOR", default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..=1024))]
     max_unpacked_factor: u64,
+    /// The GROMACS binary (`gmx`, `gmx_d`) that prepares and analyses md.runs with
+    /// `"engine": "gromacs"`; without it the server takes no such runs.
+    #[arg(long, env = "CPDMD_GROMACS", value_parser = jobs::external::words)]
+    gromacs: Option<jobs::external::Argv>,
+    /// The command that runs them (default `<gromacs> mdrun`), e.g. `srun gmx_mpi mdrun`; the
+    /// job appends `-deffnm run -cpi run.cpt`. Split at whitespace, no shell.
+    #[arg(long, env = "CPDMD_GROMACS_MDRUN", value_parser = jobs::external::words, requires = "gromacs")]
+    gromacs_mdrun: Option<jobs::external::Argv>,
+    /// The Python with OpenMM that runs md.runs with `"engine": "openmm"` (e.g. `python3`, or
+    /// `srun --gpus 1 python3`); without it the server takes no such runs.
+    #[arg(long, env = "CPDMD_OPENMM_PYTHON", value_parser = jobs::external::words)]
+    openmm_python: Option<jobs::external::Argv>,
 }
 
 /// The default of `--max-structure-bytes`.
@@ -124,7 +136,22 @@ impl LimitArgs {
             max_job_size: self.max_job_size,
             max_unpacked_bytes: (max_structure_bytes as u64)
                 .saturating_mul(self.max_unpacked_factor),
+            engines: self.engines(),
         }
+    }
+
+    /// The configured engines, made to live as long as the process (a few bytes, leaked once
+    /// per call at start-up).
+    fn engines(&self) -> &'static jobs::external::EngineCommands {
+        let commands = jobs::external::EngineCommands {
+            gromacs: self.gromacs.clone().map(|a| a.0),
+            gromacs_mdrun: self.gromacs_mdrun.clone().map(|a| a.0),
+            openmm_python: self.openmm_python.clone().map(|a| a.0),
+        };
+        if commands == jobs::external::EngineCommands::NONE {
+            return &jobs::external::EngineCommands::NONE;
+        }
+        Box::leak(Box::new(commands))
     }
 
     fn threads(&self) -> usize {

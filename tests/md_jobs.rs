@@ -714,3 +714,129 @@ fn md_export_hands_a_continued_run_with_restraints_and_forces_to_gromacs() {
     }
     assert!(deck.join("run.xtc").exists() && deck.join("run.gro").exists());
 }
+
+/// Python with OpenMM: CPDMD_PYTHON (which must then work), else `python3` if it imports
+/// openmm; `None` with a printed reason otherwise.
+fn openmm_python() -> Option<String> {
+    let named = std::env::var("CPDMD_PYTHON").ok();
+    let candidate = named.clone().unwrap_or_else(|| "python3".into());
+    let works = std::process::Command::new(&candidate)
+        .args(["-c", "import openmm"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    match (works, named) {
+        (true, _) => Some(candidate),
+        (false, Some(_)) => panic!("CPDMD_PYTHON={candidate} cannot import openmm"),
+        (false, None) => {
+            println!("skipped the OpenMM run: python3 cannot import openmm");
+            None
+        }
+    }
+}
+
+fn progress(job: &Value) -> f64 {
+    job["progress"].as_f64().unwrap_or(0.0)
+}
+
+fn finished(job: &Value) -> bool {
+    !matches!(job["status"].as_str(), Some("queued" | "running"))
+}
+
+/// An md.run on GROMACS through the REST API: refused where the operator configured none; run,
+/// followed, cancelled and continued from GROMACS's checkpoint; the server killed with -9
+/// mid-run and the job re-attached to the mdrun that kept running; its outputs as md.run's.
+#[test]
+fn md_run_on_gromacs_cancels_resumes_and_survives_a_killed_server() {
+    let Some(gmx) = gromacs() else { return };
+    let dir = temp_dir();
+    let spec = json!({"kind": "md.run", "engine": "gromacs", "structure": {"preset": "water-box"},
+                      "duration_ps": 2.0, "report_interval_ps": 0.05,
+                      "trajectory": {"interval_ps": 0.1}});
+    let plain = Server::start(&dir.path().join("plain"));
+    let refused = plain.post("/api/jobs", &spec.to_string()).problem(422);
+    assert_eq!(refused["field"], "engine", "{refused}");
+    plain.kill();
+
+    let extra = ["--gromacs", gmx.as_str()];
+    let opts = Options {
+        workers: 1,
+        extra: &extra,
+        ..Options::default()
+    };
+    let s = Server::start_with(&dir.path().join("server"), &opts);
+    let id = s.submit(&spec.to_string());
+    let job = s.wait_job(&id, Duration::from_secs(120), |j| {
+        progress(j) > 0.1 || finished(j)
+    });
+    assert_eq!(job["status"], "running", "{job}");
+    assert_eq!(job["rate"]["unit"], "ns/day", "{job}");
+    s.post(&format!("/api/jobs/{id}/cancel"), "");
+    let cancelled = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
+    let engine_dir = s.data.join("jobs").join(&id).join("engine");
+    assert!(
+        engine_dir.join("run.cpt").exists(),
+        "mdrun left no checkpoint"
+    );
+    let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+    assert_eq!(r.status, 202, "{}", r.text());
+    let at = progress(&cancelled);
+    s.wait_job(&id, Duration::from_secs(120), |j| {
+        (j["status"] == "running" && progress(j) > at + 0.05) || finished(j)
+    });
+    let pid: i32 = std::fs::read_to_string(engine_dir.join("engine.pid"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let data = s.data.clone();
+    s.kill();
+    // SAFETY: signal 0 only tests that the process exists.
+    assert_eq!(
+        unsafe { libc::kill(pid, 0) },
+        0,
+        "mdrun died with the server"
+    );
+    let s = Server::start_with(&data, &opts);
+    let done = s.wait_finished(&id, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}\n{}", s.log());
+    s.assert_declared_artifacts(&id);
+    assert_eq!(done["summary"]["engine"], "gromacs");
+    assert_eq!(done["summary"]["frames"], 21, "{done}");
+    let series = String::from_utf8(s.artifact(&id, "series.csv")).unwrap();
+    let times = series_times(&series);
+    assert_eq!(times.len(), 41, "{series}");
+    assert!((times[40] - 2.0).abs() < 1e-9);
+    let (_, frames) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    assert_eq!(frames.len(), 21);
+    assert_eq!(frames[0].positions.len(), 3 * 3471);
+}
+
+/// The same through OpenMM's script: a short run whose outputs are md.run's.
+#[test]
+fn md_run_on_openmm_gives_the_series_and_trajectory() {
+    let Some(python) = openmm_python() else {
+        return;
+    };
+    let dir = temp_dir();
+    let extra = ["--openmm-python", python.as_str()];
+    let opts = Options {
+        workers: 1,
+        extra: &extra,
+        ..Options::default()
+    };
+    let s = Server::start_with(dir.path(), &opts);
+    let spec = json!({"kind": "md.run", "engine": "openmm", "structure": {"preset": "water-box"},
+                      "duration_ps": 0.2, "report_interval_ps": 0.02,
+                      "trajectory": {"interval_ps": 0.04, "selection": "name O"}});
+    let id = s.submit(&spec.to_string());
+    let done = s.wait_finished(&id, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}\n{}", s.log());
+    s.assert_declared_artifacts(&id);
+    let series = String::from_utf8(s.artifact(&id, "series.csv")).unwrap();
+    let times = series_times(&series);
+    assert_eq!(times.len(), 10, "{series}");
+    let (_, frames) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    assert_eq!(frames.len(), 5);
+    assert_eq!(frames[0].positions.len(), 3 * 1157);
+}

@@ -14,6 +14,9 @@ pub struct Limits {
     pub max_job_size: usize,
     /// Largest size a gzip-compressed upload may unpack to when a job reads it, bytes.
     pub max_unpacked_bytes: u64,
+    /// The other engines this server may hand runs to, as its operator configured them (set
+    /// once at start-up, for the life of the process).
+    pub engines: &'static crate::jobs::external::EngineCommands,
 }
 
 impl Default for Limits {
@@ -22,6 +25,7 @@ impl Default for Limits {
             max_series_points: 100_000,
             max_job_size: 1_000_000,
             max_unpacked_bytes: 8 * 64 * 1024 * 1024,
+            engines: &crate::jobs::external::EngineCommands::NONE,
         }
     }
 }

@@ -4,6 +4,7 @@ pub mod artifacts;
 pub mod checkpoint;
 pub mod context;
 pub mod cpd;
+pub mod external;
 pub mod fusion;
 pub mod kind;
 pub mod md;

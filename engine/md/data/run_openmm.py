@@ -4,8 +4,9 @@
 Reads system.xml (the force field as cpdmd uses it), structure.pdb (the topology), conf.gro
 (positions to 1e-9 nm, and velocities of a continued run) and openmm_run.json (integrator,
 intervals, seed, restraints, constant forces). Writes openmm_series.csv (energies and
-temperature), trajectory.dcd (the exported trajectory selection) and checkpoint.chk; run again
-in the same directory, it continues from checkpoint.chk.
+temperature), trajectory.dcd (the exported trajectory selection), checkpoint.chk and, at the
+end, openmm_finished; run again in the same directory, it continues from checkpoint.chk.
+SIGTERM (or SIGINT) saves a checkpoint at the next report and stops.
 
     python3 run_openmm.py                      # the run, on the fastest platform
     python3 run_openmm.py --platform CUDA      # a chosen platform
@@ -14,6 +15,7 @@ in the same directory, it continues from checkpoint.chk.
 import argparse
 import json
 import os
+import signal
 import sys
 
 import openmm as mm
@@ -102,7 +104,9 @@ def main():
         system = mm.XmlSerializer.deserialize(f.read())
     add_external_terms(system, run)
     if run["remove_com_every"] > 0 and not args.energies:
-        system.addForce(mm.CMMotionRemover(run["remove_com_every"]))
+        # Its frequency counts integrator (outer, PME-interval) steps.
+        system.addForce(mm.CMMotionRemover(
+            max(1, run["remove_com_every"] // run["long_range_every"])))
     pdb = app.PDBFile("structure.pdb")
     gro = app.GromacsGroFile("conf.gro")
     integrator = integrator_for(run)
@@ -136,12 +140,23 @@ def main():
             atomSubset=run["frame_atoms"]))
     simulation.reporters.append(app.CheckpointReporter(
         "checkpoint.chk", max(1, 10 * every // outer)))
+    # Progress on stdout at every report, line by line (cpdmd follows it).
+    sys.stdout.reconfigure(line_buffering=True)
     simulation.reporters.append(app.StateDataReporter(
-        sys.stdout, max(1, 10 * every // outer), step=True, progress=True, remainingTime=True,
+        sys.stdout, max(1, every // outer), step=True, progress=True, remainingTime=True,
         speed=True, totalSteps=run["steps"] // outer))
-    if remaining > 0:
-        simulation.step(remaining)
+    # Steps in chunks of one report, so that a SIGTERM stops at a saved checkpoint.
+    stop = []
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.append(True))
+    chunk = max(1, every // outer)
+    while remaining > 0 and not stop:
+        n = min(chunk, remaining)
+        simulation.step(n)
+        remaining -= n
     simulation.saveCheckpoint("checkpoint.chk")
+    if remaining == 0:
+        open("openmm_finished", "w").close()
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@
 //! and an OpenMM System XML with a runnable script, each file an artifact and all of them in
 //! one archive, with a README that says what carries over exactly and what does not.
 
-use super::load::load;
-use super::run::{RunSpec, Scheme, check_trajectory, checked_plan, external};
+use super::load::{Loaded, load};
+use super::run::{Plan, RunSpec, Scheme, check_trajectory, checked_plan, external};
 use super::state::Start;
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
@@ -28,16 +28,27 @@ fn failed(message: impl Into<String>) -> JobError {
     JobError::Failed(message.into())
 }
 
-pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
-    let s: RunSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
-    let plan = checked_plan(&s).map_err(|e| failed(e.to_string()))?;
+/// An md.run's model written for the other engines, and what the run needs to follow it.
+pub(super) struct Exported {
+    pub loaded: Loaded,
+    pub plan: Plan,
+    /// The deck's files by name: the GROMACS deck, the OpenMM System and script, the README.
+    pub files: Vec<(&'static str, String)>,
+    pub gromacs_commands: Vec<String>,
+    pub differences: Vec<String>,
+    /// The atoms of the trajectory selection, in order.
+    pub frame_atoms: Vec<usize>,
+}
+
+/// Builds the model of md.run spec `s` as md.run would and writes it for GROMACS and OpenMM.
+pub(super) fn exported(s: &RunSpec, ctx: &JobContext) -> Result<Exported, JobError> {
+    let plan = checked_plan(s).map_err(|e| failed(e.to_string()))?;
     let loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
-    ctx.progress(0.3);
     let frame_atoms = Selection::parse(&s.trajectory.selection)
         .map_err(|e| failed(format!("trajectory.selection: {e}")))?
         .atoms(&loaded.pdb, &loaded.positions);
     check_trajectory(frame_atoms.len(), &plan).map_err(|e| failed(e.to_string()))?;
-    let (restraints, forces) = external(&s, &loaded)?;
+    let (restraints, forces) = external(s, &loaded)?;
     // A chained start: the final state's positions and velocities (restraints keep referring to
     // the chain's reference positions), or a frame's positions.
     let (positions, velocities) = match &loaded.start {
@@ -92,11 +103,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         seed: i.seed,
         report_every_steps: plan.report_steps,
         frame_every_steps: plan.frame_steps,
-        frame_atoms,
+        frame_atoms: frame_atoms.clone(),
     };
     let deck = gromacs::deck(&model, &dynamics).map_err(|e| failed(e.to_string()))?;
     let system_xml = openmm::system_xml(&model).map_err(|e| failed(e.to_string()))?;
-    ctx.progress(0.7);
     let mut differences = model.differences(&dynamics);
     if s.minimize.max_iterations > 0 {
         differences.push(format!(
@@ -114,7 +124,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         );
     }
     let settings_json = openmm::run_settings(&model, &dynamics);
-    let mut files: Vec<(&str, String)> = deck.files;
+    let mut files: Vec<(&'static str, String)> = deck.files;
     files.push(("system.xml", system_xml));
     files.push(("structure.pdb", loaded.pdb_text.clone()));
     files.push((
@@ -131,20 +141,36 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             &differences,
         ),
     ));
-    for (name, text) in &files {
+    Ok(Exported {
+        loaded,
+        plan,
+        files,
+        gromacs_commands: deck.commands,
+        differences,
+        frame_atoms,
+    })
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: RunSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
+    ctx.progress(0.1);
+    let exported = exported(&s, ctx)?;
+    ctx.progress(0.7);
+    for (name, text) in &exported.files {
         ctx.write_artifact(name, content_type(name), text.as_bytes())?;
     }
-    let archive = archive(&files).map_err(|e| failed(format!("writing {ARCHIVE}: {e}")))?;
+    let archive =
+        archive(&exported.files).map_err(|e| failed(format!("writing {ARCHIVE}: {e}")))?;
     ctx.write_artifact(ARCHIVE, "application/gzip", &archive)?;
     let summary = json!({
-        "atoms": loaded.system.n_atoms(),
-        "source": loaded.source,
-        "steps": plan.total_steps,
-        "files": files.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
+        "atoms": exported.loaded.system.n_atoms(),
+        "source": exported.loaded.source,
+        "steps": exported.plan.total_steps,
+        "files": exported.files.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
         "archive": ARCHIVE,
-        "gromacs_commands": deck.commands,
+        "gromacs_commands": exported.gromacs_commands,
         "openmm_command": "python3 run_openmm.py",
-        "differences": differences,
+        "differences": exported.differences,
     });
     output::json(
         ctx,

@@ -4,6 +4,7 @@
 
 mod energy;
 mod export;
+mod external;
 mod load;
 pub mod pressure;
 mod reporters;
@@ -144,7 +145,10 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     always("energy.svg"),
     always("temperature.svg"),
     always("pressure.svg"),
-    only("final_state.json", "unless it blew up"),
+    only(
+        "final_state.json",
+        "unless it blew up or ran on another engine",
+    ),
     only("pressure_profile.csv", "with pressure_profile"),
     only("pressure_profile.svg", "with pressure_profile"),
     only("pressure_profile_terms.svg", "with pressure_profile"),

@@ -18,6 +18,7 @@ use super::state::{FinalState, Start};
 use crate::jobs::artifacts::{self as output, FINAL_STATE};
 use crate::jobs::checkpoint::{self, Resume};
 use crate::jobs::context::JobContext;
+use crate::jobs::external::Engine;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::series::SeriesFile;
 use crate::jobs::spec::{check, check_count, parse};
@@ -202,6 +203,30 @@ pub struct ForceSpec {
     pub force_kcal_mol_angstrom: [f64; 3],
 }
 
+/// Which engine integrates the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum EngineName {
+    /// This one.
+    #[default]
+    Cpdmd,
+    /// GROMACS, as the server's operator configured it (`--gromacs`, `--gromacs-mdrun`).
+    Gromacs,
+    /// OpenMM, through the operator's `--openmm-python`.
+    Openmm,
+}
+
+impl EngineName {
+    /// The other engine, if the run goes to one.
+    pub fn external(self) -> Option<Engine> {
+        match self {
+            EngineName::Cpdmd => None,
+            EngineName::Gromacs => Some(Engine::Gromacs),
+            EngineName::Openmm => Some(Engine::Openmm),
+        }
+    }
+}
+
 fn report_interval() -> f64 {
     0.1
 }
@@ -239,6 +264,12 @@ pub struct RunSpec {
     /// The local pressure tensor per z slab and the surface tension (Eq. 3.5; default none).
     #[serde(default)]
     pub pressure_profile: Option<PressureProfileSpec>,
+    /// The engine that integrates (default this one). `gromacs` and `openmm` run md.export's
+    /// deck of this spec with the commands the server's operator configured, follow its
+    /// progress, cancel and resume it from the engine's checkpoint, and turn its outputs into
+    /// this kind's series, plots and trajectory.
+    #[serde(default)]
+    pub engine: EngineName,
 }
 
 /// Most restraint or constant-force terms a run takes.
@@ -352,6 +383,33 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
     let plan = checked_plan(&s)?;
+    if let Some(engine) = s.engine.external() {
+        limits
+            .engines
+            .check(engine)
+            .map_err(|why| FieldError::new("engine", why))?;
+        if s.pressure_profile.is_some() {
+            return Err(FieldError::new(
+                "pressure_profile",
+                format!(
+                    "the pressure profile is computed by this engine only, not by {}",
+                    engine.name()
+                ),
+            ));
+        }
+        if s.minimize.max_iterations > 0 {
+            return Err(FieldError::new(
+                "minimize.max_iterations",
+                format!(
+                    "minimisation runs on this engine only: minimise in an md.run first and \
+                     start the {} run from it ({{\"structure\": {{\"job\": id}}}})",
+                    engine.name()
+                ),
+            ));
+        }
+        // The engines' run lengths are not bounded by this server's job size.
+        return Ok(());
+    }
     // Job size in 1e9 atom-steps; presets know their atom count, uploads are checked at run.
     // Presets are checked here; uploads when the job has loaded them.
     let preset = match &s.structure {
@@ -536,7 +594,7 @@ fn describe_atom(loaded: &Loaded, atom: usize) -> String {
     }
 }
 
-fn topology(loaded: &Loaded, atoms: &[usize], selection: &str) -> traj::Topology {
+pub(super) fn topology(loaded: &Loaded, atoms: &[usize], selection: &str) -> traj::Topology {
     let mut labels = std::collections::BTreeMap::new();
     let residue_of: Vec<u32> = {
         let mut r = vec![0u32; loaded.pdb.atoms.len()];
@@ -662,6 +720,9 @@ fn from_checkpoint(
 
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: RunSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
+    if let Some(engine) = s.engine.external() {
+        return super::external::run(spec, &s, engine, ctx);
+    }
     let plan = plan(&s).map_err(|e| failed(e.to_string()))?;
     let mut loaded = load(&s.structure, &s.parameters, &s.constraints, ctx)?;
     let n = loaded.system.n_atoms();
@@ -974,10 +1035,15 @@ fn fresh_start(
 }
 
 /// Energy, temperature and pressure against time, from the rows of `series.csv`.
-fn plot_series(ctx: &mut JobContext, rows: &[Vec<f64>]) -> Result<(), JobError> {
+pub(super) fn plot_series(ctx: &mut JobContext, rows: &[Vec<f64>]) -> Result<(), JobError> {
+    // An engine that reports no pressure leaves its columns NaN: those curves stay empty.
     let series = |label: &str, column: usize| Curve {
         label: label.into(),
-        points: rows.iter().map(|r| (r[0], r[column])).collect(),
+        points: rows
+            .iter()
+            .filter(|r| r[column].is_finite())
+            .map(|r| (r[0], r[column]))
+            .collect(),
         dashed: false,
     };
     let chart = |title: &str, y_label: &str, curves: Vec<Curve>| XyChart {
