@@ -153,6 +153,7 @@ def fft_msd(series):
 
 
 def slope_in(lag, msd, window):
+    lag = lag[:len(msd)]  # the crate's MSD stops at its maximum lag
     sel = (lag >= window[0]) & (lag <= window[1])
     return np.polyfit(lag[sel], msd[sel], 1)[0]
 
@@ -696,12 +697,14 @@ def main():
         for li, sign in ((0, 1), (1, -1)):
             ours_curve = np.array(ours_m["leaflets"][li]["msd_nm2"])
             peer_curve, _ = msd_peer[(mg, li)]
+            peer_curve = peer_curve[:len(ours_curve)]  # ours stops at its maximum lag
             members = lip_leaf0[lipid_of] == sign
-            ver = direct_msd(s[:, members])
-            raw = direct_msd(sr[:, members])
+            ver = direct_msd(s[:, members])[:len(ours_curve)]
+            raw = direct_msd(sr[:, members])[:len(ours_curve)]
             side = ("upper", "lower")[li]
             d = max_rel(peer_curve[1:], ours_curve[1:])
-            row("msd", f"lateral MSD {mg} {side}, every lag", "EinsteinMSD xy fft",
+            row("msd", f"lateral MSD {mg} {side}, every lag to {lag[len(ours_curve) - 1]:.2f} ps",
+                "EinsteinMSD xy fft",
                 f"{d:.2e} rel", "drift: ours removes each leaflet's lateral centre-of-mass "
                 "drift, EinsteinMSD none", f"ours-convention NumPy: "
                 f"{max_rel(ver[1:], ours_curve[1:]):.1e}; without drift removal vs EinsteinMSD: "
@@ -850,8 +853,8 @@ def main():
     em_w = timer.run("water_diffusion", "MDAnalysis EinsteinMSD xyz, fft (NoJump)", lambda:
                      EinsteinMSD(u_nj, select=SELECTIONS["water_oxygen"], msd_type="xyz",
                                  fft=True).run(stop=n))
-    msd_w = em_w.results.timeseries * NM * NM
     ours_w = np.array(wd["msd_nm2"])
+    msd_w = em_w.results.timeseries[:len(ours_w)] * NM * NM  # ours stops at its maximum lag
     unw_all = Unwrap()
     ser, ser_raw = [], []
     for ts in ours_fr.u.trajectory[:n]:
@@ -863,11 +866,12 @@ def main():
         lab[:, 2] += c  # back to the lab frame: the per-frame recentring undone
         ser_raw.append(lab)
     ser, ser_raw = np.array(ser), np.array(ser_raw)
-    ver_w = fft_msd(ser.astype(np.float32).astype(float))  # the crate stores f32 series
-    ver_w64 = fft_msd(ser)
-    raw_w = direct_msd(ser_raw)
+    ver_w = fft_msd(ser.astype(np.float32).astype(float))[:len(ours_w)]  # f32, as the crate
+    ver_w64 = fft_msd(ser)[:len(ours_w)]
+    raw_w = direct_msd(ser_raw)[:len(ours_w)]
     d_w = max_rel(msd_w[1:], ours_w[1:])
-    row("water_diffusion", "3-D MSD of water O, every lag", "EinsteinMSD xyz fft",
+    row("water_diffusion", f"3-D MSD of water O, every lag to {lag[len(ours_w) - 1]:.2f} ps",
+        "EinsteinMSD xyz fft",
         f"{d_w:.2e} rel", "drift: ours subtracts the system's unwrapped centre of mass "
         "(its drift, and along z the per-frame recentring), EinsteinMSD works in the lab frame; "
         "ours stores the series as f32",

@@ -6,8 +6,9 @@
 #      FS bilayer for 0.4 ps, every atom every 0.02 ps (21 frames), with target/debug/cpdmd
 #      (or $CPDMD; built with `cargo build --bin cpdmd` only when neither exists);
 #   3. the Rust pass (cargo bench -p membrane --bench peer_frames), every observable at once,
-#      again on one thread, and its peak RSS (/usr/bin/time -v) at 10, 21, 105 and 210 frames
-#      of the trajectory repeated 10 times (repeat_dcd.py);
+#      again on one thread, and its peak RSS (/usr/bin/time -v) at 10, 21, 105, 210 and 1050
+#      frames of the trajectory repeated $MEMORY_REPEAT (default 50) times (repeat_dcd.py),
+#      without the bench's own per-frame log (--no-frame-log);
 #   4. compare_mdanalysis.py: the peers, per-frame / per-bin agreement and frames/s.
 # Timings are medians of $REPEAT (default 3) runs of the Rust pass and of each peer.
 # Results: bench/membrane/results/compare_<date>.txt (the Rust JSON stays in data/).
@@ -51,11 +52,14 @@ uptime | sed 's/^/load before the Rust pass: /' >"$memory"
 frames="$("$py" -c 'import json,sys; print(json.load(open(sys.argv[1]))["timing"]["frames"])' "$rust_json")"
 RAYON_NUM_THREADS=1 "$bench" "$pdb" "$dcd" "$data/rust_1thread.json" --repeat "${REPEAT:-3}" 2>"$data/one_thread.txt"
 echo "Rust pass on 1 thread (RAYON_NUM_THREADS=1), $frames frames: $(grep -o '[0-9.]* frames/s' "$data/one_thread.txt" | tr '\n' ' ')(${REPEAT:-3} runs)" >>"$memory"
-# Peak RSS as frames grow: the trajectory's frames repeated 10 times (repeat_dcd.py) and cut.
-repeated="$data/repeated.dcd"
-[ -s "$repeated" ] || "$py" "$here/repeat_dcd.py" "$dcd" "$repeated" 10 >/dev/null
-for k in 10 "$frames" $((5 * frames)) $((10 * frames)); do
-  /usr/bin/time -v "$bench" "$pdb" "$repeated" "$data/rust_${k}frames.json" --frames "$k" 2>"$data/time_$k.txt"
+# Peak RSS as frames grow: the trajectory's frames repeated $MEMORY_REPEAT times (default 50;
+# repeat_dcd.py, 0.44 MB per frame on disk) and cut.
+repeat="${MEMORY_REPEAT:-50}"
+repeated="$data/repeated_$repeat.dcd"
+[ -s "$repeated" ] || "$py" "$here/repeat_dcd.py" "$dcd" "$repeated" "$repeat" >/dev/null
+for k in 10 "$frames" $((5 * frames)) $((10 * frames)) $((repeat * frames)); do
+  /usr/bin/time -v "$bench" "$pdb" "$repeated" "$data/rust_${k}frames.json" --frames "$k" \
+    --no-frame-log 2>"$data/time_$k.txt"
   rss="$(sed -n 's/.*Maximum resident set size (kbytes): //p' "$data/time_$k.txt")"
   echo "Rust pass, $k frames: peak RSS $rss kB ($(grep -o '[0-9.]* frames/s' "$data/time_$k.txt"))" >>"$memory"
 done

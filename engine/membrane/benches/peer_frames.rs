@@ -4,7 +4,7 @@
 //!
 //! ```sh
 //! cargo bench -p membrane --bench peer_frames -- TOPOLOGY.pdb TRAJECTORY.dcd OUT.json \
-//!     [--frames N] [--per-observable] [--repeat R]
+//!     [--frames N] [--per-observable] [--repeat R] [--no-frame-log]
 //! ```
 //!
 //! The topology is parsed, the groups resolved and the CHARMM36 masses and charges assigned as
@@ -13,7 +13,9 @@
 //! observables (`accumulate_s`: the frame conventions once, then the observables in parallel)
 //! and concludes them (`conclude_s`); `frames_per_s` is frames over the sum. `--repeat R` runs
 //! the pass R times and reports the run of median total time (all runs under `timing_runs`).
-//! `--frames N` stops after N frames (the memory check of `bench/membrane/run.sh`);
+//! `--frames N` stops after N frames (the memory check of `bench/membrane/run.sh`, which adds
+//! `--no-frame-log`: without the per-frame log of centre, box and leaflets that the peer
+//! comparison reads, so that the peak RSS is the pass's own);
 //! `--per-observable` then times each observable alone in its own pass (frame conventions
 //! included in each), to show where the time goes. The JSON holds the concluded results, the per-frame bilayer centre and leaflets,
 //! and the masses and charges used, so the peer can use the same ones.
@@ -108,7 +110,8 @@ struct Observables {
     pn_angle: PnOrientation,
     water_layers: WaterLayerDynamics,
     water_diffusion: WaterSelfDiffusion,
-    log: FrameLog,
+    /// `None` without the per-frame log (`--no-frame-log`).
+    log: Option<FrameLog>,
 }
 
 const NAMES: [&str; 10] = [
@@ -125,7 +128,7 @@ const NAMES: [&str; 10] = [
 ];
 
 impl Observables {
-    fn new(groups: &Groups) -> BenchResult<Self> {
+    fn new(groups: &Groups, frame_log: bool) -> BenchResult<Self> {
         let group = |name: &str| -> BenchResult<Vec<usize>> {
             groups
                 .get(name)
@@ -173,7 +176,7 @@ impl Observables {
                 Some(YehHummer::tip3p(TEMPERATURE_K).map_err(failed("water_diffusion"))?),
             )
             .map_err(failed("water_diffusion"))?,
-            log: FrameLog::default(),
+            log: frame_log.then(FrameLog::default),
         })
     }
 
@@ -204,7 +207,9 @@ impl Observables {
         all.push(&mut self.pn_angle);
         all.push(&mut self.water_layers);
         all.push(&mut self.water_diffusion);
-        all.push(&mut self.log);
+        if let Some(log) = self.log.as_mut() {
+            all.push(log);
+        }
         all
     }
 
@@ -236,7 +241,14 @@ impl Observables {
             .iter()
             .map(|m| m.conclude().map_err(failed("msd")))
             .collect::<BenchResult<Vec<_>>>()?;
-        let log = &self.log;
+        let frames = self.log.as_ref().map(|log| {
+            json!({
+                "time_ps": log.time_ps,
+                "centre_z_nm": log.centre_z_nm,
+                "box_nm": log.box_nm,
+                "leaflets": log.leaflets,
+            })
+        });
         Ok(json!({
             "density": to_json(serde_json::to_value(self.density.conclude().map_err(failed("density"))?))?,
             "thickness": to_json(serde_json::to_value(self.thickness.conclude().map_err(failed("thickness"))?))?,
@@ -248,12 +260,7 @@ impl Observables {
             "pn_angle": to_json(serde_json::to_value(self.pn_angle.conclude().map_err(failed("pn_angle"))?))?,
             "water_layers": to_json(serde_json::to_value(self.water_layers.conclude().map_err(failed("water_layers"))?))?,
             "water_diffusion": to_json(serde_json::to_value(self.water_diffusion.conclude().map_err(failed("water_diffusion"))?))?,
-            "frames": {
-                "time_ps": log.time_ps,
-                "centre_z_nm": log.centre_z_nm,
-                "box_nm": log.box_nm,
-                "leaflets": log.leaflets,
-            },
+            "frames": frames,
         }))
     }
 
@@ -367,6 +374,7 @@ fn run() -> BenchResult<()> {
     let mut max_frames = usize::MAX;
     let mut per_observable = false;
     let mut repeat = 1usize;
+    let mut frame_log = true;
     let mut it = args.iter();
     while let Some(arg) = it.next() {
         match arg.as_str() {
@@ -377,6 +385,7 @@ fn run() -> BenchResult<()> {
                     .ok_or("--frames takes a number")?
             }
             "--per-observable" => per_observable = true,
+            "--no-frame-log" => frame_log = false,
             "--repeat" => {
                 repeat = it
                     .next()
@@ -390,7 +399,7 @@ fn run() -> BenchResult<()> {
     let [pdb_path, dcd_path, out_path] = positional.as_slice() else {
         return Err(
             "usage: peer_frames TOPOLOGY.pdb TRAJECTORY.dcd OUT.json [--frames N] \
-             [--per-observable] [--repeat R]"
+             [--per-observable] [--repeat R] [--no-frame-log]"
                 .into(),
         );
     };
@@ -416,7 +425,7 @@ fn run() -> BenchResult<()> {
     let mut runs = Vec::with_capacity(repeat);
     let mut results = Value::Null;
     for _ in 0..repeat {
-        let mut observables = Observables::new(&groups)?;
+        let mut observables = Observables::new(&groups, frame_log)?;
         let cpu_before = cpu_seconds();
         let mut timing = stream(&system, dcd, max_frames, observables.all())?;
         let started = Instant::now();
@@ -448,7 +457,7 @@ fn run() -> BenchResult<()> {
     if per_observable {
         let mut runs = Vec::with_capacity(repeat);
         for _ in 0..repeat {
-            let mut fresh = Observables::new(&groups)?;
+            let mut fresh = Observables::new(&groups, frame_log)?;
             let cpu_before = cpu_seconds();
             let mut t = stream(&system, dcd, max_frames, fresh.all_but_rdf())?;
             t.cpu_s = cpu_seconds()
@@ -464,7 +473,7 @@ fn run() -> BenchResult<()> {
         );
         without_rdf = t.to_json();
         for name in NAMES {
-            let mut fresh = Observables::new(&groups)?;
+            let mut fresh = Observables::new(&groups, frame_log)?;
             let mut t = stream(&system, dcd, max_frames, fresh.named(name))?;
             let started = Instant::now();
             fresh.conclude_named(name)?;

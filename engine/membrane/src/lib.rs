@@ -10,11 +10,11 @@
 //! | [`order`] | S_CD per carbon, sn-1 and sn-2 | Eq. 3.4, Fig. 3.10 |
 //! | [`fluctuations`] | P z distributions per leaflet with Gaussian FWHM; per-lipid mean and SD | Fig. 3.13, Table 3.4 |
 //! | [`rdf`] | g(r) and coordination of water around P, per leaflet | Fig. 3.15, Table 3.5 |
-//! | [`msd`] | lateral MSD per leaflet (FFT), D from linear fits | Eq. 3.7, Tables 3.6, 3.7, Figs 3.18, 3.19 |
+//! | [`msd`] | lateral MSD per leaflet (every time origin, lags up to the longest fit window), D from linear fits | Eq. 3.7, Tables 3.6, 3.7, Figs 3.18, 3.19 |
 //! | [`dipole`] | water dipole orientation ⟨cos θ⟩(z), unweighted and density-weighted | Eq. 3.6, Fig. 3.16 |
 //! | [`pn_angle`] | P→N vector angle to the leaflet's outward normal, by the z of P; per-leaflet mean | Fig. 3.17 |
 //! | [`water_layers`] | water layers by oxygen z: continuous residency N(t)/N₀, residence times, lateral MSD and D of resident waters | Tables 3.8–3.10, Figs 3.20–3.22 |
-//! | [`water_diffusion`] | 3-D water self-diffusion (FFT MSD), D_PBC and the Yeh–Hummer D∞ | bulk water D compared with in O13 |
+//! | [`water_diffusion`] | 3-D water self-diffusion (windowed MSD), D_PBC and the Yeh–Hummer D∞ | bulk water D compared with in O13 |
 //!
 //! The frame conventions ([`conventions`], [`frame`]), applied once per frame before any
 //! observable sees it: molecules made whole; the bilayer centre is the centre of mass of the
@@ -23,7 +23,8 @@
 //! atom (P) has z > 0. The thesis states none of these (chapter3.md items 16–20); each
 //! observable's documentation states the choices it makes where the thesis is silent (the
 //! newer ones also in their results' `conventions`). Shared machinery: [`bins`] (z slabs),
-//! [`stats`], [`msd_fft`] (window-averaged MSD by FFT) and [`tracking`] (equally spaced
+//! [`stats`], [`msd_window`] (window-averaged MSD over every origin up to a maximum lag, in
+//! memory that does not grow with the run) and [`tracking`] (equally spaced
 //! frames, unwrapping, centre-of-mass drift).
 //!
 //! Units: lengths nm, times ps, masses amu, charges e, as the MD engine and its trajectories
@@ -45,7 +46,9 @@ pub mod fluctuations;
 pub mod frame;
 pub mod groups;
 pub mod msd;
-pub mod msd_fft;
+#[cfg(test)]
+mod msd_fft;
+pub mod msd_window;
 pub mod order;
 pub mod pn_angle;
 pub mod rdf;

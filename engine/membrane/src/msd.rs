@@ -2,14 +2,17 @@
 //! Tables 3.6, 3.7, Figs 3.18, 3.19).
 //!
 //! MSD(τ) = ⟨(x(t + τ) − x(t))² + (y(t + τ) − y(t))²⟩, averaged over every time origin t of the
-//! run ("window averaged") and over the tracked atoms of a leaflet, computed with the FFT
-//! algorithm of Calandrini et al. (Collection SFN 12, 201 (2011); MDAnalysis `EinsteinMSD`
-//! with `fft=True`; [`crate::msd_fft`]) per atom and axis. D = ¼ d MSD/dτ (Eq. 3.7), from a least-squares line over
-//! a stated lag window (the thesis: 2–10 ns, Table 3.6; 10–50 ns, Table 3.7), reported in
-//! 10⁻⁷ cm²/s (1 nm²/ps = 10⁵ × 10⁻⁷ cm²/s; 10⁻⁷ cm²/s = 1 Å²/ns). Its standard error is the
-//! spread of the tracked atoms' own fitted D over √(atoms): the mean of the atoms' slopes is
-//! the slope of the mean MSD, and the atoms' curves are nearly independent where time
-//! origins overlap.
+//! run ("window averaged") and over the tracked atoms of a leaflet, for lags τ up to a maximum
+//! lag: by default the end of the longest fit window (with no window, [`DEFAULT_MAX_LAG_PS`]),
+//! the lags the fits use. This is MDAnalysis `EinsteinMSD`'s average (every origin) up to that
+//! lag, and GROMACS `gmx msd` with `-trestart` one frame and `-maxtau` the maximum lag; it is
+//! computed streaming ([`crate::msd_window`]), equal to the FFT algorithm of `EinsteinMSD`
+//! (`fft=True`) to round-off at every lag computed. D = ¼ d MSD/dτ (Eq. 3.7), from a
+//! least-squares line over a stated lag window (the thesis: 2–10 ns, Table 3.6; 10–50 ns,
+//! Table 3.7), reported in 10⁻⁷ cm²/s (1 nm²/ps = 10⁵ × 10⁻⁷ cm²/s; 10⁻⁷ cm²/s = 1 Å²/ns).
+//! Its standard error is the spread of the tracked atoms' own fitted D over √(atoms): the mean
+//! of the atoms' slopes is the slope of the mean MSD, and the atoms' curves are nearly
+//! independent where time origins overlap.
 //!
 //! Conventions the thesis leaves open (chapter3.md O12, item 20), chosen here:
 //! - x, y are unwrapped across the periodic boundaries by adding each frame's minimum-image
@@ -21,17 +24,17 @@
 //! - an atom's leaflet is its lipid's in the first frame, for the whole run;
 //! - frames must be equally spaced in time.
 //!
-//! Memory: this observable stores the drift-corrected x, y of every tracked atom at every frame
-//! (16 bytes per atom per frame: 128 P atoms over 30,000 frames is 61 MB), as the FFT needs the
-//! whole series; everything else is O(atoms).
+//! Memory does not grow with the run beyond the maximum lag M: the drift-corrected x, y of every
+//! tracked atom at the last M frames and a sum per atom and lag (24 bytes per atom per lag: 128
+//! P atoms with the thesis's 50 ns at 5 ps frames, M = 10,000, is 31 MB), reached once the run is
+//! M frames long; everything else is O(atoms). The work per frame is O(atoms × M).
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{Conclude, Observable};
 use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
-use crate::msd_fft::MsdFft;
+use crate::msd_window::WindowedMsd;
 use crate::stats::linear_fit;
 use crate::system::{BilayerSystem, Leaflet};
 use crate::tracking::{FrameClock, Unwrapped};
@@ -42,12 +45,17 @@ pub const E7_CM2_S_PER_NM2_PS: f64 = 1e5;
 /// 10⁻⁵ cm²/s per nm²/ps, the unit the thesis tabulates water diffusion in (Table 3.9).
 pub const E5_CM2_S_PER_NM2_PS: f64 = 1e3;
 
+/// The maximum lag when no fit window is given: the end of the thesis's longest window, 50 ns
+/// (Table 3.7), ps.
+pub const DEFAULT_MAX_LAG_PS: f64 = 50_000.0;
+
 /// Lateral MSD of a group of lipid atoms, one curve per leaflet.
 #[derive(Clone, Debug)]
 pub struct LateralMsd {
     group: String,
     atoms: Vec<usize>,
     fit_windows_ps: Vec<(f64, f64)>,
+    max_lag_ps: f64,
     lipid_of_atom: Vec<usize>,
     /// Per lipid: its atoms and their masses, for its centre of mass.
     lipid_atoms: Vec<Vec<(usize, f64)>>,
@@ -61,9 +69,8 @@ struct Tracking {
     clock: FrameClock,
     atoms: Unwrapped<2>,
     lipids: Unwrapped<2>,
-    /// Per tracked atom: drift-corrected x and y, one value per frame.
-    series_x: Vec<Vec<f64>>,
-    series_y: Vec<Vec<f64>>,
+    /// The drift-corrected x, y of the tracked atoms.
+    msd: WindowedMsd<f64, 2>,
 }
 
 /// A linear fit of MSD(τ) over a lag window.
@@ -100,21 +107,32 @@ pub struct LeafletMsd {
 pub struct Msd {
     pub group: String,
     pub time_step_ps: f64,
-    /// Lags 0, Δt, 2Δt, …, (frames − 1) Δt.
+    /// Lags 0, Δt, 2Δt, …, up to the maximum lag or (frames − 1) Δt, whichever is shorter.
     pub lag_ps: Vec<f64>,
     /// The leaflets that have tracked atoms, upper first.
     pub leaflets: Vec<LeafletMsd>,
     pub frames: usize,
+    /// The longest lag computed when the run is long enough: the end of the longest fit window.
+    pub max_lag_ps: f64,
+    /// How the MSD is averaged, in words.
+    pub conventions: Vec<String>,
 }
 
 impl LateralMsd {
     /// The MSD of `atoms` (the group called `group`; each atom must belong to a lipid), with D
-    /// fitted over each lag window (from, to) in ps.
+    /// fitted over each lag window (from, to) in ps, at lags up to the end of the longest window
+    /// ([`DEFAULT_MAX_LAG_PS`] without one).
     pub fn new(group: &str, atoms: Vec<usize>, fit_windows_ps: Vec<(f64, f64)>) -> Self {
+        let max_lag_ps = fit_windows_ps
+            .iter()
+            .map(|&(_, to)| to)
+            .reduce(f64::max)
+            .unwrap_or(DEFAULT_MAX_LAG_PS);
         Self {
             group: group.to_string(),
             atoms,
             fit_windows_ps,
+            max_lag_ps,
             lipid_of_atom: Vec::new(),
             lipid_atoms: Vec::new(),
             lipid_mass: Vec::new(),
@@ -189,14 +207,12 @@ impl Observable for LateralMsd {
             .collect();
         let lipids_xy = self.lipid_centres(frame);
         let Some(state) = self.state.as_mut() else {
-            let n = self.atoms.len();
             self.state = Some(Tracking {
                 leaflet_of_lipid: frame.leaflets.clone(),
                 clock: FrameClock::start(frame),
                 atoms: Unwrapped::new(atoms_xy),
                 lipids: Unwrapped::new(lipids_xy),
-                series_x: vec![Vec::new(); n],
-                series_y: vec![Vec::new(); n],
+                msd: WindowedMsd::new(self.atoms.len(), self.max_lag_ps),
             });
             self.record();
             return Ok(());
@@ -210,7 +226,7 @@ impl Observable for LateralMsd {
 }
 
 impl LateralMsd {
-    /// Appends the drift-corrected unwrapped positions of the tracked atoms.
+    /// Adds the drift-corrected unwrapped positions of the tracked atoms to the MSD.
     fn record(&mut self) {
         let state = self
             .state
@@ -230,16 +246,34 @@ impl LateralMsd {
             c[1] += mass * xy[1];
             c[2] += mass;
         }
-        for (t, (&lipid, xy)) in self
+        let corrected: Vec<[f64; 2]> = self
             .lipid_of_atom
             .iter()
             .zip(state.atoms.positions())
-            .enumerate()
-        {
-            let c = centre[(state.leaflet_of_lipid[lipid] == Leaflet::Lower) as usize];
-            state.series_x[t].push(xy[0] - c[0] / c[2]);
-            state.series_y[t].push(xy[1] - c[1] / c[2]);
-        }
+            .map(|(&lipid, xy)| {
+                let c = centre[(state.leaflet_of_lipid[lipid] == Leaflet::Lower) as usize];
+                [xy[0] - c[0] / c[2], xy[1] - c[1] / c[2]]
+            })
+            .collect();
+        state.msd.push(corrected, state.clock.time_step_ps());
+    }
+
+    fn conventions(&self) -> Vec<String> {
+        vec![
+            format!(
+                "lateral MSD averaged over every time origin of the run and the leaflet's atoms, \
+                 lags up to {} ps (the end of the longest fit window; 50 ns without one), \
+                 summed directly in a window of the last frames (EinsteinMSD's average, equal \
+                 to its FFT to round-off; gmx msd with -trestart one frame, -maxtau {} ps)",
+                self.max_lag_ps, self.max_lag_ps
+            ),
+            "x, y unwrapped by minimum-image steps between frames, minus the lateral centre of \
+             mass of the atom's leaflet (its lipids, first-frame leaflets)"
+                .into(),
+            "D = slope / 4 of a least-squares line with intercept over each lag window; its \
+             standard error is the SD of the atoms' own D over √atoms"
+                .into(),
+        ]
     }
 }
 
@@ -253,21 +287,10 @@ impl Conclude for LateralMsd {
         };
         let n = state.clock.frames();
         let dt = state.clock.time_step_ps().unwrap_or(0.0);
-        let lag_ps: Vec<f64> = (0..n).map(|m| m as f64 * dt).collect();
-        let plan = MsdFft::new(n);
-        let per_atom: Vec<Vec<f64>> = state
-            .series_x
-            .par_iter()
-            .zip(&state.series_y)
-            .map_init(
-                || plan.buffers(),
-                |buffers, (x, y)| {
-                    let mut msd = vec![0.0; n];
-                    plan.add(x, buffers, &mut msd);
-                    plan.add(y, buffers, &mut msd);
-                    msd
-                },
-            )
+        let lag_count = state.msd.lags();
+        let lag_ps: Vec<f64> = (0..lag_count).map(|m| m as f64 * dt).collect();
+        let per_atom: Vec<Vec<f64>> = (0..self.atoms.len())
+            .map(|a| state.msd.particle_msd_nm2(a))
             .collect();
         let mut leaflets = Vec::new();
         for leaflet in [Leaflet::Upper, Leaflet::Lower] {
@@ -281,7 +304,7 @@ impl Conclude for LateralMsd {
                 continue;
             }
             let count = members.len() as f64;
-            let mut msd_nm2 = vec![0.0; n];
+            let mut msd_nm2 = vec![0.0; lag_count];
             for curve in &members {
                 msd_nm2
                     .iter_mut()
@@ -292,7 +315,7 @@ impl Conclude for LateralMsd {
                 .fit_windows_ps
                 .iter()
                 .map(|&(from_ps, to_ps)| {
-                    let lags: Vec<usize> = (0..n)
+                    let lags: Vec<usize> = (0..lag_count)
                         .filter(|&m| lag_ps[m] >= from_ps && lag_ps[m] <= to_ps)
                         .collect();
                     let t: Vec<f64> = lags.iter().map(|&m| lag_ps[m]).collect();
@@ -340,6 +363,8 @@ impl Conclude for LateralMsd {
             lag_ps,
             leaflets,
             frames: n,
+            max_lag_ps: self.max_lag_ps,
+            conventions: self.conventions(),
         })
     }
 }

@@ -1,5 +1,6 @@
-//! The window-averaged mean square displacement of a series at every lag by FFT, shared by the
-//! lateral lipid MSD ([`crate::msd`]) and the 3-D water MSD ([`crate::water_diffusion`]).
+//! The window-averaged mean square displacement of a whole series at every lag by FFT: the
+//! reference the streaming [`crate::msd_window`] is tested against (it is not used in a pass: it
+//! needs each particle's whole series, which grows with the run).
 //!
 //! For a series x₀ … x_{n−1} (one coordinate of one particle, unwrapped, one value per equally
 //! spaced frame), MSD(m) = 1/(n − m) Σ_{k=0}^{n−m−1} (x_{k+m} − x_k)², averaged over every time

@@ -30,14 +30,18 @@
 //!
 //! When every reference atom belongs to a lipid, the curves are also given per leaflet (the
 //! thesis's upper/lower columns), each reference atom in its lipid's leaflet of the frame.
-//! Pairs are counted in parallel over reference atoms, in integers, so the result does not
-//! depend on the number of threads.
+//! Pairs are found with a cell list rebuilt every frame (NPT boxes change): the selection atoms
+//! sorted into a periodic grid of cells at least r_max wide, each reference atom paired with the
+//! atoms of its own and the adjacent cells (along an axis of fewer than 3 cells, all of them,
+//! each once), the distance the minimum image as before. It finds exactly the pairs, and the
+//! same squared distances bit for bit, as the all-pairs loop it replaced (kept in the tests as
+//! the reference). Pairs are counted in parallel over fixed chunks of reference atoms, in
+//! integers and minima merged in order, so the result does not depend on the number of threads.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{Conclude, Observable};
-use crate::conventions::wrap_centred;
 use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
 use crate::system::{BilayerSystem, Leaflet};
@@ -215,6 +219,252 @@ fn shell_minima(g: &[f64], bin_width_nm: f64) -> Vec<usize> {
     minima
 }
 
+/// The shells of the histogram: `bins` of `width_nm` up to `r_max_nm`.
+struct Shells {
+    bins: usize,
+    width_nm: f64,
+    r_max_nm: f64,
+}
+
+impl Shells {
+    /// The shell of a pair at squared distance `r2_nm2` < r_max².
+    #[inline]
+    fn of(&self, r2_nm2: f64) -> usize {
+        ((r2_nm2.sqrt() / self.width_nm) as usize).min(self.bins - 1)
+    }
+}
+
+/// The pairs of one frame: counts per (channel, shell), index channel · bins + shell, and per
+/// (channel, selection atom), index channel · N_sel + s, the squared distance to the nearest
+/// reference atom of the channel (r_max² when none is within r_max). Channel 0 takes every
+/// pair besides its own channel's.
+#[derive(Clone, Debug, PartialEq)]
+struct PairTally {
+    histogram: Vec<u64>,
+    nearest_r2: Vec<f64>,
+}
+
+impl PairTally {
+    fn empty(shells: &Shells, selection_atoms: usize) -> Self {
+        Self {
+            histogram: vec![0; 3 * shells.bins],
+            nearest_r2: vec![shells.r_max_nm * shells.r_max_nm; 3 * selection_atoms],
+        }
+    }
+
+    /// Counts the pair of a reference atom of `channel` with selection atom `s` at squared
+    /// distance `r2_nm2` < r_max².
+    #[inline]
+    fn add(&mut self, shells: &Shells, channel: usize, s: usize, r2_nm2: f64) {
+        self.histogram[channel * shells.bins + shells.of(r2_nm2)] += 1;
+        let selection_atoms = self.nearest_r2.len() / 3;
+        for ch in [0, channel] {
+            let slot = &mut self.nearest_r2[ch * selection_atoms + s];
+            *slot = slot.min(r2_nm2);
+        }
+    }
+
+    /// Adds the pairs of `other` (integer counts and minima: exact in any order).
+    fn merge(mut self, other: Self) -> Self {
+        self.histogram
+            .iter_mut()
+            .zip(other.histogram)
+            .for_each(|(a, b)| *a += b);
+        self.nearest_r2
+            .iter_mut()
+            .zip(other.nearest_r2)
+            .for_each(|(a, b)| *a = a.min(b));
+        self
+    }
+}
+
+/// ⌊t⌋, exactly, for |t| < 2⁶³: by truncation, without the libm call that `f64::floor` is on
+/// the baseline x86-64 target.
+#[inline]
+fn floor_exact(t: f64) -> f64 {
+    let truncated = t as i64 as f64;
+    if truncated > t {
+        truncated - 1.0
+    } else {
+        truncated
+    }
+}
+
+/// The squared minimum-image distance from `a` to `b`: bit for bit
+/// [`crate::conventions::wrap_centred`] on each component, summed x, y, z.
+#[inline]
+fn minimum_image_r2_nm2(a: [f64; 3], b: [f64; 3], box_nm: [f64; 3]) -> f64 {
+    let wrap = |x: f64, l: f64| x - l * floor_exact(x / l + 0.5);
+    let dx = wrap(b[0] - a[0], box_nm[0]);
+    let dy = wrap(b[1] - a[1], box_nm[1]);
+    let dz = wrap(b[2] - a[2], box_nm[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// Cells are at least (1 + this) r_max wide, so that round-off in placing an atom cannot put
+/// a partner within r_max two cells away.
+const CELL_EDGE_MARGIN: f64 = 1e-9;
+
+/// A selection atom in its cell.
+#[derive(Clone, Copy, Debug)]
+struct CellMember {
+    selection_index: usize,
+    atom: usize,
+    position_nm: [f64; 3],
+}
+
+/// The selection atoms of one frame sorted into a periodic grid of cells at least r_max wide
+/// along each axis of the frame's orthorhombic box (rebuilt every frame, as NPT boxes change):
+/// every pair within r_max (minimum image) lies in the same or in adjacent cells, periodically.
+/// Along an axis with fewer than 3 cells the adjacent cells are all of them, each visited once.
+/// At most ⌈N_sel^⅓⌉ cells per axis (wider cells), so that the grid never outgrows the atoms.
+struct SelectionCells {
+    cells_per_axis: [usize; 3],
+    cell_edge_nm: [f64; 3],
+    box_nm: [f64; 3],
+    /// The members of cell c are `members[first[c]..first[c + 1]]`; c = (i_x n_y + i_y) n_z + i_z.
+    first: Vec<usize>,
+    members: Vec<CellMember>,
+}
+
+impl SelectionCells {
+    fn new(
+        positions_nm: &[[f64; 3]],
+        selection: &[usize],
+        box_nm: [f64; 3],
+        r_max_nm: f64,
+    ) -> Self {
+        let most_per_axis = ((selection.len() as f64).cbrt().ceil() as usize).max(1);
+        let cells_per_axis = box_nm.map(|l| {
+            ((l / (r_max_nm * (1.0 + CELL_EDGE_MARGIN))) as usize).clamp(1, most_per_axis)
+        });
+        let cell_edge_nm = std::array::from_fn(|d| box_nm[d] / cells_per_axis[d] as f64);
+        let mut grid = Self {
+            cells_per_axis,
+            cell_edge_nm,
+            box_nm,
+            first: Vec::new(),
+            members: Vec::new(),
+        };
+        let cell_of: Vec<usize> = selection
+            .iter()
+            .map(|&a| grid.cell_index(grid.cell_of(positions_nm[a])))
+            .collect();
+        // Counting sort by cell, the selection order kept within each cell.
+        let n_cells = cells_per_axis.iter().product::<usize>();
+        let mut first = vec![0; n_cells + 1];
+        for &c in &cell_of {
+            first[c + 1] += 1;
+        }
+        for c in 0..n_cells {
+            first[c + 1] += first[c];
+        }
+        let mut next = first.clone();
+        let placeholder = CellMember {
+            selection_index: 0,
+            atom: 0,
+            position_nm: [0.0; 3],
+        };
+        let mut members = vec![placeholder; selection.len()];
+        for (s, (&atom, &c)) in selection.iter().zip(&cell_of).enumerate() {
+            members[next[c]] = CellMember {
+                selection_index: s,
+                atom,
+                position_nm: positions_nm[atom],
+            };
+            next[c] += 1;
+        }
+        grid.first = first;
+        grid.members = members;
+        grid
+    }
+
+    /// The cell of a position, wrapped into the box.
+    fn cell_of(&self, position_nm: [f64; 3]) -> [usize; 3] {
+        std::array::from_fn(|d| {
+            let l = self.box_nm[d];
+            let wrapped = position_nm[d] - l * floor_exact(position_nm[d] / l);
+            // `as` saturates: a round-off below 0 is cell 0, one at L the last cell.
+            (floor_exact(wrapped / self.cell_edge_nm[d]) as usize).min(self.cells_per_axis[d] - 1)
+        })
+    }
+
+    fn cell_index(&self, cell: [usize; 3]) -> usize {
+        let [_, ny, nz] = self.cells_per_axis;
+        (cell[0] * ny + cell[1]) * nz + cell[2]
+    }
+
+    /// The distinct cells c − 1, c, c + 1 along an axis of `n` cells, periodically.
+    fn adjacent(c: usize, n: usize) -> ([usize; 3], usize) {
+        match n {
+            1 => ([0; 3], 1),
+            2 => ([0, 1, 0], 2),
+            _ => ([(c + n - 1) % n, c, (c + 1) % n], 3),
+        }
+    }
+
+    /// Calls `visit` with every selection atom in the cells around `position_nm`.
+    #[inline]
+    fn for_each_near(&self, position_nm: [f64; 3], mut visit: impl FnMut(&CellMember)) {
+        let home = self.cell_of(position_nm);
+        let [nx, ny, nz] = self.cells_per_axis;
+        let (xs, x_count) = Self::adjacent(home[0], nx);
+        let (ys, y_count) = Self::adjacent(home[1], ny);
+        let (zs, z_count) = Self::adjacent(home[2], nz);
+        for &x in &xs[..x_count] {
+            for &y in &ys[..y_count] {
+                for &z in &zs[..z_count] {
+                    let c = self.cell_index([x, y, z]);
+                    self.members[self.first[c]..self.first[c + 1]]
+                        .iter()
+                        .for_each(&mut visit);
+                }
+            }
+        }
+    }
+}
+
+/// Reference atoms per parallel task of [`tally_pairs`].
+const REFERENCES_PER_CHUNK: usize = 16;
+
+/// Every (reference, selection) pair within r_max of one frame, found through `cells`; an atom
+/// is never paired with itself. In parallel over fixed chunks of reference atoms, the chunks'
+/// tallies merged in order.
+fn tally_pairs(
+    positions_nm: &[[f64; 3]],
+    box_nm: [f64; 3],
+    (reference, channel_of): (&[usize], &[usize]),
+    cells: &SelectionCells,
+    shells: &Shells,
+) -> PairTally {
+    let r_max2 = shells.r_max_nm * shells.r_max_nm;
+    let selection_atoms = cells.members.len();
+    let chunks: Vec<PairTally> = reference
+        .par_chunks(REFERENCES_PER_CHUNK)
+        .zip(channel_of.par_chunks(REFERENCES_PER_CHUNK))
+        .map(|(atoms, channels)| {
+            let mut tally = PairTally::empty(shells, selection_atoms);
+            for (&i, &channel) in atoms.iter().zip(channels) {
+                let ri = positions_nm[i];
+                cells.for_each_near(ri, |member| {
+                    if member.atom == i {
+                        return;
+                    }
+                    let r2 = minimum_image_r2_nm2(ri, member.position_nm, box_nm);
+                    if r2 < r_max2 {
+                        tally.add(shells, channel, member.selection_index, r2);
+                    }
+                });
+            }
+            tally
+        })
+        .collect();
+    chunks
+        .into_iter()
+        .reduce(PairTally::merge)
+        .unwrap_or_else(|| PairTally::empty(shells, selection_atoms))
+}
+
 impl Observable for RadialDistribution {
     fn prepare(&mut self, system: &BilayerSystem) -> Result<(), AnalysisError> {
         system.check_group(
@@ -259,11 +509,11 @@ impl Observable for RadialDistribution {
                 ),
             });
         }
-        let bins = self.bins;
-        let width = self.bin_width_nm;
-        let r_max2 = r_max * r_max;
-        let positions = &frame.positions_nm;
-        let selection = &self.selection;
+        let shells = Shells {
+            bins: self.bins,
+            width_nm: self.bin_width_nm,
+            r_max_nm: r_max,
+        };
         // Channel of each reference atom in this frame: 1 upper, 2 lower, 0 without leaflets.
         let channel_of: Vec<usize> = match &self.reference_lipid {
             Some(lipids) => lipids
@@ -275,43 +525,21 @@ impl Observable for RadialDistribution {
                 .collect(),
             None => vec![0; self.reference.len()],
         };
-        // Per thread: pair counts per (channel, shell), and each selection atom's squared
-        // distance to its nearest reference atom per channel (channel 0 takes every pair).
-        let n_sel = selection.len();
-        let empty = || (vec![0u64; 3 * bins], vec![r_max2; 3 * n_sel]);
-        let (histogram, nearest) = self
-            .reference
-            .par_iter()
-            .zip(&channel_of)
-            .fold(empty, |(mut histogram, mut nearest), (&i, &channel)| {
-                let ri = positions[i];
-                for (s, &j) in selection.iter().enumerate() {
-                    if j == i {
-                        continue;
-                    }
-                    let rj = positions[j];
-                    let dx = wrap_centred(rj[0] - ri[0], b[0]);
-                    let dy = wrap_centred(rj[1] - ri[1], b[1]);
-                    let dz = wrap_centred(rj[2] - ri[2], b[2]);
-                    let r2 = dx * dx + dy * dy + dz * dz;
-                    if r2 < r_max2 {
-                        let k = ((r2.sqrt() / width) as usize).min(bins - 1);
-                        histogram[channel * bins + k] += 1;
-                        for ch in [0, channel] {
-                            let slot = &mut nearest[ch * n_sel + s];
-                            *slot = slot.min(r2);
-                        }
-                    }
-                }
-                (histogram, nearest)
-            })
-            .reduce(empty, |(mut ha, mut na), (hb, nb)| {
-                ha.iter_mut().zip(hb).for_each(|(x, y)| *x += y);
-                na.iter_mut().zip(nb).for_each(|(x, y)| *x = x.min(y));
-                (ha, na)
-            });
+        let cells = SelectionCells::new(&frame.positions_nm, &self.selection, b, r_max);
+        let PairTally {
+            histogram,
+            nearest_r2: nearest,
+        } = tally_pairs(
+            &frame.positions_nm,
+            b,
+            (&self.reference, &channel_of),
+            &cells,
+            &shells,
+        );
+        let (bins, width, r_max2) = (shells.bins, shells.width_nm, r_max * r_max);
+        let n_sel = self.selection.len();
         let volume = frame.volume_nm3();
-        let n_selection = selection.len() as u64;
+        let n_selection = n_sel as u64;
         for (c, channel) in self.channels.iter_mut().enumerate() {
             // Channel 0 is every reference atom: the sum of the leaflet channels when split.
             let members = |ch: usize| c == 0 || ch == c;
@@ -432,7 +660,222 @@ impl Conclude for RadialDistribution {
 
 #[cfg(test)]
 mod tests {
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
     use super::*;
+    use crate::conventions::wrap_centred;
+    use crate::groups::{Groups, dmpc_tip3p_groups};
+
+    /// The all-pairs loop the RDF had before the cell list, kept as the reference: every
+    /// (reference, selection) pair's minimum-image distance.
+    fn all_pairs_tally(
+        positions_nm: &[[f64; 3]],
+        b: [f64; 3],
+        (reference, channel_of): (&[usize], &[usize]),
+        selection: &[usize],
+        shells: &Shells,
+    ) -> PairTally {
+        let (bins, width, r_max2) = (shells.bins, shells.width_nm, shells.r_max_nm.powi(2));
+        let n_sel = selection.len();
+        let mut histogram = vec![0u64; 3 * bins];
+        let mut nearest = vec![r_max2; 3 * n_sel];
+        for (&i, &channel) in reference.iter().zip(channel_of) {
+            let ri = positions_nm[i];
+            for (s, &j) in selection.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let rj = positions_nm[j];
+                let dx = wrap_centred(rj[0] - ri[0], b[0]);
+                let dy = wrap_centred(rj[1] - ri[1], b[1]);
+                let dz = wrap_centred(rj[2] - ri[2], b[2]);
+                let r2 = dx * dx + dy * dy + dz * dz;
+                if r2 < r_max2 {
+                    let k = ((r2.sqrt() / width) as usize).min(bins - 1);
+                    histogram[channel * bins + k] += 1;
+                    for ch in [0, channel] {
+                        let slot = &mut nearest[ch * n_sel + s];
+                        *slot = slot.min(r2);
+                    }
+                }
+            }
+        }
+        PairTally {
+            histogram,
+            nearest_r2: nearest,
+        }
+    }
+
+    /// The cell list's tally equals the all-pairs one exactly; returns the pairs found and the
+    /// cells per axis.
+    fn assert_cells_find_every_pair(
+        positions_nm: &[[f64; 3]],
+        box_nm: [f64; 3],
+        (reference, channel_of): (&[usize], &[usize]),
+        selection: &[usize],
+        r_max_nm: f64,
+    ) -> (u64, [usize; 3]) {
+        let shells = Shells {
+            bins: (r_max_nm / 0.01).round() as usize,
+            width_nm: 0.01,
+            r_max_nm,
+        };
+        let cells = SelectionCells::new(positions_nm, selection, box_nm, r_max_nm);
+        let fast = tally_pairs(
+            positions_nm,
+            box_nm,
+            (reference, channel_of),
+            &cells,
+            &shells,
+        );
+        let all = all_pairs_tally(
+            positions_nm,
+            box_nm,
+            (reference, channel_of),
+            selection,
+            &shells,
+        );
+        assert!(
+            fast == all,
+            "cell list {box_nm:?} r_max {r_max_nm}: tallies differ"
+        );
+        (all.histogram.iter().sum(), cells.cells_per_axis)
+    }
+
+    #[test]
+    fn floor_by_truncation_is_floor() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let special = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e15 + 0.5, -7.0];
+        let random = (0..10_000).map(|_| rng.random_range(-1e6..1e6));
+        for t in special.into_iter().chain(random) {
+            assert_eq!(floor_exact(t), t.floor(), "{t}");
+        }
+    }
+
+    #[test]
+    fn the_cell_list_finds_the_all_pairs_tally_on_random_frames() {
+        let mut rng = StdRng::seed_from_u64(15);
+        let r_max = 1.2;
+        // Many cells; 2 per axis; 1 along x (L = 2 r_max) and 2 along y; a flat slab.
+        let boxes = [
+            [6.4, 6.4, 9.07],
+            [2.5, 2.5, 2.5],
+            [2.4, 3.5, 7.0],
+            [9.0, 8.0, 2.41],
+        ];
+        for (case, box_nm) in boxes.into_iter().enumerate() {
+            // Positions up to a box edge outside the box, as whole molecules have them.
+            let positions: Vec<[f64; 3]> = (0..600)
+                .map(|_| std::array::from_fn(|d| rng.random_range(-box_nm[d]..2.0 * box_nm[d])))
+                .collect();
+            // References 0..60, the selection 40..600: 20 atoms are both (no self pair).
+            let reference: Vec<usize> = (0..60).collect();
+            let selection: Vec<usize> = (40..600).collect();
+            let leaflets: Vec<usize> = reference
+                .iter()
+                .map(|_| rng.random_range(1..3usize))
+                .collect();
+            let unsplit = vec![0; reference.len()];
+            for channels in [&leaflets, &unsplit] {
+                let (pairs, cells) = assert_cells_find_every_pair(
+                    &positions,
+                    box_nm,
+                    (&reference, channels),
+                    &selection,
+                    r_max,
+                );
+                assert!(pairs > 100, "case {case}: {pairs} pairs");
+                let expected: [usize; 3] = match case {
+                    0 => [5, 5, 7],
+                    1 => [2, 2, 2],
+                    2 => [1, 2, 5],
+                    _ => [7, 6, 2],
+                };
+                assert_eq!(cells, expected, "case {case}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_cell_list_finds_the_all_pairs_tally_with_atoms_on_cell_boundaries() {
+        // Edges of 3 and 4 cutoffs: cells exactly r_max wide would be 3 and 4, the margin
+        // makes them 2 and 3; atoms on a lattice of r_max / 2 sit on every cell boundary, at the
+        // box faces and at exactly r_max from one another.
+        let r_max = 1.0;
+        for box_nm in [[3.0, 4.0, 3.0], [4.0, 4.0, 4.0], [2.0, 3.0, 5.0]] {
+            let mut positions = Vec::new();
+            for i in 0..=(2.0 * box_nm[0]) as usize {
+                for j in 0..=(2.0 * box_nm[1]) as usize {
+                    for k in 0..=(2.0 * box_nm[2]) as usize {
+                        positions.push([0.5 * i as f64, 0.5 * j as f64, 0.5 * k as f64]);
+                    }
+                }
+            }
+            // And on the exact boundaries of the cells the grid draws, L / n.
+            for d in 0..3 {
+                let n = ((box_nm[d] / (r_max * (1.0 + CELL_EDGE_MARGIN))) as usize).max(1);
+                for c in 0..=n {
+                    let mut p = [0.3, 0.7, 1.1];
+                    p[d] = c as f64 * box_nm[d] / n as f64;
+                    positions.push(p);
+                }
+            }
+            let atoms: Vec<usize> = (0..positions.len()).collect();
+            let channels: Vec<usize> = atoms.iter().map(|a| 1 + a % 2).collect();
+            let (pairs, _) = assert_cells_find_every_pair(
+                &positions,
+                box_nm,
+                (&atoms, &channels),
+                &atoms,
+                r_max,
+            );
+            assert!(pairs > 1000, "{box_nm:?}: {pairs} pairs");
+        }
+    }
+
+    #[test]
+    fn the_cell_list_finds_the_all_pairs_tally_on_the_fs_bilayer() {
+        let pdb = md::pdb::PdbStructure::parse(md::structures::FS_BILAYER_PDB).unwrap();
+        let groups = Groups::resolve(&pdb, &dmpc_tip3p_groups()).unwrap();
+        let phosphorus = groups.get("P").unwrap();
+        let oxygens = groups.get("water_oxygen").unwrap();
+        let box_nm = pdb.box_nm.unwrap();
+        let positions = pdb.positions_nm();
+        let leaflets: Vec<usize> = phosphorus
+            .iter()
+            .map(|&p| {
+                if positions[p][2] > 0.5 * box_nm[2] {
+                    1
+                } else {
+                    2
+                }
+            })
+            .collect();
+        // The file's frame, and the same frame moved by box vectors atom by atom.
+        let moved: Vec<[f64; 3]> = positions
+            .iter()
+            .enumerate()
+            .map(|(a, p)| {
+                std::array::from_fn(|d| p[d] + ((a + d) % 3) as f64 * box_nm[d] - box_nm[d])
+            })
+            .collect();
+        for frame in [&positions, &moved] {
+            for r_max in [1.2, 0.5] {
+                let (pairs, _) = assert_cells_find_every_pair(
+                    frame,
+                    box_nm,
+                    (phosphorus, &leaflets),
+                    oxygens,
+                    r_max,
+                );
+                assert!(pairs > 1_000, "{pairs} pairs within {r_max} nm");
+            }
+        }
+        // Phosphorus around phosphorus: reference and selection the same atoms.
+        let unsplit = vec![0; phosphorus.len()];
+        assert_cells_find_every_pair(&positions, box_nm, (phosphorus, &unsplit), phosphorus, 1.2);
+    }
 
     #[test]
     fn minima_follow_the_peaks() {

@@ -5,7 +5,11 @@
 //! MSD(τ) = ⟨|r(t + τ) − r(t)|²⟩ of the water oxygens (the oxygen rather than the molecule's
 //! centre of mass: the thesis's site for water, Fig. 3.22; the two differ by an intramolecular
 //! offset of under 0.01 nm, which does not change the slope), averaged over every time origin
-//! t and every water, by FFT ([`crate::msd_fft`]). Positions are unwrapped by minimum-image
+//! t and every water, for lags up to the end of the longest fit window (the lags the fits use;
+//! [`crate::msd::DEFAULT_MAX_LAG_PS`] without a window): MDAnalysis `EinsteinMSD`'s average up
+//! to that lag (equal to its FFT to round-off), GROMACS `gmx msd` with `-trestart` one frame and
+//! `-maxtau` that lag, summed streaming over a window of the last frames
+//! ([`crate::msd_window`]). Positions are unwrapped by minimum-image
 //! steps between consecutive frames, and the centre of mass of all atoms, unwrapped the same
 //! way, is subtracted at every frame ([`crate::tracking`]): that removes the system's drift and,
 //! along z, the frame's recentring on the bilayer. D_PBC = slope / 6 from a least-squares line
@@ -30,9 +34,12 @@
 //! oxygens of a water box, or read the bulk-layer lateral D of [`crate::water_layers`]). Frames
 //! must be equally spaced in time.
 //!
-//! Memory: the FFT needs each water's whole series, stored as f32 (12 bytes per water per
-//! frame: 7299 waters over 2000 frames is 175 MB; f32 keeps ~10⁻⁶ nm on positions of tens of
-//! nm, far below any displacement that enters a fit); everything else is O(atoms).
+//! Memory does not grow with the run beyond the maximum lag M (in frames): each water's
+//! drift-corrected position at the last M frames, as f32 (f32 keeps ~10⁻⁶ nm on positions of tens
+//! of nm, far below any displacement that enters a fit), and a sum per water and lag: 20 bytes
+//! per water per lag (7299 waters with the default 20 ps at 0.02 ps frames, M = 1000, is
+//! 146 MB; at the thesis's 5 ps frames, M = 4, 0.6 MB); everything else is O(atoms). The work per
+//! frame is O(waters × M).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -40,8 +47,8 @@ use serde::{Deserialize, Serialize};
 use crate::analysis::{Conclude, Observable};
 use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
-use crate::msd::E5_CM2_S_PER_NM2_PS;
-use crate::msd_fft::MsdFft;
+use crate::msd::{DEFAULT_MAX_LAG_PS, E5_CM2_S_PER_NM2_PS};
+use crate::msd_window::WindowedMsd;
 use crate::stats::linear_fit;
 use crate::system::BilayerSystem;
 use crate::tracking::{CentreOfMassDrift, FrameClock, Unwrapped, coordinates};
@@ -106,6 +113,7 @@ pub struct WaterSelfDiffusion {
     group: String,
     atoms: Vec<usize>,
     fit_windows_ps: Vec<(f64, f64)>,
+    max_lag_ps: f64,
     finite_size: Option<YehHummer>,
     drift: Option<CentreOfMassDrift<3>>,
     state: Option<DiffusionTracking>,
@@ -115,8 +123,8 @@ pub struct WaterSelfDiffusion {
 struct DiffusionTracking {
     clock: FrameClock,
     waters: Unwrapped<3>,
-    /// Per water and axis (index 3 w + d): the drift-corrected coordinate at every frame.
-    series: Vec<Vec<f32>>,
+    /// The drift-corrected positions of the waters.
+    msd: WindowedMsd<f32, 3>,
     volume_sum_nm3: f64,
     cubic: bool,
 }
@@ -162,8 +170,10 @@ pub struct FiniteSizeCorrection {
 pub struct WaterDiffusion {
     pub group: String,
     pub time_step_ps: f64,
-    /// Lags 0, Δt, …, (frames − 1) Δt.
+    /// Lags 0, Δt, …, up to the maximum lag or (frames − 1) Δt, whichever is shorter.
     pub lag_ps: Vec<f64>,
+    /// The longest lag computed when the run is long enough: the end of the longest fit window.
+    pub max_lag_ps: f64,
     /// 3-D MSD at each lag, averaged over waters and origins.
     pub msd_nm2: Vec<f64>,
     pub fits: Vec<SelfDiffusionWindow>,
@@ -174,13 +184,14 @@ pub struct WaterDiffusion {
     pub conventions: Vec<String>,
 }
 
-/// Waters per block of the parallel FFT work.
+/// Waters per block of the parallel conclusion.
 const WATERS_PER_BLOCK: usize = 64;
 
 impl WaterSelfDiffusion {
     /// The self-diffusion of the waters whose tracked atoms are `atoms` (the group `group`, one
     /// atom per water: `water_oxygen`), fitted over each lag window (from, to) in ps, with the
-    /// Yeh–Hummer correction when `finite_size` is given.
+    /// Yeh–Hummer correction when `finite_size` is given; the MSD at lags up to the end of the
+    /// longest window ([`DEFAULT_MAX_LAG_PS`] without one).
     pub fn new(
         group: &str,
         atoms: Vec<usize>,
@@ -194,10 +205,16 @@ impl WaterSelfDiffusion {
                 )));
             }
         }
+        let max_lag_ps = fit_windows_ps
+            .iter()
+            .map(|&(_, to)| to)
+            .reduce(f64::max)
+            .unwrap_or(DEFAULT_MAX_LAG_PS);
         Ok(Self {
             group: group.to_string(),
             atoms,
             fit_windows_ps,
+            max_lag_ps,
             finite_size,
             drift: None,
             state: None,
@@ -208,8 +225,11 @@ impl WaterSelfDiffusion {
         let mut conventions = vec![
             format!(
                 "3-D MSD of the tracked atom of each water (group {:?}: the oxygen), averaged \
-                 over every time origin (FFT) and every water",
-                self.group
+                 over every time origin and every water, lags up to {} ps (the end of the \
+                 longest fit window; 50 ns without one), summed directly in a window of the last \
+                 frames (EinsteinMSD's average, equal to its FFT to round-off; gmx msd with \
+                 -trestart one frame, -maxtau {} ps)",
+                self.group, self.max_lag_ps, self.max_lag_ps
             ),
             "positions unwrapped by minimum-image steps between frames, minus the centre of \
              mass of all atoms (the system's drift and the frame's recentring removed)"
@@ -262,22 +282,20 @@ impl Observable for WaterSelfDiffusion {
                 self.state = Some(DiffusionTracking {
                     clock: FrameClock::start(frame),
                     waters: Unwrapped::new(now),
-                    series: vec![Vec::new(); 3 * self.atoms.len()],
+                    msd: WindowedMsd::new(self.atoms.len(), self.max_lag_ps),
                     volume_sum_nm3: 0.0,
                     cubic: true,
                 })
             }
         }
         let state = self.state.as_mut().expect("started above");
-        for (axes, p) in state
-            .series
-            .chunks_exact_mut(3)
-            .zip(state.waters.positions())
-        {
-            for (d, series) in axes.iter_mut().enumerate() {
-                series.push((p[d] - centre[d]) as f32);
-            }
-        }
+        let corrected: Vec<[f32; 3]> = state
+            .waters
+            .positions()
+            .iter()
+            .map(|p| std::array::from_fn(|d| (p[d] - centre[d]) as f32))
+            .collect();
+        state.msd.push(corrected, state.clock.time_step_ps());
         let [lx, ly, lz] = frame.box_nm;
         state.volume_sum_nm3 += frame.volume_nm3();
         let tolerance = 1e-6 * lx;
@@ -296,12 +314,13 @@ impl Conclude for WaterSelfDiffusion {
         };
         let n = got;
         let dt = state.clock.time_step_ps().unwrap_or(0.0);
-        let lag_ps: Vec<f64> = (0..n).map(|m| m as f64 * dt).collect();
+        let lag_count = state.msd.lags();
+        let lag_ps: Vec<f64> = (0..lag_count).map(|m| m as f64 * dt).collect();
         let windows: Vec<Vec<usize>> = self
             .fit_windows_ps
             .iter()
             .map(|&(from, to)| {
-                (0..n)
+                (0..lag_count)
                     .filter(|&m| lag_ps[m] >= from && lag_ps[m] <= to)
                     .collect()
             })
@@ -311,21 +330,16 @@ impl Conclude for WaterSelfDiffusion {
             .map(|lags| lags.iter().map(|&m| lag_ps[m]).collect())
             .collect();
         let d_of = |slope: f64| slope / 6.0 * E5_CM2_S_PER_NM2_PS;
-        let plan = MsdFft::new(n);
+        let waters = self.atoms.len();
         // Per block of waters: the sum of their MSD curves and, per window, each one's D.
-        let blocks: Vec<(Vec<f64>, Vec<Vec<f64>>)> = state
-            .series
-            .par_chunks(3 * WATERS_PER_BLOCK)
+        let blocks: Vec<(Vec<f64>, Vec<Vec<f64>>)> = (0..waters.div_ceil(WATERS_PER_BLOCK))
+            .into_par_iter()
             .map(|block| {
-                let mut buffers = plan.buffers();
-                let mut sum = vec![0.0; n];
+                let mut sum = vec![0.0; lag_count];
                 let mut water_d = vec![Vec::new(); windows.len()];
-                let mut msd = vec![0.0; n];
-                for axes in block.chunks_exact(3) {
-                    msd.fill(0.0);
-                    for series in axes {
-                        plan.add(series, &mut buffers, &mut msd);
-                    }
+                let first = block * WATERS_PER_BLOCK;
+                for water in first..(first + WATERS_PER_BLOCK).min(waters) {
+                    let msd = state.msd.particle_msd_nm2(water);
                     sum.iter_mut().zip(&msd).for_each(|(s, m)| *s += m);
                     for ((lags, t), d) in windows.iter().zip(&window_lag_ps).zip(&mut water_d) {
                         let y: Vec<f64> = lags.iter().map(|&m| msd[m]).collect();
@@ -337,8 +351,7 @@ impl Conclude for WaterSelfDiffusion {
                 (sum, water_d)
             })
             .collect();
-        let waters = self.atoms.len();
-        let mut msd_nm2 = vec![0.0; n];
+        let mut msd_nm2 = vec![0.0; lag_count];
         for (sum, _) in &blocks {
             msd_nm2
                 .iter_mut()
@@ -396,6 +409,7 @@ impl Conclude for WaterSelfDiffusion {
             group: self.group.clone(),
             time_step_ps: dt,
             lag_ps,
+            max_lag_ps: self.max_lag_ps,
             msd_nm2,
             fits,
             conventions: self.conventions(finite_size.as_ref()),

@@ -399,7 +399,8 @@ fn a_water_crossing_the_periodic_boundary_in_x_is_unwrapped() {
     )
     .unwrap();
     let result = run(&system, &frames, diffusion);
-    assert_eq!(result.msd_nm2.len(), 30);
+    // Lags up to the end of the fit window, 10 ps: 0 … 10 frames.
+    assert_eq!((result.msd_nm2.len(), result.max_lag_ps), (11, 10.0));
     for (k, &msd) in result.msd_nm2.iter().enumerate() {
         let expected = (speed * k as f64).powi(2);
         assert!(

@@ -163,7 +163,7 @@ pub struct AnalyzeSpec {
     /// Water layers (off unless given; `{}` takes the FS definitions I).
     #[serde(default)]
     pub water_layers: Option<WaterLayersSpec>,
-    /// Bulk water self-diffusion (off unless given; its memory grows with frames × waters).
+    /// Bulk water self-diffusion (off unless given; its memory grows with waters × the longest fit lag).
     #[serde(default)]
     pub water_diffusion: Option<WaterDiffusionSpec>,
 }
@@ -612,6 +612,6 @@ const CONVENTIONS: &[&str] = &[
     "thickness: mean P z of the upper leaflet minus the lower per frame; the thesis's ± (a standard deviation) compares with `sd`",
     "S_CD = ½⟨3cos²θ − 1⟩ per carbon over its hydrogens and lipids, θ to the z axis; −S_CD plotted; sn-1 = C3x, sn-2 = C2x",
     "RDF: water oxygens around P, minimum image, normalised per frame by the ideal-gas shell count; shell counts count each water once (distinct) as Table 3.5 reads",
-    "MSD: lateral, xy unwrapped, each leaflet's centre-of-mass drift removed, every time origin (FFT); D = slope/4 in 1e-7 cm²/s",
+    "MSD: lateral, xy unwrapped, each leaflet's centre-of-mass drift removed, every time origin, lags up to the end of the longest fit window; D = slope/4 in 1e-7 cm²/s",
     "water dipole: O → H-midpoint direction, ⟨cos θ⟩ to +z per slab by the oxygen's z, and weighted by the water mass density",
 ];
