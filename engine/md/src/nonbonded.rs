@@ -352,8 +352,8 @@ impl CutoffPairs {
         let block = n.div_ceil(n_blocks).max(1);
         let settings = self.settings;
         let rc2 = settings.cutoff_nm * settings.cutoff_nm;
-        let alpha = settings.ewald_alpha_per_nm;
-        let two_alpha_over_sqrt_pi = 2.0 * alpha / std::f64::consts::PI.sqrt();
+        let two_alpha_over_sqrt_pi =
+            2.0 * settings.ewald_alpha_per_nm / std::f64::consts::PI.sqrt();
         let inverse_box = box_nm.map(|edge| 1.0 / edge);
         self.blocks
             .par_iter_mut()
@@ -374,29 +374,17 @@ impl CutoffPairs {
                         if r2 >= rc2 {
                             continue;
                         }
-                        let r = r2.sqrt();
-                        let inv_r = 1.0 / r;
-                        let inv_r2 = inv_r * inv_r;
+                        let pair = cutoff_pair(
+                            lennard_jones.pair(i, j),
+                            qi * charges_e[j],
+                            r2,
+                            &settings,
+                            two_alpha_over_sqrt_pi,
+                        );
+                        energies.lennard_jones += pair.lennard_jones_energy;
+                        energies.coulomb_real_space += pair.coulomb_energy;
                         // −(dE/dr)/r summed over the terms, so that F_i = (that) · d.
-                        let mut f_over_r = 0.0;
-                        let (a, bcoef) = lennard_jones.pair(i, j);
-                        if a != 0.0 || bcoef != 0.0 {
-                            let inv_r6 = inv_r2 * inv_r2 * inv_r2;
-                            let e_lj = (a * inv_r6 - bcoef) * inv_r6;
-                            let de_lj = -(12.0 * a * inv_r6 - 6.0 * bcoef) * inv_r6 * inv_r;
-                            let (s, ds) = settings.switch.value_and_slope(r, settings.cutoff_nm);
-                            energies.lennard_jones += s * e_lj;
-                            f_over_r -= (de_lj * s + e_lj * ds) * inv_r;
-                        }
-                        let qq = qi * charges_e[j];
-                        if qq != 0.0 {
-                            let erfc = libm::erfc(alpha * r);
-                            energies.coulomb_real_space += qq * erfc * inv_r;
-                            f_over_r += qq
-                                * (erfc * inv_r
-                                    + two_alpha_over_sqrt_pi * (-alpha * alpha * r2).exp())
-                                * inv_r2;
-                        }
+                        let f_over_r = pair.lennard_jones_force_over_r + pair.coulomb_force_over_r;
                         for a in 0..3 {
                             let fa = f_over_r * d[a];
                             fi[a] += fa;
@@ -500,6 +488,55 @@ fn add_pair(
             virial[a][c] += fa * d[c];
         }
     }
+}
+
+/// One pair within the cutoff in double precision: the switched Lennard-Jones energy
+/// S(r)(A/r¹² − B/r⁶) and the real-space Ewald Coulomb energy q_i q_j erfc(αr)/r, each with
+/// its −(dE/dr)/r (so that F_i = that · d). The pair sum and the local pressure both use it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct CutoffPair {
+    pub lennard_jones_energy: f64,
+    pub lennard_jones_force_over_r: f64,
+    pub coulomb_energy: f64,
+    pub coulomb_force_over_r: f64,
+}
+
+/// The [`CutoffPair`] of Lennard-Jones coefficients `(a, b)` and `charge_product` (q_i q_j
+/// times the Coulomb constant) at squared distance `r2` < r_c².
+#[inline]
+pub(crate) fn cutoff_pair(
+    (a, b): (f64, f64),
+    charge_product: f64,
+    r2: f64,
+    settings: &CutoffSettings,
+    two_alpha_over_sqrt_pi: f64,
+) -> CutoffPair {
+    let r = r2.sqrt();
+    let inv_r = 1.0 / r;
+    let inv_r2 = inv_r * inv_r;
+    let mut pair = CutoffPair {
+        lennard_jones_energy: 0.0,
+        lennard_jones_force_over_r: 0.0,
+        coulomb_energy: 0.0,
+        coulomb_force_over_r: 0.0,
+    };
+    if a != 0.0 || b != 0.0 {
+        let inv_r6 = inv_r2 * inv_r2 * inv_r2;
+        let e_lj = (a * inv_r6 - b) * inv_r6;
+        let de_lj = -(12.0 * a * inv_r6 - 6.0 * b) * inv_r6 * inv_r;
+        let (s, ds) = settings.switch.value_and_slope(r, settings.cutoff_nm);
+        pair.lennard_jones_energy = s * e_lj;
+        pair.lennard_jones_force_over_r = 0.0 - (de_lj * s + e_lj * ds) * inv_r;
+    }
+    if charge_product != 0.0 {
+        let alpha = settings.ewald_alpha_per_nm;
+        let erfc = libm::erfc(alpha * r);
+        pair.coulomb_energy = charge_product * erfc * inv_r;
+        pair.coulomb_force_over_r = charge_product
+            * (erfc * inv_r + two_alpha_over_sqrt_pi * (-alpha * alpha * r2).exp())
+            * inv_r2;
+    }
+    pair
 }
 
 /// The excluded-pair correction −C q_i q_j erf(α r)/r over every exclusion (minimum image).

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::slabs::{SlabDiagonals, Slabs, add_along_segment, add_arm, add_at_point};
 use crate::bonded;
-use crate::nonbonded::{self, CutoffSettings, nearest_image};
+use crate::nonbonded::{self, CutoffSettings, cutoff_pair, nearest_image};
 use crate::pairlist::PairList;
 use crate::restraints::{ConstantForce, PositionRestraints};
 use crate::system::{
@@ -248,10 +248,8 @@ pub fn cutoff_pairs(
     let inverse_box = box_nm.map(|edge| 1.0 / edge);
     let lennard_jones = &system.lennard_jones;
     let charges = &system.charges_e;
-    let cutoff = settings.cutoff_nm;
-    let rc2 = cutoff * cutoff;
-    let alpha = settings.ewald_alpha_per_nm;
-    let two_alpha_over_sqrt_pi = 2.0 * alpha / std::f64::consts::PI.sqrt();
+    let rc2 = settings.cutoff_nm * settings.cutoff_nm;
+    let two_alpha_over_sqrt_pi = 2.0 * settings.ewald_alpha_per_nm / std::f64::consts::PI.sqrt();
     let partial: Vec<(SlabDiagonals, SlabDiagonals)> = (0..n_blocks)
         .into_par_iter()
         .map(|b| {
@@ -266,27 +264,16 @@ pub fn cutoff_pairs(
                     if r2 >= rc2 {
                         continue;
                     }
-                    let r = r2.sqrt();
-                    let inv_r = 1.0 / r;
-                    let inv_r2 = inv_r * inv_r;
                     // −(dE/dr)/r of each part, so that F_i = (that) d.
-                    let mut lj_f_over_r = 0.0;
-                    let (a, bcoef) = lennard_jones.pair(i, j);
-                    if a != 0.0 || bcoef != 0.0 {
-                        let inv_r6 = inv_r2 * inv_r2 * inv_r2;
-                        let e_lj = (a * inv_r6 - bcoef) * inv_r6;
-                        let de_lj = -(12.0 * a * inv_r6 - 6.0 * bcoef) * inv_r6 * inv_r;
-                        let (s, ds) = settings.switch.value_and_slope(r, cutoff);
-                        lj_f_over_r = -(de_lj * s + e_lj * ds) * inv_r;
-                    }
-                    let qq = qi * charges[j];
-                    let coulomb_f_over_r = if qq != 0.0 {
-                        let erfc = libm::erfc(alpha * r);
-                        qq * (erfc * inv_r + two_alpha_over_sqrt_pi * (-alpha * alpha * r2).exp())
-                            * inv_r2
-                    } else {
-                        0.0
-                    };
+                    let pair = cutoff_pair(
+                        lennard_jones.pair(i, j),
+                        qi * charges[j],
+                        r2,
+                        settings,
+                        two_alpha_over_sqrt_pi,
+                    );
+                    let lj_f_over_r = pair.lennard_jones_force_over_r;
+                    let coulomb_f_over_r = pair.coulomb_force_over_r;
                     let dd = d.map(|x| x * x);
                     slabs.overlaps(positions[j][2], d[2], |k, fraction| {
                         for c in 0..3 {
