@@ -73,6 +73,38 @@ pub struct LammpsRun {
     pub thermo_every_steps: u64,
     /// Frames of [`TRAJECTORY_FILE`].
     pub dump_every_steps: u64,
+    /// Restart files every this many steps, alternating between [`RESTART_FILES`] (0: none):
+    /// what [`continuation_input`] continues from.
+    pub restart_every_steps: u64,
+}
+
+/// The two restart files a run alternates between (the newer is the one to continue from).
+pub const RESTART_FILES: [&str; 2] = ["lammps_restart.a", "lammps_restart.b"];
+
+/// The input that continues a run of `input` from restart file `restart`: the box, the
+/// particles, their bonds and the step come from the restart file (`read_restart` instead of
+/// `read_data`, with the settings it restores left out); the styles, the fix and the outputs are
+/// set again, the dump appends, and `run N upto` ends at the same step. `fix brownian` starts
+/// a new random stream (LAMMPS keeps no RNG state in restart files).
+pub fn continuation_input(input: &str, restart: &str) -> String {
+    let mut out = String::new();
+    for line in input.lines() {
+        let word = line.split_whitespace().next().unwrap_or("");
+        match word {
+            "units" | "atom_style" | "boundary" => continue,
+            "read_data" => out.push_str(&format!("read_restart {restart}")),
+            "run" => out.push_str(&format!("{line} upto")),
+            "dump" => {
+                out.push_str(line);
+                out.push('\n');
+                let id = line.split_whitespace().nth(1).unwrap_or("");
+                out.push_str(&format!("dump_modify {id} append yes"));
+            }
+            _ => out.push_str(line),
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// The tabulated intracellular potential: knots r_k = first_knot + k·spacing, k < knots, with
@@ -519,7 +551,7 @@ thermo_modify norm no format float %.17g
 thermo {}
 dump trajectory all custom {} {TRAJECTORY_FILE} id mol x y z
 dump_modify trajectory sort id format float %.17g
-run {}",
+{}run {}",
         boundary.join(" "),
         p.cutoff_inter + p.delta,
         p.epsilon_inter,
@@ -531,6 +563,10 @@ run {}",
         p.friction,
         run.thermo_every_steps,
         run.dump_every_steps,
+        match run.restart_every_steps {
+            0 => String::new(),
+            n => format!("restart {n} {} {}\n", RESTART_FILES[0], RESTART_FILES[1]),
+        },
         run.steps
     );
     out

@@ -18,7 +18,8 @@
 
 use cpd::integrator::{IntegratorSettings, Simulation};
 use cpd::lammps_export::{
-    BOND_TABLE_FILE, DATA_FILE, INPUT_FILE, LammpsDeck, LammpsRun, LammpsScene, export,
+    BOND_TABLE_FILE, DATA_FILE, INPUT_FILE, LammpsDeck, LammpsRun, LammpsScene, RESTART_FILES,
+    TRAJECTORY_FILE, continuation_input, export,
 };
 use cpd::params::{ModelParameters, PARTICLES_PER_CELL};
 use cpd::potential::Potentials;
@@ -291,6 +292,7 @@ fn compare_with_lammps(label: &str, state: ParticleState) {
         steps: 0,
         thermo_every_steps: 1,
         dump_every_steps: 1,
+        restart_every_steps: 0,
     };
     let deck = export(&scene, &run).unwrap();
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("lammps_export_{label}"));
@@ -376,6 +378,7 @@ fn the_deck_carries_the_scene_and_the_model() {
         steps: 5000,
         thermo_every_steps: 100,
         dump_every_steps: 1000,
+        restart_every_steps: 0,
     };
     let deck = export(&scene, &run).unwrap();
     let cells = state.cells();
@@ -438,4 +441,75 @@ fn the_deck_carries_the_scene_and_the_model() {
     )
     .unwrap_err();
     assert!(err.contains("spring"), "{err}");
+}
+
+/// The steps of every frame of a LAMMPS text dump.
+fn dump_steps(dump: &str) -> Vec<u64> {
+    let lines: Vec<&str> = dump.lines().collect();
+    lines
+        .windows(2)
+        .filter(|w| w[0].starts_with("ITEM: TIMESTEP"))
+        .map(|w| w[1].trim().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_run_continued_from_its_restart_file_ends_at_the_same_step() {
+    let lmp = match find_lammps() {
+        Ok(lmp) => lmp,
+        Err(why) => {
+            println!("skipped: LAMMPS not found ({why})");
+            return;
+        }
+    };
+    let state = spheres();
+    let (params, settings) = (ModelParameters::default(), IntegratorSettings::default());
+    let scene = LammpsScene {
+        state: &state,
+        params: &params,
+        settings: &settings,
+        seed: 3,
+    };
+    let deck_of = |steps| {
+        let run = LammpsRun {
+            steps,
+            thermo_every_steps: 50,
+            dump_every_steps: 50,
+            restart_every_steps: 50,
+        };
+        export(&scene, &run).unwrap()
+    };
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lammps_export_continued");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let lammps = |input: &str| {
+        std::fs::write(dir.join(INPUT_FILE), input).unwrap();
+        let out = Command::new(&lmp)
+            .args([
+                "-in",
+                INPUT_FILE,
+                "-log",
+                "log.lammps",
+                "-screen",
+                "none",
+                "-nocite",
+            ])
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let log = std::fs::read_to_string(dir.join("log.lammps")).unwrap_or_default();
+        assert!(out.status.success(), "LAMMPS failed:\n{log}");
+    };
+    // A run of 100 steps stands for one interrupted at step 100: its last restart is there.
+    let first = deck_of(100);
+    first.write_into(&dir).unwrap();
+    lammps(&first.input);
+    let newest = RESTART_FILES
+        .iter()
+        .max_by_key(|f| std::fs::metadata(dir.join(f)).unwrap().modified().unwrap())
+        .unwrap();
+    lammps(&continuation_input(&deck_of(200).input, newest));
+    let dump = std::fs::read_to_string(dir.join(TRAJECTORY_FILE)).unwrap();
+    // The continued run writes its starting step again.
+    assert_eq!(dump_steps(&dump), vec![0, 50, 100, 100, 150, 200]);
 }

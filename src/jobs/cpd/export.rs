@@ -42,6 +42,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         steps: (s.time / params.time_step).round() as u64,
         thermo_every_steps: frame_steps,
         dump_every_steps: frame_steps,
+        restart_every_steps: 0,
     };
     let scene = LammpsScene {
         state: &pair,
