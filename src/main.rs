@@ -71,6 +71,10 @@ struct LimitArgs {
     /// `srun --gpus 1 python3`); without it the server takes no such runs.
     #[arg(long, env = "CPDMD_OPENMM_PYTHON", value_parser = jobs::external::words)]
     openmm_python: Option<jobs::external::Argv>,
+    /// The LAMMPS that runs cpd.fusion jobs with `"engine": "lammps"` (e.g. `lmp`, or
+    /// `srun -n 8 lmp`); without it the server takes no such runs.
+    #[arg(long, env = "CPDMD_LAMMPS", value_parser = jobs::external::words)]
+    lammps: Option<jobs::external::Argv>,
 }
 
 /// The default of `--max-structure-bytes`.
@@ -147,6 +151,7 @@ impl LimitArgs {
             gromacs: self.gromacs.clone().map(|a| a.0),
             gromacs_mdrun: self.gromacs_mdrun.clone().map(|a| a.0),
             openmm_python: self.openmm_python.clone().map(|a| a.0),
+            lammps: self.lammps.clone().map(|a| a.0),
         };
         if commands == jobs::external::EngineCommands::NONE {
             return &jobs::external::EngineCommands::NONE;

@@ -1,8 +1,8 @@
-//! Runs on other engines (GROMACS, OpenMM): the commands the operator configured, and a
+//! Runs on other engines (GROMACS, OpenMM, LAMMPS): the commands the operator configured, and a
 //! supervised process that outlives the server.
 //!
 //! The commands come only from the server's configuration (`--gromacs`, `--gromacs-mdrun`,
-//! `--openmm-python`), never from a request: a spec chooses an engine by name, and the job runs
+//! `--openmm-python`, `--lammps`), never from a request: a spec chooses an engine by name, and the job runs
 //! the configured command with arguments and files of its own making, in its own directory.
 //!
 //! The process runs in its own process group with its output in a log file and its pid in
@@ -29,13 +29,17 @@ pub struct EngineCommands {
     /// The Python interpreter (with OpenMM) that runs `run_openmm.py`, e.g. `python3` or
     /// `srun --gpus 1 python3`.
     pub openmm_python: Option<Vec<String>>,
+    /// The LAMMPS binary that runs cpd.export's deck, e.g. `lmp` or `srun lmp`; the job appends
+    /// `-in <input> -log log.lammps`.
+    pub lammps: Option<Vec<String>>,
 }
 
-/// The engines other than this one that an md.run may name.
+/// The engines other than this one that a job may hand its run to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Engine {
     Gromacs,
     Openmm,
+    Lammps,
 }
 
 impl Engine {
@@ -43,6 +47,7 @@ impl Engine {
         match self {
             Engine::Gromacs => "gromacs",
             Engine::Openmm => "openmm",
+            Engine::Lammps => "lammps",
         }
     }
 }
@@ -53,6 +58,7 @@ impl EngineCommands {
         gromacs: None,
         gromacs_mdrun: None,
         openmm_python: None,
+        lammps: None,
     };
 
     /// Whether `engine` is configured, and if not, what the operator would set.
@@ -66,6 +72,11 @@ impl EngineCommands {
             Engine::Openmm if self.openmm_python.is_none() => Err(
                 "this server runs no OpenMM: its operator starts it with --openmm-python \
                  <python with openmm>"
+                    .into(),
+            ),
+            Engine::Lammps if self.lammps.is_none() => Err(
+                "this server runs no LAMMPS: its operator starts it with --lammps <lmp binary or \
+                 launcher>"
                     .into(),
             ),
             _ => Ok(()),
@@ -88,6 +99,10 @@ impl EngineCommands {
 
     pub fn python(&self) -> Vec<String> {
         self.openmm_python.clone().unwrap_or_default()
+    }
+
+    pub fn lmp(&self) -> Vec<String> {
+        self.lammps.clone().unwrap_or_default()
     }
 }
 

@@ -20,6 +20,22 @@ use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use serde_json::{Value, json};
 use traj::read::{Format, open};
 
+/// The engines an md.run may go to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MdEngine {
+    Gromacs,
+    Openmm,
+}
+
+impl MdEngine {
+    pub fn engine(self) -> Engine {
+        match self {
+            MdEngine::Gromacs => Engine::Gromacs,
+            MdEngine::Openmm => Engine::Openmm,
+        }
+    }
+}
+
 fn failed(message: impl Into<String>) -> JobError {
     JobError::Failed(message.into())
 }
@@ -31,11 +47,11 @@ const DECK_WRITTEN: &str = "deck.written";
 pub fn run(
     spec: &Value,
     s: &RunSpec,
-    engine: Engine,
+    engine: MdEngine,
     ctx: &mut JobContext,
 ) -> Result<Value, JobError> {
     let engines = ctx.limits().engines;
-    engines.check(engine).map_err(failed)?;
+    engines.check(engine.engine()).map_err(failed)?;
     let exported = exported(s, ctx)?;
     let dir = external::work_dir(ctx)?;
     if !dir.join(DECK_WRITTEN).exists() {
@@ -61,7 +77,7 @@ pub fn run(
         }
     };
     let (ending, log) = match engine {
-        Engine::Gromacs => {
+        MdEngine::Gromacs => {
             if !dir.join("run.tpr").exists() {
                 let mut grompp = engines.gmx("grompp");
                 grompp.extend(
@@ -83,7 +99,7 @@ pub fn run(
             })?;
             (ending, run_log)
         }
-        Engine::Openmm => {
+        MdEngine::Openmm => {
             let mut python = engines.python();
             python.push("run_openmm.py".into());
             let log = dir.join("openmm.out");
@@ -102,21 +118,21 @@ pub fn run(
         Ending::Exited => {}
     }
     let finished = match engine {
-        Engine::Gromacs => dir.join("run.gro").exists(),
-        Engine::Openmm => dir.join(OPENMM_FINISHED).exists(),
+        MdEngine::Gromacs => dir.join("run.gro").exists(),
+        MdEngine::Openmm => dir.join(OPENMM_FINISHED).exists(),
     };
     if !finished {
         return Err(failed(format!(
             "{} stopped before the end of the run; the end of {}:\n{}",
-            engine.name(),
+            engine.engine().name(),
             log.display(),
             external::log_tail(&log, 20)
         )));
     }
     ctx.progress(0.97);
     let rows = match engine {
-        Engine::Gromacs => gromacs_series(&dir, engines)?,
-        Engine::Openmm => openmm_series(
+        MdEngine::Gromacs => gromacs_series(&dir, engines)?,
+        MdEngine::Openmm => openmm_series(
             &dir.join("openmm_series.csv"),
             dt_ps * s.integrator.long_range_every as f64,
         )?,
@@ -129,15 +145,15 @@ pub fn run(
     plot_series(ctx, &rows)?;
     let frames = if exported.plan.frame_steps > 0 {
         let (path, format) = match engine {
-            Engine::Gromacs => (dir.join("run.xtc"), Format::Xtc),
-            Engine::Openmm => (dir.join("trajectory.dcd"), Format::Dcd),
+            MdEngine::Gromacs => (dir.join("run.xtc"), Format::Xtc),
+            MdEngine::Openmm => (dir.join("trajectory.dcd"), Format::Dcd),
         };
         ingest_trajectory(ctx, s, &exported, &path, format)?
     } else {
         0
     };
     let summary = json!({
-        "engine": engine.name(),
+        "engine": engine.engine().name(),
         "atoms": exported.loaded.system.n_atoms(),
         "source": exported.loaded.source,
         "steps": total_steps,

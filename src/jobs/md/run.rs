@@ -5,6 +5,7 @@
 //! trajectory of an atom selection as MCAP and DCD, and energy, temperature and pressure series
 //! as CSV and SVG.
 
+use super::external::MdEngine;
 use super::load::{Loaded, load};
 use super::pressure::{
     self, PROFILE, PROFILE_COLUMNS, PressureProfileSpec, Profiles, profile_steps,
@@ -18,7 +19,6 @@ use super::state::{FinalState, Start};
 use crate::jobs::artifacts::{self as output, FINAL_STATE};
 use crate::jobs::checkpoint::{self, Resume};
 use crate::jobs::context::JobContext;
-use crate::jobs::external::Engine;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::series::SeriesFile;
 use crate::jobs::spec::{check, check_count, parse};
@@ -218,11 +218,11 @@ pub enum EngineName {
 
 impl EngineName {
     /// The other engine, if the run goes to one.
-    pub fn external(self) -> Option<Engine> {
+    pub fn external(self) -> Option<MdEngine> {
         match self {
             EngineName::Cpdmd => None,
-            EngineName::Gromacs => Some(Engine::Gromacs),
-            EngineName::Openmm => Some(Engine::Openmm),
+            EngineName::Gromacs => Some(MdEngine::Gromacs),
+            EngineName::Openmm => Some(MdEngine::Openmm),
         }
     }
 }
@@ -384,6 +384,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
     let plan = checked_plan(&s)?;
     if let Some(engine) = s.engine.external() {
+        let engine = engine.engine();
         limits
             .engines
             .check(engine)
