@@ -9,7 +9,10 @@ Every engine runs the same model: CHARMM36 + TIP3P, PME (12 A real-space cutoff,
 grid, erfc(alpha rc) = 1e-6), LJ potential-switched 10 -> 12 A, Langevin 303 K at 5/ps, from the
 structure in ../shared/reference/md. Peers use their own decks from ../shared/reference/md/peers
 (OpenMM: the folded-LJ System, H-bond constraints and rigid water; GROMACS: bench.mdp, sd 2 fs,
-H-bond LINCS, PME order 4). Prints a Markdown table of ns/day.
+H-bond LINCS, PME order 4), and GROMACS also runs md.export's deck of cpdmd's own specs (the
+same parameters as this engine, the thesis's 1 fs MTS scheme through GROMACS's `mts`, which
+has two levels: PME with the short-range pairs every 2 fs). `--repeat N` alternates the engines
+N times and prints every run. Prints a Markdown table of ns/day.
 """
 import argparse
 import gzip
@@ -67,12 +70,10 @@ def gromacs_ns_per_day(steps, threads):
     return float(match.group(1))
 
 
-def cpdmd_ns_per_day(steps, threads, variant):
-    binary = os.path.join(ROOT, "target", "release", "cpdmd")
-    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+def cpdmd_spec(steps, variant, kind="md.run"):
     dt_fs, constraints, short, long_, precision = variant
     spec = {
-        "kind": "md.run",
+        "kind": kind,
         "structure": {"preset": "fs-bilayer"},
         "nonbonded": {"pme": {"grid": [64, 64, 96], "order": 4}},
         "constraints": {"rigid_water": True, "hydrogen_bonds": constraints == "h-bonds"},
@@ -83,6 +84,39 @@ def cpdmd_ns_per_day(steps, threads, variant):
     }
     if precision is not None:
         spec["nonbonded"]["precision"] = precision
+    return spec
+
+
+def cpdmd_binary():
+    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    return os.path.join(ROOT, "target", "release", "cpdmd")
+
+
+def gromacs_export_ns_per_day(steps, threads, variant):
+    """GROMACS on md.export's deck of the same spec cpdmd runs."""
+    gmx = shutil.which("gmx")
+    if gmx is None:
+        raise RuntimeError("gmx not found: run bench/md/setup.sh")
+    work = tempfile.mkdtemp(prefix="cpdmd-gmx-export-")
+    path = os.path.join(work, "spec.json")
+    json.dump(cpdmd_spec(steps, variant, kind="md.export"), open(path, "w"))
+    out = os.path.join(work, "deck")
+    subprocess.run([cpdmd_binary(), "run", path, "--out", out], cwd=work, check=True,
+                   capture_output=True, text=True)
+    run = lambda *a: subprocess.run([gmx, *a], cwd=out, check=True, capture_output=True, text=True)
+    run("grompp", "-f", "grompp.mdp", "-c", "conf.gro", "-p", "topol.top", "-n", "index.ndx",
+        "-o", "bench.tpr")
+    run("mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
+        "-resethway", "-nsteps", str(steps), "-g", "md.log")
+    log = open(os.path.join(out, "md.log")).read()
+    match = re.search(r"Performance:\s+([0-9.]+)", log)
+    shutil.rmtree(work, ignore_errors=True)
+    return float(match.group(1))
+
+
+def cpdmd_ns_per_day(steps, threads, variant):
+    binary = cpdmd_binary()
+    spec = cpdmd_spec(steps, variant)
     work = tempfile.mkdtemp(prefix="cpdmd-md-")
     path = os.path.join(work, "spec.json")
     json.dump(spec, open(path, "w"))
@@ -99,22 +133,29 @@ def main():
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--engines", default="cpdmd,openmm,gromacs")
     parser.add_argument("--precision", default=None, help="cpdmd pair-kernel precision (double or mixed)")
+    parser.add_argument("--repeat", type=int, default=1, help="alternate the engines this many times")
     args = parser.parse_args()
     engines = args.engines.split(",")
+    variants = [
+        ("2 fs, H-bond constraints, all forces every step", (2.0, "h-bonds", 1, 1, args.precision)),
+        ("1 fs, rigid water, short range every 2 fs, PME every 4 fs (thesis)", (1.0, "water", 2, 4, args.precision)),
+    ]
     rows = []
     load = os.getloadavg()[0]
-    if "cpdmd" in engines:
-        for label, variant in [
-            ("2 fs, H-bond constraints, all forces every step", (2.0, "h-bonds", 1, 1, args.precision)),
-            ("1 fs, rigid water, short range every 2 fs, PME every 4 fs (thesis)", (1.0, "water", 2, 4, args.precision)),
-        ]:
-            rows.append(("cpdmd", label, cpdmd_ns_per_day(args.steps, args.threads, variant)))
-    if "openmm" in engines:
-        rows.append(("OpenMM 8.6.1 CPU", "2 fs, H-bond constraints, LangevinMiddle", openmm_ns_per_day(args.steps, args.threads, 2.0)))
-        rows.append(("OpenMM 8.6.1 CPU", "1 fs, same System", openmm_ns_per_day(args.steps, args.threads, 1.0)))
-    if "gromacs" in engines:
-        rows.append(("GROMACS (Debian, mixed)", "2 fs, sd, H-bond LINCS (bench.mdp)", gromacs_ns_per_day(max(args.steps, 200), args.threads)))
-    print(f"FS bilayer, 37,001 atoms, {args.threads} threads, {args.steps} steps; load average at start {load:.2f}\n")
+    for _ in range(args.repeat):
+        if "cpdmd" in engines:
+            for label, variant in variants:
+                rows.append(("cpdmd", label, cpdmd_ns_per_day(args.steps, args.threads, variant)))
+        if "openmm" in engines:
+            rows.append(("OpenMM 8.6.1 CPU", "2 fs, H-bond constraints, LangevinMiddle", openmm_ns_per_day(args.steps, args.threads, 2.0)))
+            rows.append(("OpenMM 8.6.1 CPU", "1 fs, same System", openmm_ns_per_day(args.steps, args.threads, 1.0)))
+        if "gromacs" in engines:
+            rows.append(("GROMACS (Debian, mixed)", "2 fs, sd, H-bond LINCS (bench.mdp)", gromacs_ns_per_day(max(args.steps, 200), args.threads)))
+            for label, variant in variants:
+                rows.append(("GROMACS (Debian, mixed), md.export deck", label + "; GROMACS MTS: PME with the pairs" if variant[3] > 1 else label,
+                             gromacs_export_ns_per_day(max(args.steps, 200), args.threads, variant)))
+    print(f"FS bilayer, 37,001 atoms, {args.threads} threads, {args.steps} steps, {args.repeat} rounds; "
+          f"load average at start {load:.2f}, at end {os.getloadavg()[0]:.2f}\n")
     print("| engine | scheme | ns/day |\n|---|---|---|")
     for engine, label, rate in rows:
         print(f"| {engine} | {label} | {rate:.3f} |")
