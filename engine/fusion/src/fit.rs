@@ -9,7 +9,7 @@
 //! A free t0 is fitted globally over the sample intervals (see `onset`): the law is zero before
 //! contact, which gives the surface one local minimum per interval.
 
-use crate::error::{FusionError, Result};
+use crate::error::{FusionError, Result, check_range};
 use crate::lsq;
 use crate::model::{AngleCurve, FusionModel, ModelState};
 use crate::onset::{SampleTimes, lowest_minimum};
@@ -650,9 +650,9 @@ pub fn fit_relaxation(
     })
 }
 
-/// The direct time-unit fit of section 2.4.4: experiment θ_E(t) ≈ θ_S((t − shift)/T), with the
-/// simulation series interpolated linearly (held at its end values outside its range). Returns T
-/// (experiment time unit per simulation time unit) and the shift (experiment time unit).
+/// The direct time-unit fit of section 2.4.4 (Fig. 2.9b): T (experiment time unit per
+/// simulation time unit, T1 of Eq. 2.29 found without τ) and the shift (experiment time of
+/// simulation time 0), with standard errors.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TimeUnitFit {
     pub time_unit: Estimate,
@@ -660,11 +660,51 @@ pub struct TimeUnitFit {
     pub goodness: Goodness,
 }
 
+impl TimeUnitFit {
+    /// The experiment time of a simulation time, t_E = shift + T t_S.
+    pub fn experiment_time(&self, simulation_time: f64) -> f64 {
+        self.shift.value + self.time_unit.value * simulation_time
+    }
+
+    /// The simulation time of an experiment time, t_S = (t_E − shift)/T.
+    pub fn simulation_time(&self, experiment_time: f64) -> f64 {
+        (experiment_time - self.shift.value) / self.time_unit.value
+    }
+}
+
+/// A series' value at time `t` (its own time unit), interpolated linearly between its points
+/// and held at its end values outside its range; the times must increase.
+pub fn interpolate(series: &Series, t: f64) -> f64 {
+    let (ts, ys) = (&series.t, &series.y);
+    let k = ts.partition_point(|&x| x < t);
+    if k == 0 {
+        ys[0]
+    } else if k >= ts.len() {
+        ys[ts.len() - 1]
+    } else {
+        let f = (t - ts[k - 1]) / (ts[k] - ts[k - 1]);
+        ys[k - 1] + f * (ys[k] - ys[k - 1])
+    }
+}
+
+/// Fits experiment(t) ≈ simulation((t − shift)/T) for T and the shift (section 2.4.4), the
+/// simulation interpolated by [`interpolate`]. The experiment's errors weigh the residuals when
+/// given (covariance (JᵀJ)⁻¹), else the covariance is s²(JᵀJ)⁻¹ from the residuals' scatter;
+/// the simulation series is taken as exact, so its own noise enters the errors only through
+/// that scatter. T is fitted as ln T (error by the delta method), starting from the best point
+/// of a grid over [0.1, 10] × `initial_time_unit` and shifts within ± the experiment's span.
 pub fn fit_time_unit(
     simulation: &Series,
     experiment: &Series,
     initial_time_unit: f64,
 ) -> Result<TimeUnitFit> {
+    check_range(
+        "initial_time_unit",
+        initial_time_unit,
+        f64::MIN_POSITIVE,
+        f64::MAX,
+        "a finite number > 0",
+    )?;
     simulation.validate(usize::MAX)?;
     experiment.validate(usize::MAX)?;
     if simulation.observable != experiment.observable {
@@ -675,18 +715,7 @@ pub fn fit_time_unit(
     if simulation.t.len() < 2 || simulation.t.windows(2).any(|w| w[1] <= w[0]) {
         return Err(FusionError::Series("simulation times must increase".into()));
     }
-    let sim_at = |t: f64| -> f64 {
-        let (ts, ys) = (&simulation.t, &simulation.y);
-        let k = ts.partition_point(|&x| x < t);
-        if k == 0 {
-            ys[0]
-        } else if k >= ts.len() {
-            ys[ts.len() - 1]
-        } else {
-            let f = (t - ts[k - 1]) / (ts[k] - ts[k - 1]);
-            ys[k - 1] + f * (ys[k] - ys[k - 1])
-        }
-    };
+    let sim_at = |t: f64| interpolate(simulation, t);
     let (w, has_errors) = weights(&[experiment]);
     let raw = |p: &DVector<f64>| -> Vec<f64> {
         let unit = p[0].exp();

@@ -1,7 +1,7 @@
 //! # fusion — continuum theory of multicellular aggregate fusion
 //!
 //! Chapter 2 of the thesis (sections 2.3–2.5): contact angle, radii and neck radius of fusing
-//! spheres (even, uneven, with volume loss) and cylinders (with volume loss and length
+//! spheres (even, uneven, with volume loss; the approximation of Eq. 2.28) and cylinders (with volume loss and length
 //! contraction), least-squares fits of τ and t0, the effective fusion times τ* and τ_c*,
 //! calibration of the CPD time unit and predicted contour timelines.
 //!
@@ -12,6 +12,7 @@
 //!
 //! The crate does no I/O.
 
+pub mod approximate_spheres;
 pub mod calibration;
 pub mod contour;
 pub mod cylinders;

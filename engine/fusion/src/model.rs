@@ -1,9 +1,10 @@
 //! One type for every fusion law, so fits, effective times and the service treat them alike.
 
+use crate::approximate_spheres::ApproximateEvenSpheres;
 use crate::cylinders::{ConservingCylinders, ContractingCylinders};
 use crate::error::Result;
 use crate::relaxation::Relaxation;
-use crate::spheres::{SpherePair, check_tau};
+use crate::spheres::{SpherePair, SpherePairState, check_tau};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -50,6 +51,7 @@ pub fn reported_curve(geometry: Geometry, theta: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub enum AngleCurve<'a> {
     Spheres(&'a SpherePair, f64),
+    ApproximateSpheres(&'a ApproximateEvenSpheres, f64),
     Cylinders(&'a ConservingCylinders, f64),
     Contracting(crate::cylinders::ContractingSolution),
 }
@@ -57,7 +59,9 @@ pub enum AngleCurve<'a> {
 impl AngleCurve<'_> {
     pub fn tau(&self) -> f64 {
         match self {
-            AngleCurve::Spheres(_, tau) | AngleCurve::Cylinders(_, tau) => *tau,
+            AngleCurve::Spheres(_, tau)
+            | AngleCurve::ApproximateSpheres(_, tau)
+            | AngleCurve::Cylinders(_, tau) => *tau,
             AngleCurve::Contracting(solution) => solution.tau(),
         }
     }
@@ -74,6 +78,10 @@ impl AngleCurve<'_> {
     pub fn contact_angles(&self, dt: f64) -> (f64, f64) {
         match self {
             AngleCurve::Spheres(pair, tau) => pair.contact_angles(dt, *tau),
+            AngleCurve::ApproximateSpheres(law, tau) => {
+                let a = law.contact_angle(dt, *tau);
+                (a, a)
+            }
             AngleCurve::Cylinders(law, tau) => {
                 let a = law.contact_angle(dt, *tau);
                 (a, a)
@@ -89,6 +97,8 @@ impl AngleCurve<'_> {
 #[derive(Debug, Clone)]
 pub enum FusionModel {
     Spheres(SpherePair),
+    /// Even spheres by the approximation of Eq. 2.28.
+    ApproximateSpheres(ApproximateEvenSpheres),
     ConservingCylinders(ConservingCylinders),
     ContractingCylinders(ContractingCylinders),
 }
@@ -119,6 +129,12 @@ impl FusionModel {
         )?))
     }
 
+    /// Even spheres by Eq. 2.28, sin²θ ≈ 1 − e^{−t/τ}, with volume law a(t) (see
+    /// `approximate_spheres`).
+    pub fn approximate_even_spheres(volume: Relaxation) -> Self {
+        FusionModel::ApproximateSpheres(ApproximateEvenSpheres::new(volume))
+    }
+
     /// Even cylinders with volume law a(t) and length law z(t).
     pub fn cylinders(volume: Relaxation, length: Relaxation, accuracy: Accuracy) -> Result<Self> {
         if volume.is_constant() && length.is_constant() {
@@ -134,7 +150,7 @@ impl FusionModel {
 
     pub fn geometry(&self) -> Geometry {
         match self {
-            FusionModel::Spheres(_) => Geometry::Spheres,
+            FusionModel::Spheres(_) | FusionModel::ApproximateSpheres(_) => Geometry::Spheres,
             _ => Geometry::Cylinders,
         }
     }
@@ -149,11 +165,15 @@ impl FusionModel {
         })
     }
 
-    /// The same geometry (same b) with volume and length conserved: the law behind τ* and τ_c*.
+    /// The same geometry (same b, same law) with volume and length conserved: the law behind τ*
+    /// and τ_c*.
     pub fn conserving(&self, accuracy: Accuracy) -> Result<FusionModel> {
         match self {
             FusionModel::Spheres(pair) => {
                 FusionModel::spheres(pair.radius_ratio_b(), Relaxation::NONE, accuracy)
+            }
+            FusionModel::ApproximateSpheres(_) => {
+                Ok(FusionModel::approximate_even_spheres(Relaxation::NONE))
             }
             _ => FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, accuracy),
         }
@@ -166,21 +186,15 @@ impl FusionModel {
         let dts = t.iter().map(|&t| t - t0);
         match self {
             FusionModel::Spheres(pair) => {
-                let law = pair.volume_law();
+                let volume = pair.volume_law();
                 Ok(dts
-                    .map(|dt| {
-                        let s = pair.state(dt, tau);
-                        ModelState {
-                            dt,
-                            theta1: s.theta1,
-                            theta2: s.theta2,
-                            radius1_ratio: s.radius1_ratio,
-                            radius2_ratio: s.radius2_ratio,
-                            neck_ratio: s.neck_ratio,
-                            length_ratio: 1.0,
-                            volume_ratio: law.value(dt).powi(3),
-                        }
-                    })
+                    .map(|dt| sphere_state(dt, pair.state(dt, tau), volume))
+                    .collect())
+            }
+            FusionModel::ApproximateSpheres(law) => {
+                let volume = law.volume_law();
+                Ok(dts
+                    .map(|dt| sphere_state(dt, law.state(dt, tau), volume))
                     .collect())
             }
             FusionModel::ConservingCylinders(law) => Ok(dts
@@ -210,6 +224,7 @@ impl FusionModel {
         check_tau(tau)?;
         Ok(match self {
             FusionModel::Spheres(pair) => AngleCurve::Spheres(pair, tau),
+            FusionModel::ApproximateSpheres(law) => AngleCurve::ApproximateSpheres(law, tau),
             FusionModel::ConservingCylinders(law) => AngleCurve::Cylinders(law, tau),
             FusionModel::ContractingCylinders(law) => {
                 AngleCurve::Contracting(law.solve(tau, dt_end)?)
@@ -237,6 +252,19 @@ fn check_onset(t0: f64) -> Result<f64> {
             value: t0,
             allowed: "finite",
         })
+    }
+}
+
+fn sphere_state(dt: f64, s: SpherePairState, volume: Relaxation) -> ModelState {
+    ModelState {
+        dt,
+        theta1: s.theta1,
+        theta2: s.theta2,
+        radius1_ratio: s.radius1_ratio,
+        radius2_ratio: s.radius2_ratio,
+        neck_ratio: s.neck_ratio,
+        length_ratio: 1.0,
+        volume_ratio: volume.value(dt).powi(3),
     }
 }
 

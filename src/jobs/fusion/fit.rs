@@ -1,8 +1,12 @@
 //! `fusion.fit`: fits τ and t0 (with standard errors) of a chosen law to measured series, after
 //! fitting (a0, λa) to volume data and (b0, λb) to length data when the model leaves them open.
+//! `law: eq_2_28` fits the even-sphere approximation of Eq. 2.28 instead of the exact law, and
+//! the exact law beside it, so that the thesis's procedure and its difference can be seen.
 //! Plots in the manner of Figs 2.4–2.7 and 2.11–2.14.
 
-use super::spec::{AccuracySpec, AggregateSpec, ModelSpec, ObservableSpec, TimeUnit, check_tau};
+use super::spec::{
+    AccuracySpec, AggregateSpec, GeometrySpec, ModelSpec, ObservableSpec, TimeUnit, check_tau,
+};
 use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
@@ -13,7 +17,8 @@ use fusion::fit::{
     Aggregate, FitOptions, Observable, RelaxationFit, ReplicateWeighting, SMALLEST_RELATIVE_ERROR,
     Series, fit_fusion_until, fit_relaxation,
 };
-use fusion::{Geometry, Relaxation};
+use fusion::model::Accuracy;
+use fusion::{FusionError, FusionModel, Geometry, Relaxation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
@@ -56,12 +61,36 @@ pub struct RadiusDataSpec {
     pub r_over_r0: Vec<f64>,
 }
 
+/// The contact-angle law a fit uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub enum FitLaw {
+    /// The law of the model: Eqs 2.17 and 2.27 for spheres, 2.40 for cylinders, solved exactly.
+    #[serde(rename = "exact")]
+    Exact,
+    /// Even spheres by the approximation of Eq. 2.28, sin²θ ≈ 1 − e^{−t/τ} (with a volume law,
+    /// t → s(t) of Eq. 2.23); the exact law is fitted beside it for comparison.
+    #[serde(rename = "eq_2_28")]
+    Eq228,
+}
+
+impl FitLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            FitLaw::Exact => "exact",
+            FitLaw::Eq228 => "eq_2_28",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FitSpec {
     /// The law to fit. A volume (length) law given here is enforced; left out, it is fitted to
     /// `volume_data` (`length_data`) when those are given, else volume (length) is conserved.
     pub model: ModelSpec,
+    /// `exact` (default) or `eq_2_28` (even spheres only).
+    #[serde(default)]
+    pub law: Option<FitLaw>,
     #[serde(default)]
     pub time_unit: TimeUnit,
     pub series: Vec<SeriesSpec>,
@@ -83,7 +112,7 @@ pub struct FitSpec {
 }
 
 /// Times of measurements, in either time unit.
-const TIME_RANGE: (f64, f64) = (-1e12, 1e12);
+pub(super) const TIME_RANGE: (f64, f64) = (-1e12, 1e12);
 /// Ratios to an initial value (V/V0, L/L0, R/R0).
 const RATIO_RANGE: (f64, f64) = (0.0, 100.0);
 
@@ -121,51 +150,76 @@ fn validate_sigma(path: &str, sigma: &[f64], n: usize, scale: f64) -> Result<(),
     check_each(path, sigma, SMALLEST_RELATIVE_ERROR * scale, 10.0 * scale)
 }
 
+/// Eq. 2.28 is the law of even spheres (b = 1, Eq. 2.27).
+fn validate_law(law: Option<FitLaw>, model: &ModelSpec) -> Result<(), FieldError> {
+    let even_spheres = model.geometry == GeometrySpec::Spheres && model.b == 1.0;
+    if law == Some(FitLaw::Eq228) && !even_spheres {
+        return Err(FieldError::new(
+            "law",
+            "eq_2_28 is the law of even spheres (Eq. 2.27 with rho = 1): it needs \
+             model.geometry spheres and model.b = 1",
+        ));
+    }
+    Ok(())
+}
+
+/// One measured series at `p`: its times, and `y` (with `sigma`) or `replicates`, within the
+/// observable's measurable range.
+pub(super) fn validate_series(
+    p: &str,
+    series: &SeriesSpec,
+    limits: &Limits,
+) -> Result<(), FieldError> {
+    let n = series.t.len();
+    check_count(&format!("{p}.t"), n, 1, limits.max_series_points)?;
+    check_each(&format!("{p}.t"), &series.t, TIME_RANGE.0, TIME_RANGE.1)?;
+    let (lo, hi) = series.observable.measurable_range();
+    match (&series.y, &series.replicates) {
+        (Some(y), None) => {
+            if y.len() != n {
+                return Err(FieldError::new(
+                    format!("{p}.y"),
+                    format!("needs {n} values, one per time"),
+                ));
+            }
+            check_each(&format!("{p}.y"), y, lo, hi)?;
+            if let Some(sigma) = &series.sigma {
+                validate_sigma(&format!("{p}.sigma"), sigma, n, series.observable.scale())?;
+            }
+        }
+        (None, Some(reps)) => {
+            check_count(&format!("{p}.replicates"), reps.len(), 1, 1000)?;
+            for (j, r) in reps.iter().enumerate() {
+                if r.len() != n {
+                    return Err(FieldError::new(
+                        format!("{p}.replicates[{j}]"),
+                        format!("needs {n} values, one per time"),
+                    ));
+                }
+                check_each(&format!("{p}.replicates[{j}]"), r, lo, hi)?;
+            }
+            if series.sigma.is_some() {
+                return Err(FieldError::new(
+                    format!("{p}.sigma"),
+                    "replicates give their own errors: leave sigma out",
+                ));
+            }
+        }
+        _ => return Err(FieldError::new(p, "give exactly one of y or replicates")),
+    }
+    Ok(())
+}
+
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: FitSpec = parse(spec)?;
     s.model.validate("model")?;
+    validate_law(s.law, &s.model)?;
     check_count("series", s.series.len(), 1, 64)?;
     let mut total = 0;
     for (i, series) in s.series.iter().enumerate() {
         let p = format!("series[{i}]");
-        let n = series.t.len();
-        total += n;
-        check_count(&format!("{p}.t"), n, 1, limits.max_series_points)?;
-        check_each(&format!("{p}.t"), &series.t, TIME_RANGE.0, TIME_RANGE.1)?;
-        let (lo, hi) = series.observable.measurable_range();
-        match (&series.y, &series.replicates) {
-            (Some(y), None) => {
-                if y.len() != n {
-                    return Err(FieldError::new(
-                        format!("{p}.y"),
-                        format!("needs {n} values, one per time"),
-                    ));
-                }
-                check_each(&format!("{p}.y"), y, lo, hi)?;
-                if let Some(sigma) = &series.sigma {
-                    validate_sigma(&format!("{p}.sigma"), sigma, n, series.observable.scale())?;
-                }
-            }
-            (None, Some(reps)) => {
-                check_count(&format!("{p}.replicates"), reps.len(), 1, 1000)?;
-                for (j, r) in reps.iter().enumerate() {
-                    if r.len() != n {
-                        return Err(FieldError::new(
-                            format!("{p}.replicates[{j}]"),
-                            format!("needs {n} values, one per time"),
-                        ));
-                    }
-                    check_each(&format!("{p}.replicates[{j}]"), r, lo, hi)?;
-                }
-                if series.sigma.is_some() {
-                    return Err(FieldError::new(
-                        format!("{p}.sigma"),
-                        "replicates give their own errors: leave sigma out",
-                    ));
-                }
-            }
-            _ => return Err(FieldError::new(p, "give exactly one of y or replicates")),
-        }
+        total += series.t.len();
+        validate_series(&p, series, limits)?;
         if series.aggregate == AggregateSpec::Smaller && s.model.b == 1.0 {
             return Err(FieldError::new(
                 format!("{p}.aggregate"),
@@ -183,7 +237,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         validate_law_data("volume_data", d, limits)?;
     }
     if let Some(d) = &s.length_data {
-        if s.model.geometry != super::spec::GeometrySpec::Cylinders {
+        if s.model.geometry != GeometrySpec::Cylinders {
             return Err(FieldError::new(
                 "length_data",
                 "length data apply to cylinders only",
@@ -220,14 +274,14 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
 
 /// A series ready to fit, with the error bars it is drawn with and, for replicates, how their
 /// mean is weighted.
-struct MeasuredSeries {
-    series: Series,
+pub(super) struct MeasuredSeries {
+    pub(super) series: Series,
     /// σ as given, or the replicates' SD (the fit weighs their mean by SD/√m).
-    error_bars: Option<Vec<f64>>,
+    pub(super) error_bars: Option<Vec<f64>>,
     replicates: Option<ReplicateWeighting>,
 }
 
-fn to_series(s: &SeriesSpec) -> Result<MeasuredSeries, JobError> {
+pub(super) fn to_series(s: &SeriesSpec) -> Result<MeasuredSeries, JobError> {
     match (&s.y, &s.replicates) {
         (Some(y), _) => Ok(MeasuredSeries {
             series: Series {
@@ -280,7 +334,17 @@ fn weighting(measured: &[MeasuredSeries]) -> String {
         .join("; ")
 }
 
-fn insert_estimate(map: &mut Map<String, Value>, name: &str, value: f64, error: f64) {
+/// The axis label of an observable.
+pub(super) fn axis_label(observable: Observable) -> &'static str {
+    match observable {
+        Observable::Sin2Theta => "sin²θ",
+        Observable::SinTheta => "sin θ",
+        Observable::ThetaRad => "θ / rad",
+        Observable::ThetaDeg => "θ / degrees",
+    }
+}
+
+pub(super) fn insert_estimate(map: &mut Map<String, Value>, name: &str, value: f64, error: f64) {
     map.insert(name.to_string(), json!(value));
     map.insert(format!("{name}_err"), json!(error));
 }
@@ -350,6 +414,19 @@ fn law_plot(
     )
 }
 
+/// The model of `law` with the given volume and length laws.
+fn build_model(
+    law: FitLaw,
+    model: &ModelSpec,
+    (volume, length): (Relaxation, Relaxation),
+    accuracy: Accuracy,
+) -> Result<FusionModel, FusionError> {
+    match law {
+        FitLaw::Exact => model.build_with(volume, length, accuracy),
+        FitLaw::Eq228 => Ok(FusionModel::approximate_even_spheres(volume)),
+    }
+}
+
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: FitSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let accuracy = s.accuracy.accuracy();
@@ -380,7 +457,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     }
     ctx.progress(0.1);
     check_cancel(ctx)?;
-    let model = s.model.build_with(volume, length, accuracy)?;
+    let law = s.law.unwrap_or(FitLaw::Exact);
+    let model = build_model(law, &s.model, (volume, length), accuracy)?;
     let geometry = model.geometry();
     let measured: Vec<MeasuredSeries> = s.series.iter().map(to_series).collect::<Result<_, _>>()?;
     let series: Vec<Series> = measured.iter().map(|m| m.series.clone()).collect();
@@ -406,6 +484,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         None => {
             summary.insert(unit.name("t0"), json!(fit.t0_value));
         }
+    }
+    if let Some(law) = s.law {
+        summary.insert("law".into(), json!(law.name()));
     }
     summary.insert("weighting".into(), json!(weighting(&measured)));
     summary.insert("chi_square".into(), json!(fit.goodness.chi_square));
@@ -435,6 +516,20 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             cf.tau.error,
         );
         Some(cf)
+    } else {
+        None
+    };
+    // Eq. 2.28: the exact law with the same volume law fitted to the same data, beside it.
+    let exact_law_fit = if law == FitLaw::Eq228 {
+        let exact = s.model.build_with(volume, length, accuracy)?;
+        let ef = fit_fusion_until(&exact, &series, options, &|| ctx.is_cancelled())?;
+        insert_estimate(
+            &mut summary,
+            &unit.name("tau_exact_law"),
+            ef.tau.value,
+            ef.tau.error,
+        );
+        Some((exact, ef))
     } else {
         None
     };
@@ -480,7 +575,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let name = format!("{obs:?}_{agg:?}").to_lowercase();
         let values: Vec<f64> = states.iter().map(|st| obs.of_state(st, agg)).collect();
         curves.push(Curve {
-            label: format!("fit: τ = {:.4} ± {:.2}", fit.tau.value, fit.tau.error),
+            label: format!(
+                "{}: τ = {:.4} ± {:.2}",
+                if law == FitLaw::Eq228 {
+                    "Eq. 2.28 fit"
+                } else {
+                    "fit"
+                },
+                fit.tau.value,
+                fit.tau.error
+            ),
             points: grid
                 .iter()
                 .map(|t| t - fit.t0_value)
@@ -509,6 +613,23 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             }
             header.push(format!("{name}_conserving"));
         }
+        if let Some((exact, ef)) = &exact_law_fit {
+            let es = exact.states(&grid, ef.tau.value, ef.t0_value)?;
+            let evalues: Vec<f64> = es.iter().map(|st| obs.of_state(st, agg)).collect();
+            curves.push(Curve {
+                label: format!("exact law: τ = {:.4} ± {:.2}", ef.tau.value, ef.tau.error),
+                points: grid
+                    .iter()
+                    .map(|t| t - fit.t0_value)
+                    .zip(evalues.iter().copied())
+                    .collect(),
+                dashed: true,
+            });
+            for (row, v) in curve_rows.iter_mut().zip(&evalues) {
+                row.push(*v);
+            }
+            header.push(format!("{name}_exact_law"));
+        }
     }
     let points: Vec<Points> = series
         .iter()
@@ -526,12 +647,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             errors: m.error_bars.clone(),
         })
         .collect();
-    let y_label = match (geometry, series[0].observable) {
-        (_, Observable::Sin2Theta) => "sin²θ",
-        (_, Observable::SinTheta) => "sin θ",
-        (_, Observable::ThetaRad) => "θ / rad",
-        (_, Observable::ThetaDeg) => "θ / degrees",
-    };
+    let y_label = axis_label(series[0].observable);
     let title = match geometry {
         Geometry::Spheres => format!(
             "Fusion of spheres (b = {}): {y_label} against Δt",
@@ -658,7 +774,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     }
     summary.insert("points".into(), json!(all_t.len()));
     let summary = Value::Object(summary);
-    let results = json!({
+    let mut results = json!({
         "kind": "fusion.fit",
         "spec": spec,
         "summary": summary,
@@ -667,6 +783,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "volume_fit": volume_fit,
         "length_fit": length_fit,
     });
+    if let Some((_, ef)) = &exact_law_fit {
+        results["exact_law_fit"] = json!(ef);
+    }
     output::json(ctx, "results.json", &results)?;
     ctx.progress(1.0);
     Ok(summary)

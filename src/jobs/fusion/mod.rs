@@ -82,6 +82,8 @@ const FUSION_PREDICT_ARTIFACTS: &[ArtifactDoc] = &[
     always("contours.svg"),
     always("contours.csv"),
     always("timeline.csv"),
+    only("time_unit_fit.svg", "with t1_fit"),
+    only("time_unit_fit.csv", "with t1_fit"),
 ];
 
 /// What `fusion.sweep` writes.

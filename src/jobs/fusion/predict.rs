@@ -1,23 +1,32 @@
 //! `fusion.predict`: calibration of the CPD time unit and the predicted contour timeline of an
 //! experiment (sections 2.4.4 and 2.5.4).
 //!
-//! Spheres: T1 from S1/E1 (Eq. 2.29, τ*_E1 by the effective-time protocol or given directly from
-//! a direct S1 → E1 fit), then T2 by Eq. 2.31 (when τ_E2 is known) and by Eq. 2.32; the contours
-//! of S2 are drawn at the requested experimental times with T2. Cylinders: the six steps of
-//! section 2.5.4, then the contours of the cylinder simulation with T2.
+//! T1 (hours per CPD time unit) is given (`t1_h`), fitted directly by rescaling S1's contact
+//! angles onto E1's (`t1_fit`, section 2.4.4 and Fig. 2.9b; step 1 of section 2.5.4), or by
+//! Eq. 2.29 with τ*_E1 of the even spheres E1 by the effective-time protocol. Spheres: then T2 by
+//! Eq. 2.31 (when τ_E2 is known) and by Eq. 2.32; the contours of S2 are drawn at the requested
+//! experimental times with T2. Cylinders: the six steps of section 2.5.4, then the contours of
+//! the cylinder simulation with T2.
 
-use super::spec::{AccuracySpec, LengthLawSpec, VolumeLawSpec, check_radius_ratio, check_tau};
+use super::fit::{
+    MeasuredSeries, SeriesSpec, TIME_RANGE, axis_label, insert_estimate, to_series, validate_series,
+};
+use super::spec::{
+    AccuracySpec, AggregateSpec, LengthLawSpec, ObservableSpec, VolumeLawSpec, check_radius_ratio,
+    check_tau,
+};
 use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::jobs::spec::{GeometrySpec, check, check_count, check_positive, parse};
+use crate::jobs::spec::{GeometrySpec, check, check_count, check_each, check_positive, parse};
 use crate::plots::contours::{Outline, OutlineChart};
-use crate::plots::xy::{Curve, XyChart};
+use crate::plots::xy::{Curve, Points, XyChart};
 use fusion::calibration::{
     self, CylinderCalibrationInput, EffectiveTimeMethod, cylinder_calibration,
 };
 use fusion::contour::{TimeMap, predict_timeline};
 use fusion::effective_time::{Protocol, effective_fusion_time, volume_loss_rule};
+use fusion::fit::{Series, TimeUnitFit, fit_time_unit, interpolate};
 use fusion::{FusionModel, Relaxation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -43,6 +52,33 @@ pub struct ExperimentE1 {
     /// Volume law of E1 (1/λa in hours); left out: volume conserved.
     #[serde(default)]
     pub volume: Option<VolumeLawSpec>,
+}
+
+/// S1's measured series for the direct time-unit fit: CPD time units.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSeriesSpec {
+    /// Increasing times (CPD time units).
+    pub t: Vec<f64>,
+    pub y: Vec<f64>,
+    /// sin2_theta, sin_theta, theta_rad or theta_deg: the experiment's.
+    pub observable: ObservableSpec,
+}
+
+/// The direct S1 → E1 fit of section 2.4.4 (Fig. 2.9b): E1(t) ≈ S1((t − shift)/T1) for T1 and
+/// the shift, without τ or the continuum theory.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TimeUnitFitSpec {
+    /// S1's contact angles against CPD time, interpolated linearly.
+    pub simulation: SimulationSeriesSpec,
+    /// E1's contact angles against hours: `y` with optional `sigma`, or `replicates` (their mean,
+    /// weighted by its standard error), as in `fusion.fit`.
+    pub experiment: SeriesSpec,
+    /// Starting guess of T1 (h per CPD time unit): the fit starts from the best of a grid over
+    /// [0.1, 10] times it. Default: the experiment's time span over the simulation's.
+    #[serde(default)]
+    pub initial_t1_h: Option<f64>,
 }
 
 /// The simulation to map onto the experiment (S2): CPD units.
@@ -111,9 +147,12 @@ pub struct PredictSpec {
     pub geometry: GeometrySpec,
     pub s1: SimulationS1,
     pub e1: ExperimentE1,
-    /// T1 in hours per CPD time unit, from a direct S1 → E1 fit; left out, Eq. 2.29.
+    /// T1 in hours per CPD time unit, from a direct S1 → E1 fit; left out, `t1_fit` or Eq. 2.29.
     #[serde(default)]
     pub t1_h: Option<f64>,
+    /// Fit T1 (and the shift) directly, S1's series rescaled onto E1's (section 2.4.4).
+    #[serde(default)]
+    pub t1_fit: Option<TimeUnitFitSpec>,
     pub s2: SimulationS2,
     pub e2: ExperimentE2,
     #[serde(default)]
@@ -140,13 +179,20 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     if let Some(v) = &s.e1.volume {
         v.validate("e1.volume")?;
     }
-    match (s.t1_h, s.e1.tau_h) {
-        (Some(t1), _) => check_positive("t1_h", t1, 1e9)?,
-        (None, Some(tau)) => check_positive("e1.tau_h", tau, 1e9)?,
-        (None, None) => {
+    match (s.t1_h, &s.t1_fit, s.e1.tau_h) {
+        (Some(_), Some(_), _) => {
+            return Err(FieldError::new(
+                "t1_fit",
+                "give t1_h or t1_fit, not both: each is a value of T1",
+            ));
+        }
+        (Some(t1), None, _) => check_positive("t1_h", t1, 1e9)?,
+        (None, Some(fit), _) => validate_time_unit_fit("t1_fit", fit, limits)?,
+        (None, None, Some(tau)) => check_positive("e1.tau_h", tau, 1e9)?,
+        (None, None, None) => {
             return Err(FieldError::new(
                 "e1.tau_h",
-                "give e1.tau_h or t1_h to calibrate T1",
+                "give e1.tau_h, t1_h or t1_fit to calibrate T1",
             ));
         }
     }
@@ -186,7 +232,9 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
             if let Some(l) = &s.e2.length {
                 l.validate("e2.length")?;
             }
-            check_derived_fusion_times(&s)?;
+            if s.t1_fit.is_none() {
+                check_derived_fusion_times(&s)?;
+            }
         }
     }
     check("shift_h", s.shift_h, -1e9, 1e9)?;
@@ -201,6 +249,59 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         2000.min(limits.max_series_points),
     )?;
     s.accuracy.validate("accuracy")
+}
+
+/// The points of a time-unit fit: S1 (at least 3, increasing times) and E1 (at least 3, at two
+/// distinct times or more), measuring one observable.
+fn validate_time_unit_fit(
+    path: &str,
+    fit: &TimeUnitFitSpec,
+    limits: &Limits,
+) -> Result<(), FieldError> {
+    let sim = &fit.simulation;
+    let p = format!("{path}.simulation");
+    check_count(&format!("{p}.t"), sim.t.len(), 3, limits.max_series_points)?;
+    check_each(&format!("{p}.t"), &sim.t, TIME_RANGE.0, TIME_RANGE.1)?;
+    if let Some(k) = sim.t.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(FieldError::new(
+            format!("{p}.t[{}]", k + 1),
+            "simulation times must increase",
+        ));
+    }
+    if sim.y.len() != sim.t.len() {
+        return Err(FieldError::new(
+            format!("{p}.y"),
+            format!("needs {} values, one per time", sim.t.len()),
+        ));
+    }
+    let (lo, hi) = sim.observable.measurable_range();
+    check_each(&format!("{p}.y"), &sim.y, lo, hi)?;
+    let exp = &fit.experiment;
+    let p = format!("{path}.experiment");
+    validate_series(&p, exp, limits)?;
+    check_count(&format!("{p}.t"), exp.t.len(), 3, limits.max_series_points)?;
+    if exp.t.iter().all(|&t| t == exp.t[0]) {
+        return Err(FieldError::new(
+            format!("{p}.t"),
+            "needs at least two distinct times",
+        ));
+    }
+    if exp.observable != sim.observable {
+        return Err(FieldError::new(
+            format!("{p}.observable"),
+            "must be the simulation's observable: the fit compares their values",
+        ));
+    }
+    if exp.aggregate == AggregateSpec::Smaller {
+        return Err(FieldError::new(
+            format!("{p}.aggregate"),
+            "S1 and E1 are even pairs: the smaller aggregate exists only for b > 1",
+        ));
+    }
+    if let Some(t1) = fit.initial_t1_h {
+        check_positive(&format!("{path}.initial_t1_h"), t1, 1e9)?;
+    }
+    Ok(())
 }
 
 /// The six steps of section 2.5.4 derive τ*_E1 = τ_S1 T1 (≤ e1.tau_h when T1 comes from E1),
@@ -237,6 +338,130 @@ fn law(v: &Option<VolumeLawSpec>) -> Result<Relaxation, JobError> {
     Ok(v.map_or(Ok(Relaxation::NONE), |v| v.law())?)
 }
 
+/// T1 by the direct fit of section 2.4.4: the fit's numbers in the summary, its plot and table.
+fn calibrate_by_direct_fit(
+    ctx: &mut JobContext,
+    spec: &TimeUnitFitSpec,
+    summary: &mut Map<String, Value>,
+) -> Result<TimeUnitFit, JobError> {
+    let sim = &spec.simulation;
+    let simulation = Series {
+        t: sim.t.clone(),
+        y: sim.y.clone(),
+        sigma: None,
+        observable: sim.observable.into(),
+        aggregate: fusion::fit::Aggregate::Larger,
+    };
+    let experiment = to_series(&spec.experiment)?;
+    let initial_t1_h = spec
+        .initial_t1_h
+        .unwrap_or_else(|| time_span(&experiment.series.t) / time_span(&simulation.t));
+    let fit = fit_time_unit(&simulation, &experiment.series, initial_t1_h)?;
+    let (t1, shift) = (fit.time_unit, fit.shift);
+    insert_estimate(summary, "t1_h", t1.value, t1.error);
+    summary.insert("t1_min_err".into(), json!(t1.error * 60.0));
+    insert_estimate(summary, "t1_shift_h", shift.value, shift.error);
+    let goodness = &fit.goodness;
+    summary.insert("t1_fit_chi_square".into(), json!(goodness.chi_square));
+    summary.insert(
+        "t1_fit_reduced_chi_square".into(),
+        json!(goodness.reduced_chi_square),
+    );
+    summary.insert(
+        "t1_fit_degrees_of_freedom".into(),
+        json!(goodness.degrees_of_freedom),
+    );
+    summary.insert("t1_fit_rms_residual".into(), json!(goodness.rms_residual));
+    summary.insert("t1_fit_r_squared".into(), json!(goodness.r_squared));
+    time_unit_fit_plot(ctx, &fit, &simulation, &experiment)?;
+    Ok(fit)
+}
+
+/// The span of a series' times.
+fn time_span(t: &[f64]) -> f64 {
+    let (lo, hi) = t
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &t| {
+            (lo.min(t), hi.max(t))
+        });
+    hi - lo
+}
+
+/// Fig. 2.9(b): S1's series rescaled onto E1's hours with the fitted T1 and shift, over E1's
+/// points; and the table behind it (series 0: S1, series 1: E1 with S1 interpolated there).
+fn time_unit_fit_plot(
+    ctx: &mut JobContext,
+    fit: &TimeUnitFit,
+    simulation: &Series,
+    experiment: &MeasuredSeries,
+) -> Result<(), JobError> {
+    let rescaled: Vec<(f64, f64)> = simulation
+        .t
+        .iter()
+        .zip(&simulation.y)
+        .map(|(&t, &y)| (fit.experiment_time(t), y))
+        .collect();
+    let e = &experiment.series;
+    let (t1, shift) = (fit.time_unit, fit.shift);
+    output::svg(
+        ctx,
+        "time_unit_fit.svg",
+        crate::plots::xy::render(&XyChart {
+            title: format!(
+                "S1 fitted onto E1 (section 2.4.4): T1 = {:.3} ± {:.3} min, shift = {:.2} ± {:.2} h",
+                t1.value * 60.0,
+                t1.error * 60.0,
+                shift.value,
+                shift.error
+            ),
+            x_label: "t / h".into(),
+            y_label: axis_label(e.observable).into(),
+            curves: vec![Curve {
+                label: "S1 at t = shift + T1 t_S1".into(),
+                points: rescaled.clone(),
+                dashed: false,
+            }],
+            points: vec![Points {
+                label: "E1".into(),
+                points: e.t.iter().copied().zip(e.y.iter().copied()).collect(),
+                errors: experiment.error_bars.clone(),
+            }],
+            y_range: None,
+        }),
+    )?;
+    let simulation_rows = simulation
+        .t
+        .iter()
+        .zip(&rescaled)
+        .map(|(&t, &(t_h, y))| vec![0.0, t_h, t, y, 0.0, 0.0, y]);
+    let experiment_rows = e.t.iter().enumerate().map(|(k, &t_h)| {
+        let t = fit.simulation_time(t_h);
+        vec![
+            1.0,
+            t_h,
+            t,
+            e.y[k],
+            e.sigma.as_ref().map_or(0.0, |s| s[k]),
+            experiment.error_bars.as_ref().map_or(0.0, |s| s[k]),
+            interpolate(simulation, t),
+        ]
+    });
+    output::csv(
+        ctx,
+        "time_unit_fit.csv",
+        &[
+            "series",
+            "t_h",
+            "t_cpd",
+            "value",
+            "sigma",
+            "error_bar",
+            "simulation",
+        ],
+        simulation_rows.chain(experiment_rows).collect::<Vec<_>>(),
+    )
+}
+
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: PredictSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let accuracy = s.accuracy.accuracy();
@@ -247,10 +472,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     };
     let mut summary = Map::new();
     let volume_e1 = law(&s.e1.volume)?;
-    // Step 1 / Eq. 2.29: T1 = τ*_E1/τ_S1.
-    let t1_h = match (s.t1_h, s.e1.tau_h) {
-        (Some(t1), _) => t1,
-        (None, Some(tau_e1)) => {
+    // Step 1 / Eq. 2.29: T1 = τ*_E1/τ_S1, unless given or fitted directly (section 2.4.4).
+    let mut direct_fit = None;
+    let t1_h = match (s.t1_h, &s.t1_fit, s.e1.tau_h) {
+        (Some(t1), _, _) => t1,
+        (None, Some(spec), _) => {
+            let fit = calibrate_by_direct_fit(ctx, spec, &mut summary)?;
+            direct_fit = Some(fit);
+            fit.time_unit.value
+        }
+        (None, None, Some(tau_e1)) => {
             let tau_star = match method {
                 EffectiveTimeMethod::Protocol => {
                     let model = FusionModel::spheres(1.0, volume_e1, accuracy)?;
@@ -262,7 +493,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             summary.insert("c_a".into(), json!(tau_star / tau_e1));
             calibration::time_unit(tau_star, s.s1.tau)
         }
-        (None, None) => return Err(JobError::Failed("no calibration of T1".into())),
+        (None, None, None) => return Err(JobError::Failed("no calibration of T1".into())),
     };
     summary.insert("t1_h".into(), json!(t1_h));
     summary.insert("t1_min".into(), json!(t1_h * 60.0));
@@ -441,8 +672,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         hours.iter().zip(&reported).map(|(&h, &q)| vec![h, q]),
     )?;
     let summary = Value::Object(summary);
-    let results =
+    let mut results =
         json!({ "kind": "fusion.predict", "spec": spec, "summary": summary, "frames": frames });
+    if let Some(fit) = direct_fit {
+        results["t1_fit"] = json!(fit);
+    }
     output::json(ctx, "results.json", &results)?;
     ctx.progress(1.0);
     Ok(summary)
