@@ -4,6 +4,8 @@
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
 pub mod bonded;
+pub mod buckingham;
+pub mod cell_list;
 pub mod constraints;
 pub mod evaluator;
 pub mod ewald;
@@ -17,6 +19,7 @@ pub mod pair_kernels;
 pub mod pairlist;
 pub mod pdb;
 pub mod pme;
+pub mod pore_grid;
 pub mod pressure_profile;
 pub mod restraints;
 pub mod run;
