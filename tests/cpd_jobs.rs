@@ -9,6 +9,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::*;
+use serde_json::json;
 
 const AGGREGATE: &str = r#"{"kind": "cpd.aggregate", "cells": 30, "seed": 3, "equilibration_time": 0.5, "record_interval": 0.25}"#;
 const FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25}"#;
@@ -86,7 +87,7 @@ fn export_writes_the_lammps_deck_of_a_fusion_scene() {
         "read_data lammps_data.cpd",
         "bond_coeff 1 lammps_bond_table.txt CPD_INTRA",
         "fix cpd all brownian 1 4 gamma_t 1 rng gaussian",
-        "dump trajectory all custom 2500 lammps_trajectory.dump id mol x y z",
+        "dump trajectory all custom 2500 lammps_trajectory.dump id mol type x y z",
         "run 10000",
     ] {
         assert!(input.contains(line), "{line:?} missing:\n{input}");
@@ -529,4 +530,430 @@ fn a_resumed_aggregate_continues_across_a_smaller_time_step() {
         let why = job["summary"]["restarted"].as_str().unwrap_or_default();
         assert!(why.contains("/seed"), "{job}");
     }
+}
+
+/// The rows of a frames.csv (after its header).
+fn csv_rows(bytes: &[u8]) -> Vec<Vec<f64>> {
+    let text = String::from_utf8(bytes.to_vec()).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|line| line.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Asserts that two frames.csv agree row by row and column by column to `tolerance` (relative
+/// to the column's largest magnitude, for the columns that pass through zero).
+fn assert_same_frames(analysed: &[u8], fused: &[u8], tolerance: f64) {
+    let (a, f) = (csv_rows(analysed), csv_rows(fused));
+    assert_eq!(a.len(), f.len(), "frames");
+    for column in 0..f[0].len() {
+        let scale = f.iter().map(|r| r[column].abs()).fold(1e-12, f64::max);
+        for (k, (ra, rf)) in a.iter().zip(&f).enumerate() {
+            let d = (ra[column] - rf[column]).abs() / scale;
+            assert!(
+                d <= tolerance,
+                "frame {k}, column {column}: {} against cpd.fusion's {} (relative {d:e})",
+                ra[column],
+                rf[column]
+            );
+        }
+    }
+}
+
+/// The frames of a cpd.fusion trajectory: each particle's cell and aggregate, and per frame
+/// the step and the positions (the f32 the trajectory stores).
+struct FusionFrames {
+    cell: Vec<u32>,
+    aggregate: Vec<u32>,
+    frames: Vec<(u64, Vec<[f64; 3]>)>,
+}
+
+fn fusion_frames(bytes: &[u8]) -> FusionFrames {
+    let (topology, frames) = traj::read_trajectory(bytes).unwrap();
+    FusionFrames {
+        cell: topology.labels["cell"].clone(),
+        aggregate: topology.labels["aggregate"].clone(),
+        frames: frames
+            .iter()
+            .map(|f| {
+                let positions = f
+                    .positions
+                    .chunks(3)
+                    .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+                    .collect();
+                (f.step, positions)
+            })
+            .collect(),
+    }
+}
+
+/// The frames as the LAMMPS dump the cpd.export deck writes (plus a `type` column =
+/// aggregate + 1), atoms in reverse id order; z periodic with `periodic_z` (the cylinders'
+/// length), else every axis shrink-wrapped.
+fn as_lammps_dump(f: &FusionFrames, periodic_z: Option<f64>) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    for (step, positions) in &f.frames {
+        let n = positions.len();
+        let z_flag = if periodic_z.is_some() { "pp" } else { "mm" };
+        let _ = write!(
+            out,
+            "ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS mm mm {z_flag}\n"
+        );
+        for axis in 0..3 {
+            let values = positions.iter().map(|p| p[axis]);
+            let lo = values.clone().fold(f64::INFINITY, f64::min);
+            let hi = values.fold(f64::NEG_INFINITY, f64::max);
+            match periodic_z {
+                Some(length) if axis == 2 => writeln!(out, "0 {length}"),
+                _ => writeln!(out, "{} {}", lo - 1.0, hi + 1.0),
+            }
+            .unwrap();
+        }
+        out.push_str("ITEM: ATOMS id mol type x y z\n");
+        for i in (0..n).rev() {
+            let p = positions[i];
+            let _ = writeln!(
+                out,
+                "{} {} {} {} {} {}",
+                i + 1,
+                f.cell[i] + 1,
+                f.aggregate[i] + 1,
+                p[0],
+                p[1],
+                p[2]
+            );
+        }
+    }
+    out
+}
+
+/// The same frames as extended XYZ without a type column (the aggregates from `cells`).
+fn as_xyz(dump: &str) -> String {
+    let mut out = String::new();
+    for frame in dump.split("ITEM: TIMESTEP\n").skip(1) {
+        let lines: Vec<&str> = frame.lines().collect();
+        let atoms = &lines[8..];
+        out.push_str(&format!(
+            "{}\nProperties=species:S:1:pos:R:3:id:I:1:cell:I:1 step={}\n",
+            atoms.len(),
+            lines[0]
+        ));
+        for line in atoms {
+            let v: Vec<&str> = line.split(' ').collect();
+            out.push_str(&format!(
+                "CP {} {} {} {} {}\n",
+                v[3], v[4], v[5], v[0], v[1]
+            ));
+        }
+    }
+    out
+}
+
+const FUSION_WITH_TRAJECTORY: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 1.0, "frame_interval": 0.25, "trajectory_every": 1}"#;
+
+/// cpd.analyze on cpd.fusion's own frames, uploaded with curl as a LAMMPS dump (aggregates from
+/// its type column) and as extended XYZ (aggregates from `cells`), gives cpd.fusion's
+/// frames.csv to the f32 precision of the trajectory (printed in full), and its R10, R20 and b; a cut dump is a
+/// 422 naming the frame and the line and leaves no file behind; bad uploads and specs name the
+/// field.
+#[test]
+fn analyze_gives_the_fusion_frames_of_an_uploaded_dump() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let fusion = s.submit(FUSION_WITH_TRAJECTORY);
+    let fused = s.wait_finished(&fusion, Duration::from_secs(120));
+    assert_eq!(fused["status"], "succeeded", "{fused}");
+    let dump = as_lammps_dump(
+        &fusion_frames(&s.artifact(&fusion, "trajectory.mcap")),
+        None,
+    );
+    let files = temp_dir();
+    let dump_path = files.path().join("fusion.dump");
+    std::fs::write(&dump_path, &dump).unwrap();
+
+    let r = s.upload(
+        "/api/trajectories?format=lammps-dump&name=fusion",
+        &dump_path,
+    );
+    assert_eq!(r.status, 201, "{}", r.text());
+    let view = r.json();
+    assert_eq!(
+        (
+            &view["structure"],
+            &view["atoms"],
+            &view["frames"],
+            &view["cells"],
+            &view["first_step"],
+            &view["last_step"],
+            &view["has_types"]
+        ),
+        (
+            &json!(null),
+            &json!(220),
+            &json!(5),
+            &json!(22),
+            &json!(0),
+            &json!(10000),
+            &json!(true)
+        ),
+        "{view}"
+    );
+    assert_eq!(
+        view["box"]["periodic"],
+        json!([false, false, false]),
+        "{view}"
+    );
+    let id = view["id"].as_str().unwrap().to_string();
+    let analyze = s.submit(&format!(
+        r#"{{"kind": "cpd.analyze", "trajectory": "{id}", "geometry": "spheres"}}"#
+    ));
+    let job = s.wait_finished(&analyze, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    s.assert_declared_artifacts(&analyze);
+    let (summary, fused) = (&job["summary"], &fused["summary"]);
+    assert_eq!(
+        (&summary["frames"], &summary["aggregates_from"]),
+        (&json!(5), &json!("type"))
+    );
+    for key in ["r10", "r20", "b"] {
+        let (a, f) = (summary[key].as_f64().unwrap(), fused[key].as_f64().unwrap());
+        assert!((a / f - 1.0).abs() < 1e-6, "{key}: {a} against {f}");
+    }
+    let fused_frames = s.artifact(&fusion, "frames.csv");
+    assert_same_frames(&s.artifact(&analyze, "frames.csv"), &fused_frames, 1e-5);
+
+    // The same frames as extended XYZ, labelled by cell counts.
+    let xyz_path = files.path().join("fusion.xyz");
+    std::fs::write(&xyz_path, as_xyz(&dump)).unwrap();
+    let r = s.upload("/api/trajectories?format=xyz", &xyz_path);
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.json()["has_types"], false);
+    let xyz = r.json()["id"].as_str().unwrap().to_string();
+    let spec = format!(
+        r#"{{"kind": "cpd.analyze", "trajectory": "{xyz}", "geometry": "spheres", "cells": [12, 10]}}"#
+    );
+    let by_cells = s.submit(&spec);
+    let job = s.wait_finished(&by_cells, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_same_frames(&s.artifact(&by_cells, "frames.csv"), &fused_frames, 1e-5);
+    // Without a type column the aggregates must come from `cells`.
+    let untyped = s.submit(&format!(
+        r#"{{"kind": "cpd.analyze", "trajectory": "{xyz}", "geometry": "spheres"}}"#
+    ));
+    let job = s.wait_finished(&untyped, Duration::from_secs(120));
+    assert_eq!(job["status"], "failed", "{job}");
+    assert!(
+        job["error"].as_str().unwrap().contains("give cells"),
+        "{job}"
+    );
+
+    // A dump cut inside frame 3 (of 0..4): 422 naming the frame and the line, no file kept.
+    let cut_at = dump.match_indices("ITEM: TIMESTEP").nth(3).unwrap().0 + 400;
+    let cut = files.path().join("cut.dump");
+    std::fs::write(&cut, &dump[..cut_at]).unwrap();
+    let p = s
+        .upload("/api/trajectories?format=lammps-dump", &cut)
+        .problem(422);
+    let detail = p["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("frame 3") && detail.contains("line") && detail.contains("truncated"),
+        "{p}"
+    );
+    let stored = std::fs::read_dir(dir.path().join("trajectories"))
+        .unwrap()
+        .count();
+    assert_eq!(stored, 2, "the cut upload left a file behind");
+    // Parameters: a structure for a CPD format, an MD format without one; bad specs.
+    let r = s.upload(
+        "/api/trajectories?format=lammps-dump&structure=00000000-0000-4000-8000-000000000000",
+        &dump_path,
+    );
+    assert_eq!(r.problem(422)["field"], "format");
+    let r = s.upload("/api/trajectories?format=xtc", &dump_path);
+    assert_eq!(r.problem(422)["field"], "structure");
+    let r = s.post(
+        "/api/jobs",
+        &format!(r#"{{"kind": "cpd.analyze", "trajectory": "{id}", "geometry": "spheres", "cells": [2, 20]}}"#),
+    );
+    assert_eq!(r.problem(422)["field"], "cells[0]");
+    let r = s.post(
+        "/api/jobs",
+        r#"{"kind": "cpd.analyze", "trajectory": "00000000-0000-4000-8000-000000000000", "geometry": "spheres"}"#,
+    );
+    assert_eq!(r.problem(422)["field"], "trajectory");
+}
+
+/// LAMMPS: `$CPDMD_LMP` (which must work), else `bench/lammps/.venv/bin/lmp`
+/// (`bash bench/lammps/setup.sh`); `Err` says why there is none.
+fn find_lammps() -> Result<std::path::PathBuf, String> {
+    if let Some(path) = std::env::var_os("CPDMD_LMP") {
+        let path = std::path::PathBuf::from(path);
+        assert!(
+            path.is_file(),
+            "CPDMD_LMP = {} is not a file",
+            path.display()
+        );
+        return Ok(path);
+    }
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/lammps/.venv/bin/lmp");
+    if venv.is_file() {
+        Ok(venv)
+    } else {
+        Err("CPDMD_LMP unset and no bench/lammps/.venv/bin/lmp (bash bench/lammps/setup.sh)".into())
+    }
+}
+
+const EXPORT_SHORT: &str = r#"{"kind": "cpd.export", "geometry": "spheres", "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 0.03, "frame_interval": 0.01}"#;
+
+/// The cpd.export deck run in LAMMPS for 300 steps, its dump uploaded and analysed with the
+/// aggregates from its type column: 4 frames at t = 0, 0.01, 0.02, 0.03, the first exactly cpd.fusion's first
+/// frame of the same scene (LAMMPS starts from our bits and dumps them with 17 digits; later
+/// frames differ by the noise stream). Skipped, saying why, without LAMMPS.
+#[test]
+fn analyze_reads_the_dump_of_the_exported_deck_run_in_lammps() {
+    let lmp = match find_lammps() {
+        Ok(lmp) => lmp,
+        Err(why) => {
+            println!("skipped: LAMMPS not found ({why})");
+            return;
+        }
+    };
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let export = s.submit(EXPORT_SHORT);
+    let job = s.wait_finished(&export, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["summary"]["cells"], json!([12, 10]), "{job}");
+    let fusion = s.submit(&EXPORT_SHORT.replace("cpd.export", "cpd.fusion"));
+    let deck = temp_dir();
+    for file in ["lammps_data.cpd", "lammps_bond_table.txt", "lammps_in.cpd"] {
+        std::fs::write(deck.path().join(file), s.artifact(&export, file)).unwrap();
+    }
+    let out = std::process::Command::new(&lmp)
+        .args([
+            "-in",
+            "lammps_in.cpd",
+            "-log",
+            "log.lammps",
+            "-screen",
+            "none",
+            "-nocite",
+        ])
+        .current_dir(deck.path())
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", lmp.display()));
+    let log = std::fs::read_to_string(deck.path().join("log.lammps")).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "LAMMPS ({}) failed:\n{log}\n{}",
+        lmp.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = s.upload(
+        "/api/trajectories?format=lammps-dump",
+        &deck.path().join("lammps_trajectory.dump"),
+    );
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(
+        (
+            &r.json()["frames"],
+            &r.json()["last_step"],
+            &r.json()["has_types"]
+        ),
+        (&json!(4), &json!(300), &json!(true))
+    );
+    // The dump's type column names the aggregates: no `cells` needed.
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let analyze = s.submit(&format!(
+        r#"{{"kind": "cpd.analyze", "trajectory": "{id}", "geometry": "spheres"}}"#
+    ));
+    let job = s.wait_finished(&analyze, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let analysed = csv_rows(&s.artifact(&analyze, "frames.csv"));
+    let times: Vec<f64> = analysed.iter().map(|r| r[0]).collect();
+    assert_eq!(times.len(), 4);
+    for (t, want) in times.iter().zip([0.0, 0.01, 0.02, 0.03]) {
+        assert!((t - want).abs() < 1e-12, "{times:?}");
+    }
+    let fused = s.wait_finished(&fusion, Duration::from_secs(120));
+    assert_eq!(fused["status"], "succeeded", "{fused}");
+    let first = &csv_rows(&s.artifact(&fusion, "frames.csv"))[0];
+    for (column, (a, f)) in analysed[0].iter().zip(first).enumerate() {
+        assert!(
+            (a - f).abs() <= 1e-9 * f.abs().max(1.0),
+            "column {column} of the first frame: {a} from LAMMPS's dump, {f} from cpd.fusion"
+        );
+    }
+    // LAMMPS moved the particles: the later frames are its own.
+    assert!(
+        analysed[1..]
+            .iter()
+            .all(|r| r[3] != analysed[0][3] && r[8].is_finite()),
+        "{analysed:?}"
+    );
+}
+
+/// Cylinders: cpd.analyze finds the cylinder axis as the dump's periodic axis (z, `pp`, the
+/// length cpd.export's data file gives) and gives cpd.fusion's frames of the cylinder pair,
+/// energies across the periodic boundary included. The first frame comes from the export's
+/// data file, at full precision: the cylinders start exactly `gap` apart, where the
+/// cross-section fit moves by 1e-3 when the positions are rounded to f32 as the trajectory
+/// stores them.
+#[test]
+fn analyze_gives_the_fusion_frames_of_cylinders_along_the_periodic_axis() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let fusion = s.submit(&CYLINDER_PAIR.replace("}", r#", "trajectory_every": 1}"#));
+    let export = s.submit(&CYLINDER_PAIR.replace("cpd.fusion", "cpd.export"));
+    let fused = s.wait_finished(&fusion, Duration::from_secs(120));
+    assert_eq!(fused["status"], "succeeded", "{fused}");
+    let exported = s.wait_finished(&export, Duration::from_secs(120));
+    assert_eq!(exported["status"], "succeeded", "{exported}");
+    let data = String::from_utf8(s.artifact(&export, "lammps_data.cpd")).unwrap();
+    let length: f64 = data
+        .lines()
+        .find_map(|l| l.strip_suffix(" zlo zhi"))
+        .and_then(|l| l.split(' ').nth(1))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let atoms = data
+        .split("Atoms # bond\n\n")
+        .nth(1)
+        .and_then(|rest| rest.split("\n\nBonds").next())
+        .unwrap();
+    let start: Vec<[f64; 3]> = atoms
+        .lines()
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split(' ')
+                .skip(3)
+                .take(3)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    let mut frames = fusion_frames(&s.artifact(&fusion, "trajectory.mcap"));
+    frames.frames[0].1 = start;
+    let files = temp_dir();
+    let path = files.path().join("cylinders.dump");
+    std::fs::write(&path, as_lammps_dump(&frames, Some(length))).unwrap();
+    let r = s.upload("/api/trajectories?format=lammps-dump", &path);
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.json()["box"]["periodic"], json!([false, false, true]));
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let analyze = s.submit(&format!(
+        r#"{{"kind": "cpd.analyze", "trajectory": "{id}", "geometry": "cylinders"}}"#
+    ));
+    let job = s.wait_finished(&analyze, Duration::from_secs(120));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["summary"]["cylinder_axis"], "z", "{job}");
+    assert_same_frames(
+        &s.artifact(&analyze, "frames.csv"),
+        &s.artifact(&fusion, "frames.csv"),
+        1e-5,
+    );
 }

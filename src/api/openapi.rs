@@ -69,7 +69,7 @@ impl utoipa::Modify for BearerAuth {
     tags((name = "jobs", description = "Submit and follow jobs"),
          (name = "catalog", description = "Job kinds, presets, health"),
          (name = "structures", description = "Uploaded structures: PDB and OpenMM System XML for MD jobs; PDB, GRO and PSF topologies of uploaded trajectories"),
-         (name = "trajectories", description = "Uploaded trajectories of other engines (DCD, XTC, TRR) for membrane.analyze"))
+         (name = "trajectories", description = "Uploaded trajectories of other engines: DCD, XTC, TRR with a topology for membrane.analyze; LAMMPS dumps and extended XYZ of CPD particles for cpd.analyze"))
 )]
 struct ApiDoc;
 

@@ -24,6 +24,7 @@ fn migrations() -> Migrations<'static> {
         M::up(include_str!("../../migrations/0002_structures.sql")),
         M::up(include_str!("../../migrations/0003_job_rate.sql")),
         M::up(include_str!("../../migrations/0004_trajectories.sql")),
+        M::up(include_str!("../../migrations/0005_cell_trajectories.sql")),
     ])
 }
 

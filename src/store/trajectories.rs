@@ -1,11 +1,14 @@
-//! Uploaded trajectories of other engines (DCD, XTC, TRR): one row each in `trajectories`, the
-//! file in `<data>/trajectories/<id>.<format>`, and the uploaded structure that is its topology.
-//! Job specs name them as `{"trajectory": "<id>"}` (membrane.analyze sources).
+//! Uploaded trajectories of other engines: one row each in `trajectories`, the file in
+//! `<data>/trajectories/<id>.<format>`. MD trajectories (DCD, XTC, TRR) have an uploaded
+//! structure as their topology; CPD particles with cell labels (LAMMPS text dumps, extended
+//! XYZ) need none. Job specs name them as `{"trajectory": "<id>"}` (membrane.analyze sources,
+//! cpd.analyze).
 
 use std::path::{Path, PathBuf};
 
 use rusqlite::{OptionalExtension, Row, params};
 use traj::read::Format;
+use traj::read::cells::BoxBounds;
 
 use super::Store;
 use super::structures::canonical_structure_id;
@@ -15,21 +18,48 @@ use super::structures::canonical_structure_id;
 pub struct TrajectoryRecord {
     /// A UUID, lower-case and hyphenated.
     pub id: String,
-    /// The uploaded structure (PDB, GRO or PSF) whose atoms the frames hold.
+    /// The uploaded structure (PDB, GRO or PSF) whose atoms the frames hold; empty for the
+    /// formats of CPD particles with cell labels ([`Format::holds_cells`]), which need none.
     pub structure_id: String,
     pub format: Format,
     pub name: Option<String>,
     pub bytes: u64,
+    /// Atoms (CPD: particles) per frame.
     pub atoms: u64,
     pub frames: u64,
-    pub first_time_ps: f64,
-    pub last_time_ps: f64,
+    /// What the upload's scan found besides the counts.
+    pub span: FrameSpan,
     /// Every frame has its own box.
     pub has_box: bool,
     /// SHA-256 of the file, lower-case hex.
     pub sha256: String,
     /// Unix milliseconds.
     pub created_at: i64,
+}
+
+/// What the frames of a trajectory span, by its kind of format.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FrameSpan {
+    /// MD: the time of the first and last frame, ps.
+    Times {
+        first_time_ps: f64,
+        last_time_ps: f64,
+    },
+    /// CPD particles with cell labels.
+    Cells(CellSpan),
+}
+
+/// The cells, steps and box of a trajectory of CPD particles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellSpan {
+    /// Distinct cells (molecules).
+    pub cells: u64,
+    pub first_step: i64,
+    pub last_step: i64,
+    /// The particles carry a type column (LAMMPS `type`, XYZ `type` or `aggregate`).
+    pub has_types: bool,
+    /// The first frame's box, in the file's length unit.
+    pub box_bounds: Option<BoxBounds>,
 }
 
 /// `<data>/trajectories`.
@@ -60,7 +90,8 @@ impl From<rusqlite::Error> for DeleteTrajectoryError {
 }
 
 const COLUMNS: &str = "id, structure_id, format, name, bytes, atoms, frames, first_time_ps, \
-                       last_time_ps, has_box, sha256, created_at";
+                       last_time_ps, has_box, sha256, created_at, cells, first_step, last_step, \
+                       has_types, box_bounds";
 
 fn from_row(row: &Row<'_>) -> rusqlite::Result<TrajectoryRecord> {
     let format: String = row.get(2)?;
@@ -71,16 +102,36 @@ fn from_row(row: &Row<'_>) -> rusqlite::Result<TrajectoryRecord> {
             format!("unknown trajectory format {format:?}").into(),
         )
     })?;
+    let span = if format.holds_cells() {
+        let box_bounds = row
+            .get::<_, Option<String>>(16)?
+            .map(|text| serde_json::from_str::<BoxBounds>(&text))
+            .transpose()
+            .map_err(|e| {
+                rusqlite::Error::FromSqlConversionFailure(16, rusqlite::types::Type::Text, e.into())
+            })?;
+        FrameSpan::Cells(CellSpan {
+            cells: row.get::<_, i64>(12)? as u64,
+            first_step: row.get(13)?,
+            last_step: row.get(14)?,
+            has_types: row.get::<_, i64>(15)? != 0,
+            box_bounds,
+        })
+    } else {
+        FrameSpan::Times {
+            first_time_ps: row.get(7)?,
+            last_time_ps: row.get(8)?,
+        }
+    };
     Ok(TrajectoryRecord {
         id: row.get(0)?,
-        structure_id: row.get(1)?,
+        structure_id: row.get::<_, Option<String>>(1)?.unwrap_or_default(),
         format,
         name: row.get(3)?,
         bytes: row.get::<_, i64>(4)? as u64,
         atoms: row.get::<_, i64>(5)? as u64,
         frames: row.get::<_, i64>(6)? as u64,
-        first_time_ps: row.get(7)?,
-        last_time_ps: row.get(8)?,
+        span,
         has_box: row.get::<_, i64>(9)? != 0,
         sha256: row.get(10)?,
         created_at: row.get(11)?,
@@ -169,22 +220,43 @@ impl Store {
         let path = self.trajectory_path(record);
         std::fs::File::open(upload)?.sync_all()?;
         std::fs::rename(upload, &path)?;
+        let (times, cells) = match &record.span {
+            FrameSpan::Times {
+                first_time_ps,
+                last_time_ps,
+            } => (Some([*first_time_ps, *last_time_ps]), None),
+            FrameSpan::Cells(span) => (None, Some(span)),
+        };
+        let box_bounds = cells
+            .and_then(|c| c.box_bounds.as_ref())
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(std::io::Error::other)?;
+        let structure_id = (!record.structure_id.is_empty()).then_some(&record.structure_id);
         let inserted = self.write(|c| {
             c.execute(
-                &format!("INSERT INTO trajectories ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"),
+                &format!(
+                    "INSERT INTO trajectories ({COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, \
+                     ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)"
+                ),
                 params![
                     id,
-                    record.structure_id,
+                    structure_id,
                     record.format.name(),
                     record.name,
                     record.bytes as i64,
                     record.atoms as i64,
                     record.frames as i64,
-                    record.first_time_ps,
-                    record.last_time_ps,
+                    times.map(|t| t[0]),
+                    times.map(|t| t[1]),
                     record.has_box,
                     record.sha256,
                     record.created_at,
+                    cells.map(|c| c.cells as i64),
+                    cells.map(|c| c.first_step),
+                    cells.map(|c| c.last_step),
+                    cells.map(|c| c.has_types),
+                    box_bounds,
                 ],
             )
         });
@@ -293,8 +365,10 @@ mod tests {
             bytes: 6,
             atoms: 3,
             frames: 2,
-            first_time_ps: 0.0,
-            last_time_ps: 2.0,
+            span: FrameSpan::Times {
+                first_time_ps: 0.0,
+                last_time_ps: 2.0,
+            },
             has_box: true,
             sha256: "00".into(),
             created_at: 1,
@@ -321,5 +395,46 @@ mod tests {
         assert!(store.cancel_queued("j1").unwrap());
         assert!(store.delete_trajectory(&record.id).unwrap());
         assert!(!store.trajectory_path(&record).exists());
+    }
+
+    #[test]
+    fn a_cell_trajectory_has_no_topology_and_keeps_its_steps_and_box() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let upload = store.trajectory_upload_path().unwrap();
+        std::fs::write(&upload, b"ITEM: TIMESTEP").unwrap();
+        let record = TrajectoryRecord {
+            id: uuid::Uuid::new_v4().hyphenated().to_string(),
+            structure_id: String::new(),
+            format: Format::LammpsDump,
+            name: None,
+            bytes: 14,
+            atoms: 220,
+            frames: 5,
+            span: FrameSpan::Cells(CellSpan {
+                cells: 22,
+                first_step: 0,
+                last_step: 10000,
+                has_types: false,
+                box_bounds: Some(BoxBounds {
+                    lo: [-1.5, 0.0, 0.0],
+                    hi: [1.5, 2.0, 8.0],
+                    periodic: [false, false, true],
+                }),
+            }),
+            has_box: true,
+            sha256: "00".into(),
+            created_at: 1,
+        };
+        store.add_trajectory(&record, &upload).unwrap();
+        assert_eq!(
+            store.get_trajectory(&record.id).unwrap(),
+            Some(record.clone())
+        );
+        assert!(
+            store
+                .trajectory_path(&record)
+                .ends_with(format!("{}.lammps-dump", record.id))
+        );
     }
 }

@@ -32,7 +32,8 @@ pub const DATA_FILE: &str = "lammps_data.cpd";
 pub const BOND_TABLE_FILE: &str = "lammps_bond_table.txt";
 /// The input script's name (`lmp -in lammps_in.cpd` in the directory of the three files).
 pub const INPUT_FILE: &str = "lammps_in.cpd";
-/// The dump the script writes: `id mol x y z` every dump interval, sorted by id.
+/// The dump the script writes: `id mol type x y z` (type: the aggregate) every dump interval,
+/// sorted by id.
 pub const TRAJECTORY_FILE: &str = "lammps_trajectory.dump";
 /// The section keyword of the bond table.
 const TABLE_KEYWORD: &str = "CPD_INTRA";
@@ -549,7 +550,7 @@ fix cpd all brownian {kt} {seed} gamma_t {} rng gaussian
 thermo_style custom step time pe evdwl ebond
 thermo_modify norm no format float %.17g
 thermo {}
-dump trajectory all custom {} {TRAJECTORY_FILE} id mol x y z
+dump trajectory all custom {} {TRAJECTORY_FILE} id mol type x y z
 dump_modify trajectory sort id format float %.17g
 {}run {}",
         boundary.join(" "),

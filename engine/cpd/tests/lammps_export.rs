@@ -399,7 +399,7 @@ fn the_deck_carries_the_scene_and_the_model() {
         "fix cpd all brownian 1 7 gamma_t 1 rng gaussian",
         "timestep 0.0001\n",
         "thermo 100\n",
-        "dump trajectory all custom 1000 lammps_trajectory.dump id mol x y z",
+        "dump trajectory all custom 1000 lammps_trajectory.dump id mol type x y z",
         "run 5000",
         &format!("read_data {DATA_FILE}"),
         &format!("bond_coeff 1 {BOND_TABLE_FILE} CPD_INTRA"),

@@ -146,7 +146,7 @@ type = aggregate + 1, image flags keeping each cell whole) and the 45 bonds of e
 apart from r = {} to {}, from this engine's own potential.
 - `{INPUT_FILE}`: the input script; its comments repeat the lists below.
 
-It writes `{TRAJECTORY_FILE}` (`id mol x y z`, sorted by id, every {} steps = frame_interval, \
+It writes `{TRAJECTORY_FILE}` (`id mol type x y z`, sorted by id, every {} steps = frame_interval, \
 t = step x time step; periodic coordinates can lie up to half a skin outside [0, L) between \
 neighbour-list builds, so fold them before analysis) and a thermo line (step, time, pe, \
 evdwl = intercellular, ebond = intracellular energy, totals) every {} steps in `log.lammps`.

@@ -26,7 +26,7 @@ use cpd::shape::{
     ShapeGeometry, TwoCapShape, fit_two_caps, mixing_index, single_aggregate_radius, two_cap_volume,
 };
 use cpd::system::ParticleState;
-use fusion::fit::{Observable, contact_angle_series, fit_simulated_fusion};
+use fusion::fit::{FusionFit, Observable, contact_angle_series, fit_simulated_fusion};
 use fusion::model::Accuracy;
 use fusion::{FusionModel, Relaxation};
 use schemars::JsonSchema;
@@ -200,18 +200,18 @@ fn validate_built_aggregates(s: &FusionSpec, limits: &Limits) -> Result<(), Fiel
     Ok(())
 }
 
-/// One analysed frame.
+/// One analysed frame (cpd.fusion's and cpd.analyze's).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-struct Frame {
-    t: f64,
-    theta1: f64,
-    theta2: f64,
-    radius1: f64,
-    radius2: f64,
-    neck: f64,
-    volume: f64,
-    mixing: f64,
-    energy_inter: f64,
+pub(super) struct Frame {
+    pub t: f64,
+    pub theta1: f64,
+    pub theta2: f64,
+    pub radius1: f64,
+    pub radius2: f64,
+    pub neck: f64,
+    pub volume: f64,
+    pub mixing: f64,
+    pub energy_inter: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -226,6 +226,7 @@ struct Checkpoint {
     aggregates_from_cache: usize,
 }
 
+/// The shape geometry of cpd.fusion's scenes: cylinders are periodic along z.
 fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
     match g {
         GeometrySpec::Spheres => ShapeGeometry::Spheres,
@@ -233,26 +234,53 @@ fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
     }
 }
 
+/// The two-cap contour fitted to the particles at `positions` (aggregate label 0 or 1 each) at
+/// time `t`.
+pub(super) fn fit_shape(
+    t: f64,
+    positions: &[[f64; 3]],
+    labels: &[u8],
+    geometry: ShapeGeometry,
+) -> Result<TwoCapShape, JobError> {
+    fit_two_caps(positions, labels, geometry)
+        .map_err(|e| JobError::Failed(format!("shape analysis at t = {t}: {e:?}")))
+}
+
+/// The frame of a fitted shape: its angles, radii, neck and volume, the mixing of the labels,
+/// and the intercellular energy of the particles.
+pub(super) fn shape_frame(
+    t: f64,
+    positions: &[[f64; 3]],
+    labels: &[u8],
+    shape: &TwoCapShape,
+    energy_inter: f64,
+) -> Frame {
+    Frame {
+        t,
+        theta1: shape.theta1,
+        theta2: shape.theta2,
+        radius1: shape.radius1,
+        radius2: shape.radius2,
+        neck: shape.neck_radius,
+        volume: two_cap_volume(shape),
+        mixing: mixing_index(positions, labels, shape),
+        energy_inter,
+    }
+}
+
 fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCapShape), JobError> {
     let positions = sim.state().positions();
     let labels = sim.state().particle_aggregates();
-    let shape = fit_two_caps(&positions, &labels, shape_geometry(geometry))
-        .map_err(|e| JobError::Failed(format!("shape analysis at t = {}: {e:?}", sim.time())))?;
+    let shape = fit_shape(sim.time(), &positions, &labels, shape_geometry(geometry))?;
     let energies = sim.energies();
-    Ok((
-        Frame {
-            t: sim.time(),
-            theta1: shape.theta1,
-            theta2: shape.theta2,
-            radius1: shape.radius1,
-            radius2: shape.radius2,
-            neck: shape.neck_radius,
-            volume: two_cap_volume(&shape),
-            mixing: mixing_index(&positions, &labels, &shape),
-            energy_inter: energies.intercellular,
-        },
-        shape,
-    ))
+    let frame = shape_frame(
+        sim.time(),
+        &positions,
+        &labels,
+        &shape,
+        energies.intercellular,
+    );
+    Ok((frame, shape))
 }
 
 fn snapshot(
@@ -285,6 +313,232 @@ fn snapshot(
         contours,
         axes: ["along the axis / σ", "across / σ"],
     })
+}
+
+/// The τ, t0 fit of a fusion's frames, or why there is none, with the size ratio b of the two
+/// aggregates it took.
+pub(super) struct FittedFusion {
+    pub b: f64,
+    pub fit: Option<FusionFit>,
+    pub no_fit_reason: Option<String>,
+}
+
+impl FittedFusion {
+    /// Adds the fit (τ and t0 with their errors, R²), or why there is none, to a summary.
+    pub fn annotate(&self, summary: &mut Value) {
+        if let (Some(reason), Some(map)) = (&self.no_fit_reason, summary.as_object_mut()) {
+            map.insert("no_fit".into(), json!(reason));
+        }
+        if let (Some(f), Some(map)) = (&self.fit, summary.as_object_mut()) {
+            map.insert("tau".into(), json!(f.tau.value));
+            map.insert("tau_err".into(), json!(f.tau.error));
+            if let Some(t0) = f.t0 {
+                map.insert("t0".into(), json!(t0.value));
+                map.insert("t0_err".into(), json!(t0.error));
+            }
+            map.insert("r_squared".into(), json!(f.goodness.r_squared));
+        }
+    }
+}
+
+/// Fits τ and t0 to the frames' contact angles with the conserving law of the fusion engine
+/// (b from the aggregates' initial radii R10, R20), and writes fusion.svg (the angles against
+/// the fitted law), radius.svg (R/R0 against the volume-conserving ρ0(θ)) and volume.svg (V/V0
+/// of the first frame's volume, and the mixing index).
+pub(super) fn fit_and_plot(
+    ctx: &mut JobContext,
+    geometry: GeometrySpec,
+    frames: &[Frame],
+    initial_radii: [f64; 2],
+    initial_volume: f64,
+) -> Result<FittedFusion, JobError> {
+    let b = (initial_radii[0] / initial_radii[1]).clamp(1.0, 10.0);
+    let model = match geometry {
+        GeometrySpec::Spheres => FusionModel::spheres(
+            if b.is_finite() { b } else { 1.0 },
+            Relaxation::NONE,
+            Accuracy::default(),
+        )?,
+        GeometrySpec::Cylinders => {
+            FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, Accuracy::default())?
+        }
+    };
+    let observable = if geometry == GeometrySpec::Spheres {
+        Observable::Sin2Theta
+    } else {
+        Observable::SinTheta
+    };
+    let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
+    let theta1: Vec<f64> = frames.iter().map(|f| f.theta1).collect();
+    let theta2: Vec<f64> = frames.iter().map(|f| f.theta2).collect();
+    let uneven = geometry == GeometrySpec::Spheres && b > 1.05;
+    let series = contact_angle_series(observable, &t, &theta1, uneven.then_some(&theta2[..]));
+    let fitted = fit_simulated_fusion(&model, &series);
+    let no_fit_reason = fitted.as_ref().and_then(|f| f.undetermined_reason());
+    let fit = fitted.filter(|f| f.determines_tau());
+    ctx.progress(0.97);
+    // Figures.
+    let q_label = if geometry == GeometrySpec::Spheres {
+        "sin²θ"
+    } else {
+        "sin θ"
+    };
+    let mut curves = Vec::new();
+    if let Some(f) = &fit {
+        let grid = linspace(f.t0_value, t.last().copied().unwrap_or(1.0), 300);
+        let states = model.states(&grid, f.tau.value, f.t0_value)?;
+        curves.push(Curve {
+            label: format!(
+                "theory: τ = {:.1} ± {:.1}, t0 = {:.1}",
+                f.tau.value, f.tau.error, f.t0_value
+            ),
+            points: grid
+                .iter()
+                .zip(&states)
+                .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta1)))
+                .collect(),
+            dashed: false,
+        });
+        if series.len() > 1 {
+            curves.push(Curve {
+                label: "theory, smaller aggregate".into(),
+                points: grid
+                    .iter()
+                    .zip(&states)
+                    .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta2)))
+                    .collect(),
+                dashed: true,
+            });
+        }
+    }
+    let t0 = fit.as_ref().map_or(0.0, |f| f.t0_value);
+    let points = series
+        .iter()
+        .map(|x| Points {
+            label: format!("CPD {:?}", x.aggregate).to_lowercase(),
+            points: x
+                .t
+                .iter()
+                .map(|t| t - t0)
+                .zip(x.y.iter().copied())
+                .collect(),
+            errors: None,
+        })
+        .collect();
+    output::svg(
+        ctx,
+        "fusion.svg",
+        crate::plots::xy::render(&XyChart {
+            title: format!("CPD fusion: {q_label} against Δt"),
+            x_label: "Δt = t − t0 / T".into(),
+            y_label: q_label.into(),
+            curves,
+            points,
+            y_range: None,
+        }),
+    )?;
+    // R/R0 against the conserving ρ0 of the same θ.
+    let rho0 = |theta: f64| match geometry {
+        GeometrySpec::Spheres => fusion::spherical_cap::radius_ratio(theta),
+        GeometrySpec::Cylinders => fusion::truncated_cylinder::radius_ratio(theta),
+    };
+    output::svg(
+        ctx,
+        "radius.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "R/R₀ against the volume-conserving ρ₀(θ)".into(),
+            x_label: "t / T".into(),
+            y_label: "R/R₀".into(),
+            curves: vec![Curve {
+                label: "ρ₀(θ₁) (theory)".into(),
+                points: frames.iter().map(|f| (f.t, rho0(f.theta1))).collect(),
+                dashed: true,
+            }],
+            points: vec![
+                Points {
+                    label: "R₁/R₁₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.radius1 / initial_radii[0]))
+                        .collect(),
+                    errors: None,
+                },
+                Points {
+                    label: "R₂/R₂₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.radius2 / initial_radii[1]))
+                        .collect(),
+                    errors: None,
+                },
+            ],
+            y_range: None,
+        }),
+    )?;
+    output::svg(
+        ctx,
+        "volume.svg",
+        crate::plots::xy::render(&XyChart {
+            title: "Volume of the fitted two-cap shape and cell mixing".into(),
+            x_label: "t / T".into(),
+            y_label: "V/V₀, mixing index".into(),
+            curves: vec![
+                Curve {
+                    label: "V/V₀".into(),
+                    points: frames
+                        .iter()
+                        .map(|f| (f.t, f.volume / initial_volume))
+                        .collect(),
+                    dashed: false,
+                },
+                Curve {
+                    label: "mixing index".into(),
+                    points: frames.iter().map(|f| (f.t, f.mixing)).collect(),
+                    dashed: true,
+                },
+            ],
+            points: vec![],
+            y_range: None,
+        }),
+    )?;
+    Ok(FittedFusion {
+        b,
+        fit,
+        no_fit_reason,
+    })
+}
+
+/// frames.csv: one row per analysed frame.
+pub(super) fn write_frames_csv(ctx: &mut JobContext, frames: &[Frame]) -> Result<(), JobError> {
+    output::csv(
+        ctx,
+        "frames.csv",
+        &[
+            "t",
+            "theta1_deg",
+            "theta2_deg",
+            "radius1",
+            "radius2",
+            "neck_radius",
+            "volume",
+            "mixing_index",
+            "energy_intercellular",
+        ],
+        frames.iter().map(|f| {
+            vec![
+                f.t,
+                f.theta1.to_degrees(),
+                f.theta2.to_degrees(),
+                f.radius1,
+                f.radius2,
+                f.neck,
+                f.volume,
+                f.mixing,
+                f.energy_inter,
+            ]
+        }),
+    )?;
+    Ok(())
 }
 
 /// The two aggregates of the fusion, from the jobs `aggregates` names or built and equilibrated
@@ -449,155 +703,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         (sim.step - start_step) as f64 * sim.state().len() as f64 / elapsed.max(1e-9);
     // Fit τ, t0 with the conserving law of the fusion engine (b from the equilibrated radii).
     let geometry = s.geometry;
-    let b = (initial_radii[0] / initial_radii[1]).clamp(1.0, 10.0);
-    let model = match geometry {
-        GeometrySpec::Spheres => FusionModel::spheres(
-            if b.is_finite() { b } else { 1.0 },
-            Relaxation::NONE,
-            Accuracy::default(),
-        )?,
-        GeometrySpec::Cylinders => {
-            FusionModel::cylinders(Relaxation::NONE, Relaxation::NONE, Accuracy::default())?
-        }
-    };
-    let observable = if geometry == GeometrySpec::Spheres {
-        Observable::Sin2Theta
-    } else {
-        Observable::SinTheta
-    };
-    let t: Vec<f64> = frames.iter().map(|f| f.t).collect();
-    let theta1: Vec<f64> = frames.iter().map(|f| f.theta1).collect();
-    let theta2: Vec<f64> = frames.iter().map(|f| f.theta2).collect();
-    let uneven = geometry == GeometrySpec::Spheres && b > 1.05;
-    let series = contact_angle_series(observable, &t, &theta1, uneven.then_some(&theta2[..]));
-    let fitted = fit_simulated_fusion(&model, &series);
-    let no_fit_reason = fitted.as_ref().and_then(|f| f.undetermined_reason());
-    let fit = fitted.filter(|f| f.determines_tau());
-    ctx.progress(0.97);
-    // Figures.
-    let q_label = if geometry == GeometrySpec::Spheres {
-        "sin²θ"
-    } else {
-        "sin θ"
-    };
-    let mut curves = Vec::new();
-    if let Some(f) = &fit {
-        let grid = linspace(f.t0_value, t.last().copied().unwrap_or(1.0), 300);
-        let states = model.states(&grid, f.tau.value, f.t0_value)?;
-        curves.push(Curve {
-            label: format!(
-                "theory: τ = {:.1} ± {:.1}, t0 = {:.1}",
-                f.tau.value, f.tau.error, f.t0_value
-            ),
-            points: grid
-                .iter()
-                .zip(&states)
-                .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta1)))
-                .collect(),
-            dashed: false,
-        });
-        if series.len() > 1 {
-            curves.push(Curve {
-                label: "theory, smaller aggregate".into(),
-                points: grid
-                    .iter()
-                    .zip(&states)
-                    .map(|(g, st)| (g - f.t0_value, observable.of_angle(st.theta2)))
-                    .collect(),
-                dashed: true,
-            });
-        }
-    }
-    let t0 = fit.as_ref().map_or(0.0, |f| f.t0_value);
-    let points = series
-        .iter()
-        .map(|x| Points {
-            label: format!("CPD {:?}", x.aggregate).to_lowercase(),
-            points: x
-                .t
-                .iter()
-                .map(|t| t - t0)
-                .zip(x.y.iter().copied())
-                .collect(),
-            errors: None,
-        })
-        .collect();
-    output::svg(
-        ctx,
-        "fusion.svg",
-        crate::plots::xy::render(&XyChart {
-            title: format!("CPD fusion: {q_label} against Δt"),
-            x_label: "Δt = t − t0 / T".into(),
-            y_label: q_label.into(),
-            curves,
-            points,
-            y_range: None,
-        }),
-    )?;
-    // R/R0 against the conserving ρ0 of the same θ.
-    let rho0 = |theta: f64| match geometry {
-        GeometrySpec::Spheres => fusion::spherical_cap::radius_ratio(theta),
-        GeometrySpec::Cylinders => fusion::truncated_cylinder::radius_ratio(theta),
-    };
-    output::svg(
-        ctx,
-        "radius.svg",
-        crate::plots::xy::render(&XyChart {
-            title: "R/R₀ against the volume-conserving ρ₀(θ)".into(),
-            x_label: "t / T".into(),
-            y_label: "R/R₀".into(),
-            curves: vec![Curve {
-                label: "ρ₀(θ₁) (theory)".into(),
-                points: frames.iter().map(|f| (f.t, rho0(f.theta1))).collect(),
-                dashed: true,
-            }],
-            points: vec![
-                Points {
-                    label: "R₁/R₁₀".into(),
-                    points: frames
-                        .iter()
-                        .map(|f| (f.t, f.radius1 / initial_radii[0]))
-                        .collect(),
-                    errors: None,
-                },
-                Points {
-                    label: "R₂/R₂₀".into(),
-                    points: frames
-                        .iter()
-                        .map(|f| (f.t, f.radius2 / initial_radii[1]))
-                        .collect(),
-                    errors: None,
-                },
-            ],
-            y_range: None,
-        }),
-    )?;
-    output::svg(
-        ctx,
-        "volume.svg",
-        crate::plots::xy::render(&XyChart {
-            title: "Volume of the fitted two-cap shape and cell mixing".into(),
-            x_label: "t / T".into(),
-            y_label: "V/V₀, mixing index".into(),
-            curves: vec![
-                Curve {
-                    label: "V/V₀".into(),
-                    points: frames
-                        .iter()
-                        .map(|f| (f.t, f.volume / initial_volume))
-                        .collect(),
-                    dashed: false,
-                },
-                Curve {
-                    label: "mixing index".into(),
-                    points: frames.iter().map(|f| (f.t, f.mixing)).collect(),
-                    dashed: true,
-                },
-            ],
-            points: vec![],
-            y_range: None,
-        }),
-    )?;
+    let fitted = fit_and_plot(ctx, geometry, &frames, initial_radii, initial_volume)?;
     // A job resumed from a checkpoint after its last frame has no shape of this run yet. After
     // a blow-up the state is not worth a snapshot: the frames before it are the result.
     let blown_up = matches!(stopped, Some(JobError::Failed(_)));
@@ -620,34 +726,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         )?;
     }
     let trajectory_frames = write_trajectory(ctx, trajectory)?;
-    output::csv(
-        ctx,
-        "frames.csv",
-        &[
-            "t",
-            "theta1_deg",
-            "theta2_deg",
-            "radius1",
-            "radius2",
-            "neck_radius",
-            "volume",
-            "mixing_index",
-            "energy_intercellular",
-        ],
-        frames.iter().map(|f| {
-            vec![
-                f.t,
-                f.theta1.to_degrees(),
-                f.theta2.to_degrees(),
-                f.radius1,
-                f.radius2,
-                f.neck,
-                f.volume,
-                f.mixing,
-                f.energy_inter,
-            ]
-        }),
-    )?;
+    write_frames_csv(ctx, &frames)?;
     let last = frames
         .last()
         .copied()
@@ -660,7 +739,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "trajectory_frames": trajectory_frames,
         "r10": initial_radii[0],
         "r20": initial_radii[1],
-        "b": b,
+        "b": fitted.b,
         "final_theta1_deg": last.theta1.to_degrees(),
         "final_theta2_deg": last.theta2.to_degrees(),
         "final_mixing_index": last.mixing,
@@ -672,18 +751,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "resumed_from_step": start_step,
     });
     resumed.annotate(&mut summary);
-    if let (Some(reason), Some(map)) = (&no_fit_reason, summary.as_object_mut()) {
-        map.insert("no_fit".into(), json!(reason));
-    }
-    if let (Some(f), Some(map)) = (&fit, summary.as_object_mut()) {
-        map.insert("tau".into(), json!(f.tau.value));
-        map.insert("tau_err".into(), json!(f.tau.error));
-        if let Some(t0) = f.t0 {
-            map.insert("t0".into(), json!(t0.value));
-            map.insert("t0_err".into(), json!(t0.error));
-        }
-        map.insert("r_squared".into(), json!(f.goodness.r_squared));
-    }
+    fitted.annotate(&mut summary);
+    let fit = &fitted.fit;
     let summary = output::conclude(
         ctx,
         summary,

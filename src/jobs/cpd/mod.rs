@@ -1,9 +1,11 @@
 //! The CPD job kinds: `cpd.aggregate` (build and equilibrate one aggregate), `cpd.fusion`
 //! (two aggregates fusing, with the shape analysis and the τ, t0 fit), `cpd.tube` (the wall
-//! of a tube of many aggregates fusing, Fig. 2.16) and `cpd.export` (a fusion scene as a LAMMPS
-//! deck).
+//! of a tube of many aggregates fusing, Fig. 2.16), `cpd.export` (a fusion scene as a LAMMPS
+//! deck) and `cpd.analyze` (cpd.fusion's analysis and fit of an uploaded trajectory, such as
+//! the dump of that deck).
 
 mod aggregate;
+mod analyze;
 mod cache;
 mod export;
 mod fusion;
@@ -52,6 +54,14 @@ pub fn kinds() -> Vec<JobKind> {
             run: export::run,
             schema: || crate::jobs::spec::schema_with_kind::<fusion::FusionSpec>("cpd.export"),
             artifacts: CPD_EXPORT_ARTIFACTS,
+        },
+        JobKind {
+            name: "cpd.analyze",
+            description: "cpd.fusion's shape analysis and tau, t0 fit of an uploaded trajectory of CPD particles with cell labels (a LAMMPS text dump, such as the cpd.export deck's, or extended XYZ): contact angles, radii, neck, volume, mixing and intercellular energy per frame.",
+            validate: analyze::validate,
+            run: analyze::run,
+            schema: || crate::jobs::spec::schema_with_kind::<analyze::AnalyzeSpec>("cpd.analyze"),
+            artifacts: CPD_ANALYZE_ARTIFACTS,
         },
     ]
 }
@@ -188,4 +198,13 @@ const CPD_EXPORT_ARTIFACTS: &[ArtifactDoc] = &[
     always(cpd::lammps_export::DATA_FILE),
     always(cpd::lammps_export::BOND_TABLE_FILE),
     always(cpd::lammps_export::INPUT_FILE),
+];
+
+/// What `cpd.analyze` writes.
+const CPD_ANALYZE_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("frames.csv"),
+    always("fusion.svg"),
+    always("radius.svg"),
+    always("volume.svg"),
 ];

@@ -140,6 +140,13 @@ impl Source {
         let field = format!("sources[{index}].trajectory");
         let failed = |why: String| JobError::Failed(format!("{field}: {why}"));
         let (path, record) = ctx.uploaded_trajectory(&field, id)?;
+        if record.format.holds_cells() {
+            return Err(failed(format!(
+                "trajectory {id} is a {} of CPD particles: cpd.analyze takes it; \
+                 membrane.analyze takes MD trajectories (dcd, xtc, trr) with a topology",
+                record.format.name()
+            )));
+        }
         let (topology_path, format) = ctx.structure_file(&record.structure_id)?;
         let text = std::fs::read_to_string(&topology_path)
             .map_err(|e| failed(format!("reading topology {}: {e}", record.structure_id)))?;

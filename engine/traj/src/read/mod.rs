@@ -9,26 +9,37 @@
 //!
 //! Only orthorhombic boxes are accepted (the analyses bin along z and use the minimum image of
 //! a rectangular box); a triclinic frame is an error naming the frame and its angles.
+//!
+//! CPD particles with cell labels — LAMMPS text dumps ([`lammps_dump`]) and extended XYZ
+//! ([`xyz`]) — have readers of their own ([`cells`]): they need no topology, keep the file's
+//! units and give each particle's cell and type.
 
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufReader, Read};
 use std::path::Path;
 
+pub mod cells;
 pub mod dcd;
+pub mod lammps_dump;
 pub mod trr;
 pub mod xtc;
+pub mod xyz;
 
 /// Bytes of buffered reading per file.
 const READ_BUFFER_BYTES: usize = 1 << 20;
 
-/// The file formats of other engines.
+/// The file formats of other engines: MD trajectories of a topology's atoms (DCD, XTC, TRR),
+/// and CPD particles with cell labels (LAMMPS text dumps, extended XYZ; see [`cells`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Format {
     Dcd,
     Xtc,
     Trr,
+    #[serde(rename = "lammps-dump")]
+    LammpsDump,
+    Xyz,
 }
 
 impl Format {
@@ -37,6 +48,8 @@ impl Format {
             Format::Dcd => "dcd",
             Format::Xtc => "xtc",
             Format::Trr => "trr",
+            Format::LammpsDump => "lammps-dump",
+            Format::Xyz => "xyz",
         }
     }
 
@@ -45,8 +58,16 @@ impl Format {
             "dcd" => Some(Format::Dcd),
             "xtc" => Some(Format::Xtc),
             "trr" => Some(Format::Trr),
+            "lammps-dump" => Some(Format::LammpsDump),
+            "xyz" => Some(Format::Xyz),
             _ => None,
         }
+    }
+
+    /// Whether the file holds CPD particles with cell labels (read by [`cells`], no topology)
+    /// rather than the atoms of an MD topology (read by [`open`]).
+    pub fn holds_cells(self) -> bool {
+        matches!(self, Format::LammpsDump | Format::Xyz)
     }
 }
 
@@ -117,6 +138,12 @@ pub fn open(path: &Path, format: Format) -> Result<Box<dyn FrameReader>, ReadErr
         Format::Dcd => Box::new(dcd::DcdReader::new(source)?),
         Format::Xtc => Box::new(xtc::XtcReader::new(source, length)?),
         Format::Trr => Box::new(trr::TrrReader::new(source)?),
+        Format::LammpsDump | Format::Xyz => {
+            return Err(ReadError::header(format!(
+                "{} holds CPD particles with cell labels, not the atoms of an MD topology",
+                format.name()
+            )));
+        }
     })
 }
 
