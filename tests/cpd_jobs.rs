@@ -957,3 +957,81 @@ fn analyze_gives_the_fusion_frames_of_cylinders_along_the_periodic_axis() {
         1e-5,
     );
 }
+
+/// cpd.fusion through `"engine": "lammps"`: refused where the operator configured no LAMMPS;
+/// run, cancelled and continued from its restart file, the server killed with -9 mid-run and
+/// the job re-attached to the LAMMPS that kept running; its dump analysed into cpd.fusion's
+/// frames and fit.
+#[test]
+fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
+    let lmp = match find_lammps() {
+        Ok(lmp) => lmp,
+        Err(why) => {
+            println!("skipped: LAMMPS not found ({why})");
+            return;
+        }
+    };
+    let dir = temp_dir();
+    let spec = json!({"kind": "cpd.fusion", "engine": "lammps", "geometry": "spheres",
+                      "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 8.0,
+                      "frame_interval": 0.05});
+    let plain = Server::start(&dir.path().join("plain"));
+    let refused = plain.post("/api/jobs", &spec.to_string()).problem(422);
+    assert_eq!(refused["field"], "engine", "{refused}");
+    plain.kill();
+
+    let lmp = lmp.display().to_string();
+    let extra = ["--lammps", lmp.as_str()];
+    let opts = Options {
+        workers: 1,
+        extra: &extra,
+        ..Options::default()
+    };
+    let s = Server::start_with(&dir.path().join("server"), &opts);
+    let id = s.submit(&spec.to_string());
+    let progress = |j: &serde_json::Value| j["progress"].as_f64().unwrap_or(0.0);
+    let finished =
+        |j: &serde_json::Value| !matches!(j["status"].as_str(), Some("queued" | "running"));
+    let job = s.wait_job(&id, Duration::from_secs(120), |j| {
+        progress(j) > 0.25 || finished(j)
+    });
+    let engine_dir = s.data.join("jobs").join(&id).join("engine");
+    if finished(&job) {
+        println!("the LAMMPS run ended before its cancel: {job}");
+    } else {
+        s.post(&format!("/api/jobs/{id}/cancel"), "");
+        let cancelled = s.wait_finished(&id, Duration::from_secs(120));
+        assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
+        assert!(
+            engine_dir.join("lammps_restart.a").exists(),
+            "no restart file"
+        );
+        let r = s.post(&format!("/api/jobs/{id}/resume"), "");
+        assert_eq!(r.status, 202, "{}", r.text());
+        s.wait_job(&id, Duration::from_secs(120), |j| {
+            engine_dir.join("lammps_continue.cpd").exists() && j["status"] == "running"
+                || finished(j)
+        });
+    }
+    let data = s.data.clone();
+    let pid = std::fs::read_to_string(engine_dir.join("engine.pid")).ok();
+    s.kill();
+    let s = Server::start_with(&data, &opts);
+    let done = s.wait_finished(&id, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}\n{}", s.log());
+    if pid.is_some() {
+        println!("re-attached to LAMMPS pid {pid:?}");
+    }
+    s.assert_declared_artifacts(&id);
+    assert_eq!(done["summary"]["engine"], "lammps", "{done}");
+    let frames = String::from_utf8(s.artifact(&id, "frames.csv")).unwrap();
+    assert_eq!(
+        frames.lines().count(),
+        1 + 161,
+        "one row per frame, t = 0 .. 8"
+    );
+    assert!(
+        done["summary"]["tau"].as_f64().is_some() || done["summary"]["fit_error"].is_string(),
+        "{done}"
+    );
+}

@@ -317,30 +317,72 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             record.frames
         )));
     }
-    let failed = |e: traj::read::ReadError| {
-        JobError::Failed(format!("trajectory: reading {}: {e}", record.id))
+    let file = CellFile {
+        path: &path,
+        format: record.format,
+        name: &record.id,
+        frames: record.frames,
     };
-    let mut reader = cell_frames::open(&path, record.format).map_err(failed)?;
+    let options = AnalysisOptions {
+        geometry: s.geometry,
+        time_step: s.time_step,
+        cells: s.cells,
+        parameters: &s.parameters,
+    };
+    analyse_file(ctx, spec, "cpd.analyze", &file, &options)
+}
+
+/// A file of CPD frames with cell labels.
+pub(super) struct CellFile<'a> {
+    pub path: &'a std::path::Path,
+    pub format: traj::read::Format,
+    /// How the summary and errors name it (an upload's id, an engine's dump).
+    pub name: &'a str,
+    /// Its frames, for progress (0: unknown).
+    pub frames: u64,
+}
+
+/// How to read the frames: see [`AnalyzeSpec`].
+pub(super) struct AnalysisOptions<'a> {
+    pub geometry: GeometrySpec,
+    pub time_step: Option<f64>,
+    pub cells: Option<[usize; 2]>,
+    pub parameters: &'a ParametersSpec,
+}
+
+/// cpd.fusion's analysis of every frame of `file`, its fit and plots, as job `kind`'s results.
+/// A frame whose step is not after the previous frame's is skipped: a LAMMPS run continued from
+/// a restart file writes its first frame again.
+pub(super) fn analyse_file(
+    ctx: &mut JobContext,
+    spec: &Value,
+    kind: &str,
+    file: &CellFile,
+    options: &AnalysisOptions,
+) -> Result<Value, JobError> {
+    let (path, name) = (file.path, file.name);
+    let failed =
+        |e: traj::read::ReadError| JobError::Failed(format!("trajectory: reading {name}: {e}"));
+    let mut reader = cell_frames::open(path, file.format).map_err(failed)?;
     let mut first = CellFrame::default();
     if !reader.read_next(&mut first).map_err(failed)? {
         return Err(JobError::Failed(format!(
-            "trajectory: {} holds no frame",
-            record.id
+            "trajectory: {name} holds no frame"
         )));
     }
-    let labelling = Labelling::of(&first, s.cells)?;
-    let clock = match (s.time_step, first.time) {
+    let labelling = Labelling::of(&first, options.cells)?;
+    let clock = match (options.time_step, first.time) {
         (Some(dt), _) => Clock::Steps(dt),
         (None, Some(_)) => Clock::File,
-        (None, None) => Clock::Steps(s.parameters.time_step),
+        (None, None) => Clock::Steps(options.parameters.time_step),
     };
     let analysis = Analysis {
         labels: labelling.particle_labels(),
         labelling,
-        geometry: shape_geometry(s.geometry, first.bounds)?,
+        geometry: shape_geometry(options.geometry, first.bounds)?,
         clock,
-        params: s.parameters.model(),
-        settings: s.parameters.integrator(),
+        params: options.parameters.model(),
+        settings: options.parameters.integrator(),
     };
     let first_frame = analysis.frame(0, &first)?;
     let initial_radii = analysis.initial_radii(&first, &first_frame);
@@ -349,7 +391,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     // are fitted and written as a complete trajectory's, and the job then ends with the error.
     let mut stopped = None;
     let mut frame = CellFrame::default();
-    let total = record.frames.max(1) as f64;
+    let total = file.frames.max(1) as f64;
+    let mut last_step = first.step;
     loop {
         let k = frames.len();
         let next = check_cancel(ctx)
@@ -358,11 +401,18 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 if !more {
                     return Ok(None);
                 }
+                if frame.step <= last_step {
+                    return Ok(Some(None));
+                }
                 check_same_particles(k, &first, &frame).map_err(failed)?;
-                analysis.frame(k, &frame).map(Some)
+                analysis.frame(k, &frame).map(|f| Some(Some(f)))
             });
         match next {
-            Ok(Some(f)) => frames.push(f),
+            Ok(Some(None)) => continue,
+            Ok(Some(Some(f))) => {
+                last_step = frame.step;
+                frames.push(f);
+            }
             Ok(None) => break,
             Err(why) => {
                 stopped = Some(why);
@@ -371,7 +421,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
         ctx.progress(0.95 * frames.len() as f64 / total);
     }
-    let fitted = fit_and_plot(ctx, s.geometry, &frames, initial_radii, first_frame.volume)?;
+    let fitted = fit_and_plot(
+        ctx,
+        options.geometry,
+        &frames,
+        initial_radii,
+        first_frame.volume,
+    )?;
     write_frames_csv(ctx, &frames)?;
     let last = frames[frames.len() - 1];
     let cylinder_axis = match analysis.geometry {
@@ -379,9 +435,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         ShapeGeometry::Spheres => None,
     };
     let mut summary = json!({
-        "geometry": s.geometry,
-        "trajectory": record.id,
-        "format": record.format.name(),
+        "geometry": options.geometry,
+        "trajectory": name,
+        "format": file.format.name(),
         "particles": first.ids.len(),
         "aggregate_particles": analysis.labelling.particles(),
         "aggregates_from": analysis.labelling.source,
@@ -406,7 +462,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         summary,
         stopped,
         None,
-        |summary| json!({"kind": "cpd.analyze", "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
+        |summary| json!({"kind": kind, "spec": spec, "summary": summary, "frames": frames, "fit": fit}),
     )?;
     ctx.progress(1.0);
     Ok(summary)

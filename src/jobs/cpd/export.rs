@@ -30,11 +30,26 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         .map_err(|why| FieldError::new("seed", format!("the fusion run's seed is seed + 2: {why}")))
 }
 
-pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
-    let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+/// The LAMMPS deck of a cpd.fusion spec's scene, and what it was made from.
+pub(super) struct SceneDeck {
+    pub deck: LammpsDeck,
+    pub run: LammpsRun,
+    pub pair: ParticleState,
+    pub cells: [usize; 2],
+    pub from_cache: usize,
+}
+
+/// Builds the two aggregates as cpd.fusion does (from the cache or from jobs), places them and
+/// writes the deck; restart files every `restart_every_steps` (0: none).
+pub(super) fn scene_deck(
+    s: &FusionSpec,
+    spec: &Value,
+    ctx: &mut JobContext,
+    restart_every_steps: u64,
+) -> Result<SceneDeck, JobError> {
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
-    let (states, from_cache) = aggregates(&s, spec, ctx, &params, &settings)?;
+    let (states, from_cache) = aggregates(s, spec, ctx, &params, &settings)?;
     check_cancel(ctx)?;
     let pair = fusion_pair(&states[0], &states[1], s.gap);
     let frame_steps = ((s.frame_interval / params.time_step).round() as u64).max(1);
@@ -42,7 +57,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         steps: (s.time / params.time_step).round() as u64,
         thermo_every_steps: frame_steps,
         dump_every_steps: frame_steps,
-        restart_every_steps: 0,
+        restart_every_steps,
     };
     let scene = LammpsScene {
         state: &pair,
@@ -52,10 +67,27 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     };
     let deck =
         export(&scene, &run).map_err(|why| JobError::Failed(format!("LAMMPS export: {why}")))?;
+    Ok(SceneDeck {
+        deck,
+        run,
+        cells: [states[0].cells(), states[1].cells()],
+        pair,
+        from_cache,
+    })
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+    let SceneDeck {
+        deck,
+        run,
+        pair,
+        cells,
+        from_cache,
+    } = scene_deck(&s, spec, ctx, 0)?;
     ctx.write_artifact(DATA_FILE, "text/plain", deck.data.as_bytes())?;
     ctx.write_artifact(BOND_TABLE_FILE, "text/plain", deck.bond_table.as_bytes())?;
     ctx.write_artifact(INPUT_FILE, "text/plain", deck.input.as_bytes())?;
-    let cells = [states[0].cells(), states[1].cells()];
     let readme = readme(&s, &pair, cells, &deck, &run);
     ctx.write_artifact(README, "text/markdown", readme.as_bytes())?;
     let summary = json!({

@@ -34,6 +34,15 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
 
+/// The engine of a cpd.fusion run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum CpdEngine {
+    #[default]
+    Cpdmd,
+    Lammps,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FusionSpec {
@@ -73,6 +82,11 @@ pub struct FusionSpec {
     pub checkpoint_interval_s: f64,
     #[serde(default)]
     pub parameters: ParametersSpec,
+    /// The engine that runs the fusion: this one (default) or `lammps`, cpd.export's deck run
+    /// with the command the server's operator configured (`--lammps`), its dump analysed as
+    /// this kind's frames (no trajectory.mcap, no snapshots).
+    #[serde(default)]
+    pub engine: CpdEngine,
 }
 
 impl FusionSpec {
@@ -113,6 +127,15 @@ impl FusionSpec {
 
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
     let s: FusionSpec = parse(spec)?;
+    if s.engine == CpdEngine::Lammps {
+        limits
+            .engines
+            .check(crate::jobs::external::Engine::Lammps)
+            .map_err(|why| FieldError::new("engine", why))?;
+        cpd::lammps_export::lammps_seed(s.dynamics_seed()).map_err(|why| {
+            FieldError::new("seed", format!("the fusion run's seed is seed + 2: {why}"))
+        })?;
+    }
     match &s.aggregates {
         Some(jobs) => validate_aggregate_jobs(&s, jobs)?,
         None => validate_built_aggregates(&s, limits)?,
@@ -594,6 +617,9 @@ pub(super) fn aggregates(
 
 pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: FusionSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
+    if s.engine == CpdEngine::Lammps {
+        return super::external::run(spec, &s, ctx);
+    }
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
     let mut resumed = resume::from_checkpoint::<Checkpoint>(ctx, spec)?;

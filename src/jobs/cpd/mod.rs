@@ -8,6 +8,7 @@ mod aggregate;
 mod analyze;
 mod cache;
 mod export;
+mod external;
 mod fusion;
 mod resume;
 mod spec;
@@ -173,9 +174,12 @@ const CPD_FUSION_ARTIFACTS: &[ArtifactDoc] = &[
     always("fusion.svg"),
     always("radius.svg"),
     always("volume.svg"),
-    always("snapshot_start.svg"),
-    only("snapshot_end.svg", "unless it blew up"),
-    only("trajectory.mcap", "with trajectory_every > 0"),
+    only("snapshot_start.svg", "on this engine"),
+    only("snapshot_end.svg", "on this engine, unless it blew up"),
+    only(
+        "trajectory.mcap",
+        "on this engine, with trajectory_every > 0",
+    ),
 ];
 
 /// What `cpd.tube` writes.
