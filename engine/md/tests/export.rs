@@ -331,6 +331,34 @@ fn relative(a: f64, b: f64) -> f64 {
 #[test]
 fn gromacs_rerun_gives_every_term_of_this_engine() {
     let Some(gmx) = gromacs_binary() else { return };
+    compare_with_gromacs(&gmx, &|_| 1e-6);
+}
+
+/// The same in GROMACS's mixed precision (`gmx`, or CPDMD_GMX_MIXED), to the single-precision
+/// level. Measured with GROMACS 2022.5: the bonded and Lennard-Jones terms within 1.7e-6 to
+/// 5.2e-6 relative, Coulomb-14 4e-7; the position restraint 5e-5 (its 0.1 Å displacement is
+/// known to f32's 1e-7 of the 6 nm coordinate); the Coulomb sum and the potential 6.3e-5 (single
+/// precision PME and Ewald correction on −4.1e5 kJ/mol). The tolerances are 3–4× those.
+#[test]
+fn gromacs_mixed_precision_rerun_agrees_to_single_precision() {
+    let Some(gmx) = peer(
+        "CPDMD_GMX_MIXED",
+        "gmx",
+        &["--version"],
+        "install Debian's gromacs",
+    ) else {
+        return;
+    };
+    compare_with_gromacs(&gmx, &|term| match term {
+        "Position Rest." | "Coulomb (SR) + Coul. recip." | "Potential" => 2e-4,
+        _ => 2e-5,
+    });
+}
+
+/// md.export's deck of the FS bilayer (one phosphorus restrained in z and displaced) through
+/// `grompp` and `mdrun -rerun` of `gmx`, every term against this engine's within
+/// `tolerance(term)` relative.
+fn compare_with_gromacs(gmx: &str, tolerance: &dyn Fn(&str) -> f64) {
     let system = fs_system();
     let pdb = fs_structure();
     let names = names(&pdb);
@@ -353,11 +381,14 @@ fn gromacs_rerun_gives_every_term_of_this_engine() {
         groups: Vec::new(),
     };
     let deck = gromacs::deck(&model, &dynamics()).unwrap();
-    let dir = scratch("gromacs");
+    let dir = scratch(&format!(
+        "gromacs-{}",
+        gmx.rsplit('/').next().unwrap_or(gmx)
+    ));
     write_files(&dir, &deck.files);
     run(
         &dir,
-        &gmx,
+        gmx,
         &[
             "grompp",
             "-f",
@@ -376,7 +407,7 @@ fn gromacs_rerun_gives_every_term_of_this_engine() {
     );
     run(
         &dir,
-        &gmx,
+        gmx,
         &[
             "mdrun",
             "-s",
@@ -405,7 +436,7 @@ fn gromacs_rerun_gives_every_term_of_this_engine() {
         "Position-Rest.",
         "Potential",
     ];
-    let theirs = gromacs_energies(&dir, &gmx, &names_wanted);
+    let theirs = gromacs_energies(&dir, gmx, &names_wanted);
     let term = |name: &str| {
         let key = name.replace(' ', "-");
         theirs
@@ -442,8 +473,11 @@ fn gromacs_rerun_gives_every_term_of_this_engine() {
             _ => term(name),
         };
         let error = relative(gmx_value, ours);
-        println!("{name:>28}: gmx_d {gmx_value:>18.6} cpdmd {ours:>18.6} relative {error:.2e}");
-        assert!(error < 1e-6, "{name}: gmx_d {gmx_value} cpdmd {ours}");
+        println!("{name:>28}: {gmx} {gmx_value:>18.6} cpdmd {ours:>18.6} relative {error:.2e}");
+        assert!(
+            error < tolerance(name),
+            "{name}: {gmx} {gmx_value} cpdmd {ours}"
+        );
     }
 }
 
