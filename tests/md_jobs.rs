@@ -810,6 +810,17 @@ fn md_run_on_gromacs_cancels_resumes_and_survives_a_killed_server() {
     let (_, frames) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
     assert_eq!(frames.len(), 21);
     assert_eq!(frames[0].positions.len(), 3 * 3471);
+    // GROMACS's final configuration is a final state this engine continues from.
+    let state: Value = serde_json::from_slice(&s.artifact(&id, "final_state.json")).unwrap();
+    assert_eq!(state["step"], 2000, "{}", state["time_ps"]);
+    assert_eq!(state["velocities_nm_per_ps"].as_array().unwrap().len(), 3471);
+    let mut next = water_run(120.0);
+    next["duration_ps"] = json!(0.02);
+    next["structure"] = json!({"job": id});
+    let next = s.submit(&next.to_string());
+    let chained = s.wait_finished(&next, Duration::from_secs(120));
+    assert_eq!(chained["status"], "succeeded", "{chained}");
+    assert_eq!(chained["summary"]["first_step"], 2000, "{chained}");
 }
 
 /// The same through OpenMM's script: a short run whose outputs are md.run's.
@@ -839,4 +850,7 @@ fn md_run_on_openmm_gives_the_series_and_trajectory() {
     let (_, frames) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
     assert_eq!(frames.len(), 5);
     assert_eq!(frames[0].positions.len(), 3 * 1157);
+    let state: Value = serde_json::from_slice(&s.artifact(&id, "final_state.json")).unwrap();
+    assert_eq!(state["step"], 200);
+    assert_eq!(state["positions_nm"].as_array().unwrap().len(), 3471);
 }

@@ -80,6 +80,23 @@ def integrator_for(run):
     return integrator
 
 
+def write_final_state(simulation, outer):
+    """The end of the run for cpdmd (final_state.json's positions, velocities, step and box):
+    a cpdmd md.run can continue from it."""
+    state = simulation.context.getState(getPositions=True, getVelocities=True)
+    nm, per_ps = unit.nanometer, unit.nanometer / unit.picosecond
+    box = state.getPeriodicBoxVectors(asNumpy=False)
+    final = {
+        "step": simulation.currentStep * outer,
+        "time_ps": state.getTime().value_in_unit(unit.picosecond),
+        "box_nm": [box[a][a].value_in_unit(nm) for a in range(3)],
+        "positions_nm": [list(p.value_in_unit(nm)) for p in state.getPositions()],
+        "velocities_nm_per_ps": [list(v.value_in_unit(per_ps)) for v in state.getVelocities()],
+    }
+    with open("openmm_final_state.json", "w") as f:
+        json.dump(final, f)
+
+
 def energies(simulation, run):
     groups = sorted({k for level in ("bonded", "short_range", "long_range")
                      for k in run["force_groups"][level]})
@@ -156,6 +173,7 @@ def main():
         remaining -= n
     simulation.saveCheckpoint("checkpoint.chk")
     if remaining == 0:
+        write_final_state(simulation, outer)
         open("openmm_finished", "w").close()
 
 

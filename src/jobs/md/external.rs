@@ -11,7 +11,9 @@ use std::time::Instant;
 use super::export::{Exported, exported};
 use super::reporters::{SERIES, SERIES_COLUMNS};
 use super::run::{RunSpec, plot_series, topology};
+use super::state::FinalState;
 use crate::jobs::artifacts as output;
+use crate::jobs::artifacts::FINAL_STATE;
 use crate::jobs::context::JobContext;
 use crate::jobs::external::{self, Ending, Engine, supervise};
 use crate::jobs::kind::JobError;
@@ -89,7 +91,8 @@ pub fn run(
                 external::run_to_end(&dir, &grompp, "")?;
             }
             let mut mdrun = engines.mdrun();
-            mdrun.extend(["-deffnm", "run", "-cpi", "run.cpt"].map(String::from));
+            // The final configuration as GROMOS96, to 1e-9 nm with velocities: the final state.
+            mdrun.extend(["-deffnm", "run", "-cpi", "run.cpt", "-c", FINAL_G96].map(String::from));
             let log = dir.join("mdrun.out");
             let run_log = dir.join("run.log");
             let ending = supervise(ctx, &dir, &mdrun, &log, || {
@@ -118,7 +121,7 @@ pub fn run(
         Ending::Exited => {}
     }
     let finished = match engine {
-        MdEngine::Gromacs => dir.join("run.gro").exists(),
+        MdEngine::Gromacs => dir.join(FINAL_G96).exists(),
         MdEngine::Openmm => dir.join(OPENMM_FINISHED).exists(),
     };
     if !finished {
@@ -152,6 +155,31 @@ pub fn run(
     } else {
         0
     };
+    let final_state = match engine {
+        MdEngine::Gromacs => gromacs_final_state(&dir.join(FINAL_G96), total_steps, dt_ps)?,
+        MdEngine::Openmm => openmm_final_state(&dir.join(OPENMM_FINAL_STATE))?,
+    };
+    if final_state.positions_nm.len() != exported.loaded.system.n_atoms() {
+        return Err(failed(format!(
+            "{}'s final configuration has {} atoms, the system {}",
+            engine.engine().name(),
+            final_state.positions_nm.len(),
+            exported.loaded.system.n_atoms()
+        )));
+    }
+    let state = FinalState {
+        step: final_state.step,
+        time_ps: final_state.time_ps,
+        timestep_ps: dt_ps,
+        seed: s.integrator.seed,
+        box_nm: final_state.box_nm,
+        positions_nm: final_state.positions_nm,
+        velocities_nm_per_ps: final_state.velocities_nm_per_ps,
+        pair_list_reference: None,
+        reference_positions_nm: exported.loaded.positions.clone(),
+    };
+    let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
+    ctx.write_artifact(FINAL_STATE, "application/json", &bytes)?;
     let summary = json!({
         "engine": engine.engine().name(),
         "atoms": exported.loaded.system.n_atoms(),
@@ -173,6 +201,78 @@ pub fn run(
 
 /// What the OpenMM script writes when its run is complete.
 const OPENMM_FINISHED: &str = "openmm_finished";
+/// The OpenMM script's final positions, velocities, step and box.
+const OPENMM_FINAL_STATE: &str = "openmm_final_state.json";
+/// mdrun's final configuration.
+const FINAL_G96: &str = "run.g96";
+
+/// The end of an engine's run: what final_state.json needs from it.
+#[derive(serde::Deserialize)]
+struct EngineFinalState {
+    step: u64,
+    time_ps: f64,
+    box_nm: [f64; 3],
+    positions_nm: Vec<[f64; 3]>,
+    velocities_nm_per_ps: Vec<[f64; 3]>,
+}
+
+fn openmm_final_state(path: &Path) -> Result<EngineFinalState, JobError> {
+    let bytes =
+        std::fs::read(path).map_err(|e| failed(format!("reading {}: {e}", path.display())))?;
+    serde_json::from_slice(&bytes).map_err(|e| failed(format!("{}: {e}", path.display())))
+}
+
+/// mdrun's GROMOS96 final configuration (written at the end of the run's `steps` steps of
+/// `dt_ps`): the POSITION, VELOCITY and BOX blocks (the last three numbers of each POSITION and
+/// VELOCITY line; nm, nm/ps), and TIMESTEP where the file has one.
+fn gromacs_final_state(path: &Path, steps: u64, dt_ps: f64) -> Result<EngineFinalState, JobError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| failed(format!("reading {}: {e}", path.display())))?;
+    let bad = |why: &str| failed(format!("{}: {why}", path.display()));
+    let mut block = "";
+    let (mut step, mut time_ps, mut box_nm) = (None, None, None);
+    let (mut positions, mut velocities) = (Vec::new(), Vec::new());
+    for line in text.lines() {
+        let trimmed = line.trim();
+        if block.is_empty() || trimmed == "END" {
+            block = if trimmed == "END" { "" } else { trimmed };
+            continue;
+        }
+        let numbers: Vec<f64> = trimmed
+            .split_whitespace()
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        let last3 = || -> Result<[f64; 3], JobError> {
+            numbers[numbers.len().saturating_sub(3)..]
+                .try_into()
+                .map_err(|_| {
+                    bad(&format!(
+                        "a {block} line without three numbers: {trimmed:?}"
+                    ))
+                })
+        };
+        match block {
+            "TIMESTEP" if numbers.len() == 2 => {
+                step = Some(numbers[0] as u64);
+                time_ps = Some(numbers[1]);
+            }
+            "POSITION" | "POSITIONRED" => positions.push(last3()?),
+            "VELOCITY" | "VELOCITYRED" => velocities.push(last3()?),
+            "BOX" if numbers.len() >= 3 => box_nm = Some([numbers[0], numbers[1], numbers[2]]),
+            _ => {}
+        }
+    }
+    if velocities.len() != positions.len() {
+        return Err(bad("the velocities do not match the positions"));
+    }
+    Ok(EngineFinalState {
+        step: step.unwrap_or(steps),
+        time_ps: time_ps.unwrap_or(steps as f64 * dt_ps),
+        box_nm: box_nm.ok_or_else(|| bad("no BOX block"))?,
+        positions_nm: positions,
+        velocities_nm_per_ps: velocities,
+    })
+}
 
 /// The end of a growing log file (its last 64 KiB), as text.
 fn log_end(path: &Path) -> Option<String> {

@@ -145,10 +145,7 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     always("energy.svg"),
     always("temperature.svg"),
     always("pressure.svg"),
-    only(
-        "final_state.json",
-        "unless it blew up or ran on another engine",
-    ),
+    only("final_state.json", "unless it blew up"),
     only("pressure_profile.csv", "with pressure_profile"),
     only("pressure_profile.svg", "with pressure_profile"),
     only("pressure_profile_terms.svg", "with pressure_profile"),
