@@ -813,7 +813,10 @@ fn md_run_on_gromacs_cancels_resumes_and_survives_a_killed_server() {
     // GROMACS's final configuration is a final state this engine continues from.
     let state: Value = serde_json::from_slice(&s.artifact(&id, "final_state.json")).unwrap();
     assert_eq!(state["step"], 2000, "{}", state["time_ps"]);
-    assert_eq!(state["velocities_nm_per_ps"].as_array().unwrap().len(), 3471);
+    assert_eq!(
+        state["velocities_nm_per_ps"].as_array().unwrap().len(),
+        3471
+    );
     let mut next = water_run(120.0);
     next["duration_ps"] = json!(0.02);
     next["structure"] = json!({"job": id});
