@@ -1034,4 +1034,12 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
         done["summary"]["tau"].as_f64().is_some() || done["summary"]["fit_error"].is_string(),
         "{done}"
     );
+    // As a native run: snapshots, and the first and every 4th frame in trajectory.mcap.
+    s.assert_artifacts(
+        &id,
+        &["snapshot_start.svg", "snapshot_end.svg", "trajectory.mcap"],
+    );
+    let (_, stored) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    assert_eq!(stored.len(), 41);
+    assert_eq!(stored[0].positions.len(), 3 * 220);
 }

@@ -14,12 +14,14 @@
 //! equilibrated aggregates, which the first frame of its run holds), for cylinders the fitted
 //! radii.
 
-use super::fusion::{Frame, fit_and_plot, fit_shape, shape_frame, write_frames_csv};
+use super::fusion::{Frame, fit_and_plot, fit_shape, shape_frame, snapshot, write_frames_csv};
 use super::spec::ParametersSpec;
+use super::trajectory::{particle_topology, write_trajectory};
 use crate::jobs::artifacts::{self as output, check_cancel};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
 use crate::jobs::spec::{GeometrySpec, check, parse};
+use crate::jobs::trajectory::TrajectoryFiles;
 use cpd::integrator::{IntegratorSettings, Simulation};
 use cpd::params::{ModelParameters, PARTICLES_PER_CELL};
 use cpd::shape::{MIN_PARTICLES_PER_AGGREGATE, ShapeGeometry, single_aggregate_radius};
@@ -328,6 +330,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         time_step: s.time_step,
         cells: s.cells,
         parameters: &s.parameters,
+        trajectory_every: 0,
     };
     analyse_file(ctx, spec, "cpd.analyze", &file, &options)
 }
@@ -348,6 +351,8 @@ pub(super) struct AnalysisOptions<'a> {
     pub time_step: Option<f64>,
     pub cells: Option<[usize; 2]>,
     pub parameters: &'a ParametersSpec,
+    /// Every n-th analysed frame (and the first) into `trajectory.mcap` (0: none).
+    pub trajectory_every: usize,
 }
 
 /// cpd.fusion's analysis of every frame of `file`, its fit and plots, as job `kind`'s results.
@@ -385,6 +390,35 @@ pub(super) fn analyse_file(
         settings: options.parameters.integrator(),
     };
     let first_frame = analysis.frame(0, &first)?;
+    let mut trajectory = match options.trajectory_every {
+        0 => None,
+        _ => Some(TrajectoryFiles::create(
+            ctx.dir(),
+            &particle_topology(&analysis.labels),
+            None,
+        )?),
+    };
+    let keep = |trajectory: &mut Option<TrajectoryFiles>,
+                k: usize,
+                at: &CellFrame,
+                t: f64|
+     -> Result<(), JobError> {
+        match trajectory {
+            Some(files) if k.is_multiple_of(options.trajectory_every) => {
+                files.append(&traj::Frame {
+                    time: t,
+                    step: at.step.max(0) as u64,
+                    positions: analysis
+                        .positions(at)
+                        .iter()
+                        .flat_map(|r| r.map(|x| x as f32))
+                        .collect(),
+                })
+            }
+            _ => Ok(()),
+        }
+    };
+    keep(&mut trajectory, 0, &first, first_frame.t)?;
     let initial_radii = analysis.initial_radii(&first, &first_frame);
     let mut frames = vec![first_frame];
     // A cancel or a frame that cannot be analysed ends the loop with the frames so far: they
@@ -393,6 +427,7 @@ pub(super) fn analyse_file(
     let mut frame = CellFrame::default();
     let total = file.frames.max(1) as f64;
     let mut last_step = first.step;
+    let mut last_analysed: Option<CellFrame> = None;
     loop {
         let k = frames.len();
         let next = check_cancel(ctx)
@@ -411,7 +446,12 @@ pub(super) fn analyse_file(
             Ok(Some(None)) => continue,
             Ok(Some(Some(f))) => {
                 last_step = frame.step;
+                if let Err(why) = keep(&mut trajectory, frames.len(), &frame, f.t) {
+                    stopped = Some(why);
+                    break;
+                }
                 frames.push(f);
+                last_analysed = Some(frame.clone());
             }
             Ok(None) => break,
             Err(why) => {
@@ -421,6 +461,32 @@ pub(super) fn analyse_file(
         }
         ctx.progress(0.95 * frames.len() as f64 / total);
     }
+    // Slabs through the axis at the first and the last analysed frame, as cpd.fusion draws them.
+    let mut draw = |name: &str, at: &CellFrame, frame: &Frame, title: String| {
+        let positions = analysis.positions(at);
+        let shape = fit_shape(frame.t, &positions, &analysis.labels, analysis.geometry)?;
+        output::svg(
+            ctx,
+            name,
+            snapshot(&positions, &analysis.labels, &shape, title),
+        )
+    };
+    draw(
+        "snapshot_start.svg",
+        &first,
+        &first_frame,
+        "start: slab through the axis, fitted contour".into(),
+    )?;
+    if let Some(last) = last_analysed.as_ref().filter(|_| frames.len() > 1) {
+        let frame = frames[frames.len() - 1];
+        draw(
+            "snapshot_end.svg",
+            last,
+            &frame,
+            format!("t = {:.1}: slab through the axis, fitted contour", frame.t),
+        )?;
+    }
+    let trajectory_frames = write_trajectory(ctx, trajectory)?;
     let fitted = fit_and_plot(
         ctx,
         options.geometry,
@@ -443,6 +509,7 @@ pub(super) fn analyse_file(
         "aggregates_from": analysis.labelling.source,
         "cylinder_axis": cylinder_axis,
         "frames": frames.len(),
+        "trajectory_frames": trajectory_frames,
         "first_step": first.step,
         "time": analysis.clock.describe(),
         "t_first": first_frame.t,

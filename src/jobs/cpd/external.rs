@@ -3,7 +3,7 @@
 //! progress, cancelled with SIGTERM and continued from the newest of its alternating restart
 //! files (a run whose process is still alive after a server restart is re-attached instead);
 //! its dump is then analysed exactly as cpd.analyze analyses an uploaded one, into cpd.fusion's
-//! frames.csv, fit and plots.
+//! frames.csv, fit, plots, snapshots and trajectory.mcap.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -103,6 +103,7 @@ pub fn run(spec: &Value, s: &FusionSpec, ctx: &mut JobContext) -> Result<Value, 
         time_step: Some(s.parameters.model().time_step),
         cells: Some(scene.cells),
         parameters: &s.parameters,
+        trajectory_every: s.trajectory_every,
     };
     let mut summary = analyse_file(ctx, spec, "cpd.fusion", &file, &options)?;
     summary["engine"] = "lammps".into();

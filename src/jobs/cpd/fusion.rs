@@ -306,13 +306,12 @@ fn analyse(sim: &mut Simulation, geometry: GeometrySpec) -> Result<(Frame, TwoCa
     Ok((frame, shape))
 }
 
-fn snapshot(
-    sim: &Simulation,
+pub(super) fn snapshot(
+    positions: &[[f64; 3]],
+    labels: &[u8],
     shape: &TwoCapShape,
     title: String,
 ) -> Result<String, crate::plots::PlotError> {
-    let positions = sim.state().positions();
-    let labels = sim.state().particle_aggregates();
     let contours = if shape.touching {
         let upper = shape.contour(80);
         let mut outline: Vec<[f64; 2]> = upper.clone();
@@ -328,8 +327,8 @@ fn snapshot(
     crate::plots::snapshot::render(&Snapshot {
         title,
         particles: slab_projection(
-            &positions,
-            &labels,
+            positions,
+            labels,
             (shape.origin, shape.axis, shape.perp),
             1.5,
         ),
@@ -680,7 +679,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ctx,
             "snapshot_start.svg",
             snapshot(
-                &sim,
+                &sim.state().positions(),
+                &sim.state().particle_aggregates(),
                 &shape,
                 "start: slab through the axis, fitted contour".into(),
             ),
@@ -742,7 +742,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ctx,
             "snapshot_end.svg",
             snapshot(
-                &sim,
+                &sim.state().positions(),
+                &sim.state().particle_aggregates(),
                 &shape,
                 format!(
                     "t = {:.1}: slab through the axis, fitted contour",

@@ -174,12 +174,9 @@ const CPD_FUSION_ARTIFACTS: &[ArtifactDoc] = &[
     always("fusion.svg"),
     always("radius.svg"),
     always("volume.svg"),
-    only("snapshot_start.svg", "on this engine"),
-    only("snapshot_end.svg", "on this engine, unless it blew up"),
-    only(
-        "trajectory.mcap",
-        "on this engine, with trajectory_every > 0",
-    ),
+    always("snapshot_start.svg"),
+    only("snapshot_end.svg", "unless it blew up"),
+    only("trajectory.mcap", "with trajectory_every > 0"),
 ];
 
 /// What `cpd.tube` writes.
@@ -211,4 +208,6 @@ const CPD_ANALYZE_ARTIFACTS: &[ArtifactDoc] = &[
     always("fusion.svg"),
     always("radius.svg"),
     always("volume.svg"),
+    always("snapshot_start.svg"),
+    only("snapshot_end.svg", "with more than one frame"),
 ];

@@ -12,7 +12,12 @@ use cpd::system::ParticleState;
 use std::cell::RefCell;
 
 fn topology(state: &ParticleState) -> traj::Topology {
-    let n = state.len();
+    particle_topology(&state.particle_aggregates())
+}
+
+/// The topology of CPD particles in cell order (ten per cell) with their aggregate labels.
+pub(super) fn particle_topology(aggregates: &[u8]) -> traj::Topology {
+    let n = aggregates.len();
     traj::Topology {
         description: "CPD particles; positions in sigma_intra, time in T".into(),
         particle: (0..n as u32).collect(),
@@ -20,11 +25,7 @@ fn topology(state: &ParticleState) -> traj::Topology {
             ("cell".to_string(), (0..n as u32).map(|i| i / 10).collect()),
             (
                 "aggregate".to_string(),
-                state
-                    .particle_aggregates()
-                    .iter()
-                    .map(|&a| a as u32)
-                    .collect(),
+                aggregates.iter().map(|&a| a as u32).collect(),
             ),
         ]),
     }
