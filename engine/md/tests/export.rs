@@ -126,22 +126,27 @@ fn write_files(dir: &Path, files: &[(&str, String)]) {
     }
 }
 
+/// The model of `system` at `positions` with no restraints, forces or groups.
+fn plain_model<'a>(system: &'a System, names: &'a [AtomName], positions: &'a [Vec3]) -> Model<'a> {
+    Model {
+        system,
+        names,
+        positions_nm: positions,
+        velocities_nm_per_ps: None,
+        settings: settings(),
+        restraints: &[],
+        constant_forces: &[],
+        groups: Vec::new(),
+    }
+}
+
 #[test]
 fn the_system_xml_reads_back_to_the_same_system() {
     let system = fs_system();
     let pdb = fs_structure();
     let names = names(&pdb);
     let positions = pdb.positions_nm();
-    let model = Model {
-        system: &system,
-        names: &names,
-        positions_nm: &positions,
-        velocities_nm_per_ps: None,
-        settings: settings(),
-        restraints: &[],
-        constant_forces: &[],
-        groups: Vec::new(),
-    };
+    let model = plain_model(&system, &names, &positions);
     let text = openmm::system_xml(&model).unwrap();
     let back = parse_system_xml(&text).unwrap();
     assert_eq!(back.box_nm, system.box_nm);
@@ -185,16 +190,7 @@ fn the_gromacs_topology_writes_each_molecule_type_once() {
     let pdb = fs_structure();
     let names = names(&pdb);
     let positions = pdb.positions_nm();
-    let model = Model {
-        system: &system,
-        names: &names,
-        positions_nm: &positions,
-        velocities_nm_per_ps: None,
-        settings: settings(),
-        restraints: &[],
-        constant_forces: &[],
-        groups: Vec::new(),
-    };
+    let model = plain_model(&system, &names, &positions);
     let deck = gromacs::deck(&model, &dynamics()).unwrap();
     let top = &deck
         .files
@@ -519,16 +515,7 @@ fn openmm_reference_gives_every_term_of_this_engine() {
     assert!(!system.impropers.is_empty() && !system.urey_bradley.is_empty());
     let names = names(&pdb);
     let positions = rounded(&pdb.positions_nm());
-    let model = Model {
-        system: &system,
-        names: &names,
-        positions_nm: &positions,
-        velocities_nm_per_ps: None,
-        settings: settings(),
-        restraints: &[],
-        constant_forces: &[],
-        groups: Vec::new(),
-    };
+    let model = plain_model(&system, &names, &positions);
     let dynamics = dynamics();
     let dir = scratch("openmm");
     write_files(
