@@ -973,7 +973,7 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
     };
     let dir = temp_dir();
     let spec = json!({"kind": "cpd.fusion", "engine": "lammps", "geometry": "spheres",
-                      "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 8.0,
+                      "cells": [12, 10], "seed": 2, "equilibration_time": 0.2, "time": 16.0,
                       "frame_interval": 0.05});
     let plain = Server::start(&dir.path().join("plain"));
     let refused = plain.post("/api/jobs", &spec.to_string()).problem(422);
@@ -989,13 +989,14 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
     };
     let s = Server::start_with(&dir.path().join("server"), &opts);
     let id = s.submit(&spec.to_string());
-    let progress = |j: &serde_json::Value| j["progress"].as_f64().unwrap_or(0.0);
     let finished =
         |j: &serde_json::Value| !matches!(j["status"].as_str(), Some("queued" | "running"));
-    let job = s.wait_job(&id, Duration::from_secs(120), |j| {
-        progress(j) > 0.25 || finished(j)
-    });
     let engine_dir = s.data.join("jobs").join(&id).join("engine");
+    // Cancel once LAMMPS has written its first restart file (the aggregates' equilibration
+    // before it reports progress too).
+    let job = s.wait_job(&id, Duration::from_secs(120), |j| {
+        engine_dir.join("lammps_restart.a").exists() || finished(j)
+    });
     if finished(&job) {
         println!("the LAMMPS run ended before its cancel: {job}");
     } else {
@@ -1014,21 +1015,34 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
         });
     }
     let data = s.data.clone();
+    let running = s.job(&id)["status"] == "running";
     let pid = std::fs::read_to_string(engine_dir.join("engine.pid")).ok();
     s.kill();
+    if running {
+        let pid: i32 = pid
+            .expect("a running job keeps its engine's pid")
+            .trim()
+            .parse()
+            .unwrap();
+        // SAFETY: signal 0 only tests that the process exists.
+        assert_eq!(
+            unsafe { libc::kill(pid, 0) },
+            0,
+            "LAMMPS died with the server"
+        );
+    } else {
+        println!("the LAMMPS run ended before the kill: nothing to re-attach to");
+    }
     let s = Server::start_with(&data, &opts);
     let done = s.wait_finished(&id, Duration::from_secs(300));
     assert_eq!(done["status"], "succeeded", "{done}\n{}", s.log());
-    if pid.is_some() {
-        println!("re-attached to LAMMPS pid {pid:?}");
-    }
     s.assert_declared_artifacts(&id);
     assert_eq!(done["summary"]["engine"], "lammps", "{done}");
     let frames = String::from_utf8(s.artifact(&id, "frames.csv")).unwrap();
     assert_eq!(
         frames.lines().count(),
-        1 + 161,
-        "one row per frame, t = 0 .. 8"
+        1 + 321,
+        "one row per frame, t = 0 .. 16"
     );
     assert!(
         done["summary"]["tau"].as_f64().is_some() || done["summary"]["fit_error"].is_string(),
@@ -1040,6 +1054,6 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
         &["snapshot_start.svg", "snapshot_end.svg", "trajectory.mcap"],
     );
     let (_, stored) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
-    assert_eq!(stored.len(), 41);
+    assert_eq!(stored.len(), 81);
     assert_eq!(stored[0].positions.len(), 3 * 220);
 }

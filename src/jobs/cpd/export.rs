@@ -40,12 +40,12 @@ pub(super) struct SceneDeck {
 }
 
 /// Builds the two aggregates as cpd.fusion does (from the cache or from jobs), places them and
-/// writes the deck; restart files every `restart_every_steps` (0: none).
+/// writes the deck; restart files every `restart_every_frames` dump frames (0: none).
 pub(super) fn scene_deck(
     s: &FusionSpec,
     spec: &Value,
     ctx: &mut JobContext,
-    restart_every_steps: u64,
+    restart_every_frames: u64,
 ) -> Result<SceneDeck, JobError> {
     let params = s.parameters.model();
     let settings = s.parameters.integrator();
@@ -57,7 +57,7 @@ pub(super) fn scene_deck(
         steps: (s.time / params.time_step).round() as u64,
         thermo_every_steps: frame_steps,
         dump_every_steps: frame_steps,
-        restart_every_steps,
+        restart_every_steps: restart_every_frames * frame_steps,
     };
     let scene = LammpsScene {
         state: &pair,

@@ -5,7 +5,7 @@
 //! its dump is then analysed exactly as cpd.analyze analyses an uploaded one, into cpd.fusion's
 //! frames.csv, fit, plots, snapshots and trajectory.mcap.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use super::analyze::{AnalysisOptions, CellFile, analyse_file};
@@ -31,8 +31,7 @@ const RESTART_EVERY_FRAMES: u64 = 10;
 pub fn run(spec: &Value, s: &FusionSpec, ctx: &mut JobContext) -> Result<Value, JobError> {
     let engines = ctx.limits().engines;
     engines.check(Engine::Lammps).map_err(failed)?;
-    let frame_steps = ((s.frame_interval / s.parameters.model().time_step).round() as u64).max(1);
-    let scene = scene_deck(s, spec, ctx, RESTART_EVERY_FRAMES * frame_steps)?;
+    let scene = scene_deck(s, spec, ctx, RESTART_EVERY_FRAMES)?;
     let dir = external::work_dir(ctx)?;
     if !dir.join(DECK_WRITTEN).exists() {
         scene
@@ -124,22 +123,14 @@ fn newest_restart(dir: &Path) -> Option<String> {
         .map(|(_, name)| name.to_string())
 }
 
-/// The last step of the thermo lines in `log.lammps` (their first column; `run N upto` counts
-/// on from the restart's step).
-fn lammps_step(log: &PathBuf) -> Option<u64> {
-    let text = std::fs::read_to_string(log).ok()?;
-    let mut in_thermo = false;
-    let mut last = None;
-    for line in text.lines() {
-        let first = line.split_whitespace().next().unwrap_or("");
-        if first == "Step" {
-            in_thermo = true;
-        } else if in_thermo {
-            match first.parse::<u64>() {
-                Ok(step) => last = Some(step),
-                Err(_) => in_thermo = false,
-            }
-        }
-    }
-    last
+/// The last step of the thermo lines at the end of `log.lammps`: lines of the deck's five
+/// thermo columns (step, time, pe, evdwl, ebond), all numbers, the first an integer (`run N
+/// upto` counts on from the restart's step).
+fn lammps_step(log: &Path) -> Option<u64> {
+    let text = external::log_end(log)?;
+    text.lines().rev().find_map(|line| {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let numeric = fields.len() == 5 && fields.iter().all(|f| f.parse::<f64>().is_ok());
+        numeric.then(|| fields[0].parse().ok()).flatten()
+    })
 }

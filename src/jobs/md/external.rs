@@ -4,7 +4,6 @@
 //! re-attached after a server restart; its outputs become this kind's artifacts: `series.csv`
 //! and its plots, `trajectory.mcap` and `trajectory.dcd` of the trajectory selection.
 
-use std::io::{Read as _, Seek as _, SeekFrom};
 use std::path::Path;
 use std::time::Instant;
 
@@ -274,20 +273,9 @@ fn gromacs_final_state(path: &Path, steps: u64, dt_ps: f64) -> Result<EngineFina
     })
 }
 
-/// The end of a growing log file (its last 64 KiB), as text.
-fn log_end(path: &Path) -> Option<String> {
-    let mut file = std::fs::File::open(path).ok()?;
-    let length = file.metadata().ok()?.len();
-    file.seek(SeekFrom::Start(length.saturating_sub(64 * 1024)))
-        .ok()?;
-    let mut bytes = Vec::new();
-    file.read_to_end(&mut bytes).ok()?;
-    Some(String::from_utf8_lossy(&bytes).into_owned())
-}
-
 /// The last step GROMACS logged: the line under its last `Step  Time` header in `run.log`.
 fn gromacs_step(run_log: &Path) -> Option<u64> {
-    let text = log_end(run_log)?;
+    let text = external::log_end(run_log)?;
     let mut below: Option<&str> = None;
     for line in text.lines().rev() {
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -302,7 +290,7 @@ fn gromacs_step(run_log: &Path) -> Option<u64> {
 /// The last integrator step the OpenMM script printed (its progress reporter's CSV lines:
 /// progress %, step, ns/day, time left).
 fn openmm_step(log: &Path) -> Option<u64> {
-    let text = log_end(log)?;
+    let text = external::log_end(log)?;
     text.lines()
         .rev()
         .find_map(|line| line.split(',').nth(1)?.trim().parse().ok())

@@ -2,8 +2,8 @@
 //! `conf.gro` (positions to 1e-9 nm, velocities of a continued run), `posre.gro` (restraint
 //! references), `grompp.mdp` and `index.ndx`.
 //!
-//! Conventions mapped (GROMACS 2022 manual, section 5.4 "Interaction function and force
-//! fields"):
+//! Conventions mapped (the GROMACS 2022 manual's topology file format and interaction
+//! functions):
 //! - Lennard-Jones by type pair as C6, C12 (`comb-rule 1`, every pair in `[ nonbond_params ]`),
 //!   so a table that is not Lorentz–Berthelot (NBFIX) carries over too.
 //! - Bonds: type 1, ½ k (r − b0)². Urey–Bradley: bond type 6 (the same harmonic, but it creates

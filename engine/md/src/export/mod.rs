@@ -195,9 +195,10 @@ impl Model<'_> {
                 .into(),
         );
         notes.push(
-            "Constraints: GROMACS uses SETTLE for rigid waters and LINCS (order 4, one \
-             iteration) for other constraints, OpenMM SETTLE and CCMA at its default tolerance \
-             1e-5; this engine SETTLE and SHAKE/RATTLE to its own tolerance."
+            "Constraints: GROMACS uses SETTLE for the rigid waters of one block and LINCS for \
+             other constraints (order 4, one iteration; order 8, two iterations where other \
+             rigid waters make constraint triangles), OpenMM SETTLE and CCMA at its default \
+             tolerance 1e-5; this engine SETTLE and SHAKE/RATTLE to its own tolerance."
                 .into(),
         );
         notes
