@@ -204,6 +204,44 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
     let (s, summary) = s.kill_and_resume(&id, &opts);
     assert_eq!(summary["final"], straight["final"], "resumed run differs");
     assert_same_files(&s, &id, &dir.path().join("out"));
+
+    // `cpdmd run` cancelled by SIGTERM after a checkpoint keeps it; run again into the same
+    // directory, it resumes to the same end.
+    let out = dir.path().join("cancelled");
+    let child = std::process::Command::new(BIN)
+        .arg("run")
+        .arg(&spec_path)
+        .arg("--out")
+        .arg(&out)
+        .arg("--data")
+        .arg(dir.path().join("var"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !out.join(".checkpoint").exists() && started.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let term = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(term.success());
+    let ended = child.wait_with_output().unwrap();
+    if ended.status.success() {
+        println!("the run ended before its SIGTERM; nothing to resume");
+        return;
+    }
+    let stderr = String::from_utf8_lossy(&ended.stderr);
+    assert!(stderr.contains("job cancelled"), "{stderr}");
+    assert!(out.join(".checkpoint").exists() && out.join("series.csv").exists());
+    let (resumed, _) = run_cli(&spec_path, &out, &dir.path().join("var"));
+    assert!(
+        resumed["resumed_from_step"].as_u64().unwrap() > 0,
+        "{resumed}"
+    );
+    assert_eq!(resumed["final"], straight["final"], "resumed run differs");
 }
 
 /// The streamed trajectories, the series and the final state of a job are the bytes of the

@@ -9,9 +9,44 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use serde_json::Value;
 
 /// 16 fs of the FS bilayer (no minimisation), every atom every 4 fs: 5 frames, in MCAP and DCD.
 const FS_FRAMES: &str = r#"{"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 0.016, "report_interval_ps": 0.004, "trajectory": {"interval_ps": 0.004}}"#;
+
+/// md.run's on-the-fly observables with the water layers and diffusion of the analysis below.
+const ON_THE_FLY: &str = r#"{"interval_ps": 0.004, "water_layers": {"max_lag_frames": 4}, "water_diffusion": {"fit_windows_ps": [[0.004, 0.016]]}}"#;
+
+/// `a` and `b` have the same shape and their numbers agree to 1e-5 (absolute, or relative to
+/// the larger): f32 against f64 positions.
+fn assert_close(a: &Value, b: &Value, path: &str) {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-5 * x.abs().max(y.abs()).max(1.0),
+                "{path}: {x} against {y}"
+            );
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}: lengths");
+            for (i, (x, y)) in x.iter().zip(y).enumerate() {
+                assert_close(x, y, &format!("{path}[{i}]"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(
+                x.keys().collect::<Vec<_>>(),
+                y.keys().collect::<Vec<_>>(),
+                "{path}: fields"
+            );
+            for (key, x) in x {
+                assert_close(x, &y[key], &format!("{path}.{key}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
 
 fn repo_file(path: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -28,7 +63,11 @@ fn upload_structure(s: &Server, file: &std::path::Path, format: &str) -> String 
 fn the_fs_bilayer_is_analysed_with_every_observable() {
     let dir = temp_dir();
     let s = Server::start(dir.path());
-    let all = s.submit(FS_FRAMES);
+    // Every atom, with the observables also computed on the fly.
+    let all = s.submit(&FS_FRAMES.replace(
+        r#""interval_ps": 0.004}"#,
+        &format!(r#""interval_ps": 0.004}}, "observables": {ON_THE_FLY}"#),
+    ));
     // The P atoms only, with the local pressure profile at every frame.
     let phosphorus = s.submit(&FS_FRAMES.replace(
         r#""interval_ps": 0.004}"#,
@@ -127,6 +166,17 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
                 .status,
             200,
             "{artifact}"
+        );
+    }
+    // The run's on-the-fly observables (f64 positions) are the analysis of its trajectory (f32).
+    let analysed: Value = serde_json::from_slice(&s.artifact(&analysis, "results.json")).unwrap();
+    let on_the_fly: Value = serde_json::from_slice(&s.artifact(&all, "observables.json")).unwrap();
+    for observable in ["thickness", "order", "msd", "water_diffusion"] {
+        assert!(!on_the_fly["results"][observable].is_null(), "{observable}");
+        assert_close(
+            &on_the_fly["results"][observable],
+            &analysed["results"][0][observable],
+            observable,
         );
     }
     let svg = s.get(&format!("/api/jobs/{analysis}/artifacts/order.svg"));
@@ -285,4 +335,50 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
     assert_eq!(s.delete(&format!("/api/trajectories/{xtc}")).status, 204);
     assert_eq!(s.delete(&format!("/api/structures/{gro}")).status, 204);
     assert_eq!(s.get(&format!("/api/trajectories/{xtc}")).status, 404);
+}
+
+/// An md.run with on-the-fly observables and no trajectory, killed after a checkpoint and
+/// resumed by the restarted server, ends with the observables of the uninterrupted run, to the
+/// bit: every accumulator is in the checkpoint.
+#[test]
+fn on_the_fly_observables_resume_after_kill_to_the_same_results() {
+    let spec = format!(
+        r#"{{"kind": "md.run", "structure": {{"preset": "fs-bilayer"}}, "duration_ps": 0.04, "report_interval_ps": 0.004, "trajectory": {{"interval_ps": 0}}, "checkpoint_interval_s": 1, "observables": {ON_THE_FLY}}}"#
+    );
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, &spec).unwrap();
+    let (straight, _) = run_cli(&spec_path, &dir.path().join("out"), &dir.path().join("var"));
+    assert_eq!(straight["observables"]["frames"], 11, "{straight}");
+    let results = |bytes: &[u8]| {
+        let mut v: Value = serde_json::from_slice(bytes).unwrap();
+        v["results"]["origin"] = Value::Null;
+        v
+    };
+    let expected = results(&std::fs::read(dir.path().join("out/observables.json")).unwrap());
+
+    let opts = Options {
+        workers: 1,
+        ..Options::default()
+    };
+    let s = Server::start_with(&dir.path().join("server"), &opts);
+    let id = s.submit(&spec);
+    s.wait_checkpoint(&id);
+    let (s, summary) = s.kill_and_resume(&id, &opts);
+    assert_eq!(summary["observables"]["frames"], 11, "{summary}");
+    assert!(
+        results(&s.artifact(&id, "observables.json")) == expected,
+        "the resumed run's observables differ from the uninterrupted run's"
+    );
+    s.assert_artifacts(&id, &["density.svg", "order.svg", "water_residency.svg"]);
+    // A field the observables do not have is a 422 naming it.
+    let r = s.post(
+        "/api/jobs",
+        &spec.replace(
+            r#""interval_ps": 0.004,"#,
+            r#""interval_ps": 0.004, "bin_nm": 1,"#,
+        ),
+    );
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert!(r.text().contains("observables.bin_nm"), "{}", r.text());
 }

@@ -24,11 +24,44 @@ use context::{JobContext, RunState};
 use kind::{JobError, Limits};
 use registry::{Registry, SpecError};
 
+/// Cancels the job of `state` at the first SIGINT or SIGTERM (a thread of its own waits for
+/// them; without signal support nothing cancels).
+fn cancel_on_signal(state: Arc<RunState>) {
+    std::thread::spawn(move || {
+        let Ok(runtime) = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+        else {
+            return;
+        };
+        let signalled = runtime.block_on(async {
+            let Ok(mut terminate) =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            else {
+                return false;
+            };
+            tokio::select! {
+                r = tokio::signal::ctrl_c() => r.is_ok(),
+                _ = terminate.recv() => true,
+            }
+        });
+        if signalled {
+            eprintln!(
+                "cancelling: the job stops at its next check, writes what it has and keeps its \
+                 checkpoint (run again into the same --out to resume)"
+            );
+            state.cancel();
+        }
+    });
+}
+
 /// Runs one job without a server (`cpdmd run`): validates `spec`, runs it on `pool` and writes
 /// its artifacts into `out`. Progress goes to stderr. Returns the summary. Uploaded structures
 /// the spec names (`{"upload": "<id>"}`) are looked up in `<data>/structures/`.
 ///
-/// Running again with the same `out` resumes from the checkpoint the kind saved there.
+/// Running again with the same `out` resumes from the checkpoint the kind saved there. SIGINT
+/// (Ctrl-C) or SIGTERM cancels the job as a server's cancel does: it stops at its next poll,
+/// writes what it has (a run's series, trajectory and summary so far) and keeps its checkpoint.
 pub fn run_local(
     registry: &Registry,
     limits: &Limits,
@@ -55,6 +88,7 @@ pub fn run_local(
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let state = Arc::new(RunState::default());
+    cancel_on_signal(state.clone());
     let mut ctx = JobContext::for_terminal("run", out.to_path_buf(), state)
         .with_data_dir(data.to_path_buf())
         .with_limits(*limits);

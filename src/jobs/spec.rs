@@ -153,3 +153,32 @@ impl From<GeometrySpec> for Geometry {
         }
     }
 }
+
+/// Refuses a field of the object at `path` (`""`: the spec itself) that the schema of `T`
+/// does not name: serde's `deny_unknown_fields` for a struct that flattens another.
+pub fn known_fields<T: JsonSchema>(spec: &serde_json::Value, path: &str) -> Result<(), FieldError> {
+    let schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
+    let Some(known) = schema.get("properties").and_then(|p| p.as_object()) else {
+        return Ok(());
+    };
+    let Some(object) = spec.as_object() else {
+        return Ok(());
+    };
+    match object
+        .keys()
+        .find(|key| key.as_str() != "kind" && !known.contains_key(key.as_str()))
+    {
+        Some(key) => Err(FieldError::new(
+            format!("{path}{key}"),
+            format!(
+                "unknown field; expected one of {}",
+                known
+                    .keys()
+                    .map(String::as_str)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )),
+        None => Ok(()),
+    }
+}

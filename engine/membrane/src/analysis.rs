@@ -80,6 +80,22 @@ impl<'a> Pass<'a> {
         })
     }
 
+    /// A pass that goes on after `frames` frames its observables have already accumulated
+    /// (restored from a checkpoint, or fed by an earlier pass): nothing is prepared again, and
+    /// the next frame is frame `frames` of the pass.
+    pub fn continuing(
+        system: &'a BilayerSystem,
+        observables: Vec<&'a mut dyn Observable>,
+        frames: usize,
+    ) -> Self {
+        Self {
+            system,
+            observables,
+            frame: BilayerFrame::default(),
+            frames,
+        }
+    }
+
     /// Applies the frame conventions to `input` and hands the frame to every observable. An
     /// error names the frame; the first observable's error (in the order given to
     /// [`Pass::new`]) is returned when several fail.

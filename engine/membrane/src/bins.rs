@@ -3,9 +3,10 @@
 //! with taller boxes arrive (NPT), so no range has to be guessed in advance.
 
 use crate::error::AnalysisError;
+use serde::{Deserialize, Serialize};
 
 /// Per-slab accumulators of type `T`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ZBins<T: Clone> {
     width_nm: f64,
     /// The bin index k of `values[0]`.

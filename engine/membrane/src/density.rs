@@ -24,7 +24,7 @@ use crate::system::BilayerSystem;
 /// g/cm³ per amu/nm³ (1.66053906660e-24 g per amu, 1e-21 cm³ per nm³).
 pub const G_CM3_PER_AMU_NM3: f64 = 1.660_539_066_60e-3;
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct SlabSums {
     atoms: u64,
     mass_amu: f64,
@@ -32,7 +32,7 @@ struct SlabSums {
 }
 
 /// Number, mass and electron density profiles of named index groups.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DensityProfile {
     groups: Vec<(String, Vec<usize>)>,
     bin_width_nm: f64,

@@ -22,14 +22,14 @@ use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
 use crate::system::BilayerSystem;
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct SlabSums {
     cos_theta: f64,
     waters: u64,
     mass_amu: f64,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct WaterDipoleProfile {
     group: String,
     atoms: Vec<usize>,

@@ -23,7 +23,7 @@ use crate::frame::BilayerFrame;
 use crate::stats::{GaussianFit, RunningStats, gaussian_fit};
 use crate::system::{BilayerSystem, Leaflet};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct OutOfPlaneFluctuations {
     bin_width_nm: f64,
     headgroup_atoms: Vec<usize>,

@@ -42,6 +42,7 @@ pub mod conventions;
 pub mod density;
 pub mod dipole;
 pub mod error;
+mod flat_points;
 pub mod fluctuations;
 pub mod frame;
 pub mod groups;

@@ -50,7 +50,7 @@ pub const E5_CM2_S_PER_NM2_PS: f64 = 1e3;
 pub const DEFAULT_MAX_LAG_PS: f64 = 50_000.0;
 
 /// Lateral MSD of a group of lipid atoms, one curve per leaflet.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LateralMsd {
     group: String,
     atoms: Vec<usize>,
@@ -63,7 +63,7 @@ pub struct LateralMsd {
     state: Option<Tracking>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Tracking {
     leaflet_of_lipid: Vec<Leaflet>,
     clock: FrameClock,

@@ -21,6 +21,7 @@
 //! from the same sums. The sums run in parallel over lags, each lag's row its own, so the result
 //! does not depend on the number of threads.
 
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 use rayon::prelude::*;
@@ -30,7 +31,8 @@ const WORK_PER_TASK: usize = 8192;
 
 /// The running window-averaged MSD of `particles` particles in `D` dimensions, positions kept
 /// as `T` (f64, or f32 where memory counts).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound(serialize = "T: Serialize", deserialize = "T: Deserialize<'de> + Copy"))]
 pub struct WindowedMsd<T, const D: usize> {
     particles: usize,
     max_lag_ps: f64,
@@ -38,6 +40,7 @@ pub struct WindowedMsd<T, const D: usize> {
     max_lag_frames: Option<usize>,
     frames: usize,
     /// The positions of the last min(frames, M) frames, oldest first.
+    #[serde(with = "crate::flat_points::frames")]
     recent: VecDeque<Vec<[T; D]>>,
     /// Σ over the origins so far of |r(k + m) − r(k)|², at (m − 1) · particles + particle.
     squared_displacement_sums_nm2: Vec<f64>,

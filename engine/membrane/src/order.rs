@@ -65,7 +65,7 @@ impl AcylChain {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 struct Bond {
     /// Index of the carbon in the chain (0 for `first_carbon`).
     carbon: usize,
@@ -74,7 +74,7 @@ struct Bond {
     h: usize,
 }
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct Sums {
     sum: f64,
     count: u64,
@@ -86,7 +86,7 @@ impl Sums {
     }
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct ChainState {
     bonds: Vec<Bond>,
     hydrogens_per_lipid: Vec<usize>,
@@ -97,7 +97,7 @@ struct ChainState {
 }
 
 /// S_CD of every carbon of the given chains.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct OrderParameter {
     chains: Vec<AcylChain>,
     state: Vec<ChainState>,

@@ -37,7 +37,7 @@ pub const PHOSPHORUS_NAME: &str = "P";
 /// The choline nitrogen's name.
 pub const NITROGEN_NAME: &str = "N";
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct AngleSums {
     angle_deg: RunningStats,
     cos_theta: f64,
@@ -58,7 +58,7 @@ impl AngleSums {
 }
 
 /// The P→N angle profile.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PnOrientation {
     bin_width_nm: f64,
     /// Per lipid (the system's lipids, in order): its P and N atoms.

@@ -46,7 +46,7 @@ use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
 use crate::system::{BilayerSystem, Leaflet};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RadialDistribution {
     reference_group: String,
     reference: Vec<usize>,
@@ -64,7 +64,7 @@ pub struct RadialDistribution {
     frames: usize,
 }
 
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct Channel {
     g_sum: Vec<f64>,
     counts: Vec<u64>,

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Streaming mean and variance (Welford), O(1) memory.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunningStats {
     count: u64,
     mean: f64,
@@ -59,7 +59,7 @@ pub struct BlockEstimate {
 /// The fewest blocks a standard error is estimated from.
 pub const MIN_BLOCKS: u64 = 4;
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct BlockLevel {
     stats: RunningStats,
     pending: Option<f64>,
@@ -72,7 +72,7 @@ struct BlockLevel {
 /// uncertainty (the plateau), among levels with at least [`MIN_BLOCKS`] blocks. Without a
 /// plateau the largest estimate (the last level with enough blocks) is reported, marked not
 /// converged. A tail shorter than a block is left out of that level.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct BlockAverage {
     levels: Vec<BlockLevel>,
 }

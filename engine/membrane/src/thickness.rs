@@ -27,14 +27,14 @@ use crate::frame::BilayerFrame;
 use crate::stats::{BlockAverage, BlockEstimate};
 use crate::system::{BilayerSystem, Leaflet};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 enum Reference {
     HeadgroupAtom,
     CentreOfMass { group: String, atoms: Vec<usize> },
 }
 
 /// Δz per frame, with its statistics.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BilayerThickness {
     reference: Reference,
     /// Per lipid (index into the system's lipids): its reference atoms and their masses.

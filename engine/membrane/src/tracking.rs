@@ -16,10 +16,11 @@ use crate::conventions::wrap_centred;
 use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
 use crate::system::BilayerSystem;
+use serde::{Deserialize, Serialize};
 
 /// Checks that frames come equally spaced in increasing time: the time step is the interval
 /// between the first two frames, and frame k must be at t₀ + k Δt within 10⁻⁴ Δt.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FrameClock {
     first_time_ps: f64,
     time_step_ps: Option<f64>,
@@ -70,9 +71,11 @@ impl FrameClock {
 
 /// Points followed across the periodic boundaries in their first `D` coordinates (2: x, y; 3:
 /// x, y, z), each moved by the minimum image of its step from the previous frame.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Unwrapped<const D: usize> {
+    #[serde(with = "crate::flat_points")]
     previous: Vec<[f64; D]>,
+    #[serde(with = "crate::flat_points")]
     unwrapped: Vec<[f64; D]>,
 }
 
@@ -110,7 +113,7 @@ pub fn coordinates<const D: usize>(frame: &BilayerFrame, atom: usize) -> [f64; D
 /// The centre of mass of every atom of the system, unwrapped atom by atom: subtracting it from
 /// unwrapped positions removes the drift of the whole system (and, along z, the frame's
 /// recentring on the bilayer).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CentreOfMassDrift<const D: usize> {
     masses_amu: Vec<f64>,
     total_mass_amu: f64,

@@ -108,7 +108,7 @@ impl YehHummer {
 }
 
 /// 3-D MSD of water oxygens and D, with an optional finite-size correction.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct WaterSelfDiffusion {
     group: String,
     atoms: Vec<usize>,
@@ -119,7 +119,7 @@ pub struct WaterSelfDiffusion {
     state: Option<DiffusionTracking>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct DiffusionTracking {
     clock: FrameClock,
     waters: Unwrapped<3>,

@@ -198,7 +198,7 @@ const NOT_RESIDENT: usize = usize::MAX;
 const WATERS_PER_BLOCK: usize = 256;
 
 /// Residency and lateral MSD of the water in a set of layers.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct WaterLayerDynamics {
     group: String,
     atoms: Vec<usize>,
@@ -210,7 +210,7 @@ pub struct WaterLayerDynamics {
     state: Option<LayerTracking>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct LayerTracking {
     clock: FrameClock,
     waters: Unwrapped<2>,
@@ -222,7 +222,7 @@ struct LayerTracking {
     layers: Vec<LayerSums>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct LayerSums {
     /// Per water: the frame since which it has been in the layer without a break.
     resident_since: Vec<usize>,
@@ -235,7 +235,7 @@ struct LayerSums {
 }
 
 /// Per lag: resident (water, origin) pairs and Σ of their squared lateral displacements.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct LagSums {
     pairs: Vec<u64>,
     squared_displacement_nm2: Vec<f64>,

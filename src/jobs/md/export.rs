@@ -123,6 +123,13 @@ pub(super) fn exported(s: &RunSpec, ctx: &JobContext) -> Result<Exported, JobErr
                 .into(),
         );
     }
+    if s.observables.is_some() {
+        differences.push(
+            "Observables: neither deck computes membrane observables on the fly; analyse \
+             its trajectory with membrane.analyze (an upload of the XTC or DCD)."
+                .into(),
+        );
+    }
     let settings_json = openmm::run_settings(&model, &dynamics);
     let mut files: Vec<(&'static str, String)> = deck.files;
     files.push(("system.xml", system_xml));

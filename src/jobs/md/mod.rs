@@ -6,6 +6,7 @@ mod energy;
 mod export;
 mod external;
 mod load;
+mod observed;
 pub mod pressure;
 mod reporters;
 mod run;
@@ -138,6 +139,9 @@ const MD_EXPORT_ARTIFACTS: &[ArtifactDoc] = &[
     always("run_openmm.py"),
 ];
 
+/// When md.run writes the membrane observables' artifacts.
+const OBSERVED: &str = "with observables";
+
 /// What `md.run` writes.
 const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     always("results.json"),
@@ -150,6 +154,29 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     only("pressure_profile.svg", "with pressure_profile"),
     only("pressure_profile_terms.svg", "with pressure_profile"),
     only("surface_tension.svg", "with pressure_profile"),
+    only("observables.json", OBSERVED),
+    only("thesis_comparison.csv", OBSERVED),
+    only("density.svg", OBSERVED),
+    only("density.csv", OBSERVED),
+    only("thickness.svg", OBSERVED),
+    only("thickness.csv", OBSERVED),
+    only("order.svg", OBSERVED),
+    only("order.csv", OBSERVED),
+    only("fluctuations.svg", OBSERVED),
+    only("fluctuations.csv", OBSERVED),
+    only("rdf.svg", OBSERVED),
+    only("rdf.csv", OBSERVED),
+    only("msd.svg", OBSERVED),
+    only("msd.csv", OBSERVED),
+    only("dipole.svg", OBSERVED),
+    only("dipole.csv", OBSERVED),
+    only("pn_angle.svg", OBSERVED),
+    only("pn_angle.csv", OBSERVED),
+    only("water_residency.svg", "with observables.water_layers"),
+    only("water_layer_msd.svg", "with observables.water_layers"),
+    only("water_layers.csv", "with observables.water_layers"),
+    only("water_diffusion.svg", "with observables.water_diffusion"),
+    only("water_diffusion.csv", "with observables.water_diffusion"),
     only("trajectory.mcap", "with trajectory.interval_ps > 0"),
     only(
         "trajectory.dcd",

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use super::observed::OnTheFly;
 use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
@@ -56,6 +57,8 @@ pub struct StreamedOutputs {
     pub stored_atoms: Vec<usize>,
     /// The local pressure profiles, when the run takes them.
     pub pressure_profile: Option<SeriesFile>,
+    /// The on-the-fly membrane observables, when the run computes them.
+    pub observables: Option<OnTheFly>,
 }
 
 impl StreamedOutputs {
@@ -78,6 +81,14 @@ impl StreamedOutputs {
                 .flat_map(|&i| positions[i].map(|x| x as f32))
                 .collect(),
         })
+    }
+
+    /// Feeds the current positions to the on-the-fly observables, when the run has them.
+    pub fn observe(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
+        match &mut self.observables {
+            Some(o) => o.observe(dynamics),
+            None => Ok(()),
+        }
     }
 
     pub fn frames(&self) -> usize {
@@ -105,6 +116,9 @@ pub struct RunCheckpoint {
     /// The pressure-profile table at this checkpoint, when the run takes profiles.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pressure_profile: Option<SeriesMark>,
+    /// The on-the-fly observables' accumulators, when the run computes them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observables: Option<Value>,
 }
 
 /// The clock a DCD header states: the time step, the steps between frames and the step of
@@ -149,6 +163,21 @@ impl Reporter<JobError> for Frames<'_> {
     }
 }
 
+/// A frame of the on-the-fly observables every `every_steps` (0: none).
+pub struct Observed<'a> {
+    pub every_steps: u64,
+    pub outputs: &'a RefCell<StreamedOutputs>,
+}
+
+impl Reporter<JobError> for Observed<'_> {
+    fn schedule(&self) -> Schedule {
+        Schedule::EverySteps(self.every_steps)
+    }
+    fn report(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
+        self.outputs.borrow_mut().observe(dynamics)
+    }
+}
+
 /// The job's checkpoint every `every` of wall time: the files are made durable first, so that
 /// they hold at least what the checkpoint counts.
 pub struct Checkpoints<'a> {
@@ -177,6 +206,11 @@ impl Reporter<JobError> for Checkpoints<'_> {
             .as_mut()
             .map(SeriesFile::sync)
             .transpose()?;
+        let observables = outputs
+            .observables
+            .as_ref()
+            .map(OnTheFly::checkpoint)
+            .transpose()?;
         let state = RunCheckpoint {
             state: dynamics.state.clone(),
             series,
@@ -186,6 +220,7 @@ impl Reporter<JobError> for Checkpoints<'_> {
             pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
             dcd_clock: self.dcd_clock,
             pressure_profile,
+            observables,
         };
         checkpoint::save(self.ctx, self.spec, "run", &state)
     }

@@ -7,12 +7,13 @@
 
 use super::external::MdEngine;
 use super::load::{Loaded, load};
+use super::observed::OnTheFly;
 use super::pressure::{
     self, PROFILE, PROFILE_COLUMNS, PressureProfileSpec, Profiles, profile_steps,
 };
 use super::reporters::{
-    Checkpoints, DcdClock, Frames, JobControl, RunCheckpoint, SERIES, SERIES_COLUMNS, SeriesRows,
-    StreamedOutputs,
+    Checkpoints, DcdClock, Frames, JobControl, Observed, RunCheckpoint, SERIES, SERIES_COLUMNS,
+    SeriesRows, StreamedOutputs,
 };
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
 use super::state::{FinalState, Start};
@@ -20,8 +21,9 @@ use crate::jobs::artifacts::{self as output, FINAL_STATE};
 use crate::jobs::checkpoint::{self, Resume};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
+use crate::jobs::membrane::observables::ObservableSpec;
 use crate::jobs::series::SeriesFile;
-use crate::jobs::spec::{check, check_count, parse};
+use crate::jobs::spec::{check, check_count, known_fields, parse};
 use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use crate::plots::xy::{Curve, XyChart};
 use md::constraints::Constraints;
@@ -264,12 +266,28 @@ pub struct RunSpec {
     /// The local pressure tensor per z slab and the surface tension (Eq. 3.5; default none).
     #[serde(default)]
     pub pressure_profile: Option<PressureProfileSpec>,
+    /// Membrane observables of the run's frames, computed while it runs (default none): the
+    /// observables of membrane.analyze with its parameters, from every atom every
+    /// `interval_ps`, whatever the trajectory stores; their accumulators go into the
+    /// checkpoints, so a resumed run continues them.
+    #[serde(default)]
+    pub observables: Option<OnTheFlySpec>,
     /// The engine that integrates (default this one). `gromacs` and `openmm` run md.export's
     /// deck of this spec with the commands the server's operator configured, follow its
     /// progress, cancel and resume it from the engine's checkpoint, and turn its outputs into
     /// this kind's series, plots and trajectory.
     #[serde(default)]
     pub engine: EngineName,
+}
+
+/// md.run's `observables`: membrane.analyze's parameters and the interval between frames.
+/// Unknown fields are refused by [`validate`] (serde cannot with the flattened parameters).
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+pub struct OnTheFlySpec {
+    /// Interval between analysed frames, ps (a whole number of steps).
+    pub interval_ps: f64,
+    #[serde(flatten)]
+    pub parameters: ObservableSpec,
 }
 
 /// Most restraint or constant-force terms a run takes.
@@ -296,6 +314,8 @@ pub(super) struct Plan {
     pub(super) frame_steps: u64,
     /// Steps between pressure profiles (0: none).
     profile_steps: u64,
+    /// Steps between frames of the on-the-fly observables (0: none).
+    observable_steps: u64,
     pub(super) settings: IntegratorSettings,
 }
 
@@ -358,11 +378,25 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
         Some(p) => profile_steps(p, dt_ps, i.long_range_every, s.duration_ps)?,
         None => 0,
     };
+    let observable_steps = match &s.observables {
+        Some(o) => {
+            check(
+                "observables.interval_ps",
+                o.interval_ps,
+                dt_ps,
+                s.duration_ps,
+            )?;
+            o.parameters.check("observables.")?;
+            steps("observables.interval_ps", o.interval_ps, dt_ps)?
+        }
+        None => 0,
+    };
     Ok(Plan {
         total_steps,
         report_steps,
         frame_steps,
         profile_steps,
+        observable_steps,
         settings: IntegratorSettings {
             dt_ps,
             thermostat: match i.scheme {
@@ -381,6 +415,9 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
 }
 
 pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
+    if let Some(observables) = spec.get("observables") {
+        known_fields::<OnTheFlySpec>(observables, "observables.")?;
+    }
     let s: RunSpec = parse(spec)?;
     let plan = checked_plan(&s)?;
     if let Some(engine) = s.engine.external() {
@@ -394,6 +431,16 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                 "pressure_profile",
                 format!(
                     "the pressure profile is computed by this engine only, not by {}",
+                    engine.name()
+                ),
+            ));
+        }
+        if s.observables.is_some() {
+            return Err(FieldError::new(
+                "observables",
+                format!(
+                    "on-the-fly observables are computed by this engine only, not by {}: \
+                     analyse the run's trajectory with membrane.analyze",
                     engine.name()
                 ),
             ));
@@ -787,6 +834,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             if let Some(reference) = &c.pair_list_reference {
                 evaluator.restore_pair_list(reference).map_err(failed)?;
             }
+            let observables = s
+                .observables
+                .as_ref()
+                .map(|o| OnTheFly::new(&loaded, o, c.observables))
+                .transpose()?;
             let dynamics =
                 Dynamics::resume(evaluator, constraints, plan.settings, c.state).map_err(failed)?;
             let outputs = StreamedOutputs {
@@ -794,6 +846,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 trajectory,
                 stored_atoms,
                 pressure_profile,
+                observables,
             };
             (dynamics, outputs, c.minimisation)
         }
@@ -820,15 +873,22 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             let pressure_profile = (plan.profile_steps > 0)
                 .then(|| SeriesFile::create(ctx.dir(), PROFILE, &PROFILE_COLUMNS))
                 .transpose()?;
+            let observables = s
+                .observables
+                .as_ref()
+                .map(|o| OnTheFly::new(&loaded, o, None))
+                .transpose()?;
             let mut outputs = StreamedOutputs {
                 series: SeriesFile::create(ctx.dir(), SERIES, &SERIES_COLUMNS)?,
                 trajectory,
                 stored_atoms,
                 pressure_profile,
+                observables,
             };
-            // The series and the trajectory start with the run's first state.
+            // The series, the trajectory and the observables start with the run's first state.
             outputs.append_row(&dynamics)?;
             outputs.append_frame(&dynamics)?;
+            outputs.observe(&dynamics)?;
             (dynamics, outputs, minimisation)
         }
     };
@@ -869,7 +929,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         dcd_clock,
         outputs: &outputs,
     };
-    let mut reporters: Vec<&mut dyn Reporter<JobError>> = vec![&mut series_rows, &mut frames];
+    let mut observed = Observed {
+        every_steps: plan.observable_steps,
+        outputs: &outputs,
+    };
+    let mut reporters: Vec<&mut dyn Reporter<JobError>> =
+        vec![&mut series_rows, &mut frames, &mut observed];
     if let Some(p) = &mut profiles {
         reporters.push(p);
     }
@@ -910,6 +975,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
         None => None,
     };
+    let observables = outputs
+        .observables
+        .map(|o| o.conclude(ctx, &loaded.source))
+        .transpose()?;
     // After a blow-up the state is no state to continue from.
     if !blown_up {
         let state = FinalState {
@@ -957,6 +1026,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         },
         "minimisation": minimisation,
         "pressure_profile": pressure_profile,
+        "observables": observables,
         "trajectory": {
             "frames": trajectory_frames,
             "atoms": stored,

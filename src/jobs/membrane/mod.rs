@@ -2,8 +2,9 @@
 //! from the trajectories of finished md.run jobs or uploaded trajectories of other engines,
 //! overlaid in thesis-style plots.
 
-mod analyze;
-mod plots;
+pub(crate) mod analyze;
+pub(crate) mod observables;
+pub(crate) mod plots;
 mod pressure;
 mod source;
 

@@ -161,7 +161,7 @@ fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
 /// Mean P→N angle to the leaflet's outward normal against the z of P (Fig. 3.17), with the
 /// thesis's "near 71°" dashed.
 fn pn_angle(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
-    let sources = having(results, |r| r.pn_angle.as_ref());
+    let sources = having(results, |r| r.observed.pn_angle.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -223,7 +223,7 @@ fn pn_angle(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
 
 /// Residency N(t)/N₀ and lateral MSD of the resident waters of each layer (Figs 3.21, 3.22).
 fn water_layers(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
-    let sources = having(results, |r| r.water_layers.as_ref());
+    let sources = having(results, |r| r.observed.water_layers.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -291,7 +291,7 @@ fn water_layers(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), J
 
 /// 3-D MSD of the water oxygens (bulk self-diffusion).
 fn water_diffusion(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
-    let sources = having(results, |r| r.water_diffusion.as_ref());
+    let sources = having(results, |r| r.observed.water_diffusion.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -336,7 +336,7 @@ fn water_diffusion(ctx: &mut JobContext, results: &[SourceResults]) -> Result<()
 fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.density.as_ref());
+    let sources = having(results, |r| r.observed.density.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -396,7 +396,7 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
 fn thickness(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.thickness.as_ref());
+    let sources = having(results, |r| r.observed.thickness.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -450,7 +450,7 @@ fn thickness(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobE
 fn order(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.order.as_ref());
+    let sources = having(results, |r| r.observed.order.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -498,7 +498,7 @@ fn order(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError
 fn fluctuations(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.fluctuations.as_ref());
+    let sources = having(results, |r| r.observed.fluctuations.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -548,7 +548,7 @@ fn fluctuations(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), J
 fn rdf(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.rdf.as_ref());
+    let sources = having(results, |r| r.observed.rdf.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -582,13 +582,13 @@ fn rdf(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> 
 
 /// Lateral MSD per leaflet of P and the terminal carbons (Fig. 3.18).
 fn msd(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
-    if results.iter().all(|r| r.msd.is_empty()) {
+    if results.iter().all(|r| r.observed.msd.is_empty()) {
         return Ok(());
     }
     let mut curves = Vec::new();
     let mut rows = Vec::new();
     for (k, r) in results.iter().enumerate() {
-        for (g, m) in r.msd.iter().enumerate() {
+        for (g, m) in r.observed.msd.iter().enumerate() {
             for l in &m.leaflets {
                 let name = leaflet_name(l.leaflet);
                 let points = m.lag_ps.iter().copied().zip(l.msd_nm2.iter().copied());
@@ -627,7 +627,7 @@ fn msd(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> 
 fn dipole(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
-    let sources = having(results, |r| r.dipole.as_ref());
+    let sources = having(results, |r| r.observed.dipole.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
@@ -748,8 +748,8 @@ fn pn_and_layer_comparisons(results: &[SourceResults], rows: &mut Vec<Comparison
                     .tension_block_average
                     .map(|b| b.standard_error)
                     .filter(|v| v.is_finite()),
-                frames: r.frames,
-                span_ps: r.span_ps,
+                frames: r.observed.frames,
+                span_ps: r.observed.span_ps,
             });
         }
         let mut row = |quantity, unit, thesis, measured: Option<f64>| {
@@ -760,11 +760,11 @@ fn pn_and_layer_comparisons(results: &[SourceResults], rows: &mut Vec<Comparison
                 source: r.label.clone(),
                 measured: measured.filter(|v| v.is_finite()),
                 spread: None,
-                frames: r.frames,
-                span_ps: r.span_ps,
+                frames: r.observed.frames,
+                span_ps: r.observed.span_ps,
             });
         };
-        if let Some(a) = &r.pn_angle {
+        if let Some(a) = &r.observed.pn_angle {
             for l in &a.leaflets {
                 let quantity = match l.leaflet {
                     Leaflet::Upper => "P→N angle to the outward normal, upper (Fig. 3.17)",
@@ -773,7 +773,9 @@ fn pn_and_layer_comparisons(results: &[SourceResults], rows: &mut Vec<Comparison
                 row(quantity, "deg", 71.0, Some(l.mean_angle_deg));
             }
         }
-        let Some(w) = &r.water_layers else { continue };
+        let Some(w) = &r.observed.water_layers else {
+            continue;
+        };
         let fs_i = membrane::water_layers::fs_layers_i();
         for (name, quantity, thesis, to_ps) in TABLE_3_9_FS {
             // Only a layer of the thesis's definition, whatever it is called.
@@ -811,11 +813,11 @@ pub fn thesis_comparison(
                 source: r.label.clone(),
                 measured: measured.filter(|v| v.is_finite()),
                 spread: spread.filter(|v| v.is_finite()),
-                frames: r.frames,
-                span_ps: r.span_ps,
+                frames: r.observed.frames,
+                span_ps: r.observed.span_ps,
             });
         };
-        if let Some(t) = &r.thickness {
+        if let Some(t) = &r.observed.thickness {
             row(
                 "thickness P-P (Table 3.2)",
                 "nm",
@@ -831,7 +833,7 @@ pub fn thesis_comparison(
                 None,
             );
         }
-        if let Some(f) = &r.fluctuations {
+        if let Some(f) = &r.observed.fluctuations {
             for (d, thesis_fwhm) in f.distributions.iter().zip([0.66, 0.65]) {
                 let quantity = match d.leaflet {
                     Leaflet::Upper => "P z FWHM upper (Fig. 3.13)",
@@ -860,7 +862,7 @@ pub fn thesis_comparison(
                 row(sd, "nm", 0.24, Some(l.mean_sd_z_nm), None);
             }
         }
-        let rdf_curves = r.rdf.iter().flat_map(|g| &g.curves);
+        let rdf_curves = r.observed.rdf.iter().flat_map(|g| &g.curves);
         for c in rdf_curves.filter(|c| c.leaflet.is_some()) {
             let upper = c.leaflet == Some(Leaflet::Upper);
             let (first, second) = if upper {
@@ -889,7 +891,7 @@ pub fn thesis_comparison(
                 None,
             );
         }
-        if let Some(p) = r.msd.iter().find(|m| m.group == "P") {
+        if let Some(p) = r.observed.msd.iter().find(|m| m.group == "P") {
             for l in &p.leaflets {
                 for w in &l.fits {
                     let upper = l.leaflet == Leaflet::Upper;

@@ -9,7 +9,7 @@ use std::path::Path;
 use md::pressure_profile::tension::{BlockAverage, MN_PER_M_PER_BAR_NM, block_average};
 use membrane::conventions::wrap_centred;
 use membrane::{AnalysisError, BilayerFrame, BilayerSystem, Conclude, Observable};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::jobs::kind::JobError;
 
@@ -17,7 +17,7 @@ use crate::jobs::kind::JobError;
 const BLOCKS: usize = 5;
 
 /// The circular mean of the bilayer centre's z in the box frame over the frames of a pass.
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct BilayerCentre {
     cos_sum: f64,
     sin_sum: f64,
