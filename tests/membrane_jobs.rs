@@ -102,9 +102,10 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
     );
     let trajectory = uploaded["id"].as_str().unwrap().to_string();
 
-    let analysis = s.submit(&format!(
+    let analysis_spec = format!(
         r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{all}", "label": "FS"}}, {{"trajectory": "{trajectory}", "label": "FS (DCD upload)"}}], "water_layers": {{"max_lag_frames": 4}}, "water_diffusion": {{"fit_windows_ps": [[0.004, 0.016]]}}}}"#
-    ));
+    );
+    let analysis = s.submit(&analysis_spec);
     let job = s.wait_finished(&analysis, Duration::from_secs(300));
     assert_eq!(job["status"], "succeeded", "{job}");
     let summary = &job["summary"];
@@ -335,6 +336,29 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
     assert_eq!(s.delete(&format!("/api/trajectories/{xtc}")).status, 204);
     assert_eq!(s.delete(&format!("/api/structures/{gro}")).status, 204);
     assert_eq!(s.get(&format!("/api/trajectories/{xtc}")).status, 404);
+
+    // The first analysis again, checkpointed after every frame, the server killed in the
+    // middle of its pass: the restarted server resumes it and it ends with the results of the
+    // uninterrupted pass, to the bit.
+    let again = s.submit(&analysis_spec.replace(
+        r#""kind": "membrane.analyze","#,
+        r#""kind": "membrane.analyze", "checkpoint_interval_s": 0,"#,
+    ));
+    s.wait_checkpoint(&again);
+    s.kill();
+    let s = Server::start(dir.path());
+    let job = s.wait_finished(&again, Duration::from_secs(300));
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert!(
+        job["summary"]["resumed_at"].is_object(),
+        "the pass did not resume from its checkpoint: {}",
+        job["summary"]
+    );
+    let resumed: Value = serde_json::from_slice(&s.artifact(&again, "results.json")).unwrap();
+    assert!(
+        resumed["results"] == analysed["results"],
+        "the resumed analysis differs from the uninterrupted one"
+    );
 }
 
 /// An md.run with on-the-fly observables and no trajectory, killed after a checkpoint and

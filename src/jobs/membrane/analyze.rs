@@ -9,13 +9,14 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use super::observables::{Concluded, ObservableSet, ObservableSpec, Topology};
+use super::pass_checkpoint::{PassCheckpoints, Start};
 use super::plots;
 use super::pressure::{self, MembranePressure};
 use super::source::{Source, SourceSpec};
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::jobs::spec::{check_count, known_fields, parse};
+use crate::jobs::spec::{check, check_count, known_fields, parse};
 
 fn one() -> usize {
     1
@@ -35,9 +36,16 @@ pub struct AnalyzeSpec {
     /// Every `stride`-th frame from `first_frame` (default 1).
     #[serde(default = "one")]
     pub stride: usize,
+    /// Wall-clock seconds between checkpoints of the pass (default 120).
+    #[serde(default = "checkpoint_interval")]
+    pub checkpoint_interval_s: f64,
     /// The observables' parameters.
     #[serde(flatten)]
     pub observables: ObservableSpec,
+}
+
+fn checkpoint_interval() -> f64 {
+    120.0
 }
 
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
@@ -48,6 +56,7 @@ pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
         source.check(i)?;
     }
     check_count("stride", s.stride, 1, 1_000_000)?;
+    check("checkpoint_interval_s", s.checkpoint_interval_s, 0.0, 1e6)?;
     if let Some(last) = s.last_frame
         && last < s.first_frame
     {
@@ -102,6 +111,7 @@ fn analyse_source(
     s: &AnalyzeSpec,
     index: usize,
     progress: (f64, f64),
+    checkpoints: &mut PassCheckpoints<'_>,
 ) -> Result<SourceResults, JobError> {
     let spec = &s.sources[index];
     let label = spec
@@ -116,30 +126,39 @@ fn analyse_source(
         charges_e: source.charges_e.clone(),
         every_atom: source.stored.is_none(),
     };
-    let (system, mut set) =
+    let (system, fresh) =
         ObservableSet::new(topology, &s.observables, source.pressure_profile.is_some())
             .map_err(failed)?;
+    let (mut set, done_until) = match checkpoints.start(index)? {
+        Start::Fresh => (fresh, None),
+        Start::After(last_frame, set) => (set, Some(last_frame)),
+        Start::Finished(set) => (set, Some(usize::MAX)),
+    };
     let range = FrameRange {
         first: s.first_frame,
         last: s.last_frame,
         stride: s.stride,
     };
-    source.for_each_frame(|at, frame| {
-        if ctx.is_cancelled() {
-            return Err(JobError::Cancelled);
-        }
-        if range.takes(at) {
-            set.add_frame(&system, frame).map_err(failed)?;
-            if set.frames.is_multiple_of(10) {
-                let (from, span) = progress;
-                let done = range
-                    .last
-                    .map_or(0.5, |last| at as f64 / last.max(1) as f64);
-                ctx.progress(from + span * done.min(1.0));
+    if done_until != Some(usize::MAX) {
+        source.for_each_frame(|at, frame| {
+            if ctx.is_cancelled() {
+                return Err(JobError::Cancelled);
             }
-        }
-        Ok(())
-    })?;
+            if range.takes(at) && done_until.is_none_or(|done| at > done) {
+                set.add_frame(&system, frame).map_err(failed)?;
+                checkpoints.after_frame(&set, at)?;
+                if set.frames.is_multiple_of(10) {
+                    let (from, span) = progress;
+                    let done = range
+                        .last
+                        .map_or(0.5, |last| at as f64 / last.max(1) as f64);
+                    ctx.progress(from + span * done.min(1.0));
+                }
+            }
+            Ok(())
+        })?;
+        checkpoints.finish_source(index, &set)?;
+    }
     if set.frames == 0 {
         return Err(JobError::Failed(format!(
             "{}: no frame of {} is in the range first_frame {} .. last_frame {:?}",
@@ -166,10 +185,12 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let s: AnalyzeSpec = parse(spec).map_err(|e| JobError::Failed(e.to_string()))?;
     let n = s.sources.len() as f64;
     let mut results = Vec::with_capacity(s.sources.len());
+    let mut checkpoints = PassCheckpoints::load(ctx, spec, s.checkpoint_interval_s)?;
     for index in 0..s.sources.len() {
         let progress = (0.9 * index as f64 / n, 0.9 / n);
-        results.push(analyse_source(ctx, &s, index, progress)?);
+        results.push(analyse_source(ctx, &s, index, progress, &mut checkpoints)?);
     }
+    let resumed_at = checkpoints.resumed_at;
     plots::write_all(ctx, &results)?;
     let comparison = plots::thesis_comparison(ctx, &results)?;
     let summary = json!({
@@ -185,6 +206,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             "skipped": r.skipped,
         })).collect::<Vec<_>>(),
         "thesis_comparison": comparison,
+        "resumed_at": resumed_at.map(|(source, frame)| json!({"source": source, "after_frame": frame})),
         "conventions": CONVENTIONS,
         "observable_conventions": {
             "pn_angle": results.iter().find_map(|r| r.observed.pn_angle.as_ref().map(|a| &a.conventions)),

@@ -4,6 +4,7 @@
 
 pub(crate) mod analyze;
 pub(crate) mod observables;
+mod pass_checkpoint;
 pub(crate) mod plots;
 mod pressure;
 mod source;
