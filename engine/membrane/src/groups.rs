@@ -131,6 +131,15 @@ pub fn acyl_chain_atom_names(chain: char, hydrogens: [char; 3], carbons: u32) ->
     names
 }
 
+/// The amorphous silica of a supported bilayer: silicon, and oxygen that is neither water's
+/// nor a lipid's. Not among [`dmpc_tip3p_groups`], which every bilayer resolves whole.
+pub fn silica_group() -> (String, String) {
+    (
+        "silica".into(),
+        format!("element Si or (element O and not water and not {DMPC_RESIDUE_SELECTION})"),
+    )
+}
+
 /// The groups of a CHARMM36 DMPC / TIP3P system:
 ///
 /// | name | atoms |

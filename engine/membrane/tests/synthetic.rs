@@ -10,6 +10,7 @@ use membrane::fluctuations::OutOfPlaneFluctuations;
 use membrane::msd::LateralMsd;
 use membrane::order::{AcylChain, OrderParameter};
 use membrane::rdf::RadialDistribution;
+use membrane::substrate::SilicaSeparation;
 use membrane::thickness::BilayerThickness;
 use membrane::{AnalysisError, BilayerSystem, FrameInput, Leaflet};
 use rand::rngs::StdRng;
@@ -655,4 +656,72 @@ fn mcap_trajectories_stream_into_the_same_answers() {
         matches!(error, AnalysisError::Frame { index: 0, .. }),
         "{error}"
     );
+}
+
+/// A silica slab of uniform density across the periodic boundary below the lower leaflet:
+/// its 50 % surface is its edge, z′ the lower P z minus it, the waters between are counted in
+/// both readings, and the HLT runs from the surface to the tails' half-maximum edge; the same
+/// with every atom wrapped into the box.
+#[test]
+fn a_silica_slab_across_the_boundary_gives_its_separation_waters_and_hlt() {
+    let box_nm = [4.0, 4.0, 10.0];
+    // P at 5 ∓ 1.75 (C22 at 5 ∓ 1.25): the lower leaflet's P at −1.75 from the centre.
+    let mut builder = grid_bilayer(4, box_nm, 5.0, 1.75, [1.0, 0.0, 0.0]);
+    let mut rng = StdRng::seed_from_u64(7);
+    // Silica in z ∈ [−0.5, 1.0): −5.5 … −4.0 from the centre, across the boundary at −5.
+    for i in 0..3000 {
+        let (name, element) = if i % 3 == 0 {
+            ("SI0", "Si")
+        } else {
+            ("O0", "O")
+        };
+        let p = uniform(&mut rng, [0.0, 0.0, -0.5], [4.0, 4.0, 1.0]);
+        builder.residue(name, &[(element, element, p)]);
+    }
+    let mut oxygens_z = Vec::new();
+    for _ in 0..400 {
+        let o = uniform(&mut rng, [0.0, 0.0, 1.0], [4.0, 4.0, 9.5]);
+        oxygens_z.push(o[2]);
+        builder.residue("TIP3", &water(o, [0.0, 0.0, 1.0]));
+    }
+    let structure = builder.build(box_nm);
+    let silica: Vec<usize> = [atoms_of(&structure, "SI0"), atoms_of(&structure, "O0")].concat();
+    let oxygens: Vec<usize> = atoms_of(&structure, "TIP3")
+        .into_iter()
+        .filter(|&a| structure.atoms[a].name == "O")
+        .collect();
+    assert_eq!(oxygens.len(), 400);
+    let tails: Vec<usize> = (0..structure.atoms.len())
+        .filter(|&a| structure.atoms[a].name == "C22")
+        .collect();
+    let system = lipid_system(structure);
+    let positions = system.structure().positions_nm();
+    let expected_to_leaflet = oxygens_z.iter().filter(|&&z| z > 1.0 && z < 3.25).count();
+    let expected_to_centre = oxygens_z.iter().filter(|&&z| z > 1.0 && z < 5.0).count();
+    for frame in [positions.clone(), wrapped_atom_by_atom(&positions, box_nm)] {
+        let frames = vec![(0.0, frame, box_nm)];
+        let separation =
+            SilicaSeparation::new(silica.clone(), oxygens.clone(), tails.clone(), 0.1).unwrap();
+        let result = run(&system, &frames, separation);
+        assert_eq!(result.facing_leaflet, Leaflet::Lower);
+        let sample = result.samples[0];
+        assert!(
+            (sample.silica_surface_z_nm - -4.0).abs() < 0.01,
+            "{sample:?}"
+        );
+        assert!(
+            (sample.facing_phosphorus_z_nm - -1.75).abs() < 1e-9,
+            "{sample:?}"
+        );
+        assert!((sample.z_prime_nm - 2.25).abs() < 0.01, "{sample:?}");
+        assert_eq!(sample.waters_to_leaflet, expected_to_leaflet);
+        assert_eq!(sample.waters_to_centre, expected_to_centre);
+        // The tails' edge: all of the lower C22 in the slab [−1.3, −1.2), half of it at −1.3.
+        let hlt = result.hydrophilic_layer_thickness_nm.unwrap();
+        assert!(
+            (result.tail_edge_z_nm.unwrap() - -1.3).abs() < 1e-9,
+            "{result:?}"
+        );
+        assert!((hlt - 2.7).abs() < 0.01, "{hlt}");
+    }
 }

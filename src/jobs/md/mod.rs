@@ -177,6 +177,15 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     only("water_layers.csv", "with observables.water_layers"),
     only("water_diffusion.svg", "with observables.water_diffusion"),
     only("water_diffusion.csv", "with observables.water_diffusion"),
+    only(
+        "silica_separation.svg",
+        "with observables, a structure with silica",
+    ),
+    only(
+        "trapped_waters.svg",
+        "with observables, a structure with silica",
+    ),
+    only("substrate.csv", "with observables, a structure with silica"),
     only("trajectory.mcap", "with trajectory.interval_ps > 0"),
     only(
         "trajectory.dcd",

@@ -13,7 +13,7 @@ use super::run::OnTheFlySpec;
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
-use crate::jobs::membrane::analyze::SourceResults;
+use crate::jobs::membrane::analyze::{SourceResults, substrate_summary};
 use crate::jobs::membrane::observables::{ObservableSet, Topology};
 use crate::jobs::membrane::plots;
 
@@ -97,6 +97,7 @@ impl OnTheFly {
             "span_ps": r.observed.span_ps,
             "thickness_nm": r.observed.thickness.as_ref().map(|t| &t.thickness_nm),
             "area_per_lipid_nm2": r.observed.thickness.as_ref().map(|t| t.area_per_lipid_nm2),
+            "substrate": r.observed.substrate.as_ref().map(substrate_summary),
             "skipped": r.skipped,
             "thesis_comparison": comparison,
         }))

@@ -4,6 +4,7 @@
 //! stand beside the measured ones with the run length they came from.
 
 use membrane::AnalysisError;
+use membrane::substrate::Substrate;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -203,6 +204,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             "stored_atoms": r.stored_atoms,
             "thickness_nm": r.observed.thickness.as_ref().map(|t| &t.thickness_nm),
             "area_per_lipid_nm2": r.observed.thickness.as_ref().map(|t| t.area_per_lipid_nm2),
+            "substrate": r.observed.substrate.as_ref().map(substrate_summary),
             "skipped": r.skipped,
         })).collect::<Vec<_>>(),
         "thesis_comparison": comparison,
@@ -221,6 +223,24 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     )?;
     ctx.progress(1.0);
     Ok(summary)
+}
+
+/// A supported bilayer's z′, HLT and waters between, beside the thesis's SP14 and SP9 values
+/// (Table 3.3, Fig. 3.7; 150 ns runs).
+pub fn substrate_summary(s: &Substrate) -> Value {
+    json!({
+        "facing_leaflet": s.facing_leaflet,
+        "z_prime_nm": s.z_prime_nm,
+        "mean_profile_z_prime_nm": s.mean_profile_z_prime_nm,
+        "hydrophilic_layer_thickness_nm": s.hydrophilic_layer_thickness_nm,
+        "waters_to_leaflet": s.waters_to_leaflet,
+        "waters_to_centre": s.waters_to_centre,
+        "thesis_150ns": {
+            "z_prime_nm": {"SP14": 1.39, "SP9": 0.93},
+            "hydrophilic_layer_thickness_nm": {"SP14": 1.90, "SP9": 1.43},
+            "waters_between_run_a_50_100ns": 1840,
+        },
+    })
 }
 
 /// What the thesis leaves unstated and this analysis chose (chapter3.md items 16–20).

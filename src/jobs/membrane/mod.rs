@@ -26,6 +26,9 @@ pub fn kinds() -> Vec<JobKind> {
 /// `skipped` names what was not computed).
 const NEEDS_ATOMS: &str = "when a source stores their atoms";
 
+/// When the substrate observables are written.
+const SUBSTRATE: &str = "when a structure has silica (Si, or O outside water and lipids)";
+
 /// When the pressure-profile overlays are written.
 const PRESSURE: &str = "when a source is an md.run with pressure_profile";
 
@@ -54,6 +57,9 @@ const MEMBRANE_ANALYZE_ARTIFACTS: &[ArtifactDoc] = &[
     only("water_layers.csv", "with water_layers"),
     only("water_diffusion.svg", "with water_diffusion"),
     only("water_diffusion.csv", "with water_diffusion"),
+    only("silica_separation.svg", SUBSTRATE),
+    only("trapped_waters.svg", SUBSTRATE),
+    only("substrate.csv", SUBSTRATE),
     only("pressure_profile.svg", PRESSURE),
     only("pressure_profile.csv", PRESSURE),
     only("surface_tension_running.svg", PRESSURE),

@@ -11,11 +11,12 @@ use md::pdb::PdbStructure;
 use membrane::density::{DensityProfile, DensityProfiles};
 use membrane::dipole::{DipoleProfile, WaterDipoleProfile};
 use membrane::fluctuations::{Fluctuations, OutOfPlaneFluctuations};
-use membrane::groups::{Groups, dmpc_tip3p_groups};
+use membrane::groups::{Groups, dmpc_tip3p_groups, silica_group};
 use membrane::msd::{LateralMsd, Msd};
 use membrane::order::{OrderParameter, OrderParameters};
 use membrane::pn_angle::{PnAngleProfile, PnOrientation};
 use membrane::rdf::{RadialDistribution, Rdf};
+use membrane::substrate::{SilicaSeparation, Substrate};
 use membrane::thickness::{BilayerThickness, Thickness};
 use membrane::water_diffusion::{WaterDiffusion, WaterSelfDiffusion, YehHummer};
 use membrane::water_layers::{self, LayerDefinition, WaterLayerDynamics, WaterLayers};
@@ -270,6 +271,8 @@ pub struct ObservableSet {
     pn_angle: Option<PnOrientation>,
     layers: Option<WaterLayerDynamics>,
     water_diffusion: Option<WaterSelfDiffusion>,
+    /// z′, the waters between and HLT, when the structure has silica.
+    substrate: Option<SilicaSeparation>,
     /// The bilayer centre in the box frame, for the pressure profiles' membrane frame.
     centre: Option<BilayerCentre>,
     /// What was not computed and why.
@@ -294,6 +297,7 @@ pub struct Concluded {
     pub pn_angle: Option<PnAngleProfile>,
     pub water_layers: Option<WaterLayers>,
     pub water_diffusion: Option<WaterDiffusion>,
+    pub substrate: Option<Substrate>,
     /// The mean bilayer centre z in the box frame, nm (when the set follows it).
     pub centre_z_nm: Option<f64>,
     pub frames: usize,
@@ -314,6 +318,7 @@ impl ObservableSet {
         // skipped.
         let groups: HashMap<String, Vec<usize>> = dmpc_tip3p_groups()
             .into_iter()
+            .chain([silica_group()])
             .filter_map(|definition| {
                 let name = definition.0.clone();
                 Groups::resolve(pdb, &[definition]).ok().map(|g| {
@@ -339,7 +344,7 @@ impl ObservableSet {
         let mut lacking = |what: &str, needs: &str| {
             skipped.push(format!("{what}: the trajectory stores no {needs}"));
         };
-        let mut profile_names = vec!["lipid", "water", "P", "N", "headgroup", "tails"];
+        let mut profile_names = vec!["lipid", "water", "P", "N", "headgroup", "tails", "silica"];
         if topology.every_atom {
             profile_names.insert(0, "all");
         }
@@ -435,7 +440,18 @@ impl ObservableSet {
             }
             (None, _) => None,
         };
+        // A supported bilayer: the silica's separation from it and the waters between.
+        let substrate = match (group("silica"), &water_oxygen, group("tails")) {
+            (Some(silica), Some(oxygens), Some(tails)) => Some(SilicaSeparation::new(
+                silica,
+                oxygens.clone(),
+                tails,
+                spec.profile_bin_nm,
+            )?),
+            _ => None,
+        };
         let mut set = Self {
+            substrate,
             density,
             thickness,
             order,
@@ -471,7 +487,7 @@ impl ObservableSet {
         for o in self.msds.iter_mut() {
             all.push(o);
         }
-        push!(dipole, pn_angle, layers, water_diffusion, centre);
+        push!(dipole, pn_angle, layers, water_diffusion, substrate, centre);
         all
     }
 
@@ -510,6 +526,7 @@ impl ObservableSet {
             pn_angle: each(&self.pn_angle)?,
             water_layers: each(&self.layers)?,
             water_diffusion: each(&self.water_diffusion)?,
+            substrate: each(&self.substrate)?,
             centre_z_nm: each(&self.centre)?.flatten(),
             frames: self.frames,
             span_ps: self.last_time_ps - self.first_time_ps.unwrap_or(self.last_time_ps),

@@ -70,7 +70,92 @@ pub fn write_all(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), 
     pn_angle(ctx, results)?;
     water_layers(ctx, results)?;
     water_diffusion(ctx, results)?;
+    substrate(ctx, results)?;
     pressure(ctx, results)
+}
+
+/// The silica–bilayer separation z′ (Eq. 3.2) and the waters between silica and bilayer in
+/// both readings (Fig. 3.7) against time, with the thesis's SP14 and SP9 z′ dashed.
+fn substrate(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
+    let sources = having(results, |r| r.observed.substrate.as_ref());
+    if sources.is_empty() {
+        return Ok(());
+    }
+    let (mut separation, mut waters, mut rows) = (Vec::new(), Vec::new(), Vec::new());
+    let mut span = (f64::INFINITY, f64::NEG_INFINITY);
+    for (k, r, sub) in sources {
+        let series = |f: &dyn Fn(&membrane::substrate::SubstrateSample) -> f64| {
+            sub.samples.iter().map(|s| (s.time_ps, f(s))).collect()
+        };
+        separation.push(curve(
+            format!("{} z′", r.label),
+            series(&|s| s.z_prime_nm),
+            false,
+        ));
+        waters.push(curve(
+            format!("{} silica to the facing leaflet's P", r.label),
+            series(&|s| s.waters_to_leaflet as f64),
+            false,
+        ));
+        waters.push(curve(
+            format!("{} silica to the bilayer centre", r.label),
+            series(&|s| s.waters_to_centre as f64),
+            true,
+        ));
+        for s in &sub.samples {
+            span = (span.0.min(s.time_ps), span.1.max(s.time_ps));
+            rows.push(vec![
+                k as f64,
+                s.time_ps,
+                s.silica_surface_z_nm,
+                s.facing_phosphorus_z_nm,
+                s.z_prime_nm,
+                s.waters_to_leaflet as f64,
+                s.waters_to_centre as f64,
+            ]);
+        }
+    }
+    for (name, z_prime_nm) in [("SP14", 1.39), ("SP9", 0.93)] {
+        separation.push(curve(
+            format!("thesis {name}: {z_prime_nm} nm"),
+            vec![(span.0, z_prime_nm), (span.1, z_prime_nm)],
+            true,
+        ));
+    }
+    output::svg(
+        ctx,
+        "silica_separation.svg",
+        render(&chart(
+            "Silica–bilayer separation z′ (Eq. 3.2): facing leaflet's mean P z minus the silica 50 % surface",
+            "t / ps",
+            "z′ / nm",
+            separation,
+        )),
+    )?;
+    output::svg(
+        ctx,
+        "trapped_waters.svg",
+        render(&chart(
+            "Waters between silica and bilayer (Fig. 3.7), both readings of the region",
+            "t / ps",
+            "waters",
+            waters,
+        )),
+    )?;
+    output::csv(
+        ctx,
+        "substrate.csv",
+        &[
+            "source",
+            "time_ps",
+            "silica_surface_z_nm",
+            "facing_phosphorus_z_nm",
+            "z_prime_nm",
+            "waters_to_leaflet",
+            "waters_to_centre",
+        ],
+        rows,
+    )
 }
 
 /// P_∥ − P_⊥ against z from the bilayer centre (Fig. 3.12), the running integral σ(z) and σ per
