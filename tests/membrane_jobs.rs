@@ -103,7 +103,7 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
     let trajectory = uploaded["id"].as_str().unwrap().to_string();
 
     let analysis_spec = format!(
-        r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{all}", "label": "FS"}}, {{"trajectory": "{trajectory}", "label": "FS (DCD upload)"}}], "water_layers": {{"max_lag_frames": 4}}, "water_diffusion": {{"fit_windows_ps": [[0.004, 0.016]]}}}}"#
+        r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{all}", "label": "FS"}}, {{"trajectory": "{trajectory}", "label": "FS (DCD upload)"}}], "water_layers": {{"max_lag_frames": 4, "exclude": [{{"name": "pore", "from_nm": -4.0, "to_nm": -3.0, "pore_axis_xy_nm": [3.1, 3.1], "pore_radius_nm": 0.6}}]}}, "water_diffusion": {{"fit_windows_ps": [[0.004, 0.016]]}}}}"#
     );
     let analysis = s.submit(&analysis_spec);
     let job = s.wait_finished(&analysis, Duration::from_secs(300));
@@ -261,6 +261,11 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
         &format!(r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{all}"}}], "stride": 0}}"#),
     );
     assert_eq!(r.problem(422)["field"], "stride");
+    let r = s.post(
+        "/api/jobs",
+        &format!(r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{all}"}}], "water_layers": {{"exclude": [{{"name": "pore", "from_nm": -4, "to_nm": -2, "pore_radius_nm": 0.6}}]}}}}"#),
+    );
+    assert_eq!(r.problem(422)["field"], "water_layers.exclude[0]");
     let r = s.post(
         "/api/jobs",
         r#"{"kind": "membrane.analyze", "sources": []}"#,

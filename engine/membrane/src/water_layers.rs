@@ -43,14 +43,15 @@
 //! Presets give the thesis's layer definitions: [`fs_layers_i`], [`fs_layers_ii`] in the
 //! FS frame, and the supported systems' [`sp14_layers_i`], [`sp14_layers_ii`],
 //! [`sp9_layers_i`], [`sp9_layers_ii`] from the silica surface. Waters in the silica pore and
-//! the hydration water below the silica, which the thesis leaves out of every layer (Fig. 3.20),
-//! are not excluded: membership depends on z alone, and an exclusion region would be a further
-//! condition on it.
+//! the hydration water below the silica, which the thesis leaves out of every layer (Fig.
+//! 3.20), are left out with [`ExclusionRegion`]s: a water inside one is in no layer in that
+//! frame (which ends its residency), as if it had left.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{Conclude, Observable};
+use crate::conventions::wrap_centred;
 use crate::error::AnalysisError;
 use crate::frame::BilayerFrame;
 use crate::msd::{E5_CM2_S_PER_NM2_PS, E7_CM2_S_PER_NM2_PS};
@@ -83,6 +84,34 @@ impl LayerDefinition {
             z_nm >= self.from_nm && z_nm < self.to_nm
         } else {
             z_nm >= self.from_nm || z_nm < self.to_nm
+        }
+    }
+}
+
+/// Where waters are in no layer (the thesis's pore water and the hydration water below the
+/// silica, Fig. 3.20): a slab of z from the bilayer centre, [from, to) as a layer's (wrapping
+/// when from > to), or, with a pore, the part of that slab within its radius of its axis
+/// along z (a cylindrical pore; lateral distances by minimum image).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExclusionRegion {
+    pub slab: LayerDefinition,
+    /// The pore's axis (x, y) and radius, nm; None: the whole slab.
+    pub pore: Option<([f64; 2], f64)>,
+}
+
+impl ExclusionRegion {
+    /// Whether a position (x, y in the box, z from the bilayer centre) is inside.
+    fn contains(&self, xy_nm: [f64; 2], z_nm: f64, box_nm: [f64; 3]) -> bool {
+        if !self.slab.contains(z_nm) {
+            return false;
+        }
+        match self.pore {
+            None => true,
+            Some((axis, radius)) => {
+                let dx = wrap_centred(xy_nm[0] - axis[0], box_nm[0]);
+                let dy = wrap_centred(xy_nm[1] - axis[1], box_nm[1]);
+                dx * dx + dy * dy < radius * radius
+            }
         }
     }
 }
@@ -206,6 +235,7 @@ pub struct WaterLayerDynamics {
     max_lag_frames: usize,
     origin_stride_frames: usize,
     fit_windows_ps: Vec<(f64, f64)>,
+    exclusions: Vec<ExclusionRegion>,
     drift: Option<CentreOfMassDrift<2>>,
     state: Option<LayerTracking>,
 }
@@ -375,9 +405,29 @@ impl WaterLayerDynamics {
             max_lag_frames,
             origin_stride_frames,
             fit_windows_ps,
+            exclusions: Vec::new(),
             drift: None,
             state: None,
         })
+    }
+
+    /// Leaves the waters inside any of `regions` out of every layer.
+    pub fn excluding(mut self, regions: Vec<ExclusionRegion>) -> Result<Self, AnalysisError> {
+        for region in &regions {
+            let (from, to) = (region.slab.from_nm, region.slab.to_nm);
+            let pore_ok = region.pore.is_none_or(|(axis, radius)| {
+                radius.is_finite() && radius > 0.0 && axis.iter().all(|x| x.is_finite())
+            });
+            if !(from.is_finite() && to.is_finite() && from != to && pore_ok) {
+                return Err(AnalysisError::Parameter(format!(
+                    "water layer exclusion {:?}: needs finite, distinct bounds and a positive \
+                     pore radius",
+                    region.slab.name
+                )));
+            }
+        }
+        self.exclusions = regions;
+        Ok(self)
     }
 
     fn conventions(&self, dt: f64) -> Vec<String> {
@@ -410,9 +460,32 @@ impl WaterLayerDynamics {
             "D = slope / 4 of an unweighted least-squares line with intercept over each lag \
              window, using the lags with at least one resident pair"
                 .into(),
-            "no water is excluded from the layers (the thesis leaves out the silica pore water \
-             and the hydration water below the silica)"
-                .into(),
+            if self.exclusions.is_empty() {
+                "no water is excluded from the layers (the thesis leaves out the silica pore \
+                 water and the hydration water below the silica)"
+                    .into()
+            } else {
+                format!(
+                    "waters whose tracked atom is in an exclusion region ({}) are in no layer in \
+                     that frame, which ends their residency",
+                    self.exclusions
+                        .iter()
+                        .map(|e| {
+                            let slab = format!(
+                                "{} [{}, {}) nm",
+                                e.slab.name, e.slab.from_nm, e.slab.to_nm
+                            );
+                            match e.pore {
+                                None => slab,
+                                Some((axis, r)) => {
+                                    format!("{slab} within {r} nm of ({}, {})", axis[0], axis[1])
+                                }
+                            }
+                        })
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                )
+            },
         ]
     }
 
@@ -483,7 +556,20 @@ impl Observable for WaterLayerDynamics {
             state.origin_positions[slot * waters..(slot + 1) * waters]
                 .copy_from_slice(&state.current);
         }
-        let heights: Vec<f64> = self.atoms.iter().map(|&a| frame.z_nm(a)).collect();
+        // An excluded water is in no layer: its height is NaN, which no layer contains.
+        let heights: Vec<f64> = self
+            .atoms
+            .iter()
+            .map(|&a| {
+                let z = frame.z_nm(a);
+                let xy = [frame.positions_nm[a][0], frame.positions_nm[a][1]];
+                let excluded = self
+                    .exclusions
+                    .iter()
+                    .any(|e| e.contains(xy, z, frame.box_nm));
+                if excluded { f64::NAN } else { z }
+            })
+            .collect();
         // The origins within the maximum lag: t₀ = first, first + k, …, ≤ n.
         let first_origin = |lowest: usize| lowest.div_ceil(stride) * stride;
         let window_start = first_origin(n.saturating_sub(max_lag));

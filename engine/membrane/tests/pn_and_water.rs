@@ -7,7 +7,7 @@ use common::*;
 use membrane::analysis::{Conclude, Pass, analyze};
 use membrane::pn_angle::PnOrientation;
 use membrane::water_diffusion::{WaterSelfDiffusion, YehHummer};
-use membrane::water_layers::{LayerDefinition, WaterLayerDynamics, WaterLayers};
+use membrane::water_layers::{ExclusionRegion, LayerDefinition, WaterLayerDynamics, WaterLayers};
 use membrane::{AnalysisError, BilayerSystem, FrameInput, Leaflet};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -539,4 +539,84 @@ fn water_observables_refuse_bad_groups_parameters_and_frames() {
         single.conclude(),
         Err(AnalysisError::NotEnoughFrames { needed: 2, got: 1 })
     ));
+}
+
+/// Waters inside an exclusion region are in no layer: a pore (a cylinder across the lateral
+/// boundary) leaves its waters out of the layer it crosses, and a water that moves into it
+/// leaves the layer; a whole-slab region empties the layer it covers.
+#[test]
+fn waters_in_an_exclusion_region_are_in_no_layer() {
+    let box_nm = [4.0, 4.0, 8.0];
+    let waters = 40;
+    let (system, oxygens) = bilayer_with_waters(box_nm, waters);
+    // Waters 0–9 at x = 3.9 (0.2 nm from the pore axis at x = 0.1 across the boundary),
+    // 10–19 far from it, 20–29 far for frames 0–4 and inside after; 30–39 at z = −2.
+    let dt = 1.0;
+    let frames: Frames = (0..10)
+        .map(|f| {
+            let at: Vec<[f64; 3]> = (0..waters)
+                .map(|w| {
+                    let (x, z) = match w {
+                        0..10 => (3.9, 1.0),
+                        10..20 => (2.0, 1.0),
+                        20..30 if f < 5 => (2.0, 1.0),
+                        20..30 => (0.3, 1.0),
+                        _ => (2.0, -2.0),
+                    };
+                    [x, 0.05, 4.0 + z]
+                })
+                .collect();
+            let positions = frame_positions(&system, &oxygens, &at, [0.0; 3], box_nm);
+            (dt * f as f64, positions, box_nm)
+        })
+        .collect();
+    let pore = ExclusionRegion {
+        slab: LayerDefinition::new("pore", 0.5, 1.5),
+        pore: Some(([0.1, 0.05], 0.5)),
+    };
+    let below = ExclusionRegion {
+        slab: LayerDefinition::new("below", -2.5, -1.5),
+        pore: None,
+    };
+    let observable = WaterLayerDynamics::new(
+        "water_oxygen",
+        oxygens,
+        layers(&[("layer", 0.5, 1.5), ("low", -2.5, -1.5)]),
+        4,
+        1,
+        vec![(0.0, 4.0)],
+    )
+    .unwrap()
+    .excluding(vec![pore, below])
+    .unwrap();
+    let result = run(&system, &frames, observable);
+    let [layer, low] = &result.layers[..] else {
+        panic!("two layers")
+    };
+    // Origins 0–4 hold waters 10–29 (20), origins 5–9 waters 10–19 (10): mean N₀ 15.
+    assert!(
+        (layer.mean_initial_waters - 15.0).abs() < 1e-12,
+        "{layer:?}"
+    );
+    // From origin 4, waters 20–29 leave at lag 1: N/N₀ = 10/20 there.
+    assert!(
+        layer.residency[1] < 1.0 && layer.residency[0] == 1.0,
+        "{layer:?}"
+    );
+    assert_eq!((low.origins, low.mean_initial_waters), (0, 0.0), "{low:?}");
+    assert!(
+        result
+            .conventions
+            .iter()
+            .any(|c| c.contains("exclusion region"))
+    );
+    assert!(
+        WaterLayerDynamics::new("o", vec![], layers(&[("l", 0.0, 1.0)]), 1, 1, vec![])
+            .unwrap()
+            .excluding(vec![ExclusionRegion {
+                slab: LayerDefinition::new("bad", 0.0, 1.0),
+                pore: Some(([0.0, 0.0], -1.0)),
+            }])
+            .is_err()
+    );
 }

@@ -19,7 +19,9 @@ use membrane::rdf::{RadialDistribution, Rdf};
 use membrane::substrate::{SilicaSeparation, Substrate};
 use membrane::thickness::{BilayerThickness, Thickness};
 use membrane::water_diffusion::{WaterDiffusion, WaterSelfDiffusion, YehHummer};
-use membrane::water_layers::{self, LayerDefinition, WaterLayerDynamics, WaterLayers};
+use membrane::water_layers::{
+    self, ExclusionRegion, LayerDefinition, WaterLayerDynamics, WaterLayers,
+};
 use membrane::{AnalysisError, BilayerSystem, Conclude, FrameInput, Observable, Pass};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -77,6 +79,35 @@ pub enum LayerPreset {
     /// Table 3.10, FS: 23, 45, 23+, 456.
     #[serde(rename = "fs-ii")]
     FsIi,
+    /// Table 3.8, SP14, at their distances from the silica surface (`silica_surface_z_nm`).
+    #[serde(rename = "sp14-i")]
+    Sp14I,
+    /// Table 3.10, SP14, placed as sp14-i.
+    #[serde(rename = "sp14-ii")]
+    Sp14Ii,
+    /// Table 3.8, SP9, placed as sp14-i.
+    #[serde(rename = "sp9-i")]
+    Sp9I,
+    /// Table 3.10, SP9, placed as sp14-i.
+    #[serde(rename = "sp9-ii")]
+    Sp9Ii,
+}
+
+/// A region whose waters are in no layer (the thesis leaves out the silica pore water and the
+/// hydration water below the silica, Fig. 3.20): the slab [from_nm, to_nm) of z from the
+/// bilayer centre, or with a pore only the part of it within `pore_radius_nm` of the axis
+/// along z through `pore_axis_xy_nm`.
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExclusionSpec {
+    pub name: String,
+    pub from_nm: f64,
+    pub to_nm: f64,
+    /// x, y of the pore's axis, nm (with `pore_radius_nm`).
+    #[serde(default)]
+    pub pore_axis_xy_nm: Option<[f64; 2]>,
+    #[serde(default)]
+    pub pore_radius_nm: Option<f64>,
 }
 
 /// One water layer: waters whose oxygen has z (nm, from the bilayer centre) in [from_nm,
@@ -109,6 +140,13 @@ pub struct WaterLayersSpec {
     /// [0, 1000]).
     #[serde(default = "layer_windows")]
     pub fit_windows_ps: Vec<[f64; 2]>,
+    /// Where the SP presets put the silica surface, nm from the bilayer centre (default the
+    /// thesis's geometry: −3.22 for SP14, −2.77 for SP9; the substrate observable measures it).
+    #[serde(default)]
+    pub silica_surface_z_nm: Option<f64>,
+    /// Regions whose waters are in no layer (default none).
+    #[serde(default)]
+    pub exclude: Vec<ExclusionSpec>,
 }
 
 /// Bulk water 3-D self-diffusion with the Yeh–Hummer finite-size correction.
@@ -177,10 +215,29 @@ impl WaterLayersSpec {
                 .map(|l| LayerDefinition::new(&l.name, l.from_nm, l.to_nm))
                 .collect();
         }
+        let surface = |thesis: f64| self.silica_surface_z_nm.unwrap_or(thesis);
+        let (sp14, sp9) = (
+            water_layers::SP14_SILICA_SURFACE_Z_NM,
+            water_layers::SP9_SILICA_SURFACE_Z_NM,
+        );
         match self.preset.unwrap_or(LayerPreset::FsI) {
             LayerPreset::FsI => water_layers::fs_layers_i(),
             LayerPreset::FsIi => water_layers::fs_layers_ii(),
+            LayerPreset::Sp14I => water_layers::sp14_layers_i(surface(sp14)),
+            LayerPreset::Sp14Ii => water_layers::sp14_layers_ii(surface(sp14)),
+            LayerPreset::Sp9I => water_layers::sp9_layers_i(surface(sp9)),
+            LayerPreset::Sp9Ii => water_layers::sp9_layers_ii(surface(sp9)),
         }
+    }
+
+    fn exclusions(&self) -> Vec<ExclusionRegion> {
+        self.exclude
+            .iter()
+            .map(|e| ExclusionRegion {
+                slab: LayerDefinition::new(&e.name, e.from_nm, e.to_nm),
+                pore: e.pore_axis_xy_nm.zip(e.pore_radius_nm),
+            })
+            .collect()
     }
 }
 
@@ -226,6 +283,33 @@ impl ObservableSpec {
                 100_000,
             )?;
             check_windows(&path("water_layers.fit_windows_ps"), &w.fit_windows_ps)?;
+            if let Some(z) = w.silica_surface_z_nm {
+                check(&path("water_layers.silica_surface_z_nm"), z, -100.0, 100.0)?;
+            }
+            check_count(&path("water_layers.exclude"), w.exclude.len(), 0, 16)?;
+            for (i, e) in w.exclude.iter().enumerate() {
+                let region = path(&format!("water_layers.exclude[{i}]"));
+                check(&format!("{region}.from_nm"), e.from_nm, -100.0, 100.0)?;
+                check(&format!("{region}.to_nm"), e.to_nm, -100.0, 100.0)?;
+                if e.from_nm == e.to_nm {
+                    return Err(FieldError::new(region, "from_nm and to_nm are equal"));
+                }
+                match (e.pore_axis_xy_nm, e.pore_radius_nm) {
+                    (Some(axis), Some(radius)) => {
+                        check(&format!("{region}.pore_radius_nm"), radius, 1e-3, 100.0)?;
+                        for (d, x) in axis.iter().enumerate() {
+                            check(&format!("{region}.pore_axis_xy_nm[{d}]"), *x, -1e3, 1e3)?;
+                        }
+                    }
+                    (None, None) => {}
+                    _ => {
+                        return Err(FieldError::new(
+                            region,
+                            "a pore needs both pore_axis_xy_nm and pore_radius_nm",
+                        ));
+                    }
+                }
+            }
         }
         if let Some(w) = &self.water_diffusion {
             check_windows(&path("water_diffusion.fit_windows_ps"), &w.fit_windows_ps)?;
@@ -413,14 +497,17 @@ impl ObservableSet {
         };
         let water_oxygen = group("water_oxygen");
         let layers = match (&spec.water_layers, &water_oxygen) {
-            (Some(w), Some(oxygens)) => Some(WaterLayerDynamics::new(
-                "water_oxygen",
-                oxygens.clone(),
-                w.definitions(),
-                w.max_lag_frames,
-                w.origin_stride_frames,
-                w.fit_windows_ps.iter().map(|w| (w[0], w[1])).collect(),
-            )?),
+            (Some(w), Some(oxygens)) => Some(
+                WaterLayerDynamics::new(
+                    "water_oxygen",
+                    oxygens.clone(),
+                    w.definitions(),
+                    w.max_lag_frames,
+                    w.origin_stride_frames,
+                    w.fit_windows_ps.iter().map(|w| (w[0], w[1])).collect(),
+                )?
+                .excluding(w.exclusions())?,
+            ),
             (Some(_), None) => {
                 lacking("water layers", "water oxygen");
                 None
