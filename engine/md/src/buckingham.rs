@@ -66,6 +66,7 @@
 use rayon::prelude::*;
 
 use crate::cell_list::CellList;
+use crate::neighbour_list::NeighbourList;
 use crate::pairlist::minimum_image;
 use crate::vector::{Tensor3, Vec3, add, add_tensor, sub};
 
@@ -82,6 +83,11 @@ pub const BKS_SI_O_WALL_NM: f64 = 0.12;
 /// Where the O–O repulsive wall takes over (our choice, module documentation).
 pub const BKS_O_O_WALL_NM: f64 = 0.16;
 
+/// Standard atomic weight of silicon, amu (the mass of the WCA silica Si type).
+pub const SILICON_MASS_AMU: f64 = 28.0855;
+/// Standard atomic weight of oxygen, amu (the mass of the WCA silica O type).
+pub const OXYGEN_MASS_AMU: f64 = 15.9994;
+
 /// An atom of BKS silica.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BksSpecies {
@@ -95,6 +101,14 @@ impl BksSpecies {
         match self {
             Self::Silicon => 2.4,
             Self::Oxygen => -1.2,
+        }
+    }
+
+    /// The atom's mass, amu.
+    pub fn mass_amu(self) -> f64 {
+        match self {
+            Self::Silicon => SILICON_MASS_AMU,
+            Self::Oxygen => OXYGEN_MASS_AMU,
         }
     }
 }
@@ -281,10 +295,40 @@ impl BksShortRange {
         forces: &mut [Vec3],
         virial: &mut Tensor3,
     ) -> f64 {
+        let cells = CellList::new(positions, box_nm, self.cutoff_nm())
+            .unwrap_or_else(|e| panic!("BKS pair search: {e}"));
+        self.sum_pairs(positions, box_nm, forces, virial, |i, visit| {
+            cells.for_each_candidate(positions[i], visit)
+        })
+    }
+
+    /// [`BksShortRange::compute`] over the pairs of a neighbour list that is current for
+    /// `positions` ([`NeighbourList::update`]) and was built with at least this term's cutoff:
+    /// the same pairs, fewer candidates. Panics if the list is for another box.
+    pub fn compute_listed(
+        &self,
+        positions: &[Vec3],
+        list: &NeighbourList,
+        forces: &mut [Vec3],
+        virial: &mut Tensor3,
+    ) -> f64 {
+        self.sum_pairs(positions, list.box_nm(), forces, virial, |i, visit| {
+            list.neighbours(i).iter().for_each(|&j| visit(j as usize))
+        })
+    }
+
+    /// The sum over every pair within the cutoff among the candidates `for_each_candidate(i, _)`
+    /// visits for each atom i.
+    fn sum_pairs(
+        &self,
+        positions: &[Vec3],
+        box_nm: Vec3,
+        forces: &mut [Vec3],
+        virial: &mut Tensor3,
+        for_each_candidate: impl Fn(usize, &mut dyn FnMut(usize)) + Sync,
+    ) -> f64 {
         assert_eq!(self.species.len(), positions.len(), "one species per atom");
         let cutoff = self.cutoff_nm();
-        let cells = CellList::new(positions, box_nm, cutoff)
-            .unwrap_or_else(|e| panic!("BKS pair search: {e}"));
         // Each atom sums its own pairs (both orders of every pair, half the energy and virial
         // each), in parallel; the per-atom results are then added serially in atom order, so
         // the sum does not depend on the number of threads.
@@ -295,7 +339,7 @@ impl BksShortRange {
                 let mut energy = 0.0;
                 let mut force = [0.0; 3];
                 let mut virial = [[0.0; 3]; 3];
-                cells.for_each_candidate(ri, |j| {
+                for_each_candidate(i, &mut |j| {
                     if j == i {
                         return;
                     }

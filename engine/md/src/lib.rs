@@ -3,6 +3,8 @@
 //!
 //! Units: OpenMM's nm, ps, kJ/mol, amu, e throughout (see [`units`]).
 
+pub mod annealing;
+pub mod annealing_forces;
 pub mod bonded;
 pub mod buckingham;
 pub mod cell_list;
@@ -13,6 +15,7 @@ pub mod export;
 pub mod forcefield;
 pub mod integrator;
 pub mod minimize;
+pub mod neighbour_list;
 pub mod nonbonded;
 pub mod npy;
 pub mod pair_kernels;
@@ -25,6 +28,8 @@ pub mod restraints;
 pub mod run;
 pub mod selection;
 pub mod silica;
+pub mod silica_checks;
+pub mod silica_slab;
 pub mod structures;
 pub mod system;
 pub mod system_xml;

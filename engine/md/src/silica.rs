@@ -216,8 +216,8 @@ pub fn si_o_bonds_within(
 }
 
 /// The structure of silica atoms: each atom its own residue, named by element and its number of
-/// bonds (the WCA templates `SI0`…`SI6`, `O0`…`O4`).
-fn silica_structure(
+/// bonds (the WCA templates `SI0`…`SI6`, `O0`…`O4`); `elements` are `"SI"` and `"O"`.
+pub fn silica_structure(
     positions: &[Vec3],
     elements: &[&str],
     box_nm: Vec3,

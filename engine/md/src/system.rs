@@ -126,6 +126,31 @@ pub struct System {
 }
 
 impl System {
+    /// Point charges and masses with no other term (no Lennard-Jones, no bonded terms, no
+    /// exclusions): what the PME of a non-CHARMM model (BKS silica) evaluates.
+    pub fn point_charges(box_nm: [f64; 3], masses_amu: Vec<f64>, charges_e: Vec<f64>) -> Self {
+        let n = masses_amu.len();
+        Self {
+            box_nm,
+            masses_amu,
+            charges_e,
+            lennard_jones: LennardJonesTable {
+                type_of_atom: vec![0; n],
+                n_types: 1,
+                a_kj_nm12: vec![0.0],
+                b_kj_nm6: vec![0.0],
+            },
+            bonds: Vec::new(),
+            urey_bradley: Vec::new(),
+            angles: Vec::new(),
+            torsions: Vec::new(),
+            impropers: Vec::new(),
+            pairs14: Vec::new(),
+            exclusions: Vec::new(),
+            constraints: Vec::new(),
+        }
+    }
+
     pub fn n_atoms(&self) -> usize {
         self.masses_amu.len()
     }

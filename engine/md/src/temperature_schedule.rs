@@ -5,8 +5,9 @@
 //! thesis does not say whether the stages are stepped or ramped (chapter3.md §1.3 item 4); it
 //! reads as stepwise, which is what this runs.
 //!
-//! The force field is the caller's: the thesis anneals with BKS (Vollmayr's modification),
-//! which this crate does not have yet.
+//! The force field is the caller's. [`run_temperature_schedule`] drives the CHARMM
+//! [`Dynamics`]; the silica annealing with BKS (Vollmayr's modification) has its own driver,
+//! [`crate::annealing`], which takes its stages from [`stage_steps`].
 
 use crate::integrator::{Dynamics, Thermostat};
 use crate::run::{Reporter, RunControl, RunStop};

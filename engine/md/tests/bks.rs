@@ -23,7 +23,7 @@ use md::ewald;
 use md::nonbonded::{LennardJonesSwitch, Precision};
 use md::pme::grid_for_spacing;
 use md::pme::self_energy_kj;
-use md::system::{LennardJonesTable, System};
+use md::system::System;
 use md::units::COULOMB_KJ_NM_PER_MOL_E2;
 use md::vector::{Tensor3, Vec3};
 
@@ -451,28 +451,10 @@ fn converged_coulomb(positions: &[Vec3], charges: &[f64]) -> (f64, Vec<Vec3>) {
 
 /// The BKS charges as a system with no other term, for the evaluator's PME.
 fn charged_system(charges_e: Vec<f64>) -> System {
-    let n = charges_e.len();
-    System {
-        box_nm: [BOX_EDGE_NM; 3],
-        masses_amu: (0..n)
-            .map(|i| if i < N_SILICON { 28.0855 } else { 15.9994 })
-            .collect(),
-        charges_e,
-        lennard_jones: LennardJonesTable {
-            type_of_atom: vec![0; n],
-            n_types: 1,
-            a_kj_nm12: vec![0.0],
-            b_kj_nm6: vec![0.0],
-        },
-        bonds: Vec::new(),
-        urey_bradley: Vec::new(),
-        angles: Vec::new(),
-        torsions: Vec::new(),
-        impropers: Vec::new(),
-        pairs14: Vec::new(),
-        exclusions: Vec::new(),
-        constraints: Vec::new(),
-    }
+    let masses = (0..charges_e.len())
+        .map(|i| if i < N_SILICON { 28.0855 } else { 15.9994 })
+        .collect();
+    System::point_charges([BOX_EDGE_NM; 3], masses, charges_e)
 }
 
 /// The evaluator's PME on the BKS charges (real space cut at `cutoff_nm`): energy and forces.
