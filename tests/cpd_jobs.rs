@@ -200,6 +200,8 @@ fn bad_cpd_specs_name_the_field() {
     assert_eq!(r.problem(422)["field"], "parameters.time_step");
     let r = s.post("/api/jobs", r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [10, 40], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
     assert_eq!(r.problem(422)["field"], "cells[1]");
+    let r = s.post("/api/jobs", r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [40, 10], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5, "snapshot_times": [0.5, 2.0]}"#);
+    assert_eq!(r.problem(422)["field"], "snapshot_times[1]");
     let r = s.post("/api/jobs", r#"{"kind": "cpd.tube", "geometry": "cylinders", "radius": 3.0, "length": 8.0, "ring": 5, "layers": 2, "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
     assert_eq!(r.problem(422)["field"], "layers");
     let r = s.post("/api/jobs", r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 20, "ring": 2, "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5}"#);
@@ -218,7 +220,7 @@ fn bad_cpd_specs_name_the_field() {
 
 /// The kill-and-resume pair: 60 + 40 cells for 3 T (about 5 s of fusion on 2 cores), a checkpoint
 /// every second.
-const RESUMED_FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 40], "seed": 5, "equilibration_time": 0.3, "time": 3.0, "frame_interval": 0.25, "trajectory_every": 2, "checkpoint_interval_s": 1.0}"#;
+const RESUMED_FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 40], "seed": 5, "equilibration_time": 0.3, "time": 3.0, "frame_interval": 0.25, "trajectory_every": 2, "checkpoint_interval_s": 1.0, "snapshot_times": [0, 1.1, 3.0]}"#;
 /// The same first aggregate alone: its job fills the aggregate cache.
 const FIRST_AGGREGATE: &str = r#"{"kind": "cpd.aggregate", "cells": 60, "seed": 5, "equilibration_time": 0.3, "record_interval": 0.1}"#;
 
@@ -263,6 +265,25 @@ fn fusion_resumes_after_kill_to_the_same_bits_from_a_cached_aggregate() {
     }
     let frames = std::fs::read(out_dir.join("frames.csv")).unwrap();
     assert_eq!(s.artifact(&id, "frames.csv"), frames, "frames.csv differs");
+    // The strip of snapshots at t = 0, 1 (the frame nearest 1.1) and 3, the same after the
+    // resume (the snapshots before the kill come from the checkpoint).
+    for name in [
+        "snapshot_1.svg",
+        "snapshot_2.svg",
+        "snapshot_3.svg",
+        "snapshot_strip.svg",
+    ] {
+        let uninterrupted = std::fs::read(out_dir.join(name)).unwrap();
+        assert!(s.artifact(&id, name) == uninterrupted, "{name} differs");
+    }
+    let strip = String::from_utf8(s.artifact(&id, "snapshot_strip.svg")).unwrap();
+    assert!(
+        ["t = 0.0", "t = 1.0", "t = 3.0"]
+            .iter()
+            .all(|t| strip.contains(t)),
+        "the strip's titles"
+    );
+    s.assert_declared_artifacts(&id);
 
     // The trajectory: every second analysed frame (0, 0.5, ..., 3 T), each once, with the cell
     // and aggregate of every particle.

@@ -340,9 +340,17 @@ impl Server {
             .iter()
             .map(|a| a["name"].as_str().unwrap())
             .collect();
+        // A declared `<k>` stands for a number: `snapshot_<k>.svg` is `snapshot_1.svg`, ….
+        let matches = |declared: &str, name: &str| match declared.split_once("<k>") {
+            Some((prefix, suffix)) => name
+                .strip_prefix(prefix)
+                .and_then(|rest| rest.strip_suffix(suffix))
+                .is_some_and(|k| !k.is_empty() && k.chars().all(|c| c.is_ascii_digit())),
+            None => declared == name,
+        };
         for name in &written {
             assert!(
-                declared.iter().any(|(d, _)| d == name),
+                declared.iter().any(|(d, _)| matches(d, name)),
                 "{} wrote {name}, which it does not declare: {declared:?}",
                 job["kind"]
             );

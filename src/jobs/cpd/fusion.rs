@@ -3,6 +3,8 @@
 //! (θ1, θ2, R1, R2, neck r, volume, mixing), and at the end τ and t0 are fitted with the
 //! fusion engine's conserving law (section 2.4.2).
 
+use std::cell::RefCell;
+
 use super::cache::{AggregateKey, EquilibrationProgress, Scene, Source, equilibrated};
 use super::resume;
 use super::spec::{
@@ -16,7 +18,7 @@ use crate::jobs::artifacts::{self as output, check_cancel, linspace};
 use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::jobs::spec::{GeometrySpec, check, check_count, parse};
+use crate::jobs::spec::{GeometrySpec, check, check_count, check_each, parse};
 use crate::plots::snapshot::{Snapshot, circle};
 use crate::plots::xy::{Curve, Points, XyChart};
 use cpd::integrator::{IntegratorSettings, Simulation};
@@ -74,6 +76,11 @@ pub struct FusionSpec {
     /// Closest particle centres of the two aggregates at the start (σ; one CP diameter).
     #[serde(default = "default_gap")]
     pub gap: f64,
+    /// Times (CPD time units, 0 ..= time; at most 12) of a strip of slab snapshots like Figs
+    /// 2.4, 2.6 and 2.12: each at the analysed frame nearest to it, `snapshot_<k>.svg` (k = 1,
+    /// 2, … in time order) and all of them on one scale in `snapshot_strip.svg`.
+    #[serde(default)]
+    pub snapshot_times: Vec<f64>,
     /// Store every n-th analysed frame in trajectory.mcap (0: no trajectory; default 4).
     #[serde(default = "default_trajectory_every")]
     pub trajectory_every: usize,
@@ -141,6 +148,14 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         None => validate_built_aggregates(&s, limits)?,
     }
     s.parameters.validate("parameters")?;
+    check_count("snapshot_times", s.snapshot_times.len(), 0, MAX_SNAPSHOTS)?;
+    if s.engine == CpdEngine::Lammps && !s.snapshot_times.is_empty() {
+        return Err(FieldError::new(
+            "snapshot_times",
+            "a LAMMPS run's dump is analysed without snapshots",
+        ));
+    }
+    check_each("snapshot_times", &s.snapshot_times, 0.0, s.time)?;
     check_frame_run(
         (s.time, s.frame_interval, s.gap),
         s.parameters.time_step,
@@ -247,7 +262,34 @@ struct Checkpoint {
     /// How many of the two aggregates came from the cache.
     #[serde(default)]
     aggregates_from_cache: usize,
+    /// The strip's snapshots taken so far.
+    #[serde(default)]
+    snapshots: Vec<StripPanel>,
 }
+
+/// Most snapshots in a strip.
+const MAX_SNAPSHOTS: usize = 12;
+
+/// One snapshot of the strip: the slab projection at an analysed frame.
+#[derive(Serialize, Deserialize, Clone)]
+struct StripPanel {
+    time: f64,
+    particles: Vec<([f64; 2], u8)>,
+    contours: Vec<Vec<[f64; 2]>>,
+}
+
+impl StripPanel {
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            title: format!("t = {:.1}", self.time),
+            particles: self.particles.clone(),
+            contours: self.contours.clone(),
+            axes: SNAPSHOT_AXES,
+        }
+    }
+}
+
+const SNAPSHOT_AXES: [&str; 2] = ["along the axis / σ", "across / σ"];
 
 /// The shape geometry of cpd.fusion's scenes: cylinders are periodic along z.
 fn shape_geometry(g: GeometrySpec) -> ShapeGeometry {
@@ -312,29 +354,62 @@ pub(super) fn snapshot(
     shape: &TwoCapShape,
     title: String,
 ) -> Result<String, crate::plots::PlotError> {
-    let contours = if shape.touching {
-        let upper = shape.contour(80);
-        let mut outline: Vec<[f64; 2]> = upper.clone();
-        outline.extend(upper.iter().rev().map(|p| [p[0], -p[1]]));
-        vec![outline]
-    } else {
-        // Not yet touching: the two fitted circles apart.
-        vec![
-            circle([shape.centre1_x, 0.0], shape.radius1),
-            circle([shape.centre2_x, 0.0], shape.radius2),
-        ]
-    };
+    let panel = StripPanel::new(0.0, positions, labels, shape);
     crate::plots::snapshot::render(&Snapshot {
         title,
-        particles: slab_projection(
+        ..panel.snapshot()
+    })
+}
+
+impl StripPanel {
+    /// The particles of the slab through the axis at `time`, projected, and the fitted
+    /// contours.
+    fn new(time: f64, positions: &[[f64; 3]], labels: &[u8], shape: &TwoCapShape) -> Self {
+        let contours = if shape.touching {
+            let upper = shape.contour(80);
+            let mut outline: Vec<[f64; 2]> = upper.clone();
+            outline.extend(upper.iter().rev().map(|p| [p[0], -p[1]]));
+            vec![outline]
+        } else {
+            // Not yet touching: the two fitted circles apart.
+            vec![
+                circle([shape.centre1_x, 0.0], shape.radius1),
+                circle([shape.centre2_x, 0.0], shape.radius2),
+            ]
+        };
+        let particles = slab_projection(
             positions,
             labels,
             (shape.origin, shape.axis, shape.perp),
             1.5,
-        ),
-        contours,
-        axes: ["along the axis / σ", "across / σ"],
-    })
+        );
+        Self {
+            time,
+            particles,
+            contours,
+        }
+    }
+}
+
+/// `snapshot_<k>.svg` for each snapshot of the strip (in time order) and all of them on one
+/// scale in `snapshot_strip.svg`.
+fn write_strip(ctx: &mut JobContext, panels: &[StripPanel]) -> Result<(), JobError> {
+    if panels.is_empty() {
+        return Ok(());
+    }
+    let snapshots: Vec<Snapshot> = panels.iter().map(StripPanel::snapshot).collect();
+    for (k, snapshot) in snapshots.iter().enumerate() {
+        output::svg(
+            ctx,
+            &format!("snapshot_{}.svg", k + 1),
+            crate::plots::snapshot::render(snapshot),
+        )?;
+    }
+    output::svg(
+        ctx,
+        "snapshot_strip.svg",
+        crate::plots::snapshot::render_strip(&snapshots),
+    )
 }
 
 /// The τ, t0 fit of a fusion's frames, or why there is none, with the size ratio b of the two
@@ -624,7 +699,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let mut resumed = resume::from_checkpoint::<Checkpoint>(ctx, spec)?;
     let rebase = resumed.steps_per_old_step;
     let started = Instant::now();
-    let (mut sim, initial_radii, mut initial_volume, mut frames, from_cache) =
+    let (mut sim, initial_radii, mut initial_volume, mut frames, from_cache, panels) =
         match resumed.checkpoint.take() {
             Some(c) => (
                 Simulation::new(
@@ -638,6 +713,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 c.initial_volume,
                 c.frames,
                 c.aggregates_from_cache,
+                c.snapshots,
             ),
             None => {
                 let (aggregates, from_cache) = aggregates(&s, spec, ctx, &params, &settings)?;
@@ -657,6 +733,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     f64::NAN,
                     Vec::new(),
                     from_cache,
+                    Vec::new(),
                 )
             }
         };
@@ -667,6 +744,26 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         trajectory_every: s.trajectory_every,
         checkpoint_every: std::time::Duration::from_secs_f64(s.checkpoint_interval_s),
     };
+    // The steps of the strip's snapshots: the analysed frame nearest each time.
+    let last_frame_step = schedule.total / schedule.frame_steps * schedule.frame_steps;
+    let snapshot_steps: Vec<u64> = (s.snapshot_times.iter())
+        .map(|t| {
+            ((t / s.frame_interval).round() as u64 * schedule.frame_steps).min(last_frame_step)
+        })
+        .collect();
+    let panels = RefCell::new(panels);
+    let take_panel = |sim: &Simulation, shape: &TwoCapShape| {
+        let mut panels = panels.borrow_mut();
+        if snapshot_steps.contains(&sim.step) && !panels.iter().any(|p| p.time == sim.time()) {
+            let state = sim.state();
+            panels.push(StripPanel::new(
+                sim.time(),
+                &state.positions(),
+                &state.particle_aggregates(),
+                shape,
+            ));
+        }
+    };
     let fresh = frames.is_empty();
     let start_step = sim.step;
     // The first frame fixes the initial volume (and the cylinders' radii), which the
@@ -675,6 +772,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         let (frame, shape) = analyse(&mut sim, s.geometry)?;
         initial_volume = frame.volume;
         frames.push(frame);
+        take_panel(&sim, &shape);
         output::svg(
             ctx,
             "snapshot_start.svg",
@@ -701,12 +799,14 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 initial_volume,
                 frames: frames.to_vec(),
                 aggregates_from_cache: from_cache,
+                snapshots: panels.borrow().clone(),
             },
         )
     };
     let mut last_shape = None;
     let mut shapes = |sim: &mut Simulation| -> Result<Frame, JobError> {
         let (frame, shape) = analyse(sim, s.geometry)?;
+        take_panel(sim, &shape);
         last_shape = Some(shape);
         Ok(frame)
     };
@@ -752,6 +852,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             ),
         )?;
     }
+    let mut panels = panels.into_inner();
+    panels.sort_by(|a, b| a.time.total_cmp(&b.time));
+    write_strip(ctx, &panels)?;
     let trajectory_frames = write_trajectory(ctx, trajectory)?;
     write_frames_csv(ctx, &frames)?;
     let last = frames

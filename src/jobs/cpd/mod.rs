@@ -176,6 +176,11 @@ const CPD_FUSION_ARTIFACTS: &[ArtifactDoc] = &[
     always("volume.svg"),
     always("snapshot_start.svg"),
     only("snapshot_end.svg", "unless it blew up"),
+    only(
+        "snapshot_<k>.svg",
+        "with snapshot_times: k = 1, 2, … in time order",
+    ),
+    only("snapshot_strip.svg", "with snapshot_times"),
     only("trajectory.mcap", "with trajectory_every > 0"),
 ];
 
