@@ -620,3 +620,77 @@ impl ObservableSet {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use md::pdb::PdbAtom;
+
+    /// The FS bilayer with a layer of silica atoms put into the water below it: the set finds
+    /// the silica, computes its separation from the lower leaflet and adds its density.
+    #[test]
+    fn a_structure_with_silica_gets_the_substrate_observables() {
+        let fs = PdbStructure::parse(md::structures::FS_BILAYER_PDB).unwrap();
+        let box_nm = fs.box_nm.unwrap();
+        let mut atoms = fs.atoms.clone();
+        // A slab 1 nm thick whose top is 1 nm below the lowest P, on a lateral grid.
+        let positions = fs.positions_nm();
+        let lowest_p = (fs.atoms.iter().zip(&positions))
+            .filter(|(a, _)| a.name == "P")
+            .map(|(_, p)| p[2])
+            .fold(f64::INFINITY, f64::min);
+        let top = lowest_p - 1.0;
+        for i in 0..20 {
+            for j in 0..20 {
+                for k in 0..10 {
+                    let (name, element) = if (i + j + k) % 3 == 0 {
+                        ("SI", "Si")
+                    } else {
+                        ("O", "O")
+                    };
+                    let serial = atoms.len() as i64 + 1;
+                    atoms.push(PdbAtom {
+                        serial,
+                        name: name.into(),
+                        residue_name: format!("{name}4"),
+                        chain: "S".into(),
+                        residue_number: serial,
+                        element: element.into(),
+                        position_nm: [
+                            (i as f64 + 0.5) * box_nm[0] / 20.0,
+                            (j as f64 + 0.5) * box_nm[1] / 20.0,
+                            top - 0.1 * k as f64 - 0.05,
+                        ],
+                    });
+                }
+            }
+        }
+        let pdb = PdbStructure::from_atoms(atoms, Some(box_nm), Vec::new());
+        let spec: ObservableSpec = serde_json::from_str("{}").unwrap();
+        let topology = Topology {
+            pdb: &pdb,
+            masses_amu: None,
+            charges_e: None,
+            every_atom: true,
+        };
+        let (system, mut set) = ObservableSet::new(topology, &spec, false).unwrap();
+        let positions = pdb.positions_nm();
+        for time_ps in [0.0, 1.0] {
+            set.add_frame(&system, &FrameInput::new(time_ps, &positions, box_nm))
+                .unwrap();
+        }
+        let observed = set.conclude().unwrap();
+        let substrate = observed.substrate.expect("the silica is found");
+        let sample = substrate.samples[0];
+        // The slab's top is 1 nm below the lowest P: z′ from the lower leaflet's mean P is more.
+        let lower_p = sample.facing_phosphorus_z_nm;
+        assert!(
+            (sample.z_prime_nm - (lower_p - (sample.silica_surface_z_nm))).abs() < 1e-12
+                && (1.0..2.0).contains(&sample.z_prime_nm),
+            "{sample:?}"
+        );
+        assert!(substrate.hydrophilic_layer_thickness_nm.unwrap() > sample.z_prime_nm);
+        let density = observed.density.unwrap();
+        assert!(density.groups.iter().any(|g| g.group == "silica"));
+    }
+}

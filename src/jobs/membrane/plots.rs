@@ -45,6 +45,36 @@ fn curve(label: String, points: Vec<(f64, f64)>, dashed: bool) -> Curve {
     }
 }
 
+/// A dashed vertical line at each supported source's time-averaged silica surface (Eq. 3.2's
+/// 50 % point) across `y_range`, for the profiles against z.
+fn silica_surfaces(results: &[SourceResults], y_range: (f64, f64)) -> Vec<Curve> {
+    if !(y_range.0.is_finite() && y_range.1.is_finite()) {
+        return Vec::new();
+    }
+    results
+        .iter()
+        .filter_map(|r| {
+            let z = r.observed.substrate.as_ref()?.mean_silica_surface_z_nm?;
+            Some(curve(
+                format!("{} silica surface (50 %)", r.label),
+                vec![(z, y_range.0), (z, y_range.1)],
+                true,
+            ))
+        })
+        .collect()
+}
+
+/// The smallest and largest y of `curves`.
+fn y_extent(curves: &[Curve]) -> (f64, f64) {
+    curves
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| p.1))
+        .filter(|y| y.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+            (lo.min(y), hi.max(y))
+        })
+}
+
 /// The sources that computed an observable, with their index in `results`; when none did,
 /// its figure and CSV are not written.
 fn having<'a, T>(
@@ -200,6 +230,10 @@ fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
             ]
         }));
     }
+    let extent = y_extent(&profile);
+    profile.extend(silica_surfaces(results, extent));
+    let extent = y_extent(&running);
+    running.extend(silica_surfaces(results, extent));
     output::svg(
         ctx,
         "pressure_profile.svg",
@@ -452,6 +486,8 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
             }
         }
     }
+    let extent = y_extent(&curves);
+    curves.extend(silica_surfaces(results, extent));
     output::svg(
         ctx,
         "density.svg",
