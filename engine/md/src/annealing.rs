@@ -27,6 +27,14 @@
 //! driver has its own loop rather than [`crate::integrator::Dynamics`] because that type is tied to
 //! the CHARMM evaluator; the step is the same splitting.
 //!
+//! # Checkpoints
+//! [`Annealing::state`] is what a run continues from: positions, velocities, the step (counted
+//! from the schedule's start) and the running sums of the stage averages. The noise needs no
+//! state; the pair lists do (the order of a sum follows the list's build), so at every progress
+//! step both lists are rebuilt from the positions, as a resumed run builds them
+//! ([`Annealing::resume`], [`SilicaAnnealing::resume`]): a state saved by the progress callback
+//! of [`Annealing::continue_schedule`] continues to the bits of the run that never stopped.
+//!
 //! # Blow-ups
 //! Every step checks that every force is finite and below
 //! [`crate::integrator::MAX_FORCE_KJ_PER_MOL_NM`] and that no atom moved more than
@@ -39,6 +47,7 @@
 use std::f64::consts::PI;
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::annealing_forces::{
     AnnealingEnergies, AnnealingEvaluation, AnnealingForces, EwaldSettings,
@@ -265,7 +274,9 @@ pub struct AnnealingSettings {
     pub dt_ps: f64,
     pub friction_per_ps: f64,
     pub seed: u64,
-    /// Steps between calls of the progress callback (at least 1).
+    /// Steps between calls of the progress callback (at least 1). The pair lists are rebuilt
+    /// from the positions at each of these steps ([`Annealing::advance`]), so that the
+    /// [`AnnealingState`] a callback saves resumes bitwise ([`Annealing::resume`]).
     pub progress_every_steps: u64,
 }
 
@@ -301,6 +312,30 @@ pub struct StageSummary {
     pub final_energies: AnnealingEnergies,
 }
 
+/// The second-half sums of one stage of a schedule (what [`StageSummary`] averages), kept in
+/// the run so that a resumed run ends with the same averages.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTally {
+    pub kinetic_temperature_sum_k: f64,
+    pub potential_sum_kj_mol: f64,
+    pub samples: u64,
+    /// The energies at the stage's last step, once it has run.
+    pub final_energies: Option<AnnealingEnergies>,
+}
+
+/// Everything a resumed annealing needs beside its [`SilicaAnnealing`]: positions, velocities,
+/// the step (counted from the start of the schedule) and the stage tallies. The noise is a
+/// function of (seed, atom, step) and the pair lists are rebuilt at every progress step, so a
+/// state taken at a progress step continues bitwise ([`Annealing::resume`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AnnealingState {
+    pub step: u64,
+    /// Unwrapped, nm.
+    pub positions_nm: Vec<Vec3>,
+    pub velocities_nm_per_ps: Vec<Vec3>,
+    pub stage_tallies: Vec<StageTally>,
+}
+
 /// The state of an annealing run and its force field.
 pub struct Annealing {
     pub forces: AnnealingForces,
@@ -309,6 +344,8 @@ pub struct Annealing {
     /// Unwrapped positions, nm ([`Annealing::wrapped_positions_nm`] puts them in the box).
     pub positions_nm: Vec<Vec3>,
     pub velocities_nm_per_ps: Vec<Vec3>,
+    /// One per stage of the schedule run so far.
+    pub stage_tallies: Vec<StageTally>,
     evaluation: AnnealingEvaluation,
     inverse_masses: Vec<f64>,
     reference: Vec<Vec3>,
@@ -344,27 +381,70 @@ impl Annealing {
             )));
         }
         let kt = BOLTZMANN_KJ_PER_MOL_K * temperature_k;
-        let masses = forces.masses_amu();
-        let velocities_nm_per_ps = (masses.iter().enumerate())
+        let velocities_nm_per_ps = (forces.masses_amu().iter().enumerate())
             .map(|(i, m)| {
                 let xi = counter_noise::NoiseStream::new(settings.seed, i as u64, VELOCITY_STREAM)
                     .gaussian3();
                 xi.map(|x| x * (kt / m).sqrt())
             })
             .collect();
-        let inverse_masses = masses.iter().map(|m| 1.0 / m).collect();
+        Self::resume(
+            forces,
+            AnnealingState {
+                step: 0,
+                positions_nm,
+                velocities_nm_per_ps,
+                stage_tallies: Vec::new(),
+            },
+            settings,
+        )
+    }
+
+    /// Continues from `state` (of a run of the same force field and settings), evaluating the
+    /// forces at its positions with pair lists built from them: a state taken at a progress step
+    /// continues bitwise as the run it came from. A state of another size is a [`BlowUp`] at
+    /// its step naming atom 0.
+    pub fn resume(
+        forces: AnnealingForces,
+        state: AnnealingState,
+        settings: AnnealingSettings,
+    ) -> Result<Self, BlowUp> {
+        let n = forces.n_atoms();
+        if state.positions_nm.len() != n || state.velocities_nm_per_ps.len() != n {
+            return Err(BlowUp {
+                step: state.step,
+                atom: 0,
+                cause: format!(
+                    "a state of {} positions and {} velocities for {n} atoms",
+                    state.positions_nm.len(),
+                    state.velocities_nm_per_ps.len()
+                ),
+            });
+        }
+        let inverse_masses = forces.masses_amu().iter().map(|m| 1.0 / m).collect();
         let mut annealing = Self {
             evaluation: AnnealingEvaluation::new(n),
-            reference: positions_nm.clone(),
+            reference: state.positions_nm.clone(),
             forces,
             settings,
-            step: 0,
-            positions_nm,
-            velocities_nm_per_ps,
+            step: state.step,
+            positions_nm: state.positions_nm,
+            velocities_nm_per_ps: state.velocities_nm_per_ps,
+            stage_tallies: state.stage_tallies,
             inverse_masses,
         };
-        annealing.evaluate_forces()?;
+        annealing.evaluate_forces(false)?;
         Ok(annealing)
+    }
+
+    /// What [`Annealing::resume`] continues from.
+    pub fn state(&self) -> AnnealingState {
+        AnnealingState {
+            step: self.step,
+            positions_nm: self.positions_nm.clone(),
+            velocities_nm_per_ps: self.velocities_nm_per_ps.clone(),
+            stage_tallies: self.stage_tallies.clone(),
+        }
     }
 
     /// The energies of the current step.
@@ -398,12 +478,19 @@ impl Annealing {
         }
     }
 
-    /// Evaluates the forces at the current positions and checks them.
-    fn evaluate_forces(&mut self) -> Result<(), BlowUp> {
-        if let Err(cause) = self
-            .forces
-            .evaluate(&self.positions_nm, &mut self.evaluation)
-        {
+    /// Evaluates the forces at the current positions (with pair lists rebuilt from them first
+    /// when `rebuild_pair_lists`) and checks them.
+    fn evaluate_forces(&mut self, rebuild_pair_lists: bool) -> Result<(), BlowUp> {
+        let evaluated = if rebuild_pair_lists {
+            self.forces.rebuild_pair_lists(&self.positions_nm)
+        } else {
+            Ok(())
+        }
+        .and_then(|()| {
+            self.forces
+                .evaluate(&self.positions_nm, &mut self.evaluation)
+        });
+        if let Err(cause) = evaluated {
             let atom = (self.positions_nm.iter())
                 .position(|r| r.iter().any(|x| !x.is_finite()))
                 .unwrap_or(0);
@@ -437,7 +524,9 @@ impl Annealing {
         Ok(())
     }
 
-    /// One Langevin step at `temperature_k` (module documentation).
+    /// One Langevin step at `temperature_k` (module documentation); at a multiple of
+    /// `progress_every_steps` the forces of the new step are evaluated with pair lists rebuilt
+    /// from its positions, as [`Annealing::resume`] evaluates them.
     pub fn advance(&mut self, temperature_k: f64) -> Result<(), BlowUp> {
         let dt = self.settings.dt_ps;
         let damping = (-self.settings.friction_per_ps * dt).exp();
@@ -474,49 +563,75 @@ impl Annealing {
                 format!("moved {moved:.3e} nm in one step (limit {MAX_STEP_DISPLACEMENT_NM} nm)"),
             ));
         }
-        self.evaluate_forces()
+        let every = self.settings.progress_every_steps.max(1);
+        self.evaluate_forces(self.step.is_multiple_of(every))
     }
 
-    /// Runs `stages` one after the other (stepwise targets), calling `progress` every
-    /// `progress_every_steps` steps; an `Err` from it stops the run. Returns each stage's
-    /// averages over its second half.
+    /// Runs `stages` one after the other (stepwise targets) from the current step, counted from
+    /// the schedule's start (0 for a fresh run, a saved state's step for a resumed one), to the
+    /// schedule's end, calling `progress` every `progress_every_steps` steps; an `Err` from it
+    /// stops the run. Returns each stage's averages over its second half.
     pub fn run_schedule(
         &mut self,
         stages: &[TemperatureStage],
         progress: &mut dyn FnMut(&AnnealingProgress) -> Result<(), String>,
     ) -> Result<Vec<StageSummary>, RunStop<String>> {
+        self.continue_schedule(stages, &mut |p, _| progress(p))
+    }
+
+    /// [`Annealing::run_schedule`] with the run itself handed to the callback, to save its
+    /// [`Annealing::state`] or read its energies.
+    pub fn continue_schedule(
+        &mut self,
+        stages: &[TemperatureStage],
+        progress: &mut dyn FnMut(&AnnealingProgress, &Annealing) -> Result<(), String>,
+    ) -> Result<Vec<StageSummary>, RunStop<String>> {
         let steps = stage_steps(stages, self.settings.dt_ps).map_err(RunStop::Stopped)?;
-        let total_steps = self.step + steps.iter().sum::<u64>();
+        let total_steps = steps.iter().sum::<u64>();
         let every = self.settings.progress_every_steps.max(1);
-        let mut summaries = Vec::with_capacity(stages.len());
-        for (stage, &n_steps) in stages.iter().zip(&steps) {
-            let (mut temperature_sum, mut potential_sum, mut samples) = (0.0, 0.0, 0u64);
-            for k in 0..n_steps {
+        self.stage_tallies
+            .resize(stages.len(), StageTally::default());
+        let mut stage_start = 0;
+        for (index, (stage, &n_steps)) in stages.iter().zip(&steps).enumerate() {
+            let stage_end = stage_start + n_steps;
+            while self.step < stage_end {
+                let k = self.step - stage_start;
                 self.advance(stage.temperature_k).map_err(RunStop::BlowUp)?;
+                let kinetic_temperature_k = self.kinetic_temperature_k();
+                let potential_kj_mol = self.evaluation.energies.total_kj_mol();
+                let tally = &mut self.stage_tallies[index];
                 if 2 * k >= n_steps {
-                    temperature_sum += self.kinetic_temperature_k();
-                    potential_sum += self.evaluation.energies.total_kj_mol();
-                    samples += 1;
+                    tally.kinetic_temperature_sum_k += kinetic_temperature_k;
+                    tally.potential_sum_kj_mol += potential_kj_mol;
+                    tally.samples += 1;
+                }
+                if self.step == stage_end {
+                    tally.final_energies = Some(self.evaluation.energies);
                 }
                 if self.step.is_multiple_of(every) {
-                    progress(&AnnealingProgress {
+                    let report = AnnealingProgress {
                         step: self.step,
                         total_steps,
                         target_temperature_k: stage.temperature_k,
-                        kinetic_temperature_k: self.kinetic_temperature_k(),
-                        potential_kj_mol: self.evaluation.energies.total_kj_mol(),
-                    })
-                    .map_err(RunStop::Stopped)?;
+                        kinetic_temperature_k,
+                        potential_kj_mol,
+                    };
+                    progress(&report, self).map_err(RunStop::Stopped)?;
                 }
             }
-            summaries.push(StageSummary {
-                stage: *stage,
-                mean_kinetic_temperature_k: temperature_sum / samples as f64,
-                mean_potential_kj_mol: potential_sum / samples as f64,
-                final_energies: self.evaluation.energies,
-            });
+            stage_start = stage_end;
         }
-        Ok(summaries)
+        Ok((stages.iter().zip(&self.stage_tallies))
+            .map(|(stage, tally)| {
+                let samples = tally.samples.max(1) as f64;
+                StageSummary {
+                    stage: *stage,
+                    mean_kinetic_temperature_k: tally.kinetic_temperature_sum_k / samples,
+                    mean_potential_kj_mol: tally.potential_sum_kj_mol / samples,
+                    final_energies: tally.final_energies.unwrap_or_default(),
+                }
+            })
+            .collect())
     }
 }
 
@@ -623,13 +738,31 @@ impl SilicaAnnealing {
             seed: self.settings.seed,
         };
         let (species, positions) = placement.place()?;
+        let first_temperature_k = self.stages.first().map_or(0.0, |s| s.temperature_k);
+        Annealing::start(
+            self.force_field(species)?,
+            positions,
+            first_temperature_k,
+            self.settings,
+        )
+        .map_err(|blow_up| blow_up.to_string())
+    }
+
+    /// The run continued from `state`, a state of a run of this annealing
+    /// ([`Annealing::state`]; bitwise when taken at a progress step).
+    pub fn resume(&self, state: AnnealingState) -> Result<Annealing, String> {
+        let mut species = vec![BksSpecies::Silicon; self.n_silicon];
+        species.resize(3 * self.n_silicon, BksSpecies::Oxygen);
+        Annealing::resume(self.force_field(species)?, state, self.settings)
+            .map_err(|blow_up| blow_up.to_string())
+    }
+
+    /// BKS and the pore grid (if any) for `species` in the box.
+    fn force_field(&self, species: Vec<BksSpecies>) -> Result<AnnealingForces, String> {
         let grid = (self.pore.as_ref())
             .map(|p| p.grid(self.box_nm, species.len()))
             .transpose()?;
-        let forces = AnnealingForces::new(species, self.box_nm, self.ewald, grid)?;
-        let first_temperature_k = self.stages.first().map_or(0.0, |s| s.temperature_k);
-        Annealing::start(forces, positions, first_temperature_k, self.settings)
-            .map_err(|blow_up| blow_up.to_string())
+        AnnealingForces::new(species, self.box_nm, self.ewald, grid)
     }
 
     /// Places, anneals and checks.
@@ -639,11 +772,19 @@ impl SilicaAnnealing {
     ) -> Result<AnnealedSilica, RunStop<String>> {
         let mut annealing = self.start().map_err(RunStop::Stopped)?;
         let stages = annealing.run_schedule(&self.stages, progress)?;
+        self.conclude(&annealing, stages).map_err(RunStop::Stopped)
+    }
+
+    /// The annealed silica of a run that has finished the schedule, with its checks.
+    pub fn conclude(
+        &self,
+        annealing: &Annealing,
+        stages: Vec<StageSummary>,
+    ) -> Result<AnnealedSilica, String> {
         let positions_nm = annealing.wrapped_positions_nm();
         let species = annealing.forces.species().to_vec();
         let axis = self.pore.map(|p| p.axis_xy_nm(self.box_nm));
-        let checks =
-            check_silica(&species, &positions_nm, self.box_nm, axis).map_err(RunStop::Stopped)?;
+        let checks = check_silica(&species, &positions_nm, self.box_nm, axis)?;
         Ok(AnnealedSilica {
             species,
             positions_nm,

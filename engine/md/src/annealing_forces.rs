@@ -31,6 +31,8 @@
 //! virial W_ab = Σ F_a r_b and returns its energy; the sums are bitwise the same on any thread
 //! count (each term's own guarantee).
 
+use serde::{Deserialize, Serialize};
+
 use crate::buckingham::{BKS_CUTOFF_NM, BksShortRange, BksSpecies};
 use crate::evaluator::{Electrostatics, Evaluation, ForceEvaluator, ForceGroup, ForceSettings};
 use crate::neighbour_list::NeighbourList;
@@ -90,7 +92,7 @@ impl AnnealingTerm {
 }
 
 /// The energy of each term, kJ/mol.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct AnnealingEnergies {
     pub buckingham_kj_mol: f64,
     /// Real space + reciprocal sum + self energy.
@@ -141,6 +143,8 @@ pub struct AnnealingForces {
     pub short_range: BksShortRange,
     pub pore_grid: Option<PoreGrid>,
     short_range_list: NeighbourList,
+    /// The Verlet buffer of both pair lists, nm.
+    pair_buffer_nm: f64,
     coulomb: ForceEvaluator,
     coulomb_scratch: Evaluation,
 }
@@ -182,6 +186,7 @@ impl AnnealingForces {
             NeighbourList::new(short_range.cutoff_nm(), ewald.pair_buffer_nm, box_nm)?;
         Ok(Self {
             short_range_list,
+            pair_buffer_nm: ewald.pair_buffer_nm,
             short_range,
             pore_grid,
             coulomb,
@@ -208,6 +213,19 @@ impl AnnealingForces {
     /// The Ewald splitting parameter of the Coulomb term, nm⁻¹.
     pub fn ewald_alpha_per_nm(&self) -> f64 {
         self.coulomb.ewald_alpha_per_nm()
+    }
+
+    /// Builds the Buckingham neighbour list and the Coulomb pair list anew from `positions`, as
+    /// a fresh force field's first evaluation builds them: the evaluations that follow are
+    /// those of a run started or resumed at these positions.
+    pub fn rebuild_pair_lists(&mut self, positions: &[Vec3]) -> Result<(), String> {
+        self.short_range_list = NeighbourList::new(
+            self.short_range.cutoff_nm(),
+            self.pair_buffer_nm,
+            self.box_nm(),
+        )?;
+        self.short_range_list.update(positions)?;
+        self.coulomb.restore_pair_list(positions)
     }
 
     /// Adds the forces and virial of `term` alone and returns its energy (kJ/mol; 0 for a pore

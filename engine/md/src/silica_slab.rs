@@ -160,3 +160,45 @@ pub fn slab_surfaces(positions: &[Vec3], box_nm: Vec3) -> SlabSurfaces {
         bins: top.len(),
     }
 }
+
+/// `structure` as PDB text that [`PdbStructure::parse`] reads back (coordinates to 10⁻³ Å):
+/// CRYST1 from its box, one HETATM per atom, CONECT records of its bonds (at most four partners
+/// a record). Residue numbers are written modulo 10,000 (four columns): consecutive atoms of
+/// different residues stay different residues. Atom serials need at most 99,999 atoms.
+pub fn pdb_text(structure: &PdbStructure) -> String {
+    let mut text = String::new();
+    if let Some(edges) = structure.box_nm {
+        let [a, b, c] = edges.map(|x| x / crate::units::NM_PER_ANGSTROM);
+        text.push_str(&format!(
+            "CRYST1{a:>9.3}{b:>9.3}{c:>9.3}{:>7.2}{:>7.2}{:>7.2} P 1           1\n",
+            90.0, 90.0, 90.0
+        ));
+    }
+    for (i, atom) in structure.atoms.iter().enumerate() {
+        let [x, y, z] = atom.position_nm.map(|v| v / crate::units::NM_PER_ANGSTROM);
+        text.push_str(&format!(
+            "HETATM{:>5} {:<4} {:<4}{:1}{:>4}    {x:>8.3}{y:>8.3}{z:>8.3}  1.00  0.00          {:>2}\n",
+            i + 1,
+            atom.name,
+            atom.residue_name,
+            atom.chain,
+            atom.residue_number.rem_euclid(10_000),
+            atom.element,
+        ));
+    }
+    let mut partners = vec![Vec::new(); structure.atoms.len()];
+    for &[i, j] in &structure.bonds {
+        partners[i].push(j);
+    }
+    for (i, bonded) in partners.iter().enumerate() {
+        for group in bonded.chunks(4) {
+            text.push_str(&format!("CONECT{:>5}", i + 1));
+            for &j in group {
+                text.push_str(&format!("{:>5}", j + 1));
+            }
+            text.push('\n');
+        }
+    }
+    text.push_str("END\n");
+    text
+}

@@ -1,6 +1,8 @@
 //! Resolving a job's structure and parameters into an engine `System` with positions.
 
-use super::spec::{ConstraintsSpec, ParametersSpec, StructurePreset, StructureSpec};
+use super::spec::{
+    ConstraintsSpec, ForceFieldName, ParametersSpec, StructurePreset, StructureSpec,
+};
 use super::state::{Start, start_from};
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
@@ -95,14 +97,20 @@ pub fn load(
         return Err(failed("structure: the PDB has no atoms"));
     }
     let (system, parameters_name) = match parameters {
-        ParametersSpec::ForceField(_) => {
-            let ff = ForceField::charmm36_dmpc_tip3p();
+        ParametersSpec::ForceField(name) => {
+            let (ff, label) = match name {
+                ForceFieldName::Charmm36 => (
+                    ForceField::charmm36_dmpc_tip3p(),
+                    "CHARMM36 (DMPC, TIP3P) from OpenMM 8.6.1",
+                ),
+                ForceFieldName::Charmm36WcaSilica => (
+                    ForceField::charmm36_dmpc_tip3p_wca_silica(),
+                    "CHARMM36 (DMPC, TIP3P) from OpenMM 8.6.1 with the WCA silica of Table 3.1",
+                ),
+            };
             let system = build_system(&pdb, &ff, &constraints.build_options())
                 .map_err(|e| failed(format!("force field: {e}")))?;
-            (
-                system,
-                "CHARMM36 (DMPC, TIP3P) from OpenMM 8.6.1".to_string(),
-            )
+            (system, label.to_string())
         }
         ParametersSpec::SystemXml(upload) => {
             let bytes = read_upload(ctx, &upload.upload, "System XML")?;

@@ -1,7 +1,9 @@
 //! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy),
 //! `md.run` (dynamics with the thesis's settings, trajectories, series and checkpoints) and
-//! `md.export` (an md.run's model as a GROMACS deck and an OpenMM System with its script).
+//! `md.export` (an md.run's model as a GROMACS deck and an OpenMM System with its script) and
+//! `silica.anneal` (the amorphous silica substrate of thesis section 3.2.2 and its slab).
 
+mod anneal;
 mod energy;
 mod export;
 mod external;
@@ -76,6 +78,14 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || crate::jobs::spec::schema_with_kind::<run::RunSpec>("md.export"),
             artifacts: MD_EXPORT_ARTIFACTS,
         },
+        JobKind {
+            name: "silica.anneal",
+            description: "Amorphous silica as thesis 3.2.2 makes it: SiO2 placed at 2.2 g/cm3, annealed by Langevin NVT through 7000, 5000, 2000 and 300 K (20/20/50/50 ps, 1 fs, 5/ps) with BKS (Vollmayr's truncation at 5.5 A, PME) and the Eq. 3.1 grid keeping a pore open along z; structural checks (Si-O g(r), O-Si-O and Si-O-Si angles, fourfold Si, density, pore radius) and the annealed box and a cleaved, neutral SiO2 slab with the WCA residues and Si-O bonds within 2 A as PDB; checkpoints with exact resume.",
+            validate: anneal::validate,
+            run: anneal::run,
+            schema: || crate::jobs::spec::schema_with_kind::<anneal::AnnealSpec>("silica.anneal"),
+            artifacts: SILICA_ANNEAL_ARTIFACTS,
+        },
     ]
 }
 
@@ -105,6 +115,23 @@ pub fn presets() -> Vec<Preset> {
             "1 ps of the TIP3P water box at the thesis settings (303 K, 1 fs with MTS 2/4 fs): finishes in about a minute.",
             json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
                    "report_interval_ps": 0.02, "trajectory": {"interval_ps": 0.1}}),
+        ),
+        Preset::new(
+            "silica-anneal",
+            "The thesis's silica annealing (3.2.2) at full length: 62 x 62 x 60 A, 14,247 atoms (2.2 g/cm3 outside the pore), 7000 K 20 ps, 5000 K 20 ps, 2000 K 50 ps, 300 K 50 ps at 1 fs and 5/ps, a pore grid of 6 A radius, cleaved to a 25 A slab. 140,000 force evaluations: about 4.6 h at the 117 ms measured for 6,600 atoms on 2 cores, about 10 h if the cost grows with the atoms.",
+            json!({"kind": "silica.anneal", "seed": 1}),
+        ),
+        Preset::new(
+            "silica-anneal-small",
+            "The silica annealing in an 18 A cube (327 atoms, a one-column pore grid of 1 A radius) with the thesis's stages at 5 % of their length (1 + 1 + 2.5 + 2.5 ps), cleaved to an 8 A slab: about a minute on 2 cores.",
+            json!({"kind": "silica.anneal", "box_angstrom": [18.0, 18.0, 18.0], "seed": 11,
+                   "stages": [{"temperature_k": 7000.0, "duration_ps": 1.0},
+                              {"temperature_k": 5000.0, "duration_ps": 1.0},
+                              {"temperature_k": 2000.0, "duration_ps": 2.5},
+                              {"temperature_k": 300.0, "duration_ps": 2.5}],
+                   "pore": {"grid_radius_angstrom": 1.0, "grid_spacing_angstrom": 2.0},
+                   "slab_thickness_angstrom": 8.0, "slab_vacuum_angstrom": 15.0,
+                   "report_interval_ps": 0.05, "checkpoint_interval_s": 10.0}),
         ),
         Preset::new(
             "md-energy-water-box",
@@ -137,6 +164,22 @@ const MD_EXPORT_ARTIFACTS: &[ArtifactDoc] = &[
     always("structure.pdb"),
     always("openmm_run.json"),
     always("run_openmm.py"),
+];
+
+/// What `silica.anneal` writes (a run that stops early: the series, its plots and
+/// `results.json`).
+const SILICA_ANNEAL_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("series.csv"),
+    always("temperature.svg"),
+    always("energy.svg"),
+    always("si_o_rdf.svg"),
+    always("si_o_rdf.csv"),
+    always("o_si_o_angles.svg"),
+    always("si_o_si_angles.svg"),
+    always("angles.csv"),
+    always("annealed.pdb"),
+    always("slab.pdb"),
 ];
 
 /// When md.run writes the membrane observables' artifacts.

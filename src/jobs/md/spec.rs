@@ -105,10 +105,14 @@ pub enum ForceFieldName {
     /// CHARMM36 lipids (DMPC) with CHARMM TIP3P water, from OpenMM 8.6.1's charmm36.xml.
     #[default]
     Charmm36,
+    /// The same with the WCA silica of thesis Table 3.1 (Cruz-Chu, Aksimentiev & Schulten
+    /// 2006): the residues of silica.anneal's slab (Si–O bonds from its CONECT records).
+    #[serde(rename = "charmm36-wca-silica")]
+    Charmm36WcaSilica,
 }
 
-/// Where the parameters come from: `{"force_field": "charmm36"}` (residue templates matched to
-/// the structure) or `{"system_xml": {"upload": "<id>"}}` (an OpenMM System XML uploaded with
+/// Where the parameters come from: `{"force_field": "charmm36"}` or `"charmm36-wca-silica"`
+/// (residue templates matched to the structure) or `{"system_xml": {"upload": "<id>"}}` (an OpenMM System XML uploaded with
 /// `format=openmm-system-xml`, atoms in the structure's order).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
