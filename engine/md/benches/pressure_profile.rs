@@ -138,6 +138,14 @@ fn cost(name: &str, system: &System, positions: &[Vec3]) {
 }
 
 fn flatness(system: &System, positions: &[Vec3], equilibrate_ps: f64, sample_ps: f64) {
+    let (every, frames) = (50, (sample_ps / 0.1).round() as usize);
+    if frames < 10 {
+        eprintln!(
+            "--flat-ps {sample_ps} gives {frames} profiles; the block errors of the flatness check \
+             need at least 10 (1 ps): flatness not checked"
+        );
+        return;
+    }
     let settings = ForceSettings::thesis(system.box_nm);
     let mut d = dynamics(system, positions.to_vec(), settings);
     let start = Instant::now();
@@ -145,7 +153,7 @@ fn flatness(system: &System, positions: &[Vec3], equilibrate_ps: f64, sample_ps:
         d.step().unwrap();
     }
     let mut local = LocalPressure::new(&d, DEFAULT_SLAB_NM).unwrap();
-    let (every, frames) = (50, (sample_ps / 0.1).round() as usize);
+
     let mut differences: Vec<Vec<f64>> = Vec::new();
     let mut sigmas = Vec::new();
     for _ in 0..frames {
