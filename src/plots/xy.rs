@@ -28,6 +28,20 @@ pub struct XyChart {
     pub y_range: Option<(f64, f64)>,
 }
 
+impl XyChart {
+    /// Curves only, the y range padded from the data.
+    pub fn of_curves(title: &str, x_label: &str, y_label: &str, curves: Vec<Curve>) -> Self {
+        Self {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            curves,
+            points: vec![],
+            y_range: None,
+        }
+    }
+}
+
 pub fn render(chart: &XyChart) -> Result<String, PlotError> {
     let xs = chart
         .curves

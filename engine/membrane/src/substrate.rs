@@ -164,7 +164,29 @@ pub fn half_density_surface(
     }
     let inside = &masses[low + 1..high];
     let half = 0.5 * inside.iter().sum::<f64>() / inside.len() as f64;
-    let centre = |k: isize| first_centre_nm + k as f64 * width_nm;
+    let step: isize = if direction > 0.0 { 1 } else { -1 };
+    let start = if step > 0 { high - 1 } else { low + 1 } as isize;
+    Some(falls_below(
+        first_centre_nm,
+        width_nm,
+        masses,
+        start,
+        step,
+        half,
+    ))
+}
+
+/// Walking from slab `start` by `step` (±1) while the next slab holds at least `level` (slabs
+/// outside the profile hold nothing), where the profile falls below `level`, interpolated
+/// linearly between the last slab centre at or above it and the first below.
+fn falls_below(
+    first_centre_nm: f64,
+    width_nm: f64,
+    masses: &[f64],
+    start: isize,
+    step: isize,
+    level: f64,
+) -> f64 {
     let mass = |k: isize| {
         usize::try_from(k)
             .ok()
@@ -172,13 +194,12 @@ pub fn half_density_surface(
             .copied()
             .unwrap_or(0.0)
     };
-    let step: isize = if direction > 0.0 { 1 } else { -1 };
-    let mut k = if step > 0 { high - 1 } else { low + 1 } as isize;
-    while mass(k + step) >= half {
+    let mut k = start;
+    while mass(k + step) >= level {
         k += step;
     }
     let (m_in, m_out) = (mass(k), mass(k + step));
-    Some(centre(k) + step as f64 * width_nm * (m_in - half) / (m_in - m_out))
+    first_centre_nm + k as f64 * width_nm + step as f64 * width_nm * (m_in - level) / (m_in - m_out)
 }
 
 /// Where a profile falls below half its maximum over the slabs on the side `side` of z = 0
@@ -198,25 +219,15 @@ fn half_maximum_edge(
     if maximum <= 0.0 {
         return None;
     }
-    let half = 0.5 * maximum;
     let step: isize = if side > 0.0 { 1 } else { -1 };
-    let mass = |k: isize| {
-        usize::try_from(k)
-            .ok()
-            .and_then(|k| masses.get(k))
-            .copied()
-            .unwrap_or(0.0)
-    };
-    let mut k = peak as isize;
-    while mass(k + step) >= half {
-        k += step;
-    }
-    let (m_in, m_out) = (mass(k), mass(k + step));
-    Some(
-        first_centre_nm
-            + k as f64 * width_nm
-            + step as f64 * width_nm * (m_in - half) / (m_in - m_out),
-    )
+    Some(falls_below(
+        first_centre_nm,
+        width_nm,
+        masses,
+        peak as isize,
+        step,
+        0.5 * maximum,
+    ))
 }
 
 /// `(first bin centre, masses)` of a ZBins of masses.

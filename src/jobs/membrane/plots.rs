@@ -27,14 +27,7 @@ fn leaflet_index(leaflet: Leaflet) -> f64 {
 }
 
 fn chart(title: &str, x_label: &str, y_label: &str, curves: Vec<Curve>) -> XyChart {
-    XyChart {
-        title: title.into(),
-        x_label: x_label.into(),
-        y_label: y_label.into(),
-        curves,
-        points: vec![],
-        y_range: None,
-    }
+    XyChart::of_curves(title, x_label, y_label, curves)
 }
 
 fn curve(label: String, points: Vec<(f64, f64)>, dashed: bool) -> Curve {

@@ -29,14 +29,7 @@ pub const SERIES_COLUMNS: [&str; 7] = [
 const ANGSTROM_PER_NM: f64 = 10.0;
 
 fn chart(title: &str, x_label: &str, y_label: &str, curves: Vec<Curve>) -> XyChart {
-    XyChart {
-        title: title.into(),
-        x_label: x_label.into(),
-        y_label: y_label.into(),
-        curves,
-        points: vec![],
-        y_range: None,
-    }
+    XyChart::of_curves(title, x_label, y_label, curves)
 }
 
 fn curve(label: &str, points: Vec<(f64, f64)>, dashed: bool) -> Curve {
