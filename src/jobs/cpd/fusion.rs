@@ -738,14 +738,15 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             }
         };
     check_cancel(ctx)?;
-    let schedule = FrameSchedule {
-        frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
-        total: (s.time / params.time_step).round() as u64,
-        trajectory_every: s.trajectory_every,
-        checkpoint_every: std::time::Duration::from_secs_f64(s.checkpoint_interval_s),
-    };
+    let schedule = FrameSchedule::new(
+        s.time,
+        s.frame_interval,
+        params.time_step,
+        s.trajectory_every,
+        s.checkpoint_interval_s,
+    );
     // The steps of the strip's snapshots: the analysed frame nearest each time.
-    let last_frame_step = schedule.total / schedule.frame_steps * schedule.frame_steps;
+    let last_frame_step = schedule.last_frame_step();
     let snapshot_steps: Vec<u64> = (s.snapshot_times.iter())
         .map(|t| {
             ((t / s.frame_interval).round() as u64 * schedule.frame_steps).min(last_frame_step)

@@ -53,6 +53,30 @@ pub struct FrameSchedule {
     pub checkpoint_every: std::time::Duration,
 }
 
+impl FrameSchedule {
+    /// A run of `time` (CPD time units) in steps of `time_step`, a frame every
+    /// `frame_interval` (at least one step).
+    pub fn new(
+        time: f64,
+        frame_interval: f64,
+        time_step: f64,
+        trajectory_every: usize,
+        checkpoint_interval_s: f64,
+    ) -> Self {
+        Self {
+            frame_steps: ((frame_interval / time_step).round() as u64).max(1),
+            total: (time / time_step).round() as u64,
+            trajectory_every,
+            checkpoint_every: std::time::Duration::from_secs_f64(checkpoint_interval_s),
+        }
+    }
+
+    /// The step of the run's last analysed frame.
+    pub fn last_frame_step(&self) -> u64 {
+        self.total / self.frame_steps * self.frame_steps
+    }
+}
+
 /// Trajectory frames among the first `analysed` analysed frames: the first, then every
 /// `trajectory_every`-th.
 fn kept_frames(analysed: usize, trajectory_every: usize) -> usize {

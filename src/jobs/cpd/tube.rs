@@ -349,12 +349,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }
     };
     check_cancel(ctx)?;
-    let schedule = FrameSchedule {
-        frame_steps: ((s.frame_interval / params.time_step).round() as u64).max(1),
-        total: (s.time / params.time_step).round() as u64,
-        trajectory_every: s.trajectory_every,
-        checkpoint_every: std::time::Duration::from_secs_f64(s.checkpoint_interval_s),
-    };
+    let schedule = FrameSchedule::new(
+        s.time,
+        s.frame_interval,
+        params.time_step,
+        s.trajectory_every,
+        s.checkpoint_interval_s,
+    );
     let fresh = frames.is_empty();
     if fresh {
         let frame = analyse(&mut sim, s.ring);
