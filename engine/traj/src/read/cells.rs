@@ -303,3 +303,13 @@ pub(crate) fn parse_label(text: &str, what: &str) -> Result<u64, String> {
     text.parse::<u64>()
         .map_err(|_| format!("{what} = {text:?} is not a non-negative integer"))
 }
+
+/// What a column of a text trajectory (LAMMPS dump, extended XYZ) holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Role {
+    Id,
+    Cell,
+    Type,
+    Axis(usize),
+    Skipped,
+}

@@ -15,7 +15,7 @@ use std::io::BufRead;
 
 use super::ReadError;
 use super::cells::{
-    BoxBounds, CellFrame, CellFrameReader, Lines, ParticleRecord, fill_sorted, line_error,
+    BoxBounds, CellFrame, CellFrameReader, Lines, ParticleRecord, Role, fill_sorted, line_error,
     parse_label, parse_number,
 };
 
@@ -79,16 +79,6 @@ enum Coordinates {
     Wrapped,
     ScaledUnwrapped,
     Scaled,
-}
-
-/// What a column of `ITEM: ATOMS` holds.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Role {
-    Id,
-    Cell,
-    Type,
-    Axis(usize),
-    Skipped,
 }
 
 /// The columns of `ITEM: ATOMS`.

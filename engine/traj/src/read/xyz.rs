@@ -14,7 +14,7 @@ use std::io::BufRead;
 
 use super::ReadError;
 use super::cells::{
-    BoxBounds, CellFrame, CellFrameReader, Lines, ParticleRecord, fill_sorted, line_error,
+    BoxBounds, CellFrame, CellFrameReader, Lines, ParticleRecord, Role, fill_sorted, line_error,
     parse_label, parse_number,
 };
 
@@ -35,16 +35,6 @@ impl<R: BufRead> XyzReader<R> {
             records: Vec::new(),
         }
     }
-}
-
-/// What a column holds.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Role {
-    Id,
-    Cell,
-    Type,
-    Axis(usize),
-    Skipped,
 }
 
 /// The `key=value` pairs of a comment line, keys in lower case.
