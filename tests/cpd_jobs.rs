@@ -1,8 +1,9 @@
 //! End-to-end CPD jobs through the real server: a small aggregate equilibrates, a small fusion
 //! pair gives its frames and plots, a small tube wall (in single precision) its profile and
 //! snapshots; cpd.export writes a fusion scene's LAMMPS deck; a fusion job killed mid-run
-//! resumes to the same bits, from a cached aggregate; a running job cancels; a bad CPD spec is a
-//! 422 naming the field.
+//! resumes to the same bits, from a cached aggregate, and so does one of inertial Langevin
+//! dynamics; aggregates and tubes run those dynamics too; a running job cancels; a bad CPD spec
+//! is a 422 naming the field.
 
 mod common;
 
@@ -216,6 +217,118 @@ fn bad_cpd_specs_name_the_field() {
         r#"{"kind": "cpd.aggregate", "cells": 50, "checkpoint_interval_s": 0.1}"#,
     );
     assert_eq!(r.problem(422)["field"], "checkpoint_interval_s");
+    // Inertial dynamics: an unknown equation of motion, a mass or damping time that is not
+    // positive or is given for overdamped motion, a damping time below the step, kT of 0.
+    for (parameters, field) in [
+        (r#"{"dynamics": "verlet"}"#, "parameters.dynamics"),
+        (r#"{"dynamics": "langevin", "mass": 0}"#, "parameters.mass"),
+        (r#"{"dynamics": "langevin", "mass": -1}"#, "parameters.mass"),
+        (
+            r#"{"dynamics": "langevin", "damping_time": 0}"#,
+            "parameters.damping_time",
+        ),
+        (
+            r#"{"dynamics": "langevin", "damping_time": 1e-5}"#,
+            "parameters.damping_time",
+        ),
+        (r#"{"mass": 1}"#, "parameters.mass"),
+        (r#"{"damping_time": 1}"#, "parameters.damping_time"),
+        (
+            r#"{"dynamics": "langevin", "mass": 1e-5}"#,
+            "parameters.time_step",
+        ),
+        (r#"{"kt": 0}"#, "parameters.kt"),
+    ] {
+        for kind in [
+            r#""kind": "cpd.aggregate", "cells": 50"#,
+            r#""kind": "cpd.fusion", "geometry": "spheres", "cells": [20, 20], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5"#,
+            r#""kind": "cpd.tube", "geometry": "spheres", "cells": 20, "ring": 3, "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5"#,
+            r#""kind": "cpd.export", "geometry": "spheres", "cells": [20, 20], "equilibration_time": 1.0, "time": 1.0, "frame_interval": 0.5"#,
+        ] {
+            let spec = format!(r#"{{{kind}, "parameters": {parameters}}}"#);
+            let problem = s.post("/api/jobs", &spec).problem(422);
+            assert_eq!(problem["field"], field, "{spec}: {problem}");
+        }
+    }
+}
+
+/// RESUMED_FUSION with inertial Langevin dynamics (m = 1, τ_d = 1), aggregates included.
+const RESUMED_LANGEVIN_FUSION: &str = r#"{"kind": "cpd.fusion", "geometry": "spheres", "cells": [60, 40], "seed": 5, "equilibration_time": 0.3, "time": 3.0, "frame_interval": 0.25, "trajectory_every": 2, "checkpoint_interval_s": 1.0, "parameters": {"dynamics": "langevin", "mass": 1.0, "damping_time": 1.0}}"#;
+
+/// An inertial fusion killed (SIGKILL) after a checkpoint and resumed gives the frames, fit and
+/// trajectory of `cpdmd run`, bit for bit: the velocities travel in the checkpoint. Its frames
+/// are not the overdamped run's.
+#[test]
+fn a_langevin_fusion_resumes_after_kill_to_the_same_bits() {
+    let dir = temp_dir();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, RESUMED_LANGEVIN_FUSION).unwrap();
+    let out_dir = dir.path().join("out");
+    let (straight, _) = run_cli(&spec_path, &out_dir, &dir.path().join("var"));
+    let overdamped_path = dir.path().join("overdamped.json");
+    std::fs::write(&overdamped_path, RESUMED_FUSION).unwrap();
+    let overdamped_dir = dir.path().join("overdamped");
+    run_cli(&overdamped_path, &overdamped_dir, &dir.path().join("var"));
+    let frames = std::fs::read(out_dir.join("frames.csv")).unwrap();
+    assert_ne!(
+        std::fs::read(overdamped_dir.join("frames.csv")).unwrap(),
+        frames
+    );
+
+    let opts = Options {
+        workers: 1,
+        ..Options::default()
+    };
+    let s = Server::start_with(&dir.path().join("server"), &opts);
+    let id = s.submit(RESUMED_LANGEVIN_FUSION);
+    s.wait_checkpoint(&id);
+    let (s, summary) = s.kill_and_resume(&id, &opts);
+    for field in [
+        "frames",
+        "final_theta1_deg",
+        "final_theta2_deg",
+        "tau",
+        "t0",
+    ] {
+        assert_eq!(
+            summary[field], straight[field],
+            "{field} differs after the resume"
+        );
+    }
+    assert_eq!(s.artifact(&id, "frames.csv"), frames, "frames.csv differs");
+    let (_, resumed) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
+    let (_, uninterrupted) =
+        traj::read_trajectory(&std::fs::read(out_dir.join("trajectory.mcap")).unwrap()).unwrap();
+    assert_eq!(resumed.len(), uninterrupted.len());
+    for (a, b) in resumed.iter().zip(&uninterrupted) {
+        assert_eq!(a.positions, b.positions, "positions at step {}", a.step);
+    }
+}
+
+/// The other stepping kinds take inertial dynamics too: an aggregate (its final state carries
+/// the velocities a later run continues) and a tube wall.
+#[test]
+fn langevin_aggregates_and_tubes_run() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let aggregate = s.submit(
+        r#"{"kind": "cpd.aggregate", "cells": 30, "seed": 2, "equilibration_time": 0.2, "record_interval": 0.1, "parameters": {"dynamics": "langevin", "mass": 0.5, "damping_time": 0.2, "kt": 0.75}}"#,
+    );
+    let tube = s.submit(
+        r#"{"kind": "cpd.tube", "geometry": "spheres", "cells": 20, "ring": 3, "seed": 1, "equilibration_time": 0.2, "time": 0.5, "frame_interval": 0.25, "parameters": {"dynamics": "langevin"}}"#,
+    );
+    for id in [&aggregate, &tube] {
+        let job = s.wait_finished(id, Duration::from_secs(300));
+        assert_eq!(job["status"], "succeeded", "{job}");
+    }
+    let state: serde_json::Value =
+        serde_json::from_slice(&s.artifact(&aggregate, "final_state.json")).unwrap();
+    let velocities = &state["particles"]["velocities"];
+    assert_eq!(
+        velocities["x"].as_array().map(Vec::len),
+        Some(300),
+        "{velocities}"
+    );
 }
 
 /// The kill-and-resume pair: 60 + 40 cells for 3 T (about 5 s of fusion on 2 cores), a checkpoint
@@ -1077,4 +1190,103 @@ fn fusion_on_lammps_cancels_resumes_and_survives_a_killed_server() {
     let (_, stored) = traj::read_trajectory(&s.artifact(&id, "trajectory.mcap")).unwrap();
     assert_eq!(stored.len(), 81);
     assert_eq!(stored[0].positions.len(), 3 * 220);
+}
+
+/// A small pair (12 + 10 cells) fused for 6 T by inertial Langevin dynamics (m = 1, τ_d = 1)
+/// here and in LAMMPS (`fix nve` + `fix langevin`, cpd.export's deck via `"engine": "lammps"`),
+/// `SEEDS` seeds each from the same scene (our equilibration, the same starting velocities), and
+/// overdamped here for contrast (about 30 s on 2 cores). Per run, over the frames after t = 0:
+/// the mean contact angle θ = (θ1 + θ2)/2 and the mean intercellular energy (the aggregates'
+/// relaxation and their contact, a smooth observable). The two engines' means over seeds agree
+/// within 4 standard errors of their difference (the noise streams differ, so they agree only
+/// statistically; the seeds are fixed, so the verdict is too), and the overdamped pair's θ is
+/// further from either than they are from each other.
+#[test]
+fn langevin_fusion_agrees_with_lammps_fix_langevin() {
+    const SEEDS: u64 = 4;
+    let lmp = match find_lammps() {
+        Ok(lmp) => lmp,
+        Err(why) => {
+            println!("skipped: LAMMPS not found ({why})");
+            return;
+        }
+    };
+    let lmp = lmp.display().to_string();
+    let extra = ["--lammps", lmp.as_str()];
+    let opts = Options {
+        workers: 2,
+        extra: &extra,
+        ..Options::default()
+    };
+    let dir = temp_dir();
+    let s = Server::start_with(dir.path(), &opts);
+    let spec = |seed: u64, engine: &str, dynamics: &str| {
+        let parameters = match dynamics {
+            "langevin" => json!({"dynamics": "langevin", "mass": 1.0, "damping_time": 1.0}),
+            _ => json!({}),
+        };
+        json!({"kind": "cpd.fusion", "engine": engine, "geometry": "spheres", "cells": [12, 10],
+               "seed": seed, "equilibration_time": 0.2, "time": 6.0, "frame_interval": 0.5,
+               "parameters": parameters})
+        .to_string()
+    };
+    let variants = [
+        ("cpdmd", "langevin"),
+        ("lammps", "langevin"),
+        ("cpdmd", "overdamped"),
+    ];
+    let jobs: Vec<Vec<String>> = variants
+        .iter()
+        .map(|(engine, dynamics)| {
+            (1..=SEEDS)
+                .map(|seed| s.submit(&spec(seed, engine, dynamics)))
+                .collect()
+        })
+        .collect();
+    // Per run: mean θ (degrees) and mean intercellular energy over the frames after t = 0.
+    let run_means = |id: &String| {
+        let job = s.wait_finished(id, Duration::from_secs(600));
+        assert_eq!(job["status"], "succeeded", "{job}");
+        let rows = csv_rows(&s.artifact(id, "frames.csv"));
+        let later = &rows[1..];
+        let n = later.len() as f64;
+        [
+            later.iter().map(|r| 0.5 * (r[1] + r[2])).sum::<f64>() / n,
+            later.iter().map(|r| r[8]).sum::<f64>() / n,
+        ]
+    };
+    let mean_and_error = |values: &[f64]| {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var = values.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        (mean, (var / n).sqrt())
+    };
+    // Per variant, [θ, energy] as (mean, standard error) over seeds.
+    let stats: Vec<[(f64, f64); 2]> = jobs
+        .iter()
+        .map(|ids| {
+            let runs: Vec<[f64; 2]> = ids.iter().map(run_means).collect();
+            std::array::from_fn(|k| mean_and_error(&runs.iter().map(|r| r[k]).collect::<Vec<_>>()))
+        })
+        .collect();
+    for ((engine, dynamics), [theta, energy]) in variants.iter().zip(&stats) {
+        println!(
+            "{engine} {dynamics}: over t in (0, 6], mean theta {:.2} +- {:.2} deg, mean \
+             intercellular energy {:.0} +- {:.0} ({SEEDS} seeds)",
+            theta.0, theta.1, energy.0, energy.1
+        );
+    }
+    for (k, name) in ["theta", "intercellular energy"].iter().enumerate() {
+        let ((ours, ours_se), (lammps, lammps_se)) = (stats[0][k], stats[1][k]);
+        assert!(
+            (ours - lammps).abs() < 4.0 * ours_se.hypot(lammps_se),
+            "{name}: ours {ours} +- {ours_se}, LAMMPS {lammps} +- {lammps_se}"
+        );
+    }
+    let (ours, lammps, overdamped) = (stats[0][0].0, stats[1][0].0, stats[2][0].0);
+    assert!(
+        (overdamped - ours).abs() > (ours - lammps).abs()
+            && (overdamped - lammps).abs() > (ours - lammps).abs(),
+        "theta: overdamped {overdamped}, ours {ours}, LAMMPS {lammps}"
+    );
 }

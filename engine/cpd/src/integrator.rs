@@ -1,10 +1,12 @@
 //! Overdamped Langevin dynamics (Eq. 2.2) by the Euler–Maruyama scheme:
 //!
-//! r(t + Δt) = r(t) + (Δt/μ) F(r(t)) + √(2DΔt) η,  η ~ N(0, 1) per component,
+//! r(t + Δt) = r(t) + (Δt/μ) F(r(t)) + √(2 kT D Δt) η,  η ~ N(0, 1) per component,
 //!
-//! which is what LAMMPS `fix brownian` integrates (with `rng gaussian`). The noise of particle i
-//! at step n is `NoiseStream::new(seed, i, n).gaussian3()`, drawn a chunk at a time by
-//! `counter_noise::fill_gaussian3`.
+//! which is what LAMMPS `fix brownian` integrates (with `rng gaussian`); kT = 1 (units of μD)
+//! is the thesis's noise. The noise of particle i at step n is
+//! `NoiseStream::new(seed, i, n).gaussian3()`, drawn a chunk at a time by
+//! `counter_noise::fill_gaussian3`. Inertial Langevin dynamics ([`Dynamics::Langevin`]) take
+//! the same noise in their BAOAB step ([`crate::baoab`]).
 //!
 //! ## Start-up and blow-ups
 //! Scenes can start with overlapping particles (two CPs of one cell 1e-3 apart push with ~1e40).
@@ -13,11 +15,13 @@
 //! untouched), in the manner of LAMMPS `fix nve/limit`; afterwards the dynamics are exact. A
 //! non-finite force (from any step, start-up included) or, after start-up, a deterministic
 //! displacement above `blowup_displacement` (0.5 σ in one step, far beyond the ~0.01 of a healthy
-//! step) ends the run with the step, the particle and the cause.
+//! step) ends the run with the step, the particle and the cause. Inertial dynamics cap the same
+//! force (|Δt F/μ| at most the cap) and check the whole step's displacement instead.
 
-use crate::forces::{Energies, ForceField, Precision, SlotPositions};
+use crate::baoab::{BaoabStep, InertialChunk, initial_velocities};
+use crate::forces::{Energies, ForceField, Precision, SlotPositions, gather3};
 use crate::neighbor::{CHUNK, VerletList, larger_or_nan};
-use crate::params::ModelParameters;
+use crate::params::{Dynamics, ModelParameters};
 use crate::potential::Potentials;
 use crate::simd::{Isa, for_each_isa};
 use crate::system::{ParticleState, SimulationBox};
@@ -103,17 +107,20 @@ pub struct Simulation {
     potentials: Potentials,
     list: VerletList,
     forces: ForceField,
+    /// Inertial dynamics: the velocities in the list's slot order while a run goes.
+    slot_velocity: [Vec<f64>; 3],
     /// Per chunk of slots, what its step measured.
     chunk_steps: Vec<ChunkStep>,
 }
 
 /// What one step measured on one chunk of slots.
 #[derive(Debug, Clone, Copy, Default)]
-struct ChunkStep {
-    /// The largest deterministic displacement² (∞ for a non-finite force) and its particle.
-    worst: (f64, usize),
+pub(crate) struct ChunkStep {
+    /// The largest deterministic displacement² (overdamped; the whole step's for inertial
+    /// dynamics; ∞ for a non-finite force) and its particle.
+    pub(crate) worst: (f64, usize),
     /// The largest displacement since the list's build.
-    displacement: f64,
+    pub(crate) displacement: f64,
 }
 
 /// The constants of one Euler–Maruyama step.
@@ -129,16 +136,36 @@ struct EulerStep {
 }
 
 /// One chunk of slots as a step moves it.
-struct ChunkSlots<'a> {
+pub(crate) struct ChunkSlots<'a> {
     /// The particle in each slot.
-    particles: &'a [u32],
+    pub(crate) particles: &'a [u32],
     /// The total force on each.
-    force: [&'a [f64]; 3],
-    positions: SlotPositions<'a>,
+    pub(crate) force: [&'a [f64]; 3],
+    pub(crate) positions: SlotPositions<'a>,
     /// The positions at the list's build.
-    reference: [&'a [f64]; 3],
+    pub(crate) reference: [&'a [f64]; 3],
     /// The displacement since the build, written by the step.
-    moved: &'a mut [f64],
+    pub(crate) moved: &'a mut [f64],
+}
+
+impl<'a> ChunkSlots<'a> {
+    /// Chunk `c` of the slots: its particles and reference positions out of the list's.
+    fn of_chunk(
+        c: usize,
+        (particle_at, reference): (&'a [u32], [&'a [f64]; 3]),
+        force: [&'a [f64]; 3],
+        positions: SlotPositions<'a>,
+        moved: &'a mut [f64],
+    ) -> Self {
+        let slots = c * CHUNK..c * CHUNK + force[0].len();
+        ChunkSlots {
+            particles: &particle_at[slots.clone()],
+            force,
+            positions,
+            reference: reference.map(|r| &r[slots.clone()]),
+            moved,
+        }
+    }
 }
 
 for_each_isa! {
@@ -243,7 +270,12 @@ fn move_axis(
 
 /// moved² += (image of x − origin)² along one axis.
 #[inline(always)]
-fn displace(x: &[f64], origin: &[f64], moved_sq: &mut [f64; CHUNK], image: impl Fn(f64) -> f64) {
+pub(crate) fn displace(
+    x: &[f64],
+    origin: &[f64],
+    moved_sq: &mut [f64; CHUNK],
+    image: impl Fn(f64) -> f64,
+) {
     for (k, &x) in x.iter().enumerate() {
         let d = image(x - origin[k]);
         moved_sq[k] += d * d;
@@ -252,13 +284,17 @@ fn displace(x: &[f64], origin: &[f64], moved_sq: &mut [f64; CHUNK], image: impl 
 
 /// Whether `b` is a worse (displacement², particle) than `a`: larger, or as large and of a lower
 /// particle (so the particle named does not depend on the memory order).
-fn worse(b: (f64, usize), a: (f64, usize)) -> bool {
+pub(crate) fn worse(b: (f64, usize), a: (f64, usize)) -> bool {
     b.0 > a.0 || (b.0 == a.0 && b.1 < a.1)
 }
 
 impl Simulation {
+    /// A simulation of `state` from `step`. Overdamped dynamics drop any velocities the state
+    /// has; inertial dynamics continue the state's, or, when it has none (a new scene, an
+    /// aggregate equilibrated overdamped), start from Maxwell–Boltzmann velocities
+    /// ([`initial_velocities`]).
     pub fn new(
-        state: ParticleState,
+        mut state: ParticleState,
         params: ModelParameters,
         settings: IntegratorSettings,
         seed: u64,
@@ -266,6 +302,17 @@ impl Simulation {
     ) -> Self {
         let potentials = Potentials::new(&params);
         let list = VerletList::new(params.cutoff_inter, settings.skin);
+        state.velocities = match params.dynamics {
+            Dynamics::Overdamped => None,
+            Dynamics::Langevin { mass, .. } => match state.velocities.take() {
+                Some(v) if v.x.len() == state.len() => Some(v),
+                _ => Some(initial_velocities(
+                    seed,
+                    state.len(),
+                    params.thermal_energy() / mass,
+                )),
+            },
+        };
         Simulation {
             state,
             step,
@@ -275,7 +322,36 @@ impl Simulation {
             potentials,
             list,
             forces: ForceField::default(),
+            slot_velocity: Default::default(),
             chunk_steps: Vec::new(),
+        }
+    }
+
+    /// Copies positions (and velocities) into the list's slot order.
+    fn load_slots(&mut self) {
+        self.forces
+            .load(&self.state, &self.list, self.settings.precision);
+        if let Some(v) = &self.state.velocities {
+            gather3(
+                self.slot_velocity.each_mut(),
+                [&v.x, &v.y, &v.z],
+                &self.list.particle_at,
+                |v| v,
+            );
+        }
+    }
+
+    /// Writes the slot positions (and velocities) back into particle order.
+    fn store_slots(&mut self) {
+        self.forces.store(&self.list, &mut self.state);
+        if let Some(v) = &mut self.state.velocities {
+            let [x, y, z] = &self.slot_velocity;
+            gather3(
+                [&mut v.x, &mut v.y, &mut v.z],
+                [x, y, z],
+                &self.list.slot_of,
+                |v| v,
+            );
         }
     }
 
@@ -328,8 +404,7 @@ impl Simulation {
         poll_every: u64,
     ) -> Result<(), RunError> {
         self.list.refresh(&self.state);
-        self.forces
-            .load(&self.state, &self.list, self.settings.precision);
+        self.load_slots();
         let mut result = Ok(());
         for k in 0..steps {
             if k % poll_every.max(1) == 0 && cancelled() {
@@ -341,12 +416,12 @@ impl Simulation {
                 break;
             }
         }
-        self.forces.store(&self.list, &mut self.state);
+        self.store_slots();
         result
     }
 
-    /// One Euler–Maruyama step on the loaded slot positions; rebuilds the list when the step
-    /// moved some particle too far for it.
+    /// One step (Euler–Maruyama or BAOAB) on the loaded slot positions; rebuilds the list when
+    /// the step moved some particle too far for it.
     fn advance(&mut self) -> Result<(), RunError> {
         let precision = self.settings.precision;
         let fixed = self.forces.evaluate_loaded(
@@ -355,39 +430,65 @@ impl Simulation {
             &self.potentials,
             precision,
         );
-        let dt = self.params.time_step;
+        let p = &self.params;
+        let dt = p.time_step;
         let cap = (self.step < self.settings.startup_steps)
             .then_some(self.settings.startup_max_displacement);
-        let euler = EulerStep {
-            mobility_dt: dt / self.params.friction,
-            noise_amplitude: (2.0 * self.params.diffusion * dt).sqrt(),
-            cap,
-            seed: self.seed,
-            step: self.step,
-            bounds: self.state.bounds,
-            precision,
-        };
         let (reference, particle_at, moved) = self.list.moving();
         let isa = Isa::best();
-        self.forces.update_slots(
-            fixed,
-            moved.par_chunks_mut(CHUNK),
-            |c, force, positions, moved| {
-                let slots = c * CHUNK..c * CHUNK + force[0].len();
-                move_chunk(
-                    isa,
-                    &euler,
-                    ChunkSlots {
-                        particles: &particle_at[slots.clone()],
-                        force,
-                        positions,
-                        reference: reference.map(|r| &r[slots.clone()]),
-                        moved,
+        let list = (particle_at, reference);
+        match p.dynamics {
+            Dynamics::Overdamped => {
+                let euler = EulerStep {
+                    mobility_dt: dt / p.friction,
+                    noise_amplitude: (2.0 * p.diffusion * dt * p.kt).sqrt(),
+                    cap,
+                    seed: self.seed,
+                    step: self.step,
+                    bounds: self.state.bounds,
+                    precision,
+                };
+                self.forces.update_slots(
+                    fixed,
+                    moved.par_chunks_mut(CHUNK),
+                    |c, force, positions, moved| {
+                        move_chunk(
+                            isa,
+                            &euler,
+                            ChunkSlots::of_chunk(c, list, force, positions, moved),
+                        )
                     },
-                )
-            },
-            &mut self.chunk_steps,
-        );
+                    &mut self.chunk_steps,
+                );
+            }
+            Dynamics::Langevin { mass, damping_time } => {
+                let baoab = BaoabStep::new(
+                    p,
+                    (mass, damping_time),
+                    cap,
+                    (self.seed, self.step),
+                    (self.state.bounds, precision),
+                );
+                let [vx, vy, vz] = &mut self.slot_velocity;
+                let items = moved
+                    .par_chunks_mut(CHUNK)
+                    .zip(vx.par_chunks_mut(CHUNK))
+                    .zip(vy.par_chunks_mut(CHUNK))
+                    .zip(vz.par_chunks_mut(CHUNK));
+                self.forces.update_slots(
+                    fixed,
+                    items,
+                    |c, force, positions, (((moved, vx), vy), vz)| {
+                        let chunk = InertialChunk {
+                            slots: ChunkSlots::of_chunk(c, list, force, positions, moved),
+                            velocity: [vx, vy, vz],
+                        };
+                        crate::baoab::move_chunk(isa, &baoab, chunk)
+                    },
+                    &mut self.chunk_steps,
+                );
+            }
+        }
         let measured = self
             .chunk_steps
             .iter()
@@ -404,9 +505,13 @@ impl Simulation {
         // it); a runaway finite displacement only after start-up, where steps are uncapped.
         let limit = self.settings.blowup_displacement.powi(2);
         if !worst_d2.is_finite() || (cap.is_none() && worst_d2 > limit) {
+            let what = match self.params.dynamics {
+                Dynamics::Overdamped => "force step",
+                Dynamics::Langevin { .. } => "step",
+            };
             let cause = if worst_d2.is_finite() {
                 format!(
-                    "force step {:.3} sigma exceeds {} sigma",
+                    "{what} {:.3} sigma exceeds {} sigma",
                     worst_d2.sqrt(),
                     self.settings.blowup_displacement
                 )
@@ -421,9 +526,9 @@ impl Simulation {
         }
         self.step += 1;
         if !self.list.accept(measured.displacement) {
-            self.forces.store(&self.list, &mut self.state);
+            self.store_slots();
             self.list.build(&self.state);
-            self.forces.load(&self.state, &self.list, precision);
+            self.load_slots();
         }
         Ok(())
     }

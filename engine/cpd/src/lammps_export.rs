@@ -13,16 +13,21 @@
 //!   same-cell pairs out of the pair style, `special_bonds lj 1 1 1` keeps the bonds from
 //!   excluding anything else.
 //! - **Dynamics** (Eq. 2.2): `fix brownian` is Euler–Maruyama, x += Δt F/γ_t + √(2 kT Δt/γ_t) η
-//!   with η ~ N(0, 1) (`rng gaussian`), which is our step with γ_t = μ and kT = Dμ (Einstein).
+//!   with η ~ N(0, 1) (`rng gaussian`), which is our step with γ_t = μ and kT = kt·Dμ
+//!   (Einstein). Inertial Langevin dynamics ([`Dynamics::Langevin`]) are `fix nve` +
+//!   `fix langevin kT kT damp seed` with damp = τ_d (LAMMPS's damp is m/γ, a time, as ours),
+//!   the CP mass in the data file's Masses and the velocities our run starts from in its
+//!   Velocities.
 //!
 //! The one approximation is the table's linear interpolation; everything else carries over
 //! exactly or is listed in [`LammpsDeck::differences`] (and in the script's comments).
 
+use crate::baoab::initial_velocities;
 use crate::forces::Precision;
 use crate::integrator::IntegratorSettings;
-use crate::params::{ModelParameters, PARTICLES_PER_CELL};
+use crate::params::{Dynamics, ModelParameters, PARTICLES_PER_CELL};
 use crate::potential::Potentials;
-use crate::system::ParticleState;
+use crate::system::{ParticleState, Velocities};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -156,8 +161,12 @@ pub struct LammpsDeck {
     /// [`INPUT_FILE`].
     pub input: String,
     pub table: BondTable,
-    /// The `fix brownian` seed.
+    /// The seed of the fix that draws the noise (`fix brownian` or `fix langevin`).
     pub lammps_seed: u64,
+    /// That fix, as the README names it: "`fix brownian`" or "`fix langevin`".
+    pub noise_fix: &'static str,
+    /// The equation of motion in words.
+    pub dynamics: String,
     /// The ghost cutoff (`comm_modify cutoff`), σ: covers the longest bond provided for.
     pub ghost_cutoff: f64,
     /// What carries over exactly, one sentence each.
@@ -218,7 +227,7 @@ fn bond_reach(scene: &LammpsScene) -> Result<f64, String> {
                 .into(),
         );
     }
-    let kt = p.diffusion * p.friction;
+    let kt = p.thermal_energy();
     let spring_reach = p.cell_diameter + (2.0 * LONGEST_BOND_SPRING_KT * kt / p.spring).sqrt();
     Ok(spring_reach.max(longest_bond(scene.state) + p.sigma_intra))
 }
@@ -239,6 +248,19 @@ pub fn export(scene: &LammpsScene, run: &LammpsRun) -> Result<LammpsDeck, String
     let table = BondTable::for_model(scene.params, reach);
     let ghost_cutoff = reach.max(scene.params.cutoff_inter + scene.settings.skin);
     let (exact, differences) = carry_over(scene, &table, seed, reach);
+    let p = scene.params;
+    let (noise_fix, start) = match p.dynamics {
+        Dynamics::Overdamped => ("`fix brownian`", None),
+        Dynamics::Langevin { mass, .. } => (
+            "`fix langevin`",
+            Some(InertialStart {
+                mass,
+                velocities: scene.state.velocities.clone().unwrap_or_else(|| {
+                    initial_velocities(scene.seed, scene.state.len(), p.thermal_energy() / mass)
+                }),
+            }),
+        ),
+    };
     let input = input_script(
         scene,
         run,
@@ -248,20 +270,46 @@ pub fn export(scene: &LammpsScene, run: &LammpsRun) -> Result<LammpsDeck, String
         (&exact, &differences),
     );
     Ok(LammpsDeck {
-        data: data_file(scene.state),
+        data: data_file(scene.state, start.as_ref()),
         bond_table: bond_table_file(scene.params, &table),
         input,
         table,
         lammps_seed: seed,
+        noise_fix,
+        dynamics: dynamics_in_words(p),
         ghost_cutoff,
         exact,
         differences,
     })
 }
 
+/// k_BT in symbols: D mu (the thesis's, kt = 1), else kt D mu.
+fn thermal_energy_words(p: &ModelParameters) -> &'static str {
+    if p.kt == 1.0 { "D mu" } else { "kt D mu" }
+}
+
+/// The equation of motion of `p` in words.
+fn dynamics_in_words(p: &ModelParameters) -> String {
+    match p.dynamics {
+        Dynamics::Overdamped => "overdamped Langevin dynamics Eq. 2.2".into(),
+        Dynamics::Langevin { mass, damping_time } => format!(
+            "inertial Langevin dynamics (m = {mass}, damping time {damping_time}, kT = {})",
+            p.thermal_energy()
+        ),
+    }
+}
+
+/// The mass and the velocities an inertial run starts from (the state's, or the
+/// Maxwell–Boltzmann draw [`crate::integrator::Simulation::new`] makes for the scene's seed).
+struct InertialStart {
+    mass: f64,
+    velocities: Velocities,
+}
+
 /// `atom_style bond` data: positions with the shortest decimals that read back to the same
-/// f64 (LAMMPS starts from our bits), folded into [0, L) on periodic axes.
-fn data_file(state: &ParticleState) -> String {
+/// f64 (LAMMPS starts from our bits), folded into [0, L) on periodic axes; for inertial
+/// dynamics the CP mass and the starting velocities, also to the bit.
+fn data_file(state: &ParticleState, inertial: Option<&InertialStart>) -> String {
     let n = state.len();
     let cells = state.cells();
     let types = state
@@ -297,7 +345,7 @@ fn data_file(state: &ParticleState) -> String {
     out.push_str("\nMasses\n\n");
     for t in 1..=types {
         // fix brownian is overdamped: the mass enters nothing.
-        let _ = writeln!(out, "{t} 1");
+        let _ = writeln!(out, "{t} {}", inertial.map_or(1.0, |s| s.mass));
     }
     out.push_str("\nAtoms # bond\n\n");
     for i in 0..n {
@@ -312,6 +360,12 @@ fn data_file(state: &ParticleState) -> String {
             i + 1,
             cell + 1
         );
+    }
+    if let Some(InertialStart { velocities: v, .. }) = inertial {
+        out.push_str("\nVelocities\n\n");
+        for i in 0..n {
+            let _ = writeln!(out, "{} {} {} {}", i + 1, v.x[i], v.y[i], v.z[i]);
+        }
     }
     out.push_str("\nBonds\n\n");
     let mut bond = 0;
@@ -383,7 +437,23 @@ fn carry_over(
     reach: f64,
 ) -> (Vec<String>, Vec<String>) {
     let (p, s) = (scene.params, scene.settings);
-    let kt = p.diffusion * p.friction;
+    let kt = p.thermal_energy();
+    let dynamics = match p.dynamics {
+        Dynamics::Overdamped => format!(
+            "dynamics (Eq. 2.2): fix brownian is Euler-Maruyama as ours, x += dt F/gamma_t + \
+             sqrt(2 kT dt/gamma_t) eta, with gamma_t = mu = {} and kT = {} = {kt}; time step {}",
+            p.friction,
+            thermal_energy_words(p),
+            p.time_step
+        ),
+        Dynamics::Langevin { mass, damping_time } => format!(
+            "dynamics (inertial Langevin, m a = F - (m/damp) v + noise): fix nve + fix langevin \
+             {kt} {kt} {damping_time} with mass {mass} (damp is m/gamma, a time, as our \
+             damping_time), kT = kt D mu = {kt}; time step {}; the data file's Velocities are the \
+             ones our run starts from",
+            p.time_step
+        ),
+    };
     let exact = vec![
         "positions: every coordinate in the shortest decimal that reads back to the same \
          double, so LAMMPS starts from our bits (periodic axes folded into [0, L))"
@@ -401,17 +471,40 @@ fn carry_over(
             p.cutoff_inter + p.delta,
             p.cutoff_inter
         ),
-        format!(
-            "dynamics (Eq. 2.2): fix brownian is Euler-Maruyama as ours, x += dt F/gamma_t + \
-             sqrt(2 kT dt/gamma_t) eta, with gamma_t = mu = {} and kT = D mu = {kt}; time step {}",
-            p.friction, p.time_step
-        ),
+        dynamics,
         format!(
             "box: {}",
             boundary_words(scene.state.bounds.periodic, scene.state.bounds.lengths)
         ),
     ];
-    let mut differences = vec![
+    // The fix that draws LAMMPS's noise, its distribution, and what our start-up cap and
+    // blow-up check measure.
+    let (fix, distribution, capped, checked) = match p.dynamics {
+        Dynamics::Overdamped => (
+            "fix brownian",
+            "Same Gaussian distribution",
+            "the deterministic displacement dt|F|/mu",
+            "a force step",
+        ),
+        Dynamics::Langevin { .. } => (
+            "fix langevin",
+            "Same variance (LAMMPS's random force is uniform, ours Gaussian)",
+            "the force (as dt|F|/mu)",
+            "a step",
+        ),
+    };
+    let mut differences = Vec::new();
+    if let Dynamics::Langevin { .. } = p.dynamics {
+        differences.push(
+            "integrator: ours BAOAB (half kicks, half drifts around the exact Ornstein-Uhlenbeck \
+             velocity update with Gaussian noise); LAMMPS velocity Verlet with the friction and a \
+             uniform random force of the same variance added to the force each step: the same \
+             equation, with discretisation errors of different terms (both small while dt is \
+             far below damp)"
+                .into(),
+        );
+    }
+    differences.extend([
         format!(
             "intracellular potential (Eq. 2.1b): bond_style table linear, {} knots {:e} apart \
              from r = {} to {}, xi on a knot; linear interpolation errs by at most \
@@ -422,19 +515,19 @@ fn carry_over(
             table.last_knot()
         ),
         format!(
-            "noise: fix brownian seed {seed} (our seed) drives LAMMPS's Marsaglia generator \
-             (rank r: seed + r); ours is counter-based, keyed by (seed, particle, step). Same \
-             Gaussian distribution, different streams: runs agree statistically, never bit for \
+            "noise: {fix} seed {seed} (our seed) drives LAMMPS's Marsaglia generator \
+             (rank r: seed + r); ours is counter-based, keyed by (seed, particle, step). \
+             {distribution}, different streams: runs agree statistically, never bit for \
              bit (nor does LAMMPS on another rank count agree with itself)"
         ),
         format!(
-            "start-up: our runs from step 0 cap the deterministic displacement dt|F|/mu at {} \
-             sigma for the first {} steps (the noise untouched); fix brownian has no cap, LAMMPS \
+            "start-up: our runs from step 0 cap {capped} at {} \
+             sigma for the first {} steps (the noise untouched); {fix} has no cap, LAMMPS \
              starts uncapped",
             s.startup_max_displacement, s.startup_steps
         ),
         format!(
-            "blow-up check: ours stops at a non-finite force or a force step above {} sigma; \
+            "blow-up check: ours stops at a non-finite force or {checked} above {} sigma; \
              LAMMPS has none and stops only on lost atoms, missing bond atoms or a bond beyond \
              the table ({reach:.3} sigma, where the spring holds >= {LONGEST_BOND_SPRING_KT} kT)",
             s.blowup_displacement
@@ -447,7 +540,7 @@ fn carry_over(
              difference that the dynamics amplify like any other",
             s.skin
         ),
-    ];
+    ]);
     let bounds = scene.state.bounds;
     if let Some(axis) = (0..3).find(|&a| bounds.periodic[a] && bounds.lengths[a] < 2.0 * reach) {
         differences.push(format!(
@@ -493,7 +586,25 @@ fn input_script(
     (exact, differences): (&[String], &[String]),
 ) -> String {
     let (p, s, state) = (scene.params, scene.settings, scene.state);
-    let kt = p.diffusion * p.friction;
+    let kt = p.thermal_energy();
+    let dynamics = match p.dynamics {
+        Dynamics::Overdamped => format!(
+            "# Eq. 2.2 by Euler-Maruyama: gamma_t = mu, kT = {}.
+timestep {}
+fix cpd all brownian {kt} {seed} gamma_t {} rng gaussian",
+            thermal_energy_words(p),
+            p.time_step,
+            p.friction
+        ),
+        Dynamics::Langevin { damping_time, .. } => format!(
+            "# Inertial Langevin: velocity Verlet (nve) with friction m/damp and the random force
+# (langevin); damp = our damping_time, the mass is the data file's, kT = kt D mu.
+timestep {}
+fix cpd all nve
+fix thermostat all langevin {kt} {kt} {damping_time} {seed}",
+            p.time_step
+        ),
+    };
     let boundary: Vec<&str> = state
         .bounds
         .periodic
@@ -504,11 +615,12 @@ fn input_script(
     let _ = writeln!(
         out,
         "# CPD (thesis section 2.2): {} cells of {PARTICLES_PER_CELL} particles, Eq. 2.1 with the \
-         model's parameters, overdamped Langevin dynamics Eq. 2.2. Written by cpd::lammps_export \
+         model's parameters, {}. Written by cpd::lammps_export \
          for LAMMPS 22 Jul 2025 (packages BROWNIAN, EXTRA-PAIR, MOLECULE).\n# Run: lmp -in \
          {INPUT_FILE} in the directory of {DATA_FILE} and {BOND_TABLE_FILE}.\n#\n# Carries over \
          exactly:",
-        state.cells()
+        state.cells(),
+        dynamics_in_words(p)
     );
     for line in exact {
         let _ = writeln!(out, "#  - {line}");
@@ -542,9 +654,7 @@ neigh_modify every 1 delay 0 check yes exclude molecule/intra all
 # Ghost atoms must cover every bond across a rank boundary: the longest bond provided for.
 comm_modify cutoff {ghost_cutoff}
 
-# Eq. 2.2 by Euler-Maruyama: gamma_t = mu, kT = D mu.
-timestep {}
-fix cpd all brownian {kt} {seed} gamma_t {} rng gaussian
+{dynamics}
 
 # step, time, total, intercellular (evdwl) and intracellular (ebond) energy, not per atom.
 thermo_style custom step time pe evdwl ebond
@@ -560,8 +670,6 @@ dump_modify trajectory sort id format float %.17g
         -p.delta,
         table.knots,
         s.skin,
-        p.time_step,
-        p.friction,
         run.thermo_every_steps,
         run.dump_every_steps,
         match run.restart_every_steps {

@@ -1,4 +1,6 @@
-//! The CPD model parameters of Table 2.1 (reduced units of Eq. 2.3), every one overridable.
+//! The CPD model parameters of Table 2.1 (reduced units of Eq. 2.3), every one overridable,
+//! and the equation of motion: the thesis's overdamped Langevin equation (Eq. 2.2) or the
+//! inertial Langevin equation (see [`Dynamics`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +30,30 @@ pub struct ModelParameters {
     pub friction: f64,
     /// Time step: 1e-4 T.
     pub time_step: f64,
+    /// k_BT in units of E_T = μD: 1, the Einstein relation of Eq. 2.2's noise (variance 2Dμ²
+    /// per component). The overdamped noise is √(2 kT D Δt) per component, the inertial one
+    /// draws at k_BT = kT·μD.
+    pub kt: f64,
+    /// The equation of motion: overdamped (Eq. 2.2, the thesis's) by default.
+    pub dynamics: Dynamics,
+}
+
+/// The equation of motion of the CPs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum Dynamics {
+    /// Eq. 2.2, μ ṙ = −∇U + f, by Euler–Maruyama (LAMMPS `fix brownian`).
+    #[default]
+    Overdamped,
+    /// m r̈ = −∇U − γ ṙ + f with γ = m/τ_d (`damping_time`) and ⟨f f⟩ = 2 γ k_BT δ(t), by the
+    /// BAOAB splitting of Leimkuhler and Matthews (LAMMPS `fix nve` + `fix langevin` with
+    /// damp = τ_d). Its overdamped limit m/γ → 0 at γ = μ is Eq. 2.2 with D = kT/μ.
+    Langevin {
+        /// m, the CP mass (CPD units: E_T T²/σ², i.e. μ T).
+        mass: f64,
+        /// τ_d = m/γ, the velocity relaxation time (T).
+        damping_time: f64,
+    },
 }
 
 impl Default for ModelParameters {
@@ -44,6 +70,8 @@ impl Default for ModelParameters {
             diffusion: 1.0,
             friction: 1.0,
             time_step: 1e-4,
+            kt: 1.0,
+            dynamics: Dynamics::Overdamped,
         }
     }
 }
@@ -57,16 +85,30 @@ pub const PARTICLES_PER_CELL: usize = 10;
 pub const STABLE_TIME_STEP_TABLE_2_1: f64 = 2e-4;
 
 impl ModelParameters {
+    /// k_BT = kT·μD in the energy units of the potentials (E_T = μD).
+    pub fn thermal_energy(&self) -> f64 {
+        self.kt * self.friction * self.diffusion
+    }
+
     /// The largest accepted time step for these parameters: [`STABLE_TIME_STEP_TABLE_2_1`]
     /// scaled by how much slower the stiffest part of the model moves than with Table 2.1's
     /// values. An Euler step of overdamped motion is stable while Δt · (1/μ) · K stays below a
     /// bound, with K the core's stiffness, ∝ ε_intra/σ_intra²; so the limit scales with μ and
     /// σ_intra²/ε_intra. Capped at 1e-2 (a model without a core).
+    ///
+    /// Inertial dynamics: a velocity-Verlet (B and A) step is stable while Δt ω < 2, ω² = K/m,
+    /// whatever the friction (BAOAB's O step is exact). Reading the overdamped limit as the Euler
+    /// bound Δt_od = 2μ/K gives K = 2μ/Δt_od and Δt < √(2 m Δt_od/μ); the limit taken is
+    /// √(m Δt_od/μ), a further √2 below (derived, not measured as the overdamped one was).
     pub fn max_stable_time_step(&self) -> f64 {
         let reference = ModelParameters::default();
         let stiffness = |p: &ModelParameters| p.epsilon_intra / (p.sigma_intra * p.sigma_intra);
         let scale = (self.friction / reference.friction) * stiffness(&reference) / stiffness(self);
-        let limit = STABLE_TIME_STEP_TABLE_2_1 * scale;
+        let overdamped = STABLE_TIME_STEP_TABLE_2_1 * scale;
+        let limit = match self.dynamics {
+            Dynamics::Overdamped => overdamped,
+            Dynamics::Langevin { mass, .. } => (mass * overdamped / self.friction).sqrt(),
+        };
         if limit.is_finite() {
             limit.min(1e-2)
         } else {
@@ -76,7 +118,7 @@ impl ModelParameters {
 
     /// Checks every parameter's range; the error names the parameter.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 10] = [
+        let checks: [(&str, f64, f64, f64); 11] = [
             ("epsilon_inter", self.epsilon_inter, 0.0, 1e4),
             ("sigma_inter", self.sigma_inter, 1e-3, 100.0),
             ("delta", self.delta, 0.0, 100.0),
@@ -87,10 +129,26 @@ impl ModelParameters {
             ("cell_diameter", self.cell_diameter, 0.1, 100.0),
             ("diffusion", self.diffusion, 1e-6, 1e3),
             ("friction", self.friction, 1e-6, 1e3),
+            ("kt", self.kt, 1e-6, 1e3),
         ];
-        for (name, v, lo, hi) in checks {
-            if !(v.is_finite() && v >= lo && v <= hi) {
-                return Err(format!("{name} = {v} is out of range [{lo}, {hi}]"));
+        let in_range = |(name, v, lo, hi): (&str, f64, f64, f64)| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} is out of range [{lo}, {hi}]"))
+            }
+        };
+        checks.into_iter().try_for_each(in_range)?;
+        if let Dynamics::Langevin { mass, damping_time } = self.dynamics {
+            in_range(("mass", mass, 1e-6, 1e6))?;
+            in_range(("damping_time", damping_time, 1e-6, 1e6))?;
+            if self.time_step > damping_time {
+                return Err(format!(
+                    "damping_time = {damping_time} is below the time step {}: BAOAB then \
+                     relaxes velocities within one step and its motion runs on the time scale \
+                     dt^2/(2 damping_time), not the dynamics' own",
+                    self.time_step
+                ));
             }
         }
         let max_step = self.max_stable_time_step();
@@ -99,7 +157,8 @@ impl ModelParameters {
             return Err(format!(
                 "time_step = {dt} is out of range [1e-7, {max_step:.3e}]: larger steps are not \
                  stable for this model (Table 2.1's parameters blow up from 4e-4; the limit \
-                 scales with friction and sigma_intra^2/epsilon_intra)"
+                 scales with friction and sigma_intra^2/epsilon_intra, and for langevin \
+                 dynamics as sqrt(mass limit/friction))"
             ));
         }
         Ok(())

@@ -215,7 +215,7 @@ pub fn fusion_pair(first: &ParticleState, second: &ParticleState, gap: f64) -> P
     pair
 }
 
-/// Runs overdamped dynamics for `time` (CPD units) from step 0 with the start-up cap.
+/// Runs the model's dynamics for `time` (CPD units) from step 0 with the start-up cap.
 pub fn equilibrate(
     state: ParticleState,
     params: ModelParameters,
@@ -279,6 +279,8 @@ pub fn tube(
         z: Vec::new(),
         cell_aggregate: Vec::new(),
         bounds: aggregate.bounds,
+        // Turned copies would need turned velocities: an inertial run of the wall draws new.
+        velocities: None,
     };
     for layer in 0..layers {
         let z0 = (layer as f64 - 0.5 * (layers as f64 - 1.0)) * layer_spacing;

@@ -43,7 +43,8 @@ impl SimulationBox {
     }
 }
 
-/// Positions (SoA), cell membership and aggregate labels.
+/// Positions (SoA), cell membership and aggregate labels, and the velocities of inertial
+/// dynamics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParticleState {
     pub x: Vec<f64>,
@@ -52,6 +53,20 @@ pub struct ParticleState {
     /// Aggregate id per cell.
     pub cell_aggregate: Vec<u8>,
     pub bounds: SimulationBox,
+    /// Velocities of inertial (Langevin) dynamics; none for overdamped dynamics, which have
+    /// none (and for states written before inertial dynamics existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocities: Option<Velocities>,
+}
+
+/// Velocities (SoA, σ/T) as BAOAB carries them from one step to the next: after the step's
+/// A–O–A, before the half kick by the next positions' forces that closes it (that kick opens the
+/// next step, so a run stopped and resumed here continues bit for bit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Velocities {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
 }
 
 impl ParticleState {
@@ -67,6 +82,7 @@ impl ParticleState {
             z: positions.iter().map(|p| p[2]).collect(),
             cell_aggregate,
             bounds,
+            velocities: None,
         }
     }
 
@@ -106,11 +122,21 @@ impl ParticleState {
             .collect()
     }
 
-    /// Appends another state's cells (with its own aggregate labels), shifted by `offset`.
+    /// Appends another state's cells (with its own aggregate labels), shifted by `offset`, and
+    /// its velocities when both have them (else the result has none).
     pub fn append(&mut self, other: &ParticleState, offset: [f64; 3]) {
         self.x.extend(other.x.iter().map(|v| v + offset[0]));
         self.y.extend(other.y.iter().map(|v| v + offset[1]));
         self.z.extend(other.z.iter().map(|v| v + offset[2]));
         self.cell_aggregate.extend_from_slice(&other.cell_aggregate);
+        self.velocities = match (self.velocities.take(), &other.velocities) {
+            (Some(mut v), Some(w)) => {
+                v.x.extend_from_slice(&w.x);
+                v.y.extend_from_slice(&w.y);
+                v.z.extend_from_slice(&w.z);
+                Some(v)
+            }
+            _ => None,
+        };
     }
 }

@@ -21,7 +21,7 @@ use cpd::lammps_export::{
     BOND_TABLE_FILE, DATA_FILE, INPUT_FILE, LammpsDeck, LammpsRun, LammpsScene, RESTART_FILES,
     TRAJECTORY_FILE, continuation_input, export,
 };
-use cpd::params::{ModelParameters, PARTICLES_PER_CELL};
+use cpd::params::{Dynamics, ModelParameters, PARTICLES_PER_CELL};
 use cpd::potential::Potentials;
 use cpd::scene::{cylindrical_aggregate, equilibrate, fusion_pair, spherical_aggregate};
 use cpd::system::ParticleState;
@@ -441,6 +441,69 @@ fn the_deck_carries_the_scene_and_the_model() {
     )
     .unwrap_err();
     assert!(err.contains("spring"), "{err}");
+}
+
+/// Inertial dynamics: `fix nve` + `fix langevin kT kT damp seed` in place of `fix brownian`,
+/// the mass in Masses, kT = kt·Dμ, and the velocities our run of the scene starts from (the
+/// Maxwell–Boltzmann draw `Simulation::new` makes for the seed) in Velocities, to the bit.
+#[test]
+fn an_inertial_deck_carries_the_mass_damping_time_and_starting_velocities() {
+    let state = spheres();
+    let params = ModelParameters {
+        kt: 0.75,
+        dynamics: Dynamics::Langevin {
+            mass: 2.5,
+            damping_time: 0.5,
+        },
+        ..ModelParameters::default()
+    };
+    let settings = IntegratorSettings::default();
+    let scene = LammpsScene {
+        state: &state,
+        params: &params,
+        settings: &settings,
+        seed: 7,
+    };
+    let run = LammpsRun {
+        steps: 100,
+        thermo_every_steps: 10,
+        dump_every_steps: 50,
+        restart_every_steps: 0,
+    };
+    let deck = export(&scene, &run).unwrap();
+    assert!(!deck.input.contains("brownian"), "{}", deck.input);
+    for line in [
+        "fix cpd all nve\n",
+        "fix thermostat all langevin 0.75 0.75 0.5 7\n",
+    ] {
+        assert!(
+            deck.input.contains(line),
+            "input lacks {line:?}:\n{}",
+            deck.input
+        );
+    }
+    assert!(
+        deck.data.contains("\nMasses\n\n1 2.5\n2 2.5\n"),
+        "{}",
+        &deck.data[..400]
+    );
+    let ours = Simulation::new(state.clone(), params, settings, 7, 0);
+    let v = ours.state().velocities.as_ref().unwrap();
+    let section = deck.data.split("\nVelocities\n\n").nth(1).unwrap();
+    let rows: Vec<Vec<f64>> = section
+        .lines()
+        .take_while(|l| !l.is_empty())
+        .map(|l| l.split(' ').map(|w| w.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), state.len());
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(
+            row[..],
+            [(i + 1) as f64, v.x[i], v.y[i], v.z[i]],
+            "particle {i}"
+        );
+    }
+    assert!(deck.differences.iter().any(|d| d.contains("BAOAB")));
 }
 
 /// The steps of every frame of a LAMMPS text dump.

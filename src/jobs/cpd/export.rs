@@ -156,9 +156,9 @@ fn readme(
         "# LAMMPS deck of a CPD fusion scene
 
 The scene of this cpd.fusion spec: {shape}, {} + {} cells ({} particles, 10 per cell), {origin}; \
-placed {} sigma apart along x. The fusion run's seed ({}) is LAMMPS's `fix brownian` seed. \
-Model: thesis Eq. 2.1 with the spec's parameters (Table 2.1 by default), overdamped Langevin \
-dynamics Eq. 2.2, time step {}, {} steps (time {}).
+placed {} sigma apart along x. The fusion run's seed ({}) is LAMMPS's {} seed. \
+Model: thesis Eq. 2.1 with the spec's parameters (Table 2.1 by default), {}, time step {}, {} \
+steps (time {}).
 
 ## Run
 
@@ -201,6 +201,8 @@ the intracellular energy within the table's bound.
         pair.len(),
         s.gap,
         deck.lammps_seed,
+        deck.noise_fix,
+        deck.dynamics,
         s.parameters.time_step,
         run.steps,
         s.time,

@@ -24,7 +24,7 @@ pub fn kinds() -> Vec<JobKind> {
     vec![
         JobKind {
             name: "cpd.aggregate",
-            description: "Builds a spherical aggregate of N cells (10 CPs each, Table 2.1 potentials) and equilibrates it by overdamped Langevin dynamics, reporting its radius, Rg and density.",
+            description: "Builds a spherical aggregate of N cells (10 CPs each, Table 2.1 potentials) and equilibrates it by Langevin dynamics (overdamped, Eq. 2.2, or inertial), reporting its radius, Rg and density.",
             validate: aggregate::validate,
             run: aggregate::run,
             schema: || {
@@ -50,7 +50,7 @@ pub fn kinds() -> Vec<JobKind> {
         },
         JobKind {
             name: "cpd.export",
-            description: "The LAMMPS deck of the scene a cpd.fusion spec names: data file, analytic bond table and input script (lj/expand, table bonds, fix brownian with the fusion's seed, a dump every frame), with a README of what carries over exactly and what differs.",
+            description: "The LAMMPS deck of the scene a cpd.fusion spec names: data file, analytic bond table and input script (lj/expand, table bonds, fix brownian — or fix nve + fix langevin for inertial dynamics — with the fusion's seed, a dump every frame), with a README of what carries over exactly and what differs.",
             validate: export::validate,
             run: export::run,
             schema: || crate::jobs::spec::schema_with_kind::<fusion::FusionSpec>("cpd.export"),

@@ -4,7 +4,7 @@ use crate::jobs::kind::{FieldError, Limits};
 use crate::jobs::spec::{check, check_count};
 use cpd::forces::Precision;
 use cpd::integrator::IntegratorSettings;
-use cpd::params::ModelParameters;
+use cpd::params::{Dynamics, ModelParameters};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +39,32 @@ pub struct ParametersSpec {
     /// Pair-kernel arithmetic: "double" (default) or "single" (faster; its error is in
     /// BENCHMARKS.md).
     pub precision: PrecisionSpec,
+    /// k_BT in units of E_T = μD (1: the thesis's noise; overdamped motion then diffuses with
+    /// kt·D).
+    pub kt: f64,
+    /// The equation of motion: "overdamped" (Eq. 2.2, default) or "langevin" (inertial,
+    /// m r̈ = F − (m/τ_d) ṙ + noise, by BAOAB).
+    pub dynamics: DynamicsSpec,
+    /// m, the CP mass (langevin only; 1, in μT).
+    pub mass: Option<f64>,
+    /// τ_d = m/γ, the velocity relaxation time (langevin only; 1 T; LAMMPS `fix langevin`'s
+    /// damp). The overdamped limit is m, τ_d → 0 at m/τ_d = μ.
+    pub damping_time: Option<f64>,
 }
+
+/// The equation of motion of a CPD run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum DynamicsSpec {
+    #[default]
+    Overdamped,
+    Langevin,
+}
+
+/// The mass and damping time of `dynamics: "langevin"` when the spec gives none (issue 20's
+/// m = 1, damping 1: γ = μ of Table 2.1).
+const DEFAULT_MASS: f64 = 1.0;
+const DEFAULT_DAMPING_TIME: f64 = 1.0;
 
 /// Arithmetic of the CPD pair kernels.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -76,6 +101,10 @@ impl Default for ParametersSpec {
             time_step: p.time_step,
             skin: IntegratorSettings::default().skin,
             precision: PrecisionSpec::Double,
+            kt: p.kt,
+            dynamics: DynamicsSpec::Overdamped,
+            mass: None,
+            damping_time: None,
         }
     }
 }
@@ -94,6 +123,14 @@ impl ParametersSpec {
             diffusion: self.diffusion,
             friction: self.friction,
             time_step: self.time_step,
+            kt: self.kt,
+            dynamics: match self.dynamics {
+                DynamicsSpec::Overdamped => Dynamics::Overdamped,
+                DynamicsSpec::Langevin => Dynamics::Langevin {
+                    mass: self.mass.unwrap_or(DEFAULT_MASS),
+                    damping_time: self.damping_time.unwrap_or(DEFAULT_DAMPING_TIME),
+                },
+            },
         }
     }
 
@@ -106,6 +143,16 @@ impl ParametersSpec {
     }
 
     pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        if self.dynamics == DynamicsSpec::Overdamped {
+            for (name, given) in [("mass", self.mass), ("damping_time", self.damping_time)] {
+                if given.is_some() {
+                    return Err(FieldError::new(
+                        format!("{path}.{name}"),
+                        "only with \"dynamics\": \"langevin\" (overdamped motion has no inertia)",
+                    ));
+                }
+            }
+        }
         self.model().validate().map_err(|reason| {
             let name = reason.split(' ').next().unwrap_or("").to_string();
             FieldError::new(format!("{path}.{name}"), reason)

@@ -85,7 +85,7 @@ pub struct ForceField {
 
 /// `out[axis][k] = convert(values[axis][index[k]])` for the three axes in one parallel pass
 /// over fixed chunks.
-fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
+pub(crate) fn gather3<A: Copy + Sync, B: Copy + Default + Send>(
     out: [&mut Vec<B>; 3],
     values: [&[A]; 3],
     index: &[u32],
