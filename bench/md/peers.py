@@ -12,12 +12,14 @@ structure in ../shared/reference/md. Peers use their own decks from ../shared/re
 H-bond LINCS, PME order 4), and GROMACS also runs md.export's deck of cpdmd's own specs (the
 same parameters as this engine, the thesis's 1 fs MTS scheme through GROMACS's `mts`, which
 has two levels: PME with the short-range pairs every 2 fs). `--repeat N` alternates the engines
-N times and prints every run. Prints a Markdown table of ns/day.
+N times and prints every run. Prints a Markdown table of ns/day and of each run's peak resident
+memory (the engine's own process; for OpenMM the benchmark's Python process, so far).
 """
 import argparse
 import gzip
 import json
 import os
+import resource
 import re
 import shutil
 import subprocess
@@ -28,6 +30,18 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 REFERENCE = os.path.abspath(os.path.join(ROOT, "..", "shared", "reference", "md"))
+
+
+def run_measured(command, cwd):
+    """Runs `command` in `cwd` (stdout and stderr to files there); returns the child's peak
+    resident set size in MiB (os.wait4's rusage of that child alone). Fails on a non-zero exit."""
+    with open(os.path.join(cwd, "stdout.txt"), "w") as out, open(os.path.join(cwd, "stderr.txt"), "w") as err:
+        child = subprocess.Popen(command, cwd=cwd, stdout=out, stderr=err)
+        _, status, usage = os.wait4(child.pid, 0)
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        raise RuntimeError(f"{command[0]} failed ({child.returncode}): {open(os.path.join(cwd, 'stderr.txt')).read()[-2000:]}")
+    return usage.ru_maxrss / 1024.0
 
 
 def openmm_ns_per_day(steps, threads, dt_fs):
@@ -49,7 +63,9 @@ def openmm_ns_per_day(steps, threads, dt_fs):
     integrator.step(steps)
     context.getState(getEnergy=True)
     wall = time.perf_counter() - start
-    return steps * dt_fs * 1e-6 / wall * 86400.0
+    # The benchmark's own process: Python and OpenMM together, the peak of this run so far.
+    rss_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return steps * dt_fs * 1e-6 / wall * 86400.0, rss_mib
 
 
 def gromacs_ns_per_day(steps, threads):
@@ -62,12 +78,12 @@ def gromacs_ns_per_day(steps, threads):
         shutil.copy(os.path.join(deck, name), work)
     run = lambda *a: subprocess.run([gmx, *a], cwd=work, check=True, capture_output=True, text=True)
     run("grompp", "-f", "bench.mdp", "-c", "fs.gro", "-p", "fs.top", "-o", "bench.tpr", "-maxwarn", "2")
-    run("mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
-        "-resethway", "-nsteps", str(steps), "-g", "md.log")
+    rss_mib = run_measured([gmx, "mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
+                            "-resethway", "-nsteps", str(steps), "-g", "md.log"], work)
     log = open(os.path.join(work, "md.log")).read()
     match = re.search(r"Performance:\s+([0-9.]+)", log)
     shutil.rmtree(work, ignore_errors=True)
-    return float(match.group(1))
+    return float(match.group(1)), rss_mib
 
 
 def cpdmd_spec(steps, variant, kind="md.run"):
@@ -106,25 +122,24 @@ def gromacs_export_ns_per_day(steps, threads, variant):
     run = lambda *a: subprocess.run([gmx, *a], cwd=out, check=True, capture_output=True, text=True)
     run("grompp", "-f", "grompp.mdp", "-c", "conf.gro", "-p", "topol.top", "-n", "index.ndx",
         "-o", "bench.tpr")
-    run("mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
-        "-resethway", "-nsteps", str(steps), "-g", "md.log")
+    rss_mib = run_measured([gmx, "mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
+                            "-resethway", "-nsteps", str(steps), "-g", "md.log"], out)
     log = open(os.path.join(out, "md.log")).read()
     match = re.search(r"Performance:\s+([0-9.]+)", log)
     shutil.rmtree(work, ignore_errors=True)
-    return float(match.group(1))
+    return float(match.group(1)), rss_mib
 
 
-def cpdmd_ns_per_day(steps, threads, variant):
-    binary = cpdmd_binary()
+def cpdmd_ns_per_day(steps, threads, variant, binary=None):
+    binary = binary or cpdmd_binary()
     spec = cpdmd_spec(steps, variant)
     work = tempfile.mkdtemp(prefix="cpdmd-md-")
     path = os.path.join(work, "spec.json")
     json.dump(spec, open(path, "w"))
-    out = subprocess.run([binary, "run", path, "--out", os.path.join(work, "out"), "--threads", str(threads)],
-                         cwd=work, check=True, capture_output=True, text=True)
-    summary = json.loads(out.stdout)
+    rss_mib = run_measured([binary, "run", path, "--out", os.path.join(work, "out"), "--threads", str(threads)], work)
+    summary = json.loads(open(os.path.join(work, "stdout.txt")).read())
     shutil.rmtree(work, ignore_errors=True)
-    return summary["ns_per_day"]
+    return summary["ns_per_day"], rss_mib
 
 
 def main():
@@ -134,6 +149,8 @@ def main():
     parser.add_argument("--engines", default="cpdmd,openmm,gromacs")
     parser.add_argument("--precision", default=None, help="cpdmd pair-kernel precision (double or mixed)")
     parser.add_argument("--repeat", type=int, default=1, help="alternate the engines this many times")
+    parser.add_argument("--baseline", default=None,
+                        help="another cpdmd binary (e.g. an earlier commit's) to run beside this one")
     args = parser.parse_args()
     engines = args.engines.split(",")
     variants = [
@@ -146,6 +163,9 @@ def main():
         if "cpdmd" in engines:
             for label, variant in variants:
                 rows.append(("cpdmd", label, cpdmd_ns_per_day(args.steps, args.threads, variant)))
+                if args.baseline:
+                    rows.append(("cpdmd, baseline binary", label,
+                                 cpdmd_ns_per_day(args.steps, args.threads, variant, args.baseline)))
         if "openmm" in engines:
             rows.append(("OpenMM 8.6.1 CPU", "2 fs, H-bond constraints, LangevinMiddle", openmm_ns_per_day(args.steps, args.threads, 2.0)))
             rows.append(("OpenMM 8.6.1 CPU", "1 fs, same System", openmm_ns_per_day(args.steps, args.threads, 1.0)))
@@ -156,9 +176,9 @@ def main():
                              gromacs_export_ns_per_day(max(args.steps, 200), args.threads, variant)))
     print(f"FS bilayer, 37,001 atoms, {args.threads} threads, {args.steps} steps, {args.repeat} rounds; "
           f"load average at start {load:.2f}, at end {os.getloadavg()[0]:.2f}\n")
-    print("| engine | scheme | ns/day |\n|---|---|---|")
-    for engine, label, rate in rows:
-        print(f"| {engine} | {label} | {rate:.3f} |")
+    print("| engine | scheme | ns/day | peak RSS MiB |\n|---|---|---|---|")
+    for engine, label, (rate, rss_mib) in rows:
+        print(f"| {engine} | {label} | {rate:.3f} | {rss_mib:.0f} |")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,8 @@ pub const DCD: &str = "trajectory.dcd";
 const DCD_TYPE: &str = "application/x-dcd";
 
 /// What a DCD needs beyond the frames: atoms, time step and frame spacing in steps, the step
-/// of frame 0 and the (orthorhombic, fixed) box.
+/// of frame 0 and the (orthorhombic) box of its first frames ([`TrajectoryFiles::set_unit_cell`]
+/// changes it).
 #[derive(Debug, Clone, Copy)]
 pub struct DcdLayout {
     pub atoms: usize,
@@ -150,6 +151,14 @@ impl TrajectoryFiles {
             mcap_file,
             dcd,
         })
+    }
+
+    /// The box the DCD's next frames record (a barostat changes it; the MCAP frames carry no
+    /// box).
+    pub fn set_unit_cell(&mut self, box_nm: [f64; 3]) {
+        if let Some((_, cell)) = &mut self.dcd {
+            *cell = box_nm;
+        }
     }
 
     /// Appends a frame to every file.

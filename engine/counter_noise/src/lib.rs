@@ -53,6 +53,14 @@ impl NoiseStream {
             StandardNormal.sample(self),
         ]
     }
+
+    /// A uniform deviate in [0, 1): the top 53 bits of the next draw, scaled by 2⁻⁵³ (every
+    /// value a multiple of 2⁻⁵³, as rand's `StandardUniform` for f64).
+    #[inline(always)]
+    pub fn uniform(&mut self) -> f64 {
+        let Ok(bits) = self.try_next_u64();
+        (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
 }
 
 impl TryRng for NoiseStream {

@@ -151,6 +151,13 @@ fn main() {
                 println!(
                     "{threads} thread(s): LJ + real-space Coulomb, {precision:?}{path}: {ms:.1} ms"
                 );
+                let forces_only_ms = time_ms(repeats, || {
+                    pairs.compute_forces(&list, &system, &positions, &mut forces, &mut virial);
+                });
+                println!(
+                    "{threads} thread(s): LJ + real-space Coulomb, {precision:?}{path}, forces only \
+                     (the steps between energy reports): {forces_only_ms:.1} ms"
+                );
             }
             for precision in [Precision::Double, Precision::Mixed] {
                 let settings = ForceSettings {

@@ -14,9 +14,43 @@
 //! computed from positions relative to its first atom, which is the same because its forces sum
 //! to zero.
 
+use rayon::prelude::*;
+
 use crate::nonbonded::nearest_image;
 use crate::system::{HarmonicAngle, HarmonicBond, HarmonicImproper, PeriodicTorsion};
 use crate::vector::{Vec3, add, cross, dot, norm, scale, sub};
+
+/// One term's energy and, unless its geometry is degenerate, the forces on its atoms.
+type Contribution<const N: usize> = (f64, Option<[Vec3; N]>);
+
+/// Evaluates every term of `terms` in parallel (`contribution`: None for a term that adds
+/// nothing), then adds the energies, forces and virial in the order of `terms`: the same bits
+/// as a serial loop, on any number of threads (the trigonometry is the parallel part).
+fn sum_in_order<T: Sync, const N: usize>(
+    terms: &[T],
+    atoms: impl Fn(&T) -> [usize; N],
+    contribution: impl Fn(&T) -> Option<Contribution<N>> + Sync + Send,
+    positions: &[Vec3],
+    forces: &mut [Vec3],
+    virial: &mut [[f64; 3]; 3],
+) -> f64 {
+    let contributions: Vec<Option<Contribution<N>>> = terms
+        .par_iter()
+        .with_min_len(1024)
+        .map(contribution)
+        .collect();
+    let mut energy = 0.0;
+    for (term, c) in terms.iter().zip(contributions) {
+        let Some((term_energy, term_forces)) = c else {
+            continue;
+        };
+        energy += term_energy;
+        if let Some(term_forces) = term_forces {
+            apply(atoms(term), term_forces, positions, forces, virial);
+        }
+    }
+    energy
+}
 
 /// Accumulates one term's forces on its atoms and its virial contribution.
 fn apply<const N: usize>(
@@ -79,8 +113,7 @@ pub fn harmonic_angles(
     forces: &mut [Vec3],
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
-    let mut energy = 0.0;
-    for angle in angles {
+    let contribution = |angle: &HarmonicAngle| {
         let [i, j, k] = angle.atoms;
         let u = sub(positions[i], positions[j]);
         let v = sub(positions[k], positions[j]);
@@ -88,11 +121,11 @@ pub fn harmonic_angles(
         let sin_norm = norm(normal);
         let theta = sin_norm.atan2(dot(u, v));
         let delta = theta - angle.angle_rad;
-        energy += 0.5 * angle.k_kj_per_mol_rad2 * delta * delta;
+        let energy = 0.5 * angle.k_kj_per_mol_rad2 * delta * delta;
         let de_dtheta = angle.k_kj_per_mol_rad2 * delta;
         if sin_norm == 0.0 {
             // Collinear: the gradient direction is undefined (a measure-zero configuration).
-            continue;
+            return Some((energy, None));
         }
         // ∂θ/∂r_i = −(n × u)/(|n| |u|²) points in the plane, perpendicular to u, away from v.
         let uu = dot(u, u);
@@ -100,9 +133,16 @@ pub fn harmonic_angles(
         let f_i = scale(cross(normal, u), de_dtheta / (sin_norm * uu));
         let f_k = scale(cross(v, normal), de_dtheta / (sin_norm * vv));
         let f_j = scale(add(f_i, f_k), -1.0);
-        apply([i, j, k], [f_i, f_j, f_k], positions, forces, virial);
-    }
-    energy
+        Some((energy, Some([f_i, f_j, f_k])))
+    };
+    sum_in_order(
+        angles,
+        |angle| angle.atoms,
+        contribution,
+        positions,
+        forces,
+        virial,
+    )
 }
 
 /// The IUPAC dihedral angle φ of i–j–k–l (0 for cis, positive clockwise looking along j→k) and
@@ -170,24 +210,22 @@ pub fn periodic_torsions(
     forces: &mut [Vec3],
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
-    let mut energy = 0.0;
-    for torsion in torsions {
-        let Some((phi, geometry)) = dihedral(positions, torsion.atoms) else {
-            continue;
-        };
+    let contribution = |torsion: &PeriodicTorsion| {
+        let (phi, geometry) = dihedral(positions, torsion.atoms)?;
         let n = torsion.periodicity as f64;
         let argument = n * phi - torsion.phase_rad;
-        energy += torsion.k_kj_per_mol * (1.0 + argument.cos());
+        let energy = torsion.k_kj_per_mol * (1.0 + argument.cos());
         let de_dphi = -torsion.k_kj_per_mol * n * argument.sin();
-        apply(
-            torsion.atoms,
-            geometry.forces(de_dphi),
-            positions,
-            forces,
-            virial,
-        );
-    }
-    energy
+        Some((energy, Some(geometry.forces(de_dphi))))
+    };
+    sum_in_order(
+        torsions,
+        |torsion| torsion.atoms,
+        contribution,
+        positions,
+        forces,
+        virial,
+    )
 }
 
 /// E = k (ψ − ψ0)² with ψ − ψ0 wrapped into (−π, π], summed over `impropers`.
@@ -198,26 +236,24 @@ pub fn harmonic_impropers(
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let mut energy = 0.0;
-    for improper in impropers {
-        let Some((psi, geometry)) = dihedral(positions, improper.atoms) else {
-            continue;
-        };
+    let contribution = |improper: &HarmonicImproper| {
+        let (psi, geometry) = dihedral(positions, improper.atoms)?;
         let mut delta = psi - improper.angle_rad;
         if delta > PI {
             delta -= TAU;
         } else if delta <= -PI {
             delta += TAU;
         }
-        energy += improper.k_kj_per_mol_rad2 * delta * delta;
+        let energy = improper.k_kj_per_mol_rad2 * delta * delta;
         let de_dpsi = 2.0 * improper.k_kj_per_mol_rad2 * delta;
-        apply(
-            improper.atoms,
-            geometry.forces(de_dpsi),
-            positions,
-            forces,
-            virial,
-        );
-    }
-    energy
+        Some((energy, Some(geometry.forces(de_dpsi))))
+    };
+    sum_in_order(
+        impropers,
+        |improper| improper.atoms,
+        contribution,
+        positions,
+        forces,
+        virial,
+    )
 }

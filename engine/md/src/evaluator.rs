@@ -491,6 +491,7 @@ impl ForceEvaluator {
             &mut forces,
             &mut [[0.0; 3]; 3],
             &mut EnergyTerms::default(),
+            false,
         );
         forces
     }
@@ -501,6 +502,27 @@ impl ForceEvaluator {
         positions: &[Vec3],
         groups: &[ForceGroup],
         out: &mut Evaluation,
+    ) -> Result<(), String> {
+        self.evaluate_with(positions, groups, out, true)
+    }
+
+    /// As [`ForceEvaluator::evaluate`], the same forces and virial to the bit, but the energies
+    /// of the cutoff pairs are not summed (left at zero): the steps between energy reports.
+    pub fn evaluate_forces(
+        &mut self,
+        positions: &[Vec3],
+        groups: &[ForceGroup],
+        out: &mut Evaluation,
+    ) -> Result<(), String> {
+        self.evaluate_with(positions, groups, out, false)
+    }
+
+    fn evaluate_with(
+        &mut self,
+        positions: &[Vec3],
+        groups: &[ForceGroup],
+        out: &mut Evaluation,
+        energies: bool,
     ) -> Result<(), String> {
         out.clear();
         if groups.contains(&ForceGroup::ShortRange)
@@ -519,6 +541,7 @@ impl ForceEvaluator {
                     &mut out.forces,
                     &mut out.virial,
                     &mut out.energies,
+                    energies,
                 );
             }
         }
@@ -551,13 +574,15 @@ impl ForceEvaluator {
             &mut out.forces,
             &mut out.virial,
             &mut out.energies,
+            true,
         );
         Ok(())
     }
 
     /// Adds the forces and virial of `term`, and its energies to their entries of `energies`
     /// (which must start at zero). A term that does not apply adds nothing: the cutoff pairs
-    /// before a pair list is built, PME's terms in a system without charges.
+    /// before a pair list is built, PME's terms in a system without charges. Without
+    /// `pair_energies` the cutoff pairs add their forces and virial only.
     fn compute_term(
         &mut self,
         term: ForceTerm,
@@ -565,6 +590,7 @@ impl ForceEvaluator {
         forces: &mut [Vec3],
         virial: &mut Tensor3,
         energies: &mut EnergyTerms,
+        pair_energies: bool,
     ) {
         let s = &self.system;
         let (f, w, e) = (forces, virial, energies);
@@ -594,9 +620,13 @@ impl ForceEvaluator {
             }
             ForceTerm::ShortRangePairs => {
                 if let Some(list) = &self.pair_list {
-                    let pair = self.pairs.compute(list, s, positions, f, w);
-                    e.lennard_jones = pair.lennard_jones;
-                    e.coulomb_real_space = pair.coulomb_real_space;
+                    if pair_energies {
+                        let pair = self.pairs.compute(list, s, positions, f, w);
+                        e.lennard_jones = pair.lennard_jones;
+                        e.coulomb_real_space = pair.coulomb_real_space;
+                    } else {
+                        self.pairs.compute_forces(list, s, positions, f, w);
+                    }
                 }
             }
             ForceTerm::Pairs14 => {
@@ -627,6 +657,53 @@ impl ForceEvaluator {
                 }
             }
         }
+    }
+}
+
+/// What a box change replaces: the box and the pair list built in it, kept so that a rejected
+/// barostat trial puts them back exactly ([`ForceEvaluator::restore_box`]).
+pub struct ReplacedBox {
+    box_nm: Vec3,
+    pair_list: Option<PairList>,
+}
+
+/// Box changes (a barostat's trials).
+impl ForceEvaluator {
+    /// Changes the periodic box: the system's edges (which the bonded terms, the exclusion
+    /// correction and the pair kernels' shift vectors read at each evaluation), PME's wave
+    /// vectors and influence function ([`ReciprocalPme::set_box`], the grid kept), and the pair
+    /// list, whose cluster images belong to the old box: it is set aside and the next
+    /// short-range evaluation builds one anew. Refuses a box narrower than two pair-list radii
+    /// along any axis (the list's own check) and leaves everything as it was.
+    pub fn set_box(&mut self, box_nm: Vec3) -> Result<ReplacedBox, String> {
+        let r_list = self.settings.cutoff_nm + self.settings.pair_buffer_nm;
+        if let Some(a) = (0..3).find(|&a| box_nm[a].is_nan() || box_nm[a] < 2.0 * r_list) {
+            return Err(format!(
+                "box edge {} = {} nm is shorter than twice the pair-list radius {r_list} nm",
+                ["x", "y", "z"][a],
+                box_nm[a]
+            ));
+        }
+        if let Some(pme) = self.pme.as_mut() {
+            pme.set_box(box_nm)?;
+        }
+        let replaced = ReplacedBox {
+            box_nm: self.system.box_nm,
+            pair_list: self.pair_list.take(),
+        };
+        self.system.box_nm = box_nm;
+        Ok(replaced)
+    }
+
+    /// Puts back the box and pair list that [`ForceEvaluator::set_box`] replaced: evaluations
+    /// then give the bits they gave before the change.
+    pub fn restore_box(&mut self, replaced: ReplacedBox) {
+        if let Some(pme) = self.pme.as_mut() {
+            pme.set_box(replaced.box_nm)
+                .expect("the box PME had before is valid");
+        }
+        self.system.box_nm = replaced.box_nm;
+        self.pair_list = replaced.pair_list;
     }
 }
 
@@ -732,6 +809,7 @@ mod tests {
                 &mut term_forces,
                 &mut [[0.0; 3]; 3],
                 &mut own,
+                true,
             );
             assert_ne!(own, EnergyTerms::default(), "{term:?} has an energy");
             energies += own;

@@ -21,9 +21,14 @@
 //! (counter-based), so a trajectory is bitwise the same on any number of threads and after a
 //! resume from a checkpoint.
 //!
+//! At constant pressure a Monte Carlo barostat ([`crate::barostat`], added with
+//! [`Dynamics::with_barostat`]) tries a box change after every `interval_steps`-th step.
+//!
 //! Centre-of-mass motion is removed every `remove_com_every` steps. Every step checks for a
 //! blow-up: a non-finite or excessive force or a displacement beyond 0.1 nm ends the run with the
 //! step, atom, force group and value.
+
+mod barostat_trial;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -99,6 +104,8 @@ pub struct ThermodynamicState {
     /// Pressure tensor (kinetic + virial of every term, PME and constraints included), bar.
     pub pressure_bar: Tensor3,
     pub energies: EnergyTerms,
+    /// The periodic box edges, nm (they change under a barostat).
+    pub box_nm: Vec3,
 }
 
 /// kJ/mol/nm³ in bar.
@@ -113,6 +120,12 @@ pub struct Dynamics {
     groups: [Evaluation; 3],
     reference: Vec<Vec3>,
     degrees_of_freedom: usize,
+    /// The cutoff pairs' energies are summed at the multiples of this many steps only
+    /// ([`Dynamics::set_energy_interval`]; 1 = every step).
+    energy_every: u64,
+    /// The Monte Carlo barostat, when the run is at constant pressure
+    /// ([`Dynamics::with_barostat`]).
+    barostat: Option<Box<barostat_trial::BarostatRun>>,
 }
 
 impl Dynamics {
@@ -201,6 +214,8 @@ impl Dynamics {
             state,
             inverse_masses,
             degrees_of_freedom,
+            energy_every: 1,
+            barostat: None,
         };
         dynamics
             .evaluate_due(dynamics.state.step, true)
@@ -208,8 +223,30 @@ impl Dynamics {
         Ok(dynamics)
     }
 
+    /// Sums the cutoff pairs' energies only where a step that is a multiple of `steps` needs
+    /// them: a group evaluated at step s with interval k sums them when some multiple of
+    /// `steps` lies in [s, s + k), so [`Dynamics::thermodynamic_state`] at such a step is
+    /// complete. The forces, and so the trajectory, are the same bits whatever the interval; the
+    /// mixed kernel skips erfc and exp on the other steps. A run that reads the energies at any
+    /// other step calls [`Dynamics::refresh_energies`] first.
+    pub fn set_energy_interval(&mut self, steps: u64) {
+        self.energy_every = steps.max(1);
+    }
+
+    /// Evaluates every group at the current positions with its energies, as a start or resume
+    /// does (for the energies of a run's last step when it is not an energy step). Under MTS it
+    /// replaces the slow groups' forces of an earlier step, so it belongs after a run's last step.
+    pub fn refresh_energies(&mut self) -> Result<(), BlowUp> {
+        self.evaluate_due(self.state.step, true)
+    }
+
     pub fn degrees_of_freedom(&self) -> usize {
         self.degrees_of_freedom
+    }
+
+    /// The periodic box edges, nm (they change under a barostat).
+    pub fn box_nm(&self) -> Vec3 {
+        self.evaluator.system.box_nm
     }
 
     /// Whether `group` is evaluated at step n, and its impulse weight.
@@ -229,13 +266,27 @@ impl Dynamics {
                 continue;
             }
             let positions = &self.state.positions_nm;
-            self.evaluator
-                .evaluate(positions, &[group], &mut self.groups[index])
-                .map_err(|cause| BlowUp {
-                    step,
-                    atom: 0,
-                    cause,
-                })?;
+            let every = self.weight(group, step).unwrap_or(1.0) as u64;
+            let barostat_trial = (self.barostat.as_deref()).is_some_and(|run| run.is_due(step));
+            let energies = all
+                || barostat_trial
+                || step.div_ceil(self.energy_every) * self.energy_every < step + every;
+            let evaluate = if energies {
+                ForceEvaluator::evaluate
+            } else {
+                ForceEvaluator::evaluate_forces
+            };
+            evaluate(
+                &mut self.evaluator,
+                positions,
+                &[group],
+                &mut self.groups[index],
+            )
+            .map_err(|cause| BlowUp {
+                step,
+                atom: 0,
+                cause,
+            })?;
             if let Err(mut blow_up) = check_forces(&self.groups[index].forces, step, group) {
                 if let Some((term, force)) =
                     self.evaluator
@@ -323,7 +374,7 @@ impl Dynamics {
         if every > 0 && self.state.step.is_multiple_of(every) {
             self.remove_com_motion();
         }
-        Ok(())
+        self.barostat_trial_if_due()
     }
 
     fn blow_up(&self, atom: usize, cause: String) -> BlowUp {
@@ -544,6 +595,7 @@ impl Dynamics {
                 / (self.degrees_of_freedom as f64 * BOLTZMANN_KJ_PER_MOL_K),
             pressure_bar,
             energies,
+            box_nm,
         }
     }
 }

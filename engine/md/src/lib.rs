@@ -5,6 +5,7 @@
 
 pub mod annealing;
 pub mod annealing_forces;
+pub mod barostat;
 pub mod bonded;
 pub mod buckingham;
 pub mod cell_list;

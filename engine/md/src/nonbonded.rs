@@ -76,8 +76,8 @@ pub enum Precision {
     /// the FS bilayer). The default.
     #[default]
     Double,
-    /// Pair arithmetic in f32 (positions relative to cluster origins, a polynomial erfc) in
-    /// 8-lane SIMD, with energies, forces and virial accumulated in f64: OpenMM's CPU-platform
+    /// Pair arithmetic in f32 (positions relative to cluster origins, a rational fit of the
+    /// Ewald force, a polynomial erfc for the energy) in 8-lane SIMD, with energies, forces and virial accumulated in f64: OpenMM's CPU-platform
     /// trade, ~10× faster. On the FS bilayer it differs from `Double` by ~0.05 kJ/mol in the
     /// real-space Coulomb energy (of 4e5) and by < 1e-5 × the force RMS in any force.
     Mixed,
@@ -212,6 +212,31 @@ impl CutoffPairs {
         forces: &mut [Vec3],
         virial: &mut [[f64; 3]; 3],
     ) -> PairEnergies {
+        self.compute_with(list, system, positions, forces, virial, true)
+    }
+
+    /// Adds forces and virial, the same bits as [`CutoffPairs::compute`], without summing the
+    /// energies: the mixed kernel then skips erfc and exp (the steps between energy reports).
+    pub fn compute_forces(
+        &mut self,
+        list: &PairList,
+        system: &System,
+        positions: &[Vec3],
+        forces: &mut [Vec3],
+        virial: &mut [[f64; 3]; 3],
+    ) {
+        self.compute_with(list, system, positions, forces, virial, false);
+    }
+
+    fn compute_with(
+        &mut self,
+        list: &PairList,
+        system: &System,
+        positions: &[Vec3],
+        forces: &mut [Vec3],
+        virial: &mut [[f64; 3]; 3],
+        energies: bool,
+    ) -> PairEnergies {
         if self.precision == Precision::Double {
             return self.compute_double(list, system, positions, forces, virial);
         }
@@ -253,6 +278,7 @@ impl CutoffPairs {
             a32: &self.a32,
             b32: &self.b32,
             stride32,
+            energies,
         };
         type Kernel = fn(&ListChunk, &SlotArrays, &PairParams, &mut ChunkForces);
         let kernel: Kernel = match self.kernel {
@@ -551,24 +577,35 @@ pub fn exclusion_correction(
 ) -> f64 {
     let two_alpha_over_sqrt_pi = 2.0 * alpha_per_nm / std::f64::consts::PI.sqrt();
     let inverse_box = box_nm.map(|edge| 1.0 / edge);
+    // erf and exp per pair in parallel; the sums in the order of `exclusions` (the same bits
+    // on any number of threads).
+    let pairs: Vec<Option<(f64, Vec3, f64)>> = exclusions
+        .par_iter()
+        .with_min_len(1024)
+        .map(|&[i, j]| {
+            let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
+            if qq == 0.0 {
+                return None;
+            }
+            // Excluded pairs are bonded neighbours, far closer than half a box edge: the same
+            // bits as `minimum_image`.
+            let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
+            let r2 = dot(d, d);
+            let r = r2.sqrt();
+            let erf = libm::erf(alpha_per_nm * r);
+            // d/dr[erf(αr)/r] = (2α/√π e^{−α²r²} r − erf(αr))/r².
+            let de_dr = -qq
+                * (two_alpha_over_sqrt_pi * (-alpha_per_nm * alpha_per_nm * r2).exp() * r - erf)
+                / r2;
+            Some((qq * erf / r, d, -de_dr / r))
+        })
+        .collect();
     let mut energy = 0.0;
-    for &[i, j] in exclusions {
-        let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
-        if qq == 0.0 {
-            continue;
+    for (&[i, j], pair) in exclusions.iter().zip(pairs) {
+        if let Some((pair_energy, d, f_over_r)) = pair {
+            energy -= pair_energy;
+            add_pair(i, j, d, f_over_r, forces, virial);
         }
-        // Excluded pairs are bonded neighbours, far closer than half a box edge: the same bits
-        // as `minimum_image`.
-        let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
-        let r2 = dot(d, d);
-        let r = r2.sqrt();
-        let erf = libm::erf(alpha_per_nm * r);
-        energy -= qq * erf / r;
-        // d/dr[erf(αr)/r] = (2α/√π e^{−α²r²} r − erf(αr))/r².
-        let de_dr = -qq
-            * (two_alpha_over_sqrt_pi * (-alpha_per_nm * alpha_per_nm * r2).exp() * r - erf)
-            / r2;
-        add_pair(i, j, d, -de_dr / r, forces, virial);
     }
     energy
 }

@@ -7,11 +7,17 @@
 //!
 //! - [`mixed_chunk_portable`] and, on x86-64 with AVX2 and FMA, `avx2::mixed_chunk`: pair
 //!   arithmetic in f32 on positions relative to the cluster origins (so f32 keeps ~1e-7 nm in a
-//!   box of any size), erfc from [`erfc_f32`], r and 1/r correctly rounded (f32 sqrt and
-//!   division). A tile row (one i atom, the 8 j atoms) is one 8-lane vector. Per tile the j forces
-//!   and the energies are summed in f32 over the (at most 8) rows and then added in f64; the i
-//!   forces are summed per lane in f32 over one i-cluster's tiles and then added in f64; the
-//!   virial comes from the f64 forces (see [`crate::nonbonded`]).
+//!   box of any size), r and 1/r² correctly rounded (f32 sqrt and division, the same bits on
+//!   every x86 CPU, where reciprocal-square-root estimates differ between vendors). The
+//!   real-space Coulomb force comes from the rational fit [`ewald_force_h`] (no exp, no erfc);
+//!   its energy, summed only when asked for (`PairParams::energies`: the steps of an energy
+//!   report), from [`erfc_f32`]. The forces are the same bits with or without energies. A tile
+//!   row (one i atom, the 8 j atoms) is one 8-lane vector. Per tile the j forces and the
+//!   energies are summed in f32 over the (at most 8) rows and then added in f64; the i forces
+//!   are summed per lane in f32 over one i-cluster's tiles and then added in f64; the virial
+//!   comes from the f64 forces (see [`crate::nonbonded`]). The polynomials are evaluated in
+//!   Estrin's scheme: a row is latency-bound, and Horner's chain of eight fused multiply–adds
+//!   was its longest path.
 //!
 //! Forces go to the chunk's own f64 buffers in slot order; `shift_force[s]` collects the force
 //! on the i atoms of the tiles at image shift s ≠ 0, which the virial needs.
@@ -52,6 +58,8 @@ pub(crate) struct PairParams<'a> {
     pub a32: &'a [f32],
     pub b32: &'a [f32],
     pub stride32: usize,
+    /// Whether the energies are summed (the forces are the same bits either way).
+    pub energies: bool,
 }
 
 /// What one chunk adds: forces by slot (only on its pages), energies, shift forces.
@@ -94,6 +102,48 @@ const LN2_LO: f32 = -2.121_944_4e-4;
 /// Smallest argument of [`exp_f32`]: keeps 2ⁿ a normal number.
 const EXP_MIN_ARGUMENT: f32 = -87.0;
 
+/// The real-space Ewald force without exp or erfc (the idea of GROMACS's analytical Ewald
+/// correction). With z = αr, the force over r of q_i q_j erfc(αr)/r is
+/// q_i q_j [1/r³ − α³ h(z)], h(z) = (erf z − (2/√π) z e^(−z²))/z³, a smooth even function
+/// (h(0) = 4/(3√π)). h(z) ≈ N(z²)/D(z²), N of degree 7 and D of degree 6 (D(0) = 1, coefficients
+/// from w⁰ up): a rational fit of the relative error, iterated to minimax (Loeb–Lawson), on
+/// z ∈ [0, 5.5], which covers every Ewald tolerance down to erfc(α r_c) = 1e-14. Its relative
+/// error is 4.7e-8 (7.8e-8 with the coefficients rounded to f32); `engine/md/fits/ewald_force.py`
+/// reproduces the fit. The energy (when asked for) still comes from [`erfc_f32_with_exp`]: the
+/// subtraction 1/r − α erf(z)/z would carry a systematic fit error into a sum over 10⁷ pairs.
+pub const EWALD_FORCE_NUMERATOR: [f32; 8] = [
+    7.522_527_6e-1,
+    -1.018_203_5e-2,
+    1.987_660_3e-2,
+    3.146_990_5e-4,
+    1.177_735_5e-4,
+    1.224_619_4e-6,
+    -1.157_983_6e-9,
+    -1.215_489_3e-11,
+];
+pub const EWALD_FORCE_DENOMINATOR: [f32; 7] = [
+    1.0,
+    5.864_629e-1,
+    1.640_247e-1,
+    2.869_472e-2,
+    3.472_575_7e-3,
+    2.839_125_2e-4,
+    1.939_486_7e-5,
+];
+
+/// h(z) of [`EWALD_FORCE_NUMERATOR`] at w = z², in f32 (Estrin's scheme, as the vector code).
+#[inline(always)]
+pub fn ewald_force_h(w: f32) -> f32 {
+    let (a, b) = (EWALD_FORCE_NUMERATOR, EWALD_FORCE_DENOMINATOR);
+    let (w2, w4) = (w * w, w * w * (w * w));
+    let numerator = (a[0] + a[1] * w)
+        + (a[2] + a[3] * w) * w2
+        + ((a[4] + a[5] * w) + (a[6] + a[7] * w) * w2) * w4;
+    let denominator =
+        (b[0] + b[1] * w) + (b[2] + b[3] * w) * w2 + ((b[4] + b[5] * w) + b[6] * w2) * w4;
+    numerator / denominator
+}
+
 /// exp(y) for y ≤ 0 in f32: y = n ln2 + f, 2ⁿ from the exponent bits. Portable reference of the
 /// vector code, without fused multiply–adds.
 #[inline(always)]
@@ -103,8 +153,9 @@ pub fn exp_f32(y: f32) -> f32 {
     let f = y - n * LN2_HI;
     let f = f - n * LN2_LO;
     let c = EXP_COEFFICIENTS;
-    let q = c[0] + f * (c[1] + f * (c[2] + f * (c[3] + f * c[4])));
-    let e = 1.0 + (f + f * f * q);
+    let f2 = f * f;
+    let q = (c[0] + c[1] * f) + (c[2] + c[3] * f + c[4] * f2) * f2;
+    let e = 1.0 + (f + f2 * q);
     e * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
@@ -113,8 +164,11 @@ pub fn exp_f32(y: f32) -> f32 {
 pub fn erfc_f32_with_exp(x: f32, exp_minus_x2: f32) -> f32 {
     let t = 1.0 / (1.0 + ERFC_P * x);
     let c = ERFC_COEFFICIENTS;
-    let p = c[0]
-        + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * (c[5] + t * (c[6] + t * c[7]))))));
+    // Estrin's scheme (as the vector code): a shorter dependency chain than Horner's.
+    let (t2, t4) = (t * t, t * t * (t * t));
+    let p = (c[0] + c[1] * t)
+        + (c[2] + c[3] * t) * t2
+        + ((c[4] + c[5] * t) + (c[6] + c[7] * t) * t2) * t4;
     t * p * exp_minus_x2
 }
 
@@ -191,7 +245,7 @@ struct Mixed32 {
     rc2: f32,
     alpha: f32,
     alpha2: f32,
-    two_alpha_over_sqrt_pi: f32,
+    alpha3: f32,
     switch: Switch32,
 }
 
@@ -202,7 +256,7 @@ impl Mixed32 {
             rc2: (params.cutoff_nm * params.cutoff_nm) as f32,
             alpha: alpha as f32,
             alpha2: (alpha * alpha) as f32,
-            two_alpha_over_sqrt_pi: (2.0 * alpha / std::f64::consts::PI.sqrt()) as f32,
+            alpha3: (alpha * alpha * alpha) as f32,
             switch: Switch32::new(params.switch, params.cutoff_nm),
         }
     }
@@ -218,8 +272,8 @@ fn mixed_pair<const SWITCH: u8>(
     b6: f32,
 ) -> (f32, f32, f32) {
     let r = r2.sqrt();
-    let rinv = 1.0 / r;
-    let rinv2 = rinv * rinv;
+    let rinv2 = 1.0 / r2;
+    let rinv = r * rinv2;
     let rinv6 = rinv2 * rinv2 * rinv2;
     let ar6 = a12 * rinv6;
     let e_raw = (ar6 - b6) * rinv6;
@@ -242,11 +296,8 @@ fn mixed_pair<const SWITCH: u8>(
         }
         _ => (e_raw, f_raw),
     };
-    let expm = exp_f32(-k.alpha2 * r2);
-    let erfc = erfc_f32_with_exp(k.alpha * r, expm);
-    let erfc_r = erfc * rinv;
-    let e_c = qq * erfc_r;
-    let f_c = qq * (erfc_r + k.two_alpha_over_sqrt_pi * expm) * rinv2;
+    let f_c = qq * (rinv * rinv2 - k.alpha3 * ewald_force_h(k.alpha2 * r2));
+    let e_c = qq * erfc_f32_with_exp(k.alpha * r, exp_f32(-k.alpha2 * r2)) * rinv;
     (e_lj, e_c, f_lj + f_c)
 }
 
@@ -377,24 +428,35 @@ pub(crate) fn mixed_chunk_avx2(
 ) {
     assert!(avx2_available());
     clear_chunk(chunk, out);
-    // SAFETY: the CPU has AVX2 and FMA (checked above); the kernels index the slot arrays only
-    // within the clusters of the list, which `CutoffPairs` sized to the list.
+    if params.energies {
+        mixed_chunk_avx2_with::<true>(chunk, slots, params, out);
+    } else {
+        mixed_chunk_avx2_with::<false>(chunk, slots, params, out);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn mixed_chunk_avx2_with<const ENERGY: bool>(
+    chunk: &ListChunk,
+    slots: &SlotArrays,
+    params: &PairParams,
+    out: &mut ChunkForces,
+) {
+    use avx2::mixed_chunk as kernel;
+    // SAFETY: the caller checked AVX2 and FMA; the kernels index the slot arrays only within
+    // the clusters of the list, which `CutoffPairs` sized to the list.
     unsafe {
         match (switch_kind(params.switch), params.stride32 == 16) {
             (SWITCH_POTENTIAL, true) => {
-                avx2::mixed_chunk::<SWITCH_POTENTIAL, true>(chunk, slots, params, out)
+                kernel::<SWITCH_POTENTIAL, true, ENERGY>(chunk, slots, params, out)
             }
             (SWITCH_POTENTIAL, false) => {
-                avx2::mixed_chunk::<SWITCH_POTENTIAL, false>(chunk, slots, params, out)
+                kernel::<SWITCH_POTENTIAL, false, ENERGY>(chunk, slots, params, out)
             }
-            (SWITCH_NAMD, true) => {
-                avx2::mixed_chunk::<SWITCH_NAMD, true>(chunk, slots, params, out)
-            }
-            (SWITCH_NAMD, false) => {
-                avx2::mixed_chunk::<SWITCH_NAMD, false>(chunk, slots, params, out)
-            }
-            (_, true) => avx2::mixed_chunk::<SWITCH_NONE, true>(chunk, slots, params, out),
-            (_, false) => avx2::mixed_chunk::<SWITCH_NONE, false>(chunk, slots, params, out),
+            (SWITCH_NAMD, true) => kernel::<SWITCH_NAMD, true, ENERGY>(chunk, slots, params, out),
+            (SWITCH_NAMD, false) => kernel::<SWITCH_NAMD, false, ENERGY>(chunk, slots, params, out),
+            (_, true) => kernel::<SWITCH_NONE, true, ENERGY>(chunk, slots, params, out),
+            (_, false) => kernel::<SWITCH_NONE, false, ENERGY>(chunk, slots, params, out),
         }
     }
 }
@@ -416,20 +478,79 @@ mod avx2 {
             let f = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_HI), y);
             let f = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_LO), f);
             let c = EXP_COEFFICIENTS;
-            let mut q = _mm256_set1_ps(c[4]);
-            q = _mm256_fmadd_ps(q, f, _mm256_set1_ps(c[3]));
-            q = _mm256_fmadd_ps(q, f, _mm256_set1_ps(c[2]));
-            q = _mm256_fmadd_ps(q, f, _mm256_set1_ps(c[1]));
-            q = _mm256_fmadd_ps(q, f, _mm256_set1_ps(c[0]));
-            let e = _mm256_add_ps(
-                _mm256_fmadd_ps(_mm256_mul_ps(f, f), q, f),
-                _mm256_set1_ps(1.0),
+            let cc = |k: usize| _mm256_set1_ps(c[k]);
+            let f2 = _mm256_mul_ps(f, f);
+            let q = _mm256_fmadd_ps(
+                _mm256_fmadd_ps(cc(4), f2, _mm256_fmadd_ps(cc(3), f, cc(2))),
+                f2,
+                _mm256_fmadd_ps(cc(1), f, cc(0)),
             );
+            let e = _mm256_add_ps(_mm256_fmadd_ps(f2, q, f), _mm256_set1_ps(1.0));
             let pow2 = _mm256_slli_epi32::<23>(_mm256_add_epi32(
                 _mm256_cvtps_epi32(n),
                 _mm256_set1_epi32(127),
             ));
             _mm256_mul_ps(e, _mm256_castsi256_ps(pow2))
+        }
+    }
+
+    /// erfc(x) for x ≥ 0 from exp(−x²), 8 lanes (the vector form of [`erfc_f32_with_exp`]).
+    #[inline(always)]
+    unsafe fn erfc_ps(x: __m256, exp_minus_x2: __m256) -> __m256 {
+        unsafe {
+            let one = _mm256_set1_ps(1.0);
+            let t = _mm256_div_ps(one, _mm256_fmadd_ps(_mm256_set1_ps(ERFC_P), x, one));
+            let c = |k: usize| _mm256_set1_ps(ERFC_COEFFICIENTS[k]);
+            let t2 = _mm256_mul_ps(t, t);
+            let t4 = _mm256_mul_ps(t2, t2);
+            let p = _mm256_fmadd_ps(
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(c(7), t, c(6)),
+                    t2,
+                    _mm256_fmadd_ps(c(5), t, c(4)),
+                ),
+                t4,
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(c(3), t, c(2)),
+                    t2,
+                    _mm256_fmadd_ps(c(1), t, c(0)),
+                ),
+            );
+            _mm256_mul_ps(_mm256_mul_ps(t, p), exp_minus_x2)
+        }
+    }
+
+    /// h(z) at w = z², 8 lanes (the vector form of [`ewald_force_h`]).
+    #[inline(always)]
+    unsafe fn ewald_force_h_ps(w: __m256) -> __m256 {
+        unsafe {
+            let a = |k: usize| _mm256_set1_ps(EWALD_FORCE_NUMERATOR[k]);
+            let b = |k: usize| _mm256_set1_ps(EWALD_FORCE_DENOMINATOR[k]);
+            let w2 = _mm256_mul_ps(w, w);
+            let w4 = _mm256_mul_ps(w2, w2);
+            let numerator = _mm256_fmadd_ps(
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(a(7), w, a(6)),
+                    w2,
+                    _mm256_fmadd_ps(a(5), w, a(4)),
+                ),
+                w4,
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(a(3), w, a(2)),
+                    w2,
+                    _mm256_fmadd_ps(a(1), w, a(0)),
+                ),
+            );
+            let denominator = _mm256_fmadd_ps(
+                _mm256_fmadd_ps(b(6), w2, _mm256_fmadd_ps(b(5), w, b(4))),
+                w4,
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(b(3), w, b(2)),
+                    w2,
+                    _mm256_fmadd_ps(b(1), w, b(0)),
+                ),
+            );
+            _mm256_div_ps(numerator, denominator)
         }
     }
 
@@ -457,7 +578,7 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn mixed_chunk<const SWITCH: u8, const TABLE16: bool>(
+    pub(super) unsafe fn mixed_chunk<const SWITCH: u8, const TABLE16: bool, const ENERGY: bool>(
         chunk: &ListChunk,
         slots: &SlotArrays,
         params: &PairParams,
@@ -478,10 +599,8 @@ mod avx2 {
             let rc2 = _mm256_set1_ps(k.rc2);
             let (one, two) = (_mm256_set1_ps(1.0), _mm256_set1_ps(2.0));
             let (six, twelve) = (_mm256_set1_ps(6.0), _mm256_set1_ps(12.0));
-            let alpha = _mm256_set1_ps(k.alpha);
-            let minus_alpha2 = _mm256_set1_ps(-k.alpha2);
-            let two_alpha_over_sqrt_pi = _mm256_set1_ps(k.two_alpha_over_sqrt_pi);
-            let erfc_p = _mm256_set1_ps(ERFC_P);
+            let (alpha, alpha2) = (_mm256_set1_ps(k.alpha), _mm256_set1_ps(k.alpha2));
+            let alpha3 = _mm256_set1_ps(k.alpha3);
             let sw = k.switch;
             let (rs, inv_width) = (_mm256_set1_ps(sw.rs), _mm256_set1_ps(sw.inv_width));
             let (rs2, sw_rc2, inv_den) = (
@@ -489,7 +608,6 @@ mod avx2 {
                 _mm256_set1_ps(sw.rc2),
                 _mm256_set1_ps(sw.inv_den),
             );
-            let c = ERFC_COEFFICIENTS;
             let mut e_lj = _mm256_setzero_pd();
             let mut e_coulomb = _mm256_setzero_pd();
             for entry in &chunk.entries {
@@ -554,8 +672,8 @@ mod avx2 {
                         // r and 1/r correctly rounded: the divider is otherwise idle, and an
                         // estimate with Newton steps costs more and is biased low.
                         let r = _mm256_sqrt_ps(r2);
-                        let rinv = _mm256_div_ps(one, r);
-                        let rinv2 = _mm256_mul_ps(rinv, rinv);
+                        let rinv2 = _mm256_div_ps(one, r2);
+                        let rinv = _mm256_mul_ps(r, rinv2);
                         // Lennard-Jones.
                         let ti = *pt.add(i) as usize * stride;
                         let (a12, b6) = if TABLE16 {
@@ -646,31 +764,24 @@ mod avx2 {
                             }
                             _ => (e_raw, f_raw),
                         };
-                        // Real-space Coulomb.
+                        // Real-space Coulomb: the force from h(αr), the energy from erfc.
                         let qq = _mm256_mul_ps(_mm256_broadcast_ss(&*pq.add(i)), qj);
-                        let expm = exp_ps(_mm256_mul_ps(minus_alpha2, r2));
-                        let den = _mm256_fmadd_ps(erfc_p, _mm256_mul_ps(alpha, r), one);
-                        let t = _mm256_div_ps(one, den);
-                        let mut p = _mm256_set1_ps(c[7]);
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[6]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[5]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[4]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[3]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[2]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[1]));
-                        p = _mm256_fmadd_ps(p, t, _mm256_set1_ps(c[0]));
-                        let erfc = _mm256_mul_ps(_mm256_mul_ps(t, p), expm);
-                        let erfc_r = _mm256_mul_ps(erfc, rinv);
-                        let ec = _mm256_mul_ps(qq, erfc_r);
+                        let w = _mm256_mul_ps(alpha2, r2);
                         let fc = _mm256_mul_ps(
-                            _mm256_mul_ps(
-                                qq,
-                                _mm256_fmadd_ps(two_alpha_over_sqrt_pi, expm, erfc_r),
+                            qq,
+                            _mm256_fnmadd_ps(
+                                alpha3,
+                                ewald_force_h_ps(w),
+                                _mm256_mul_ps(rinv, rinv2),
                             ),
-                            rinv2,
                         );
-                        tile_lj = _mm256_add_ps(tile_lj, _mm256_and_ps(inside, elj));
-                        tile_c = _mm256_add_ps(tile_c, _mm256_and_ps(inside, ec));
+                        if ENERGY {
+                            let expm = exp_ps(_mm256_sub_ps(_mm256_setzero_ps(), w));
+                            let x = _mm256_mul_ps(alpha, r);
+                            let ec = _mm256_mul_ps(qq, _mm256_mul_ps(erfc_ps(x, expm), rinv));
+                            tile_lj = _mm256_add_ps(tile_lj, _mm256_and_ps(inside, elj));
+                            tile_c = _mm256_add_ps(tile_c, _mm256_and_ps(inside, ec));
+                        }
                         let fr = _mm256_and_ps(inside, _mm256_add_ps(flj, fc));
                         let (fx, fy, fz) = (
                             _mm256_mul_ps(fr, dx),
@@ -688,20 +799,22 @@ mod avx2 {
                     add_to_f64(ofx.add(j0), fjx);
                     add_to_f64(ofy.add(j0), fjy);
                     add_to_f64(ofz.add(j0), fjz);
-                    e_lj = _mm256_add_pd(
-                        e_lj,
-                        _mm256_add_pd(
-                            _mm256_cvtps_pd(_mm256_castps256_ps128(tile_lj)),
-                            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(tile_lj)),
-                        ),
-                    );
-                    e_coulomb = _mm256_add_pd(
-                        e_coulomb,
-                        _mm256_add_pd(
-                            _mm256_cvtps_pd(_mm256_castps256_ps128(tile_c)),
-                            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(tile_c)),
-                        ),
-                    );
+                    if ENERGY {
+                        e_lj = _mm256_add_pd(
+                            e_lj,
+                            _mm256_add_pd(
+                                _mm256_cvtps_pd(_mm256_castps256_ps128(tile_lj)),
+                                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(tile_lj)),
+                            ),
+                        );
+                        e_coulomb = _mm256_add_pd(
+                            e_coulomb,
+                            _mm256_add_pd(
+                                _mm256_cvtps_pd(_mm256_castps256_ps128(tile_c)),
+                                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(tile_c)),
+                            ),
+                        );
+                    }
                     if pair.shift != ZERO_SHIFT {
                         let f = &mut out.shift_force[pair.shift as usize];
                         f[0] -= sum_pd(fjx);

@@ -641,7 +641,17 @@ fn gap2(lo_a: f64, hi_a: f64, lo_b: f64, hi_b: f64) -> f64 {
 /// Bits 8a + b of the atom pairs of clusters ci and cj (at image S) within √r2_max, padding
 /// left out.
 #[inline(always)]
-fn tile_mask(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
+fn tile_mask(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64, avx2: bool) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller detected AVX2; the slots of both clusters lie inside the arrays.
+        return unsafe { tile_mask_avx2(c, ci, cj, shift, r2_max) };
+    }
+    let _ = avx2;
+    tile_mask_portable(c, ci, cj, shift, r2_max)
+}
+
+fn tile_mask_portable(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
     let (i0, j0) = (ci * CLUSTER_SIZE, cj * CLUSTER_SIZE);
     let xj: [f64; CLUSTER_SIZE] = std::array::from_fn(|b| c.slot_x[j0 + b]);
     let yj: [f64; CLUSTER_SIZE] = std::array::from_fn(|b| c.slot_y[j0 + b]);
@@ -665,6 +675,49 @@ fn tile_mask(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u6
     mask & (real_j * 0x0101_0101_0101_0101)
 }
 
+/// [`tile_mask_portable`] four j atoms per f64 vector: the same operations in the same order
+/// (no fused multiply–add), so the same bits, and the list stays exact.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn tile_mask_avx2(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
+    use std::arch::x86_64::*;
+    let (i0, j0) = (ci * CLUSTER_SIZE, cj * CLUSTER_SIZE);
+    let load = |v: &[f64], at: usize| {
+        let lanes = &v[at..at + 4];
+        // SAFETY: four f64 in bounds.
+        unsafe { _mm256_loadu_pd(lanes.as_ptr()) }
+    };
+    let (xj, yj, zj) = (
+        [load(&c.slot_x, j0), load(&c.slot_x, j0 + 4)],
+        [load(&c.slot_y, j0), load(&c.slot_y, j0 + 4)],
+        [load(&c.slot_z, j0), load(&c.slot_z, j0 + 4)],
+    );
+    let limit = _mm256_set1_pd(r2_max);
+    let mut mask = 0u64;
+    for a in 0..c.cluster_atoms[ci] as usize {
+        let xi = _mm256_set1_pd(c.slot_x[i0 + a] - shift[0]);
+        let yi = _mm256_set1_pd(c.slot_y[i0 + a] - shift[1]);
+        let zi = _mm256_set1_pd(c.slot_z[i0 + a] - shift[2]);
+        let mut row = 0u64;
+        for half in 0..2 {
+            let (dx, dy, dz) = (
+                _mm256_sub_pd(xi, xj[half]),
+                _mm256_sub_pd(yi, yj[half]),
+                _mm256_sub_pd(zi, zj[half]),
+            );
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let inside = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, limit)) as u64;
+            row |= inside << (4 * half);
+        }
+        mask |= row << (8 * a);
+    }
+    let real_j = (1u64 << c.cluster_atoms[cj]) - 1;
+    mask & (real_j * 0x0101_0101_0101_0101)
+}
+
 /// Builds one chunk: the cluster pairs of i-clusters `range`.
 fn build_chunk(
     chunk: &mut ListChunk,
@@ -680,6 +733,7 @@ fn build_chunk(
     let n_clusters = c.lower.len();
     chunk.exclusion_bits.resize(n_clusters, 0);
     let r2 = r_list * r_list;
+    let avx2 = crate::pair_kernels::avx2_available();
     let shifts = shift_vectors(box_nm);
     let [nx, ny] = c.columns;
     let [wx, wy] = c.column_width;
@@ -750,7 +804,8 @@ fn build_chunk(
                         if d2 >= r2 {
                             continue;
                         }
-                        let mut mask = tile_mask(c, ci, cj, s, r2) & !chunk.exclusion_bits[cj];
+                        let mut mask =
+                            tile_mask(c, ci, cj, s, r2, avx2) & !chunk.exclusion_bits[cj];
                         if cj == ci && shift == ZERO_SHIFT {
                             mask &= UPPER_TRIANGLE;
                         }
@@ -797,5 +852,56 @@ fn build_chunk(
         if chunk.page_bits[page / 64] >> (page % 64) & 1 == 1 {
             chunk.pages.push(page as u32);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 tile masks are those of the scalar code, bit for bit, on every candidate tile of
+    /// a random box (the list's exactness rests on both).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn vector_tile_masks_equal_the_scalar_ones() {
+        if !crate::pair_kernels::avx2_available() {
+            return;
+        }
+        let box_nm = [3.1, 2.9, 3.3];
+        let mut state = 17u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let positions: Vec<Vec3> = (0..2000)
+            .map(|_| std::array::from_fn(|a| box_nm[a] * (1.4 * uniform() - 0.2)))
+            .collect();
+        let mut list = PairList::new(false);
+        list.rebuild(
+            &positions,
+            box_nm,
+            1.0,
+            0.1,
+            &ExclusionTable::new(2000, &[]),
+        )
+        .unwrap();
+        let c = &list.clusters;
+        let shifts = shift_vectors(box_nm);
+        let (mut tiles, mut pairs) = (0, 0);
+        for ci in 0..c.lower.len() {
+            for cj in 0..c.lower.len() {
+                for &shift in &[shifts[ZERO_SHIFT as usize], shifts[4], shifts[22]] {
+                    let scalar = tile_mask_portable(c, ci, cj, shift, 1.21);
+                    // SAFETY: AVX2 detected above.
+                    let vector = unsafe { tile_mask_avx2(c, ci, cj, shift, 1.21) };
+                    assert_eq!(scalar, vector, "clusters {ci}, {cj}");
+                    tiles += 1;
+                    pairs += scalar.count_ones();
+                }
+            }
+        }
+        assert!(pairs > 100_000, "{pairs} pairs in {tiles} tiles");
     }
 }

@@ -215,6 +215,46 @@ fn langevin_is_bitwise_reproducible_across_threads_and_resume() {
     assert!(resumed.state == one, "resume differs");
 }
 
+/// Summing the pair energies only at the multiples of an energy interval (md.run's report
+/// steps) leaves the trajectory bitwise as it was, and the energies at those steps, under the
+/// thesis's MTS scheme too, equal those of a run that sums them at every step.
+#[test]
+fn energies_every_few_steps_change_no_bit_of_the_trajectory() {
+    let settings = langevin(0.001, 2, 4, 5);
+    let run = |energy_every: u64| {
+        let mut d = dynamics(settings, 303.0, 3);
+        d.set_energy_interval(energy_every);
+        let mut reports = Vec::new();
+        for _ in 0..24 {
+            d.step().unwrap();
+            if d.state.step.is_multiple_of(6) {
+                let o = d.thermodynamic_state();
+                reports.push((o.potential_kj.to_bits(), o.pressure_bar));
+            }
+        }
+        (d, reports)
+    };
+    let (every_step, reports_every_step) = run(1);
+    let (mut every_six, reports_every_six) = run(6);
+    assert!(
+        every_step.state == every_six.state,
+        "the trajectory depends on the interval"
+    );
+    assert_eq!(reports_every_step, reports_every_six);
+    // Step 24 is an energy step of both; step 25 is not, and is complete after a refresh.
+    let mut reference = every_step;
+    reference.step().unwrap();
+    every_six.step().unwrap();
+    every_six.refresh_energies().unwrap();
+    let (a, b) = (
+        reference.thermodynamic_state(),
+        every_six.thermodynamic_state(),
+    );
+    assert!(a.energies.lennard_jones != 0.0 && b.energies.lennard_jones != 0.0);
+    // Step 25 is odd: the reference's slow groups are those of step 24, the refresh's of 25.
+    assert!((a.potential_kj - b.potential_kj).abs() < 1e-3 * a.potential_kj.abs());
+}
+
 #[test]
 fn overlapping_atoms_fail_with_step_atom_and_group() {
     let (system, mut positions) = water_box();

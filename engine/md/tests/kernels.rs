@@ -1,12 +1,13 @@
 //! The cluster pair list and the pair kernels: the list against brute force, mixed precision
 //! against double on the FS bilayer, bitwise identity across thread counts, AVX2 against the
-//! portable code, and boxes barely larger than twice the list radius.
+//! portable code, forces without energies against forces with them, and boxes barely larger
+//! than twice the list radius.
 
 mod common;
 
 use common::*;
 use md::nonbonded::{CutoffPairs, CutoffSettings, LennardJonesSwitch, MixedKernel, Precision};
-use md::pair_kernels::{erfc_f32, exp_f32};
+use md::pair_kernels::{erfc_f32, ewald_force_h, exp_f32};
 use md::pairlist::{ExclusionTable, PairList, minimum_image};
 use md::system::{LennardJonesTable, System};
 use md::system_xml::read_system_xml;
@@ -229,6 +230,85 @@ fn erfc_and_exp_approximations_are_single_precision_accurate() {
     );
     assert!(worst_scaled < 8.0, "{worst_scaled}");
     assert!(worst_exp < 3e-7, "{worst_exp}");
+}
+
+/// h(z) = (erf z − (2/√π) z e^(−z²))/z³ of the real-space force, against libm on z ∈ [0, 5.5]
+/// (w = z² in f32), and the force over r it gives, 1/r³ − α³ h(αr), against erfc's.
+#[test]
+fn ewald_force_rational_fit_is_single_precision_accurate() {
+    let exact_h = |z: f64| {
+        if z < 0.05 {
+            // Series: (2/√π)(2/3 − 2z²/5 + z⁴/7).
+            2.0 / std::f64::consts::PI.sqrt() * (2.0 / 3.0 - 0.4 * z * z + z.powi(4) / 7.0)
+        } else {
+            (libm::erf(z) - 2.0 / std::f64::consts::PI.sqrt() * z * (-z * z).exp()) / z.powi(3)
+        }
+    };
+    let (mut worst_h, mut worst_force, mut worst_erfc_force) = (0.0f64, 0.0f64, 0.0f64);
+    let samples = 20_000;
+    for k in 0..=samples {
+        let w32 = (5.5f64.powi(2) * k as f64 / samples as f64) as f32;
+        let z = (w32 as f64).sqrt();
+        worst_h = worst_h.max((ewald_force_h(w32) as f64 / exact_h(z) - 1.0).abs());
+        // The FS settings: α = 2.88/nm, r from 0.1 nm to the cutoff 1.2 nm, the error of the
+        // force over r relative to the bare Coulomb's 1/r³.
+        let r = 0.1 + 1.1 * k as f64 / samples as f64;
+        let alpha = FS_ALPHA;
+        let exact = (libm::erfc(alpha * r) / r
+            + 2.0 * alpha / std::f64::consts::PI.sqrt() * (-alpha * alpha * r * r).exp())
+            / (r * r);
+        let (r2, a) = ((r * r) as f32, alpha as f32);
+        let rinv = 1.0 / r2.sqrt();
+        let approximate = rinv * rinv * rinv - a * a * a * ewald_force_h(a * a * r2);
+        worst_force = worst_force.max((approximate as f64 - exact).abs() * r.powi(3));
+        // The same force from erfc and exp in f32 (the energy's formula), for comparison.
+        let expm = exp_f32(-a * a * r2);
+        let erfc_r = erfc_f32(a * r2.sqrt()) * rinv;
+        let from_erfc = (erfc_r + 2.0 * a / std::f32::consts::PI.sqrt() * expm) * rinv * rinv;
+        worst_erfc_force = worst_erfc_force.max((from_erfc as f64 - exact).abs() * r.powi(3));
+    }
+    println!(
+        "h(z) on [0, 5.5]: max relative error {worst_h:.2e}; force over r on [0.1, 1.2] nm \
+         (FS α): max error {worst_force:.2e} of 1/r³ ({worst_erfc_force:.2e} from erfc and exp)"
+    );
+    // A few f32 roundings: ε = 6e-8.
+    assert!(worst_h < 6e-7, "{worst_h}");
+    assert!(worst_force < 8e-7, "{worst_force}");
+}
+
+/// The forces-only sum (the steps between energy reports) gives the same bits of forces and
+/// virial as the sum with energies, in both precisions and on both code paths.
+#[test]
+fn forces_without_energies_are_the_same_bits() {
+    let fs = fs();
+    let list = PairList::build(&fs.positions, fs.system.box_nm, 1.2, 0.1, &fs.exclusions).unwrap();
+    let n = fs.positions.len();
+    let mut paths = vec![(Precision::Double, MixedKernel::Portable)];
+    paths.extend(kernels().into_iter().map(|k| (Precision::Mixed, k)));
+    for (precision, kernel) in paths {
+        let mut pairs = CutoffPairs::with_precision(fs_settings(), n, precision);
+        pairs.set_mixed_kernel(kernel).unwrap();
+        let (mut with, mut without) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        let (mut w_with, mut w_without) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+        let e = pairs.compute(&list, &fs.system, &fs.positions, &mut with, &mut w_with);
+        assert!(e.coulomb_real_space < 0.0 && e.lennard_jones > 0.0);
+        pairs.compute_forces(
+            &list,
+            &fs.system,
+            &fs.positions,
+            &mut without,
+            &mut w_without,
+        );
+        let bits = |f: &[Vec3], w: &Tensor3| {
+            let mut v: Vec<u64> = f.iter().flatten().map(|x| x.to_bits()).collect();
+            v.extend(w.iter().flatten().map(|x| x.to_bits()));
+            v
+        };
+        assert!(
+            bits(&with, &w_with) == bits(&without, &w_without),
+            "{precision:?} {kernel:?}: forces depend on whether energies are summed"
+        );
+    }
 }
 
 #[test]

@@ -21,6 +21,12 @@ pub const ARCHIVE: &str = "md_export.tar.gz";
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
     checked_plan(&s)?;
+    if s.barostat.is_some() {
+        return Err(FieldError::new(
+            "barostat",
+            "the export writes constant-volume decks: the barostat runs on this engine only",
+        ));
+    }
     Ok(())
 }
 

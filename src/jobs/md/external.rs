@@ -140,8 +140,11 @@ pub fn run(
         )?,
     };
     let mut series = SeriesFile::create(ctx.dir(), SERIES, &SERIES_COLUMNS)?;
+    // The engines' rows end at the pressures: the box columns are left NaN.
     for row in &rows {
-        series.append(row)?;
+        let mut row = row.clone();
+        row.resize(SERIES_COLUMNS.len(), f64::NAN);
+        series.append(&row)?;
     }
     let rows = series.finish(ctx)?;
     plot_series(ctx, &rows)?;
@@ -176,6 +179,7 @@ pub fn run(
         velocities_nm_per_ps: final_state.velocities_nm_per_ps,
         pair_list_reference: None,
         reference_positions_nm: exported.loaded.positions.clone(),
+        barostat: None,
     };
     let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
     ctx.write_artifact(FINAL_STATE, "application/json", &bytes)?;

@@ -96,7 +96,7 @@ pub fn load(
     if pdb.atoms.is_empty() {
         return Err(failed("structure: the PDB has no atoms"));
     }
-    let (system, parameters_name) = match parameters {
+    let (mut system, parameters_name) = match parameters {
         ParametersSpec::ForceField(name) => {
             let (ff, label) = match name {
                 ForceFieldName::Charmm36 => (
@@ -136,7 +136,11 @@ pub fn load(
             let start = start_from(ctx, id, *frame, pdb.atoms.len())?;
             match &start {
                 Start::Positions(p) => positions.clone_from(p),
-                Start::Continue(state) => positions.clone_from(&state.reference_positions_nm),
+                Start::Continue(state) => {
+                    positions.clone_from(&state.reference_positions_nm);
+                    // The box the state ended in (a barostat's), not the structure's.
+                    system.box_nm = state.box_nm;
+                }
             }
             Some(start)
         }

@@ -4,6 +4,7 @@
 //! `silica.anneal` (the amorphous silica substrate of thesis section 3.2.2 and its slab).
 
 mod anneal;
+mod barostat;
 mod energy;
 mod export;
 mod external;
@@ -22,7 +23,7 @@ use std::path::PathBuf;
 
 /// What an analysis of a finished `md.run` needs beside its trajectory: the structure (the
 /// job's own, followed back through its chain), the force field's masses and charges, the box
-/// (md.run is NVT: fixed) and where the trajectory is.
+/// (fixed: a run under a barostat is refused) and where the trajectory is.
 pub struct RunTopology {
     pub pdb: md::pdb::PdbStructure,
     pub masses_amu: Vec<f64>,
@@ -41,6 +42,14 @@ pub fn run_topology(ctx: &JobContext, field: &str, id: &str) -> Result<RunTopolo
         return Err(failed(format!("is a {}, not an md.run", spec["kind"])));
     }
     let s: run::RunSpec = crate::jobs::spec::parse(&spec).map_err(|e| failed(e.to_string()))?;
+    if s.barostat.is_some() {
+        return Err(failed(
+            "ran under a barostat, and its MCAP frames carry no box: upload its trajectory.dcd \
+             (which records each frame's box) with POST /api/trajectories, or analyse an NVT run \
+             chained from it"
+                .into(),
+        ));
+    }
     let loaded = load::load(&s.structure, &s.parameters, &s.constraints, ctx)?;
     Ok(RunTopology {
         pdb: loaded.pdb,
@@ -193,6 +202,7 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     always("temperature.svg"),
     always("pressure.svg"),
     only("final_state.json", "unless it blew up"),
+    only("box.svg", "with barostat"),
     only("pressure_profile.csv", "with pressure_profile"),
     only("pressure_profile.svg", "with pressure_profile"),
     only("pressure_profile_terms.svg", "with pressure_profile"),

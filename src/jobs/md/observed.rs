@@ -28,7 +28,6 @@ fn failed(e: AnalysisError) -> JobError {
 pub struct OnTheFly {
     system: BilayerSystem,
     set: ObservableSet,
-    box_nm: [f64; 3],
 }
 
 impl OnTheFly {
@@ -55,17 +54,13 @@ impl OnTheFly {
             })?,
             None => fresh,
         };
-        Ok(Self {
-            system,
-            set,
-            box_nm: loaded.system.box_nm,
-        })
+        Ok(Self { system, set })
     }
 
-    /// Feeds the run's current positions.
+    /// Feeds the run's current positions in its current box (a barostat changes it).
     pub fn observe(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
         let time_ps = dynamics.state.step as f64 * dynamics.settings.dt_ps;
-        let frame = FrameInput::new(time_ps, &dynamics.state.positions_nm, self.box_nm);
+        let frame = FrameInput::new(time_ps, &dynamics.state.positions_nm, dynamics.box_nm());
         self.set.add_frame(&self.system, &frame).map_err(failed)
     }
 

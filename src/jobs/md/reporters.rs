@@ -8,19 +8,22 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use super::barostat::{BOX_COLUMNS, BoxMeasures};
 use super::observed::OnTheFly;
 use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 use crate::jobs::series::{SeriesFile, SeriesMark};
 use crate::jobs::trajectory::TrajectoryFiles;
+use md::barostat::BarostatState;
 use md::integrator::{Dynamics, DynamicsState, ThermodynamicState};
 use md::run::{Reporter, RunControl, Schedule};
 use md::vector::Vec3;
 
-/// The series table's name and columns.
+/// The series table's name and columns: the energies and pressures ([`series_row`]), then
+/// the box ([`BOX_COLUMNS`]).
 pub const SERIES: &str = "series.csv";
-pub const SERIES_COLUMNS: [&str; 9] = [
+pub const SERIES_COLUMNS: [&str; 15] = [
     "time_ps",
     "potential_kJ_mol",
     "kinetic_kJ_mol",
@@ -30,12 +33,22 @@ pub const SERIES_COLUMNS: [&str; 9] = [
     "pressure_xx_bar",
     "pressure_yy_bar",
     "pressure_zz_bar",
+    BOX_COLUMNS[0],
+    BOX_COLUMNS[1],
+    BOX_COLUMNS[2],
+    BOX_COLUMNS[3],
+    BOX_COLUMNS[4],
+    BOX_COLUMNS[5],
 ];
 
+/// The column of `box_x_nm` in the series.
+pub const BOX_COLUMN: usize = 9;
+
 /// One row of the series: time, energies, temperature, the pressure and its diagonal (the
-/// virial of every term, PME and constraints included).
-pub fn series_row(o: &ThermodynamicState) -> [f64; 9] {
+/// virial of every term, PME and constraints included), then the box's columns.
+pub fn series_row(o: &ThermodynamicState, box_measures: &BoxMeasures) -> [f64; 15] {
     let p = o.pressure_bar;
+    let [x, y, z, volume, density, area_per_lipid] = box_measures.columns(o);
     [
         o.time_ps,
         o.potential_kj,
@@ -46,6 +59,12 @@ pub fn series_row(o: &ThermodynamicState) -> [f64; 9] {
         p[0][0],
         p[1][1],
         p[2][2],
+        x,
+        y,
+        z,
+        volume,
+        density,
+        area_per_lipid,
     ]
 }
 
@@ -59,12 +78,16 @@ pub struct StreamedOutputs {
     pub pressure_profile: Option<SeriesFile>,
     /// The on-the-fly membrane observables, when the run computes them.
     pub observables: Option<OnTheFly>,
+    /// What the series' box columns are computed with.
+    pub box_measures: BoxMeasures,
 }
 
 impl StreamedOutputs {
     pub fn append_row(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
-        self.series
-            .append(&series_row(&dynamics.thermodynamic_state()))
+        self.series.append(&series_row(
+            &dynamics.thermodynamic_state(),
+            &self.box_measures,
+        ))
     }
 
     pub fn append_frame(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
@@ -72,6 +95,7 @@ impl StreamedOutputs {
             return Ok(());
         };
         let positions = &dynamics.state.positions_nm;
+        files.set_unit_cell(dynamics.box_nm());
         files.append(&traj::Frame {
             time: dynamics.state.step as f64 * dynamics.settings.dt_ps,
             step: dynamics.state.step,
@@ -119,6 +143,13 @@ pub struct RunCheckpoint {
     /// The on-the-fly observables' accumulators, when the run computes them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observables: Option<Value>,
+    /// The box at this checkpoint, nm (a barostat changes it; absent in checkpoints from before
+    /// the barostat: the structure's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub box_nm: Option<Vec3>,
+    /// The barostat's steps and counters, when the run has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub barostat: Option<BarostatState>,
 }
 
 /// The clock a DCD header states: the time step, the steps between frames and the step of
@@ -221,6 +252,8 @@ impl Reporter<JobError> for Checkpoints<'_> {
             dcd_clock: self.dcd_clock,
             pressure_profile,
             observables,
+            box_nm: Some(dynamics.box_nm()),
+            barostat: dynamics.barostat().map(|b| b.state.clone()),
         };
         checkpoint::save(self.ctx, self.spec, "run", &state)
     }

@@ -5,6 +5,7 @@
 //! trajectory of an atom selection as MCAP and DCD, and energy, temperature and pressure series
 //! as CSV and SVG.
 
+use super::barostat::{self, BarostatSpec, BoxMeasures};
 use super::external::MdEngine;
 use super::load::{Loaded, load};
 use super::observed::OnTheFly;
@@ -12,8 +13,8 @@ use super::pressure::{
     self, PROFILE, PROFILE_COLUMNS, PressureProfileSpec, Profiles, profile_steps,
 };
 use super::reporters::{
-    Checkpoints, DcdClock, Frames, JobControl, Observed, RunCheckpoint, SERIES, SERIES_COLUMNS,
-    SeriesRows, StreamedOutputs,
+    BOX_COLUMN, Checkpoints, DcdClock, Frames, JobControl, Observed, RunCheckpoint, SERIES,
+    SERIES_COLUMNS, SeriesRows, StreamedOutputs,
 };
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
 use super::state::{FinalState, Start};
@@ -26,6 +27,7 @@ use crate::jobs::series::SeriesFile;
 use crate::jobs::spec::{check, check_count, known_fields, parse};
 use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use crate::plots::xy::{Curve, XyChart};
+use md::barostat::BarostatSettings;
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
@@ -272,6 +274,10 @@ pub struct RunSpec {
     /// checkpoints, so a resumed run continues them.
     #[serde(default)]
     pub observables: Option<OnTheFlySpec>,
+    /// Constant pressure by a Monte Carlo barostat (default none: constant volume). Needs the
+    /// Langevin scheme; not with `pressure_profile` (whose slabs need a fixed box).
+    #[serde(default)]
+    pub barostat: Option<BarostatSpec>,
     /// The engine that integrates (default this one). `gromacs` and `openmm` run md.export's
     /// deck of this spec with the commands the server's operator configured, follow its
     /// progress, cancel and resume it from the engine's checkpoint, and turn its outputs into
@@ -317,6 +323,8 @@ pub(super) struct Plan {
     /// Steps between frames of the on-the-fly observables (0: none).
     observable_steps: u64,
     pub(super) settings: IntegratorSettings,
+    /// The barostat, at constant pressure.
+    barostat: Option<BarostatSettings>,
 }
 
 impl Plan {
@@ -391,6 +399,27 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
         }
         None => 0,
     };
+    let barostat = s
+        .barostat
+        .as_ref()
+        .map(BarostatSpec::settings)
+        .transpose()?;
+    if barostat.is_some() {
+        if i.scheme != Scheme::Langevin {
+            return Err(FieldError::new(
+                "barostat",
+                "a Monte Carlo barostat samples at the thermostat's temperature: it needs \
+                 \"integrator\": {\"scheme\": \"langevin\"}",
+            ));
+        }
+        if s.pressure_profile.is_some() {
+            return Err(FieldError::new(
+                "barostat",
+                "the pressure profile's slabs need a fixed box: take it in an NVT run chained \
+                 from this one ({\"structure\": {\"job\": id}})",
+            ));
+        }
+    }
     Ok(Plan {
         total_steps,
         report_steps,
@@ -411,6 +440,7 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
             remove_com_every: i.remove_com_every,
             seed: i.seed,
         },
+        barostat,
     })
 }
 
@@ -431,6 +461,15 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                 "pressure_profile",
                 format!(
                     "the pressure profile is computed by this engine only, not by {}",
+                    engine.name()
+                ),
+            ));
+        }
+        if s.barostat.is_some() {
+            return Err(FieldError::new(
+                "barostat",
+                format!(
+                    "the barostat runs on this engine only, not on {}",
                     engine.name()
                 ),
             ));
@@ -790,6 +829,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let box_nm = loaded.system.box_nm;
     let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
     let (restraints, forces) = external(&s, &loaded)?;
+    let box_measures = BoxMeasures::of(&loaded.pdb, &loaded.system.masses_amu);
     let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
         .and_then(|e| e.with_external(restraints, forces))
         .map_err(failed)?;
@@ -831,6 +871,10 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 )?),
                 (_, None) => Some(SeriesFile::create(ctx.dir(), PROFILE, &PROFILE_COLUMNS)?),
             };
+            // The checkpoint's box (a barostat's) before the pair list built in it.
+            if let Some(box_nm) = c.box_nm {
+                evaluator.set_box(box_nm).map_err(failed)?;
+            }
             if let Some(reference) = &c.pair_list_reference {
                 evaluator.restore_pair_list(reference).map_err(failed)?;
             }
@@ -839,14 +883,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 .as_ref()
                 .map(|o| OnTheFly::new(&loaded, o, c.observables))
                 .transpose()?;
-            let dynamics =
-                Dynamics::resume(evaluator, constraints, plan.settings, c.state).map_err(failed)?;
+            let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, c.state)
+                .and_then(|d| with_barostat(d, &plan, c.barostat))
+                .map_err(failed)?;
             let outputs = StreamedOutputs {
                 series,
                 trajectory,
                 stored_atoms,
                 pressure_profile,
                 observables,
+                box_measures,
             };
             (dynamics, outputs, c.minimisation)
         }
@@ -856,12 +902,14 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     if let Some(reference) = &state.pair_list_reference {
                         evaluator.restore_pair_list(reference).map_err(failed)?;
                     }
+                    let barostat_state = state.barostat.map(|b| *b);
                     let state = DynamicsState {
                         step: state.step,
                         positions_nm: state.positions_nm,
                         velocities_nm_per_ps: state.velocities_nm_per_ps,
                     };
                     let dynamics = Dynamics::resume(evaluator, constraints, plan.settings, state)
+                        .and_then(|d| with_barostat(d, &plan, barostat_state))
                         .map_err(failed)?;
                     (dynamics, None)
                 }
@@ -884,6 +932,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 stored_atoms,
                 pressure_profile,
                 observables,
+                box_measures,
             };
             // The series, the trajectory and the observables start with the run's first state.
             outputs.append_row(&dynamics)?;
@@ -892,6 +941,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             (dynamics, outputs, minimisation)
         }
     };
+    // Only the series rows read the energies.
+    dynamics.set_energy_interval(plan.report_steps);
     let outputs = RefCell::new(outputs);
     let mut profiles = match &s.pressure_profile {
         Some(p) => Some(Profiles {
@@ -968,6 +1019,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     }
     let series = outputs.series.finish(ctx)?;
     plot_series(ctx, &series)?;
+    let barostat_summary = match dynamics.barostat() {
+        Some(b) => {
+            barostat::plot_box(ctx, &series, BOX_COLUMN)?;
+            Some(barostat::summary(b, &series, BOX_COLUMN))
+        }
+        None => None,
+    };
     let pressure_profile = match outputs.pressure_profile {
         Some(table) => {
             let rows = table.finish(ctx)?;
@@ -986,14 +1044,20 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             time_ps: dynamics.state.step as f64 * plan.settings.dt_ps,
             timestep_ps: plan.settings.dt_ps,
             seed: s.integrator.seed,
-            box_nm,
+            box_nm: dynamics.box_nm(),
             positions_nm: dynamics.state.positions_nm.clone(),
             velocities_nm_per_ps: dynamics.state.velocities_nm_per_ps.clone(),
             pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
             reference_positions_nm: loaded.positions.clone(),
+            barostat: dynamics.barostat().map(|b| Box::new(b.state.clone())),
         };
         let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
         ctx.write_artifact(FINAL_STATE, "application/json", &bytes)?;
+    }
+    if !blown_up && !dynamics.state.step.is_multiple_of(plan.report_steps) {
+        dynamics
+            .refresh_energies()
+            .map_err(|b| failed(format!("energies of the last step: {b}")))?;
     }
     let last = dynamics.thermodynamic_state();
     let tail = &series[series.len() / 2..];
@@ -1027,6 +1091,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "minimisation": minimisation,
         "pressure_profile": pressure_profile,
         "observables": observables,
+        "barostat": barostat_summary,
         "trajectory": {
             "frames": trajectory_frames,
             "atoms": stored,
@@ -1049,6 +1114,19 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         ctx.progress(1.0);
     }
     Ok(summary)
+}
+
+/// The dynamics with the plan's barostat (continuing `state`, a checkpoint's or a final
+/// state's), or as they are at constant volume.
+fn with_barostat(
+    dynamics: Dynamics,
+    plan: &Plan,
+    state: Option<md::barostat::BarostatState>,
+) -> Result<Dynamics, String> {
+    match plan.barostat {
+        Some(settings) => dynamics.with_barostat(settings, state),
+        None => Ok(dynamics),
+    }
 }
 
 /// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
@@ -1101,7 +1179,9 @@ fn fresh_start(
         positions_nm: positions,
         velocities_nm_per_ps: velocities,
     };
-    let dynamics = Dynamics::start(evaluator, constraints, plan.settings, state).map_err(failed)?;
+    let dynamics = Dynamics::start(evaluator, constraints, plan.settings, state)
+        .and_then(|d| with_barostat(d, plan, None))
+        .map_err(failed)?;
     Ok((dynamics, minimisation))
 }
 

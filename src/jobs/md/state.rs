@@ -11,7 +11,8 @@ use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
 
 /// Everything that continues a run bit for bit: the step (the Langevin noise is a function of
-/// seed, step and atom), positions, velocities and the pair list's reference positions.
+/// seed, step and atom), the box, positions, velocities, the pair list's reference positions
+/// and a barostat's state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinalState {
     pub step: u64,
@@ -19,7 +20,7 @@ pub struct FinalState {
     pub timestep_ps: f64,
     /// The seed of the run's velocities and noise.
     pub seed: u64,
-    /// Orthorhombic box edges, nm.
+    /// Orthorhombic box edges at the end, nm (a barostat's last box).
     pub box_nm: [f64; 3],
     pub positions_nm: Vec<Vec3>,
     pub velocities_nm_per_ps: Vec<Vec3>,
@@ -29,6 +30,10 @@ pub struct FinalState {
     /// chain started): a run continuing this state refers to them too, so that it is one
     /// longer run.
     pub reference_positions_nm: Vec<Vec3>,
+    /// The barostat's steps and counters, when the run had one: a run continuing this state
+    /// with a barostat goes on with them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub barostat: Option<Box<md::barostat::BarostatState>>,
 }
 
 /// Where a chained run starts.
