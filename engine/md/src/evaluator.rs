@@ -306,6 +306,17 @@ impl ForceEvaluator {
                     ));
                 }
                 let alpha = pme::ewald_alpha_per_nm(settings.cutoff_nm, ewald_tolerance);
+                let z_cutoff = alpha * settings.cutoff_nm;
+                if settings.precision == Precision::Mixed
+                    && z_cutoff > crate::pair_kernels::EWALD_FORCE_FIT_MAX_Z
+                {
+                    return Err(format!(
+                        "Ewald tolerance {ewald_tolerance} puts α r_c = {z_cutoff:.2} beyond {}, \
+                         the range of the mixed-precision Ewald force: use a tolerance of at \
+                         least 1e-14 or double precision",
+                        crate::pair_kernels::EWALD_FORCE_FIT_MAX_Z
+                    ));
+                }
                 let pme = ReciprocalPme::new(
                     system.box_nm,
                     PmeSettings {

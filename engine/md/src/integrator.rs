@@ -288,6 +288,14 @@ impl Dynamics {
                 cause,
             })?;
             if let Err(mut blow_up) = check_forces(&self.groups[index].forces, step, group) {
+                if !energies {
+                    // The same forces with their energies: a blown-up run's summary reads them.
+                    let _ = self.evaluator.evaluate(
+                        &self.state.positions_nm,
+                        &[group],
+                        &mut self.groups[index],
+                    );
+                }
                 if let Some((term, force)) =
                     self.evaluator
                         .dominant_term(&self.state.positions_nm, group, blow_up.atom)

@@ -111,6 +111,9 @@ const EXP_MIN_ARGUMENT: f32 = -87.0;
 /// error is 4.7e-8 (7.8e-8 with the coefficients rounded to f32); `engine/md/fits/ewald_force.py`
 /// reproduces the fit. The energy (when asked for) still comes from [`erfc_f32_with_exp`]: the
 /// subtraction 1/r − α erf(z)/z would carry a systematic fit error into a sum over 10⁷ pairs.
+/// The largest αr of the fit: α r_c beyond it (an Ewald tolerance below about 1e-14) is
+/// refused in mixed precision ([`crate::evaluator::ForceEvaluator::new`]).
+pub const EWALD_FORCE_FIT_MAX_Z: f64 = 5.5;
 pub const EWALD_FORCE_NUMERATOR: [f32; 8] = [
     7.522_527_6e-1,
     -1.018_203_5e-2,

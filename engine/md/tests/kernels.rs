@@ -276,6 +276,30 @@ fn ewald_force_rational_fit_is_single_precision_accurate() {
     assert!(worst_force < 8e-7, "{worst_force}");
 }
 
+/// An Ewald tolerance that puts α r_c beyond the fit's range is refused in mixed precision
+/// (1e-14, the service's smallest, lies inside it) and accepted in double.
+#[test]
+fn mixed_precision_refuses_a_tolerance_beyond_the_ewald_fit() {
+    use md::evaluator::{Electrostatics, ForceEvaluator, ForceSettings};
+    let system = fs().system;
+    let box_nm = system.box_nm;
+    let settings = |ewald_tolerance: f64, precision: Precision| ForceSettings {
+        electrostatics: Electrostatics::Pme {
+            grid: [32, 32, 48],
+            order: 4,
+            ewald_tolerance,
+        },
+        precision,
+        ..ForceSettings::thesis(box_nm)
+    };
+    assert!(ForceEvaluator::new(system.clone(), settings(1e-14, Precision::Mixed)).is_ok());
+    let refused = ForceEvaluator::new(system.clone(), settings(1e-16, Precision::Mixed))
+        .err()
+        .unwrap();
+    assert!(refused.contains("beyond 5.5"), "{refused}");
+    assert!(ForceEvaluator::new(system, settings(1e-16, Precision::Double)).is_ok());
+}
+
 /// The forces-only sum (the steps between energy reports) gives the same bits of forces and
 /// virial as the sum with energies, in both precisions and on both code paths.
 #[test]
