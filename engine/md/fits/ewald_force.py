@@ -65,7 +65,7 @@ def main():
     error32 = np.abs(approx / np.array([h(x) for x in z]) - 1).max()
     print(f"h(z) on [0, {Z_MAX}]: fit {error:.2e}, with f32 coefficients {error32:.2e}")
     print("numerator:  ", ", ".join(f"{x:.8e}" for x in n32))
-    print("denominator:", ", ".join(f"{x:.8e}" for x in d32))
+    print("denominator:", ", ".join(f"{x:.8e}" for x in d32), "(pair_kernels.rs pads it with a zero)")
 
 
 if __name__ == "__main__":

@@ -124,7 +124,9 @@ pub const EWALD_FORCE_NUMERATOR: [f32; 8] = [
     -1.157_983_6e-9,
     -1.215_489_3e-11,
 ];
-pub const EWALD_FORCE_DENOMINATOR: [f32; 7] = [
+/// D of degree 6, padded with a zero w⁷ coefficient (exact: 0·w + b₆ = b₆) to share
+/// [`estrin7`].
+pub const EWALD_FORCE_DENOMINATOR: [f32; 8] = [
     1.0,
     5.864_629e-1,
     1.640_247e-1,
@@ -132,19 +134,21 @@ pub const EWALD_FORCE_DENOMINATOR: [f32; 7] = [
     3.472_575_7e-3,
     2.839_125_2e-4,
     1.939_486_7e-5,
+    0.0,
 ];
 
-/// h(z) of [`EWALD_FORCE_NUMERATOR`] at w = z², in f32 (Estrin's scheme, as the vector code).
+/// c₀ + c₁x + … + c₇x⁷ in Estrin's scheme (a dependency chain of 3 instead of Horner's 8), as
+/// the vector code groups it.
+#[inline(always)]
+fn estrin7(c: [f32; 8], x: f32) -> f32 {
+    let (x2, x4) = (x * x, x * x * (x * x));
+    (c[0] + c[1] * x) + (c[2] + c[3] * x) * x2 + ((c[4] + c[5] * x) + (c[6] + c[7] * x) * x2) * x4
+}
+
+/// h(z) of [`EWALD_FORCE_NUMERATOR`] at w = z², in f32.
 #[inline(always)]
 pub fn ewald_force_h(w: f32) -> f32 {
-    let (a, b) = (EWALD_FORCE_NUMERATOR, EWALD_FORCE_DENOMINATOR);
-    let (w2, w4) = (w * w, w * w * (w * w));
-    let numerator = (a[0] + a[1] * w)
-        + (a[2] + a[3] * w) * w2
-        + ((a[4] + a[5] * w) + (a[6] + a[7] * w) * w2) * w4;
-    let denominator =
-        (b[0] + b[1] * w) + (b[2] + b[3] * w) * w2 + ((b[4] + b[5] * w) + b[6] * w2) * w4;
-    numerator / denominator
+    estrin7(EWALD_FORCE_NUMERATOR, w) / estrin7(EWALD_FORCE_DENOMINATOR, w)
 }
 
 /// exp(y) for y ≤ 0 in f32: y = n ln2 + f, 2ⁿ from the exponent bits. Portable reference of the
@@ -166,13 +170,7 @@ pub fn exp_f32(y: f32) -> f32 {
 #[inline(always)]
 pub fn erfc_f32_with_exp(x: f32, exp_minus_x2: f32) -> f32 {
     let t = 1.0 / (1.0 + ERFC_P * x);
-    let c = ERFC_COEFFICIENTS;
-    // Estrin's scheme (as the vector code): a shorter dependency chain than Horner's.
-    let (t2, t4) = (t * t, t * t * (t * t));
-    let p = (c[0] + c[1] * t)
-        + (c[2] + c[3] * t) * t2
-        + ((c[4] + c[5] * t) + (c[6] + c[7] * t) * t2) * t4;
-    t * p * exp_minus_x2
+    t * estrin7(ERFC_COEFFICIENTS, t) * exp_minus_x2
 }
 
 /// erfc(x) for x ≥ 0 in f32.
@@ -497,28 +495,36 @@ mod avx2 {
         }
     }
 
+    /// [`estrin7`], 8 lanes.
+    #[inline(always)]
+    unsafe fn estrin7_ps(c: [f32; 8], x: __m256) -> __m256 {
+        unsafe {
+            let c = |k: usize| _mm256_set1_ps(c[k]);
+            let x2 = _mm256_mul_ps(x, x);
+            let x4 = _mm256_mul_ps(x2, x2);
+            _mm256_fmadd_ps(
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(c(7), x, c(6)),
+                    x2,
+                    _mm256_fmadd_ps(c(5), x, c(4)),
+                ),
+                x4,
+                _mm256_fmadd_ps(
+                    _mm256_fmadd_ps(c(3), x, c(2)),
+                    x2,
+                    _mm256_fmadd_ps(c(1), x, c(0)),
+                ),
+            )
+        }
+    }
+
     /// erfc(x) for x ≥ 0 from exp(−x²), 8 lanes (the vector form of [`erfc_f32_with_exp`]).
     #[inline(always)]
     unsafe fn erfc_ps(x: __m256, exp_minus_x2: __m256) -> __m256 {
         unsafe {
             let one = _mm256_set1_ps(1.0);
             let t = _mm256_div_ps(one, _mm256_fmadd_ps(_mm256_set1_ps(ERFC_P), x, one));
-            let c = |k: usize| _mm256_set1_ps(ERFC_COEFFICIENTS[k]);
-            let t2 = _mm256_mul_ps(t, t);
-            let t4 = _mm256_mul_ps(t2, t2);
-            let p = _mm256_fmadd_ps(
-                _mm256_fmadd_ps(
-                    _mm256_fmadd_ps(c(7), t, c(6)),
-                    t2,
-                    _mm256_fmadd_ps(c(5), t, c(4)),
-                ),
-                t4,
-                _mm256_fmadd_ps(
-                    _mm256_fmadd_ps(c(3), t, c(2)),
-                    t2,
-                    _mm256_fmadd_ps(c(1), t, c(0)),
-                ),
-            );
+            let p = estrin7_ps(ERFC_COEFFICIENTS, t);
             _mm256_mul_ps(_mm256_mul_ps(t, p), exp_minus_x2)
         }
     }
@@ -527,33 +533,10 @@ mod avx2 {
     #[inline(always)]
     unsafe fn ewald_force_h_ps(w: __m256) -> __m256 {
         unsafe {
-            let a = |k: usize| _mm256_set1_ps(EWALD_FORCE_NUMERATOR[k]);
-            let b = |k: usize| _mm256_set1_ps(EWALD_FORCE_DENOMINATOR[k]);
-            let w2 = _mm256_mul_ps(w, w);
-            let w4 = _mm256_mul_ps(w2, w2);
-            let numerator = _mm256_fmadd_ps(
-                _mm256_fmadd_ps(
-                    _mm256_fmadd_ps(a(7), w, a(6)),
-                    w2,
-                    _mm256_fmadd_ps(a(5), w, a(4)),
-                ),
-                w4,
-                _mm256_fmadd_ps(
-                    _mm256_fmadd_ps(a(3), w, a(2)),
-                    w2,
-                    _mm256_fmadd_ps(a(1), w, a(0)),
-                ),
-            );
-            let denominator = _mm256_fmadd_ps(
-                _mm256_fmadd_ps(b(6), w2, _mm256_fmadd_ps(b(5), w, b(4))),
-                w4,
-                _mm256_fmadd_ps(
-                    _mm256_fmadd_ps(b(3), w, b(2)),
-                    w2,
-                    _mm256_fmadd_ps(b(1), w, b(0)),
-                ),
-            );
-            _mm256_div_ps(numerator, denominator)
+            _mm256_div_ps(
+                estrin7_ps(EWALD_FORCE_NUMERATOR, w),
+                estrin7_ps(EWALD_FORCE_DENOMINATOR, w),
+            )
         }
     }
 
