@@ -21,7 +21,7 @@
 //! (a time), by velocity Verlet with a per-step random force instead of the exact O step.
 
 use crate::forces::Precision;
-use crate::integrator::{ChunkSlots, ChunkStep, displace, worse};
+use crate::integrator::{ChunkSlots, ChunkStep, chunk_noise, displace, worse};
 use crate::neighbor::{CHUNK, larger_or_nan};
 use crate::params::ModelParameters;
 use crate::simd::for_each_isa;
@@ -123,14 +123,7 @@ impl BaoabStep {
             velocity,
         } = chunk;
         let n = particles.len();
-        let mut eta = [[0.0; CHUNK]; 3];
-        let [ex, ey, ez] = &mut eta;
-        counter_noise::fill_gaussian3(
-            self.seed,
-            particles,
-            self.step,
-            [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
-        );
+        let eta = chunk_noise(self.seed, particles, self.step);
         let mut finite = [true; CHUNK];
         let mut scale = [1.0; CHUNK];
         for k in 0..n {

@@ -168,6 +168,22 @@ impl<'a> ChunkSlots<'a> {
     }
 }
 
+/// The step's Gaussian noise of a chunk's particles, by axis (counter-based, so the same
+/// whatever the chunking); both the overdamped and the BAOAB step draw it.
+#[inline(always)]
+pub(crate) fn chunk_noise(seed: u64, particles: &[u32], step: u64) -> [[f64; CHUNK]; 3] {
+    let n = particles.len();
+    let mut eta = [[0.0; CHUNK]; 3];
+    let [ex, ey, ez] = &mut eta;
+    counter_noise::fill_gaussian3(
+        seed,
+        particles,
+        step,
+        [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
+    );
+    eta
+}
+
 for_each_isa! {
     /// Moves one chunk of slots by the step's forces and noise, and writes each slot's
     /// displacement from the reference; returns the largest deterministic displacement and the
@@ -187,14 +203,7 @@ impl EulerStep {
             moved,
         } = chunk;
         let n = particles.len();
-        let mut eta = [[0.0; CHUNK]; 3];
-        let [ex, ey, ez] = &mut eta;
-        counter_noise::fill_gaussian3(
-            self.seed,
-            particles,
-            self.step,
-            [&mut ex[..n], &mut ey[..n], &mut ez[..n]],
-        );
+        let eta = chunk_noise(self.seed, particles, self.step);
         let mut measured = ChunkStep::default();
         // A non-finite force is the worst (∞); a finite one whose step overflows d² counts as
         // the largest finite step.
