@@ -20,7 +20,7 @@ pub use crate::nonbonded::Precision;
 use crate::nonbonded::{self, CutoffPairs, CutoffSettings, LennardJonesSwitch};
 use crate::pairlist::{ExclusionTable, PairList};
 use crate::pme::{self, PmeSettings, ReciprocalPme};
-use crate::restraints::{ConstantForce, PositionRestraints};
+use crate::restraints::{ConstantForce, PositionRestraints, Reselection, SelectionState};
 use crate::system::System;
 use crate::vector::{Tensor3, Vec3, add_tensor, norm, sub};
 
@@ -288,6 +288,8 @@ pub struct ForceEvaluator {
     pair_list_builds: usize,
     restraints: Vec<PositionRestraints>,
     constant_forces: Vec<ConstantForce>,
+    /// The constant forces whose atoms are chosen anew during a run.
+    reselections: Vec<Reselection>,
 }
 
 impl ForceEvaluator {
@@ -357,6 +359,7 @@ impl ForceEvaluator {
             pair_list_builds: 0,
             restraints: Vec::new(),
             constant_forces: Vec::new(),
+            reselections: Vec::new(),
         })
     }
 
@@ -376,6 +379,78 @@ impl ForceEvaluator {
         self.restraints = restraints;
         self.constant_forces = constant_forces;
         Ok(self)
+    }
+
+    /// Makes constant forces added with [`ForceEvaluator::with_external`] dynamic: each
+    /// [`Reselection`] chooses its force's atoms anew on its interval
+    /// ([`ForceEvaluator::reselect_due`]); at most one per force.
+    pub fn with_reselections(mut self, reselections: Vec<Reselection>) -> Result<Self, String> {
+        let (n, forces) = (self.system.n_atoms(), self.constant_forces.len());
+        for (k, r) in reselections.iter().enumerate() {
+            r.validate(n, forces).map_err(|e| e.to_string())?;
+            if reselections[..k]
+                .iter()
+                .any(|earlier| earlier.force == r.force)
+            {
+                return Err(format!(
+                    "constant force {} has two dynamic selections",
+                    r.force
+                ));
+            }
+        }
+        self.reselections = reselections;
+        Ok(self)
+    }
+
+    /// The dynamic selections added with [`ForceEvaluator::with_reselections`].
+    pub fn reselections(&self) -> &[Reselection] {
+        &self.reselections
+    }
+
+    /// A run's start: every dynamic force's atoms chosen at `positions_nm` in the current box,
+    /// the atoms entered before forgotten.
+    pub fn start_reselections(&mut self, positions_nm: &[Vec3]) {
+        for r in &mut self.reselections {
+            r.forget_entries();
+        }
+        self.reselect(positions_nm, |_| true);
+    }
+
+    /// The dynamic forces due at `step` choose their atoms at `positions_nm` (the positions of
+    /// that step) in the current box; the dynamics call it before evaluating the step's forces.
+    pub fn reselect_due(&mut self, step: u64, positions_nm: &[Vec3]) {
+        self.reselect(positions_nm, |r| r.is_due(step));
+    }
+
+    fn reselect(&mut self, positions_nm: &[Vec3], due: impl Fn(&Reselection) -> bool) {
+        let box_nm = self.system.box_nm;
+        for r in self.reselections.iter_mut().filter(|r| due(r)) {
+            r.choose(&mut self.constant_forces[r.force], positions_nm, box_nm);
+        }
+    }
+
+    /// Each dynamic selection's state, in the order of [`ForceEvaluator::reselections`]: what a
+    /// checkpoint keeps so that a resumed run pushes the same atoms.
+    pub fn reselection_states(&self) -> Vec<SelectionState> {
+        (self.reselections.iter())
+            .map(|r| r.state(&self.constant_forces[r.force]))
+            .collect()
+    }
+
+    /// Puts back the states of [`ForceEvaluator::reselection_states`].
+    pub fn restore_reselections(&mut self, states: Vec<SelectionState>) -> Result<(), String> {
+        if states.len() != self.reselections.len() {
+            return Err(format!(
+                "{} dynamic selection states for {} dynamic selections",
+                states.len(),
+                self.reselections.len()
+            ));
+        }
+        for (r, state) in self.reselections.iter_mut().zip(states) {
+            r.restore(&mut self.constant_forces[r.force], state)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
     }
 
     pub fn ewald_alpha_per_nm(&self) -> f64 {

@@ -130,9 +130,11 @@ pub struct Dynamics {
 
 impl Dynamics {
     /// Starts a new run: the state's positions and velocities are made to satisfy the
-    /// constraints, then the forces of step `state.step` are evaluated.
+    /// constraints, the dynamic constant forces choose their atoms
+    /// ([`ForceEvaluator::start_reselections`]), then the forces of step `state.step` are
+    /// evaluated.
     pub fn start(
-        evaluator: ForceEvaluator,
+        mut evaluator: ForceEvaluator,
         constraints: Constraints,
         settings: IntegratorSettings,
         mut state: DynamicsState,
@@ -155,11 +157,14 @@ impl Dynamics {
                 None,
             )
             .map_err(|e| e.to_string())?;
+        evaluator.start_reselections(&state.positions_nm);
         Self::resume(evaluator, constraints, settings, state)
     }
 
     /// Continues from a state exactly as saved (a checkpoint): nothing in it is changed, and the
-    /// forces of step `state.step` are recomputed, bitwise the same as before the stop.
+    /// forces of step `state.step` are recomputed, bitwise the same as before the stop. The
+    /// dynamic constant forces keep the atoms the evaluator holds (a checkpoint's, put back with
+    /// [`ForceEvaluator::restore_reselections`]) until their next step.
     pub fn resume(
         evaluator: ForceEvaluator,
         constraints: Constraints,
@@ -257,6 +262,16 @@ impl Dynamics {
             ForceGroup::LongRange => self.settings.long_range_every,
         };
         step.is_multiple_of(every).then_some(every as f64)
+    }
+
+    /// The forces of the step just reached: the dynamic constant forces due at it choose their
+    /// atoms at its positions, then the groups due are evaluated. A start, a resume and
+    /// [`Dynamics::refresh_energies`] evaluate without choosing: a checkpoint's atoms were chosen
+    /// before the barostat trial that may have moved its positions.
+    fn forces_of_new_step(&mut self) -> Result<(), BlowUp> {
+        let step = self.state.step;
+        self.evaluator.reselect_due(step, &self.state.positions_nm);
+        self.evaluate_due(step, false)
     }
 
     /// Evaluates the groups due at `step` (all of them when `all`), checking for blow-ups.
@@ -435,7 +450,7 @@ impl Dynamics {
         self.drift(1.0);
         self.constrain_drift()?;
         self.state.step += 1;
-        self.evaluate_due(self.state.step, false)?;
+        self.forces_of_new_step()?;
         self.kick(0.5);
         self.constrain_velocities(0.5 * self.settings.dt_ps)
     }
@@ -455,7 +470,7 @@ impl Dynamics {
         // correction divided by dt is added to the velocities that made the drift.
         self.constrain_drift()?;
         self.state.step += 1;
-        self.evaluate_due(self.state.step, false)
+        self.forces_of_new_step()
     }
 
     /// Subtracts the centre-of-mass velocity.

@@ -17,9 +17,23 @@
 //! a restrained system's pressure depends on the origin of the box: restrain in z only (the
 //! `axes` flags) and couple the barostat in x/y only where that matters, as supported-bilayer
 //! setups do.
+//!
+//! # Dynamic selections
+//! A [`Reselection`] chooses a constant force's atoms anew every so many steps from the current
+//! positions: the steered drain of thesis section 3.3.3 pushes the waters that are inside the
+//! pore region now, not those that were there at the start (grid-steered MD after Wells,
+//! Abramkina & Aksimentiev 2007, run there with NAMD tclForces re-evaluating the selection). The
+//! engine applies the choice at the step boundary, before the forces of that step are evaluated
+//! ([`crate::evaluator::ForceEvaluator::reselect_due`]), so every force of a step acts on one atom
+//! set, and a barostat trial, the energies and the pressure profile of that step see the same set.
 
 use std::fmt;
+use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
+use crate::pdb::PdbStructure;
+use crate::selection::Selection;
 use crate::units::{KJ_PER_KCAL, NM_PER_ANGSTROM};
 use crate::vector::{Tensor3, Vec3};
 
@@ -230,5 +244,137 @@ impl ConstantForce {
             }
         }
         -(f[0] * sum[0] + f[1] * sum[1] + f[2] * sum[2])
+    }
+}
+
+/// What a checkpoint keeps of a [`Reselection`]: the atoms selected now and every atom selected
+/// since the run started, each sorted.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SelectionState {
+    pub atoms: Vec<usize>,
+    pub entered: Vec<usize>,
+}
+
+/// The rule that chooses the atoms of one constant force anew while the dynamics run (module
+/// documentation, "Dynamic selections"): at every step that is a multiple of `every_steps` the
+/// force's atoms become those `selection` matches with each position wrapped into the box
+/// ([`Selection::atoms_in_box`]: the engine keeps unwrapped positions). A choice may be empty:
+/// the force then acts on no atom until a later choice finds some. It also records which atoms
+/// have ever been chosen since the run started ([`Reselection::entered`]).
+#[derive(Clone, Debug)]
+pub struct Reselection {
+    /// Index of the force among the evaluator's constant forces.
+    pub force: usize,
+    pub selection: Selection,
+    /// The structure the selection's names and residues refer to.
+    pub structure: Arc<PdbStructure>,
+    /// Steps between choices (at least 1).
+    pub every_steps: u64,
+    /// Whether each atom has been chosen since the run started.
+    entered: Vec<bool>,
+    entered_count: usize,
+}
+
+impl Reselection {
+    pub fn new(
+        force: usize,
+        selection: Selection,
+        structure: Arc<PdbStructure>,
+        every_steps: u64,
+    ) -> Self {
+        let entered = vec![false; structure.atoms.len()];
+        Reselection {
+            force,
+            selection,
+            structure,
+            every_steps,
+            entered,
+            entered_count: 0,
+        }
+    }
+
+    /// Checks the rule against a system of `n_atoms` atoms and `n_forces` constant forces.
+    pub fn validate(&self, n_atoms: usize, n_forces: usize) -> Result<(), RestraintError> {
+        let what = format!("dynamic selection of constant force {}", self.force);
+        if self.force >= n_forces {
+            return Err(RestraintError(format!(
+                "{what}: there are {n_forces} constant forces"
+            )));
+        }
+        if self.structure.atoms.len() != n_atoms {
+            return Err(RestraintError(format!(
+                "{what}: its structure has {} atoms, the system {n_atoms}",
+                self.structure.atoms.len()
+            )));
+        }
+        if self.every_steps == 0 {
+            return Err(RestraintError(format!(
+                "{what}: the interval must be at least one step"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Whether the atoms are chosen anew at `step`.
+    pub fn is_due(&self, step: u64) -> bool {
+        step.is_multiple_of(self.every_steps)
+    }
+
+    /// Sets `force`'s atoms to the selection at `positions_nm` wrapped into `box_nm`, and
+    /// records them as entered.
+    pub fn choose(&mut self, force: &mut ConstantForce, positions_nm: &[Vec3], box_nm: Vec3) {
+        force.atoms = self
+            .selection
+            .atoms_in_box(&self.structure, positions_nm, box_nm);
+        for &atom in &force.atoms {
+            if !self.entered[atom] {
+                self.entered[atom] = true;
+                self.entered_count += 1;
+            }
+        }
+    }
+
+    /// Forgets the atoms recorded as entered (a run's start).
+    pub fn forget_entries(&mut self) {
+        self.entered.fill(false);
+        self.entered_count = 0;
+    }
+
+    /// How many distinct atoms have been chosen since the run started.
+    pub fn entered(&self) -> usize {
+        self.entered_count
+    }
+
+    /// The state of the rule with `force`'s current atoms, for a checkpoint.
+    pub fn state(&self, force: &ConstantForce) -> SelectionState {
+        SelectionState {
+            atoms: force.atoms.clone(),
+            entered: (self.entered.iter().enumerate())
+                .filter_map(|(i, &e)| e.then_some(i))
+                .collect(),
+        }
+    }
+
+    /// Puts back a checkpoint's state: `force`'s atoms and the atoms entered.
+    pub fn restore(
+        &mut self,
+        force: &mut ConstantForce,
+        state: SelectionState,
+    ) -> Result<(), RestraintError> {
+        let n = self.entered.len();
+        check_atoms(&state.atoms, n, "dynamic selection's atoms")?;
+        check_atoms(&state.entered, n, "dynamic selection's entered atoms")?;
+        self.forget_entries();
+        for &atom in &state.entered {
+            self.entered[atom] = true;
+        }
+        self.entered_count = state.entered.len();
+        if let Some(&atom) = state.atoms.iter().find(|&&i| !self.entered[i]) {
+            return Err(RestraintError(format!(
+                "dynamic selection: atom {atom} is selected but not recorded as entered"
+            )));
+        }
+        force.atoms = state.atoms;
+        Ok(())
     }
 }

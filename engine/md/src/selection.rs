@@ -15,6 +15,7 @@
 //!            | ("index" | "resindex" | "resid") RANGE+
 //!            | ("x" | "y" | "z") ("<" | "<=" | ">" | ">=") NUMBER
 //!            | ("x" | "y" | "z") NUMBER "to" NUMBER
+//!            | "cylinder" NUMBER NUMBER NUMBER
 //! ```
 //!
 //! Precedence is `not` (and the other prefix operators) > `and` > `or`, so
@@ -34,6 +35,7 @@
 //! | `resid 1-128` | PDB residue number (columns 23–26) is in a range |
 //! | `water` | residue name is one of [`WATER_RESIDUE_NAMES`] |
 //! | `z < 2.5`, `z >= -1`, `x 1.0 to 3.5` | coordinate in Å (as VMD and NAMD users write them) |
+//! | `cylinder 30 30 8` | distance in x and y from the axis along z through (X, Y) = (30 Å, 30 Å) is < R = 8 Å (a pore) |
 //! | `same residue as S`, `byres S` | residue contains an atom that S matches |
 //!
 //! Patterns are literal names or globs: `*` matches any run of characters, `?` exactly one
@@ -49,7 +51,14 @@
 //!
 //! Coordinate clauses compare the positions handed to [`Selection::atoms`] (nm, converted to Å
 //! for the comparison) as they are, not wrapped into the box: an atom that has diffused through
-//! a periodic boundary keeps its unwrapped coordinate. `same residue as` takes whole residues, so
+//! a periodic boundary keeps its unwrapped coordinate. [`Selection::atoms_in_box`] instead wraps
+//! each atom's position into [0, L) per axis of a periodic box first: the engine keeps unwrapped
+//! positions, and a selection it re-evaluates during a run (a constant force's dynamic selection,
+//! [`crate::restraints::Reselection`]) tests where each atom is in the box. The `cylinder`
+//! distance is the minimum image in x and y: in the box given to [`Selection::atoms_in_box`],
+//! in the structure's CRYST1 box for [`Selection::atoms`] (none without one); a radius of at
+//! least half a lateral edge therefore reaches every atom along that edge.
+//! `same residue as` takes whole residues, so
 //! `same residue as (water and name O and z > 40)` selects complete water molecules by the
 //! height of their oxygen — what a force on rigid (SETTLE) waters needs. The prefix operators
 //! bind as tightly as `not`: write the parentheses.
@@ -208,6 +217,12 @@ enum Node {
     Compare(usize, Comparison, f64),
     /// Axis, inclusive [low, high] in Å.
     Between(usize, f64, f64),
+    /// Axis along z through (x, y), radius; Å.
+    Cylinder {
+        x: f64,
+        y: f64,
+        radius: f64,
+    },
     Not(Box<Node>),
     SameResidue(Box<Node>),
     /// Two or more operands; a chain `a and b and c` is one node, so that long selections do
@@ -219,7 +234,7 @@ enum Node {
 impl Node {
     fn uses_coordinates(&self) -> bool {
         match self {
-            Node::Compare(..) | Node::Between(..) => true,
+            Node::Compare(..) | Node::Between(..) | Node::Cylinder { .. } => true,
             Node::Not(a) | Node::SameResidue(a) => a.uses_coordinates(),
             Node::And(operands) | Node::Or(operands) => operands.iter().any(Node::uses_coordinates),
             _ => false,
@@ -329,6 +344,36 @@ impl Selection {
     /// # Panics
     /// If the selection uses coordinates and `positions_nm` does not have one position per atom.
     pub fn atoms(&self, structure: &PdbStructure, positions_nm: &[Vec3]) -> Vec<usize> {
+        self.check_positions(structure, positions_nm);
+        let lateral_box_nm = structure.box_nm.map_or([0.0; 2], |b| [b[0], b[1]]);
+        self.select(structure, positions_nm, lateral_box_nm)
+    }
+
+    /// The matching atoms' indices, sorted, with each position wrapped into the periodic box
+    /// `box_nm` first (x − L ⌊x/L⌋ per axis, in [0, L); an edge ≤ 0 or not finite leaves its
+    /// axis as it is) and `cylinder` distances minimum-imaged in its x and y edges: the test of
+    /// a selection against a running system's unwrapped positions.
+    ///
+    /// # Panics
+    /// As [`Selection::atoms`].
+    pub fn atoms_in_box(
+        &self,
+        structure: &PdbStructure,
+        positions_nm: &[Vec3],
+        box_nm: Vec3,
+    ) -> Vec<usize> {
+        self.check_positions(structure, positions_nm);
+        if !self.uses_coordinates() {
+            return self.select(structure, &[], [0.0; 2]);
+        }
+        let wrapped: Vec<Vec3> = positions_nm
+            .iter()
+            .map(|r| std::array::from_fn(|a| wrap_into_box(r[a], box_nm[a])))
+            .collect();
+        self.select(structure, &wrapped, [box_nm[0], box_nm[1]])
+    }
+
+    fn check_positions(&self, structure: &PdbStructure, positions_nm: &[Vec3]) {
         if self.uses_coordinates() {
             assert_eq!(
                 positions_nm.len(),
@@ -337,13 +382,41 @@ impl Selection {
                 self.text
             );
         }
-        let context = Context::new(structure, positions_nm);
+    }
+
+    /// The mask of the root over the structure's atoms, as indices.
+    fn select(
+        &self,
+        structure: &PdbStructure,
+        positions_nm: &[Vec3],
+        lateral_box_nm: [f64; 2],
+    ) -> Vec<usize> {
+        let context = Context::new(structure, positions_nm, lateral_box_nm);
         let mut mask = vec![false; structure.atoms.len()];
         context.evaluate(&self.root, &mut mask, Combine::Set);
         mask.iter()
             .enumerate()
             .filter_map(|(i, &selected)| selected.then_some(i))
             .collect()
+    }
+}
+
+/// `x` wrapped into [0, edge) (unchanged on a non-periodic axis: an edge ≤ 0 or not finite).
+fn wrap_into_box(x: f64, edge: f64) -> f64 {
+    if !(edge > 0.0 && edge.is_finite()) {
+        return x;
+    }
+    let wrapped = x - edge * (x / edge).floor();
+    // Rounding can land a tiny negative x on the edge itself.
+    if wrapped >= edge { 0.0 } else { wrapped }
+}
+
+/// `d` minimum-imaged along an axis of edge `edge` (unchanged where it is not periodic).
+fn minimum_image(d: f64, edge: f64) -> f64 {
+    if edge > 0.0 && edge.is_finite() {
+        d - edge * (d / edge).round()
+    } else {
+        d
     }
 }
 
@@ -452,6 +525,8 @@ impl Interned {
 struct Context<'a> {
     structure: &'a PdbStructure,
     positions_nm: &'a [Vec3],
+    /// The x and y edges `cylinder` images in, nm (≤ 0: not periodic).
+    lateral_box_nm: [f64; 2],
     residue_of_atom: OnceCell<Vec<usize>>,
     /// By [`TextField`] as usize, built when a clause first needs it.
     text_fields: [OnceCell<Interned>; 4],
@@ -460,10 +535,15 @@ struct Context<'a> {
 }
 
 impl<'a> Context<'a> {
-    fn new(structure: &'a PdbStructure, positions_nm: &'a [Vec3]) -> Self {
+    fn new(
+        structure: &'a PdbStructure,
+        positions_nm: &'a [Vec3],
+        lateral_box_nm: [f64; 2],
+    ) -> Self {
         Context {
             structure,
             positions_nm,
+            lateral_box_nm,
             residue_of_atom: OnceCell::new(),
             text_fields: Default::default(),
             scratch: RefCell::new(Vec::new()),
@@ -560,6 +640,17 @@ impl<'a> Context<'a> {
                 combine(out, how, |i| {
                     let x = positions[i][*axis];
                     low_nm <= x && x <= high_nm
+                })
+            }
+            Node::Cylinder { x, y, radius } => {
+                let axis_nm = [x * NM_PER_ANGSTROM, y * NM_PER_ANGSTROM];
+                let radius_nm = radius * NM_PER_ANGSTROM;
+                let [lx, ly] = self.lateral_box_nm;
+                let positions = self.positions_nm;
+                combine(out, how, |i| {
+                    let dx = minimum_image(positions[i][0] - axis_nm[0], lx);
+                    let dy = minimum_image(positions[i][1] - axis_nm[1], ly);
+                    dx * dx + dy * dy < radius_nm * radius_nm
                 })
             }
             Node::Not(a) => {
@@ -703,9 +794,9 @@ impl Token {
     }
 }
 
-const VALUE_LIST_TERMINATORS: [&str; 12] = [
+const VALUE_LIST_TERMINATORS: [&str; 13] = [
     "all", "none", "water", "name", "resname", "element", "chain", "index", "resindex", "resid",
-    "same", "byres",
+    "same", "byres", "cylinder",
 ];
 
 fn comparison_text(c: Comparison) -> &'static str {
@@ -876,7 +967,8 @@ impl Parser<'_> {
 
     fn primary(&mut self) -> Result<Node, SelectionError> {
         const CLAUSE: &str = "a clause (all, none, water, name, resname, element, chain, \
-                              index, resindex, resid, x, y, z, not, same residue as, byres) \
+                              index, resindex, resid, x, y, z, cylinder, not, same residue as, \
+                              byres) \
                               or '('";
         let Some(token) = self.peek() else {
             return Err(self.error_here(CLAUSE));
@@ -948,6 +1040,9 @@ impl Parser<'_> {
         }
         if let Some(axis) = axis {
             return self.coordinate(axis, &keyword);
+        }
+        if keyword == "cylinder" {
+            return self.cylinder();
         }
         self.next -= 1;
         Err(self.error_here(CLAUSE))
@@ -1060,6 +1155,21 @@ impl Parser<'_> {
             }
             _ => Err(self.error_here(&expected)),
         }
+    }
+
+    /// `cylinder X Y R` after the keyword: the axis's x and y and a radius > 0, Å.
+    fn cylinder(&mut self) -> Result<Node, SelectionError> {
+        let x = self.number("the axis's x in Å after 'cylinder' (cylinder X Y R)")?;
+        let y = self.number("the axis's y in Å in 'cylinder X Y R'")?;
+        let position = self.peek().map_or(self.end, |t| t.position);
+        let radius = self.number("the radius in Å in 'cylinder X Y R'")?;
+        if radius <= 0.0 {
+            return Err(SelectionError {
+                position,
+                message: format!("the cylinder's radius {radius} Å must be positive"),
+            });
+        }
+        Ok(Node::Cylinder { x, y, radius })
     }
 
     fn number(&mut self, expected: &str) -> Result<f64, SelectionError> {

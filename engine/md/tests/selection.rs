@@ -331,6 +331,12 @@ fn parse_errors_name_the_position() {
         (")", 0, "expected a clause"),
         ("< 3", 0, "expected a clause"),
         ("name P and (z > 40 or", 21, "expected a clause"),
+        ("cylinder", 8, "the axis's x"),
+        ("cylinder 1 2", 12, "the radius"),
+        ("cylinder 1 2 0", 13, "must be positive"),
+        ("cylinder 1 2 -3", 13, "must be positive"),
+        ("cylinder 1 y 3", 11, "the axis's y"),
+        ("name OH2 cylinder 1 2 3", 9, "expected 'and', 'or'"),
     ];
     for &(text, position, fragment) in cases {
         let error = Selection::parse(text).expect_err(text);
@@ -343,8 +349,8 @@ fn parse_errors_name_the_position() {
     assert_eq!(
         Selection::parse("name P and").unwrap_err().to_string(),
         "selection, character 11: expected a clause (all, none, water, name, resname, element, \
-         chain, index, resindex, resid, x, y, z, not, same residue as, byres) or '(', found the \
-         end of the selection"
+         chain, index, resindex, resid, x, y, z, cylinder, not, same residue as, byres) or '(', \
+         found the end of the selection"
     );
 }
 
@@ -446,4 +452,71 @@ fn deep_nesting_is_refused() {
     // Long flat chains are not nesting.
     let flat = repeated("all", 4096);
     assert_eq!(count(&flat), N_ATOMS);
+}
+
+/// Three oxygens and a box of 30 × 40 × 50 Å: one at the centre, one 2 Å inside the x = 0 face,
+/// one 2 Å inside the x = 30 Å face.
+fn three_waters() -> PdbStructure {
+    // PDB columns: serial 7-11, name 13-16, residue 18-21, chain 22, number 23-26, x 31-38.
+    let atom = |serial: usize, x: f64| {
+        format!(
+            "HETATM{serial:>5} OH2  TIP3W{serial:>4}    {x:>8.3}{:>8.3}{:>8.3}  1.00  0.00           O",
+            20.0, 25.0
+        )
+    };
+    let text = format!(
+        "CRYST1   30.000   40.000   50.000  90.00  90.00  90.00 P 1           1\n{}\n{}\n{}\nEND\n",
+        atom(1, 15.0),
+        atom(2, 2.0),
+        atom(3, 28.0)
+    );
+    PdbStructure::parse(&text).unwrap()
+}
+
+#[test]
+fn cylinders_take_the_minimum_image_across_the_lateral_box() {
+    let pdb = three_waters();
+    let positions = pdb.positions_nm();
+    let atoms = |text: &str| Selection::parse(text).unwrap().atoms(&pdb, &positions);
+    assert_eq!(atoms("cylinder 15 20 1"), [0]);
+    assert_eq!(
+        atoms("cylinder 15 21 1"),
+        Vec::<usize>::new(),
+        "strictly inside"
+    );
+    assert_eq!(atoms("cylinder 15 20.5 1"), [0]);
+    // An axis on the x = 0 face holds both waters 2 Å from it, one through the boundary.
+    assert_eq!(atoms("cylinder 0 20 2.5"), [1, 2]);
+    assert_eq!(atoms("cylinder 30 20 2.5"), [1, 2]);
+    assert_eq!(atoms("cylinder 0 60 2.5"), [1, 2], "y images in 40 Å");
+    assert_eq!(atoms("name OH2 and not cylinder 0 20 2.5"), [0]);
+    assert!(
+        Selection::parse("cylinder 0 20 2.5")
+            .unwrap()
+            .uses_coordinates()
+    );
+    // Unwrapped positions: a water one box length away is wrapped back in by atoms_in_box.
+    let mut moved = positions.clone();
+    moved[1][0] += 3.0;
+    moved[2][2] -= 5.0;
+    let box_nm = [3.0, 4.0, 5.0];
+    let cylinder = Selection::parse("cylinder 0 20 2.5").unwrap();
+    assert_eq!(cylinder.atoms_in_box(&pdb, &moved, box_nm), [1, 2]);
+    let slab = Selection::parse("z < 10").unwrap();
+    assert_eq!(
+        slab.atoms(&pdb, &moved),
+        [2],
+        "as given: atom 2 lies at z = -25 Å"
+    );
+    assert_eq!(
+        slab.atoms_in_box(&pdb, &moved, box_nm),
+        Vec::<usize>::new(),
+        "wrapped: every atom at z = 25 Å"
+    );
+    let high = Selection::parse("x > 25").unwrap();
+    assert_eq!(high.atoms(&pdb, &moved), [1, 2]);
+    assert_eq!(high.atoms_in_box(&pdb, &moved, box_nm), [2]);
+    // Without coordinate clauses positions are not read.
+    let names = Selection::parse("name OH2").unwrap();
+    assert_eq!(names.atoms_in_box(&pdb, &[], box_nm), [0, 1, 2]);
 }

@@ -5,7 +5,9 @@
 //! one archive, with a README that says what carries over exactly and what does not.
 
 use super::load::{Loaded, load};
-use super::run::{Plan, RunSpec, Scheme, check_trajectory, checked_plan, external};
+use super::run::{
+    Plan, RunSpec, Scheme, check_trajectory, checked_plan, dynamic_forces_refused, external,
+};
 use super::state::Start;
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
@@ -21,6 +23,7 @@ pub const ARCHIVE: &str = "md_export.tar.gz";
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
     checked_plan(&s)?;
+    dynamic_forces_refused(&s, "the exported GROMACS and OpenMM decks")?;
     if s.barostat.is_some() {
         return Err(FieldError::new(
             "barostat",

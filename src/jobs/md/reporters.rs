@@ -17,6 +17,7 @@ use crate::jobs::series::{SeriesFile, SeriesMark};
 use crate::jobs::trajectory::TrajectoryFiles;
 use md::barostat::BarostatState;
 use md::integrator::{Dynamics, DynamicsState, ThermodynamicState};
+use md::restraints::SelectionState;
 use md::run::{Reporter, RunControl, Schedule};
 use md::vector::Vec3;
 
@@ -40,6 +41,19 @@ pub const SERIES_COLUMNS: [&str; 15] = [
     BOX_COLUMNS[4],
     BOX_COLUMNS[5],
 ];
+
+/// The series' columns: [`SERIES_COLUMNS`], then for each constant force with a dynamic
+/// selection (its index `i` in the spec's `forces`) `forces[i]_atoms`, the atoms it pushes at
+/// the row's step, and `forces[i]_entered`, the distinct atoms it has pushed since the run
+/// started (see [`md::restraints::Reselection`]).
+pub fn series_columns(dynamic_forces: impl IntoIterator<Item = usize>) -> Vec<String> {
+    let mut columns: Vec<String> = SERIES_COLUMNS.iter().map(|c| c.to_string()).collect();
+    for i in dynamic_forces {
+        columns.push(format!("forces[{i}]_atoms"));
+        columns.push(format!("forces[{i}]_entered"));
+    }
+    columns
+}
 
 /// The column of `box_x_nm` in the series.
 pub const BOX_COLUMN: usize = 9;
@@ -84,10 +98,13 @@ pub struct StreamedOutputs {
 
 impl StreamedOutputs {
     pub fn append_row(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
-        self.series.append(&series_row(
-            &dynamics.thermodynamic_state(),
-            &self.box_measures,
-        ))
+        let mut row = series_row(&dynamics.thermodynamic_state(), &self.box_measures).to_vec();
+        let evaluator = &dynamics.evaluator;
+        for r in evaluator.reselections() {
+            row.push(evaluator.constant_forces()[r.force].atoms.len() as f64);
+            row.push(r.entered() as f64);
+        }
+        self.series.append(&row)
     }
 
     pub fn append_frame(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
@@ -150,6 +167,9 @@ pub struct RunCheckpoint {
     /// The barostat's steps and counters, when the run has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub barostat: Option<BarostatState>,
+    /// The atoms each dynamic selection pushes and has pushed, when the run has some.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub reselections: Vec<SelectionState>,
 }
 
 /// The clock a DCD header states: the time step, the steps between frames and the step of
@@ -254,6 +274,7 @@ impl Reporter<JobError> for Checkpoints<'_> {
             observables,
             box_nm: Some(dynamics.box_nm()),
             barostat: dynamics.barostat().map(|b| b.state.clone()),
+            reselections: dynamics.evaluator.reselection_states(),
         };
         checkpoint::save(self.ctx, self.spec, "run", &state)
     }

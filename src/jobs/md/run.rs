@@ -14,7 +14,7 @@ use super::pressure::{
 };
 use super::reporters::{
     BOX_COLUMN, Checkpoints, DcdClock, Frames, JobControl, Observed, RunCheckpoint, SERIES,
-    SERIES_COLUMNS, SeriesRows, StreamedOutputs,
+    SeriesRows, StreamedOutputs, series_columns,
 };
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
 use super::state::{FinalState, Start};
@@ -33,7 +33,7 @@ use md::evaluator::ForceEvaluator;
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
 use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
 use md::pressure_profile::LocalPressure;
-use md::restraints::{ConstantForce, PositionRestraints};
+use md::restraints::{ConstantForce, PositionRestraints, Reselection};
 use md::run::{Reporter, RunStop};
 use md::selection::Selection;
 use md::units::KJ_PER_KCAL;
@@ -41,6 +41,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::cell::RefCell;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// The most coordinates (atoms × frames × 3) one trajectory may hold: 8 GB of f32 in each of
@@ -198,13 +199,18 @@ pub struct RestraintSpec {
     pub axes: String,
 }
 
-/// A constant force on every atom of a selection (the steered drain of thesis chapter 3).
+/// A constant force on every atom of a selection (the steered drain of thesis section 3.3.3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ForceSpec {
     pub selection: String,
     /// Force on each selected atom, kcal/mol/Å.
     pub force_kcal_mol_angstrom: [f64; 3],
+    /// Choose the atoms anew every this many ps (a whole number of steps) from the current
+    /// positions, each wrapped into the box: a dynamic selection, such as the waters inside a
+    /// pore (default none: the atoms selected once, at the structure's positions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reselect_interval_ps: Option<f64>,
 }
 
 /// Which engine integrates the run.
@@ -474,6 +480,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                 ),
             ));
         }
+        dynamic_forces_refused(&s, engine.name())?;
         if s.observables.is_some() {
             return Err(FieldError::new(
                 "observables",
@@ -571,8 +578,34 @@ pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
                 1e4,
             )?;
         }
+        reselect_steps(&path, f, plan.settings.dt_ps)?;
     }
     Ok(plan)
+}
+
+/// Steps between the choices of a dynamic selection (None: a static one).
+fn reselect_steps(path: &str, f: &ForceSpec, dt_ps: f64) -> Result<Option<u64>, FieldError> {
+    let Some(interval_ps) = f.reselect_interval_ps else {
+        return Ok(None);
+    };
+    let path = format!("{path}.reselect_interval_ps");
+    check(&path, interval_ps, dt_ps, 1e6)?;
+    steps(&path, interval_ps, dt_ps).map(Some)
+}
+
+/// The first force with a dynamic selection, refused on `engine` (it runs on this one only).
+pub(super) fn dynamic_forces_refused(s: &RunSpec, engine: &str) -> Result<(), FieldError> {
+    match s
+        .forces
+        .iter()
+        .position(|f| f.reselect_interval_ps.is_some())
+    {
+        Some(i) => Err(FieldError::new(
+            format!("forces[{i}].reselect_interval_ps"),
+            format!("dynamic selections are chosen by this engine only, not by {engine}"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The job-size limit, in 1e9 atom-steps (checked for presets at submission; the size of an
@@ -629,13 +662,19 @@ const KJ_NM2_PER_KCAL_A2: f64 = KJ_PER_KCAL * 100.0;
 const KJ_NM_PER_KCAL_A: f64 = KJ_PER_KCAL * 10.0;
 
 /// The restraints and forces of the spec on this structure (references: its input positions).
+/// A dynamic selection's atoms are chosen here at those positions wrapped into the box, as its
+/// choices during the run are; at least one atom, as for a static one.
 pub(super) fn external(
     s: &RunSpec,
     loaded: &Loaded,
 ) -> Result<(Vec<PositionRestraints>, Vec<ConstantForce>), JobError> {
-    let select = |path: String, text: &str| -> Result<Vec<usize>, JobError> {
+    let select = |path: String, text: &str, dynamic: bool| -> Result<Vec<usize>, JobError> {
         let selection = Selection::parse(text).map_err(|e| failed(format!("{path}: {e}")))?;
-        let atoms = selection.atoms(&loaded.pdb, &loaded.positions);
+        let atoms = if dynamic {
+            selection.atoms_in_box(&loaded.pdb, &loaded.positions, loaded.system.box_nm)
+        } else {
+            selection.atoms(&loaded.pdb, &loaded.positions)
+        };
         if atoms.is_empty() {
             return Err(failed(format!(
                 "{path} {text:?} selects no atom of this structure"
@@ -645,7 +684,7 @@ pub(super) fn external(
     };
     let mut restraints = Vec::new();
     for (i, r) in s.restraints.iter().enumerate() {
-        let atoms = select(format!("restraints[{i}].selection"), &r.selection)?;
+        let atoms = select(format!("restraints[{i}].selection"), &r.selection, false)?;
         let axes = axes(&r.axes).map_err(failed)?;
         restraints.push(
             PositionRestraints::at_current_positions(
@@ -658,12 +697,36 @@ pub(super) fn external(
     }
     let mut forces = Vec::new();
     for (i, f) in s.forces.iter().enumerate() {
+        let dynamic = f.reselect_interval_ps.is_some();
         forces.push(ConstantForce {
-            atoms: select(format!("forces[{i}].selection"), &f.selection)?,
+            atoms: select(format!("forces[{i}].selection"), &f.selection, dynamic)?,
             force_kj_per_mol_nm: f.force_kcal_mol_angstrom.map(|x| x * KJ_NM_PER_KCAL_A),
         });
     }
     Ok((restraints, forces))
+}
+
+/// The rules that choose the dynamic forces' atoms during the run, in the order of `forces`.
+fn reselections(s: &RunSpec, plan: &Plan, loaded: &Loaded) -> Result<Vec<Reselection>, JobError> {
+    let structure = Arc::new(loaded.pdb.clone());
+    let mut reselections = Vec::new();
+    for (i, f) in s.forces.iter().enumerate() {
+        let path = format!("forces[{i}]");
+        let Some(every_steps) =
+            reselect_steps(&path, f, plan.settings.dt_ps).map_err(|e| failed(e.to_string()))?
+        else {
+            continue;
+        };
+        let selection =
+            Selection::parse(&f.selection).map_err(|e| failed(format!("{path}: {e}")))?;
+        reselections.push(Reselection::new(
+            i,
+            selection,
+            structure.clone(),
+            every_steps,
+        ));
+    }
+    Ok(reselections)
 }
 
 fn failed(message: impl Into<String>) -> JobError {
@@ -830,9 +893,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
     let (restraints, forces) = external(&s, &loaded)?;
     let box_measures = BoxMeasures::of(&loaded.pdb, &loaded.system.masses_amu);
+    let reselections = reselections(&s, &plan, &loaded)?;
     let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
         .and_then(|e| e.with_external(restraints, forces))
+        .and_then(|e| e.with_reselections(reselections))
         .map_err(failed)?;
+    let series_columns = series_columns(evaluator.reselections().iter().map(|r| r.force));
+    let series_header: Vec<&str> = series_columns.iter().map(String::as_str).collect();
     let Resumed {
         checkpoint: resumed,
         note,
@@ -860,7 +927,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             let trajectory = (plan.frame_steps > 0)
                 .then(|| TrajectoryFiles::resume(ctx.dir(), &topology, dcd_layout, c.frames))
                 .transpose()?;
-            let series = SeriesFile::resume(ctx.dir(), SERIES, &SERIES_COLUMNS, c.series)?;
+            let series = SeriesFile::resume(ctx.dir(), SERIES, &series_header, c.series)?;
             let pressure_profile = match (plan.profile_steps, c.pressure_profile) {
                 (0, _) => None,
                 (_, Some(mark)) => Some(SeriesFile::resume(
@@ -878,6 +945,9 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             if let Some(reference) = &c.pair_list_reference {
                 evaluator.restore_pair_list(reference).map_err(failed)?;
             }
+            evaluator
+                .restore_reselections(c.reselections)
+                .map_err(|e| failed(format!("the checkpoint's dynamic selections: {e}")))?;
             let observables = s
                 .observables
                 .as_ref()
@@ -902,6 +972,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                     if let Some(reference) = &state.pair_list_reference {
                         evaluator.restore_pair_list(reference).map_err(failed)?;
                     }
+                    evaluator.start_reselections(&state.positions_nm);
                     let barostat_state = state.barostat.map(|b| *b);
                     let state = DynamicsState {
                         step: state.step,
@@ -927,7 +998,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 .map(|o| OnTheFly::new(&loaded, o, None))
                 .transpose()?;
             let mut outputs = StreamedOutputs {
-                series: SeriesFile::create(ctx.dir(), SERIES, &SERIES_COLUMNS)?,
+                series: SeriesFile::create(ctx.dir(), SERIES, &series_header)?,
                 trajectory,
                 stored_atoms,
                 pressure_profile,
@@ -1092,6 +1163,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "pressure_profile": pressure_profile,
         "observables": observables,
         "barostat": barostat_summary,
+        "dynamic_forces": dynamic_forces_summary(&s, &dynamics),
         "trajectory": {
             "frames": trajectory_frames,
             "atoms": stored,
@@ -1114,6 +1186,28 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         ctx.progress(1.0);
     }
     Ok(summary)
+}
+
+/// Each dynamic selection at the end of the run (null without any): its force, selection, the
+/// atoms it pushes now and the distinct atoms it has pushed since the run started.
+fn dynamic_forces_summary(s: &RunSpec, dynamics: &Dynamics) -> Value {
+    let evaluator = &dynamics.evaluator;
+    let forces: Vec<Value> = (evaluator.reselections().iter())
+        .map(|r| {
+            json!({
+                "force": r.force,
+                "selection": s.forces[r.force].selection,
+                "reselect_interval_ps": s.forces[r.force].reselect_interval_ps,
+                "atoms": evaluator.constant_forces()[r.force].atoms.len(),
+                "entered": r.entered(),
+            })
+        })
+        .collect();
+    if forces.is_empty() {
+        Value::Null
+    } else {
+        json!(forces)
+    }
 }
 
 /// The dynamics with the plan's barostat (continuing `state`, a checkpoint's or a final

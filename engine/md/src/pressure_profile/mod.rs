@@ -68,6 +68,8 @@
 //!   reference fixed). An external body force has no stress contour; this attribution keeps the
 //!   global identity and depends on the coordinate origin exactly as the engine's global
 //!   pressure of a restrained system does. A z-only restraint (the SP silica) enters P_zz only.
+//!   A constant force on a dynamic selection ([`crate::restraints::Reselection`]) enters with
+//!   the atoms it pushes at the profile's step, those its forces of that step act on.
 //!
 //! Every term is always included (a term the system lacks is zero): the list in [`ProfileTerm`]
 //! is the complete force field of [`crate::evaluator::ForceTerm`] plus the kinetic and
