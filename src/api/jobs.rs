@@ -54,19 +54,37 @@ fn body_or_problem(
     })
 }
 
-/// Every `{"job": "<id>"}` (with an optional `"frame"`) in a spec names a finished md.run
-/// (succeeded or cancelled) that left what the reference starts from: its final state, or a
-/// trajectory. 422 naming the `job` key's path otherwise.
-/// The kind whose jobs a spec's `{"job": id}` references name: md.run for the MD kinds,
-/// cpd.aggregate (an aggregate's final particles) for the CPD kinds.
-fn chain_source_kind(spec: &serde_json::Value) -> &'static str {
-    match spec["kind"].as_str() {
-        Some(kind) if kind.starts_with("cpd.") => "cpd.aggregate",
-        _ => "md.run",
+/// The kinds a spec's `{"job": "<id>"}` at `field` may name, each with the artifact the
+/// reference reads: an md.run's final state or trajectory (a `frame`, or an analysis), an
+/// md.assemble's structure, a silica.anneal's slab, a cpd.aggregate's final particles.
+fn chain_sources(
+    spec_kind: &str,
+    field: &str,
+    frame: bool,
+) -> &'static [(&'static str, &'static str)] {
+    use crate::jobs::artifacts::FINAL_STATE;
+    use crate::jobs::trajectory::MCAP;
+    if spec_kind.starts_with("cpd.") {
+        &[("cpd.aggregate", FINAL_STATE)]
+    } else if spec_kind.starts_with("membrane.") || frame {
+        &[("md.run", MCAP)]
+    } else if field == "slab.job" {
+        &[("silica.anneal", "slab.pdb")]
+    } else if field == "bilayer.job" {
+        &[("md.run", FINAL_STATE)]
+    } else {
+        &[
+            ("md.run", FINAL_STATE),
+            ("md.assemble", crate::jobs::md::assemble::ASSEMBLED_PDB),
+        ]
     }
 }
 
+/// Every `{"job": "<id>"}` (with an optional `"frame"`) in a spec names a finished job
+/// (succeeded or cancelled) of a kind [`chain_sources`] accepts there, which left what the
+/// reference reads. 422 naming the `job` key's path otherwise.
 fn check_job_references(state: &AppState, spec: &serde_json::Value) -> Result<(), ApiError> {
+    let spec_kind = spec["kind"].as_str().unwrap_or_default();
     for (field, id, reference) in crate::jobs::spec::string_fields(spec, "job") {
         let job = state.store.get_job(id)?.ok_or_else(|| {
             ApiError::invalid(
@@ -74,24 +92,24 @@ fn check_job_references(state: &AppState, spec: &serde_json::Value) -> Result<()
                 format!("no job with id {id:?} (GET /api/jobs lists them)"),
             )
         })?;
-        let source_kind = chain_source_kind(spec);
-        if job.kind != source_kind || !matches!(job.status, Status::Succeeded | Status::Cancelled) {
+        let frame = reference.get("frame").is_some_and(|f| !f.is_null());
+        let sources = chain_sources(spec_kind, &field, frame);
+        let finished = matches!(job.status, Status::Succeeded | Status::Cancelled);
+        let needed = sources
+            .iter()
+            .find(|(kind, _)| *kind == job.kind)
+            .map(|(_, a)| *a);
+        let Some(needed) = needed.filter(|_| finished) else {
+            let kinds: Vec<&str> = sources.iter().map(|(kind, _)| *kind).collect();
             return Err(ApiError::invalid(
                 &field,
                 format!(
-                    "job {id} is a {} that is {}; a run starts from a succeeded or cancelled {source_kind}",
+                    "job {id} is a {} that is {}; this starts from a succeeded or cancelled {}",
                     job.kind,
-                    job.status.as_str()
+                    job.status.as_str(),
+                    kinds.join(" or ")
                 ),
             ));
-        }
-        let analysed = spec["kind"]
-            .as_str()
-            .is_some_and(|k| k.starts_with("membrane."));
-        let needed = if analysed || reference.get("frame").is_some_and(|f| !f.is_null()) {
-            crate::jobs::trajectory::MCAP
-        } else {
-            crate::jobs::artifacts::FINAL_STATE
         };
         if state.store.get_artifact(id, needed)?.is_none() {
             return Err(ApiError::invalid(

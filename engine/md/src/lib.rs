@@ -5,6 +5,7 @@
 
 pub mod annealing;
 pub mod annealing_forces;
+pub mod assembly;
 pub mod barostat;
 pub mod bonded;
 pub mod buckingham;
@@ -15,6 +16,7 @@ pub mod ewald;
 pub mod export;
 pub mod forcefield;
 pub mod integrator;
+pub mod mass_profile;
 pub mod minimize;
 pub mod neighbour_list;
 pub mod nonbonded;

@@ -1,9 +1,17 @@
 //! Steepest-descent energy minimisation for building scenes (GROMACS's `integrator = steep`):
-//! every iteration moves each atom along its force, the largest move being `step_nm`; a step that
+//! every iteration moves each atom along its force over its mass, the largest move being `step_nm`; a step that
 //! lowers the energy is kept and grows the step by 1.2, one that raises it is undone and halves
 //! the step. Constraints (rigid water, bonds to hydrogen) are applied after every move. It copes
 //! with overlapping atoms, where the forces are huge, because the move is capped rather than
 //! proportional to the force.
+//!
+//! With constraints (which project a move in the mass-weighted metric, as SHAKE and SETTLE do)
+//! each atom moves along its force divided by its mass, so that the constrained move is a
+//! descent direction: −F · P(M⁻¹F) = −‖P M⁻¹F‖²_M ≤ 0. Moving along the raw force instead is
+//! not one (a rigid water's hydrogen force along its bond, projected, can raise the energy),
+//! and stalled the descent on the FS bilayer after 15 iterations at 2,000 kJ/mol/nm. The
+//! largest force, for the step and the convergence test, is that the constraints leave:
+//! m_i |Δr_i| / s of a small constrained probe move Δr = P(s M⁻¹F).
 
 use crate::constraints::Constraints;
 use crate::evaluator::{Evaluation, ForceEvaluator, ForceGroup};
@@ -37,11 +45,65 @@ pub struct MinimizeReport {
     pub converged: bool,
 }
 
-fn max_force(forces: &[Vec3]) -> f64 {
-    forces
-        .iter()
-        .map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
-        .fold(0.0, f64::max)
+/// `candidate` = the positions moved by `scale` × force / mass, then constrained.
+fn constrained_move(
+    constraints: &Constraints,
+    positions: &[Vec3],
+    forces: &[Vec3],
+    inverse_masses: &[f64],
+    scale: f64,
+    candidate: &mut [Vec3],
+) -> Result<(), MinimizeError> {
+    for (((c, p), f), w) in candidate
+        .iter_mut()
+        .zip(positions)
+        .zip(forces)
+        .zip(inverse_masses)
+    {
+        for a in 0..3 {
+            c[a] = p[a] + scale * w * f[a];
+        }
+    }
+    constraints
+        .apply_positions(positions, candidate, None, 1.0, None)
+        .map_err(|e| MinimizeError::Failed(e.to_string()))
+}
+
+/// What a small constrained probe move tells (module documentation): the largest force the
+/// constraints leave (kJ/mol/nm), and the largest displacement per unit of the move's scale
+/// (nm per (kJ/mol/nm/amu)), which turns a wanted largest move into a scale.
+fn constrained_probe(
+    constraints: &Constraints,
+    positions: &[Vec3],
+    forces: &[Vec3],
+    inverse_masses: &[f64],
+) -> Result<(f64, f64), MinimizeError> {
+    let raw = (forces.iter().zip(inverse_masses))
+        .map(|(f, w)| w * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
+        .fold(0.0, f64::max);
+    if raw == 0.0 {
+        return Ok((0.0, 0.0));
+    }
+    // At most 10⁻⁴ nm before the constraints.
+    let scale = 1e-4 / raw;
+    let mut probe = positions.to_vec();
+    constrained_move(
+        constraints,
+        positions,
+        forces,
+        inverse_masses,
+        scale,
+        &mut probe,
+    )?;
+    let (mut force, mut displacement) = (0.0f64, 0.0f64);
+    for ((p, c), w) in positions.iter().zip(&probe).zip(inverse_masses) {
+        let d = ((c[0] - p[0]).powi(2) + (c[1] - p[1]).powi(2) + (c[2] - p[2]).powi(2)).sqrt();
+        displacement = displacement.max(d);
+        if *w > 0.0 {
+            force = force.max(d / (scale * w));
+        }
+    }
+    Ok((force, displacement / scale))
 }
 
 /// Why a minimisation stopped without a report.
@@ -83,6 +145,9 @@ pub fn steepest_descent(
     cancelled: &dyn Fn() -> bool,
 ) -> Result<MinimizeReport, MinimizeError> {
     let n = positions.len();
+    let w: Vec<f64> = (evaluator.system.masses_amu.iter())
+        .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
+        .collect();
     let mut current = Evaluation::new(n);
     let mut trial = Evaluation::new(n);
     let reference = positions.to_vec();
@@ -101,24 +166,20 @@ pub fn steepest_descent(
                 iteration: iterations,
             });
         }
-        let f_max = max_force(&current.forces);
+        let (f_max, reach) = constrained_probe(constraints, positions, &current.forces, &w)?;
         if f_max < settings.force_tolerance {
             break;
         }
         iterations += 1;
-        let scale = step / f_max;
-        for ((c, p), f) in candidate
-            .iter_mut()
-            .zip(positions.iter())
-            .zip(&current.forces)
-        {
-            for a in 0..3 {
-                c[a] = p[a] + scale * f[a];
-            }
-        }
-        constraints
-            .apply_positions(positions, &mut candidate, None, 1.0, None)
-            .map_err(|e| e.to_string())?;
+        let scale = step / reach;
+        constrained_move(
+            constraints,
+            positions,
+            &current.forces,
+            &w,
+            scale,
+            &mut candidate,
+        )?;
         evaluator.evaluate(&candidate, &ForceGroup::ALL, &mut trial)?;
         let trial_energy = trial.energies.total();
         if trial_energy.is_finite() && trial_energy < energy {
@@ -140,7 +201,8 @@ pub fn steepest_descent(
             }
         }
     }
-    let max_force_kj_per_mol_nm = max_force(&current.forces);
+    let (max_force_kj_per_mol_nm, _) =
+        constrained_probe(constraints, positions, &current.forces, &w)?;
     Ok(MinimizeReport {
         iterations,
         initial_energy_kj,

@@ -56,7 +56,21 @@ fn structure_text(
                     "structure.job: a chain of more than {MAX_CHAIN} runs"
                 )));
             }
-            let (spec, _) = ctx.finished_job("structure.job", id)?;
+            let (spec, dir) = ctx.finished_job("structure.job", id)?;
+            if spec["kind"] == "md.assemble" {
+                if frame.is_some() {
+                    return Err(failed(format!(
+                        "structure.frame: job {id} is an md.assemble, which has no trajectory"
+                    )));
+                }
+                let path = dir.join(super::assemble::ASSEMBLED_PDB);
+                let text = std::fs::read_to_string(&path).map_err(|e| {
+                    failed(format!(
+                        "structure.job: job {id} has no assembled structure: {e}"
+                    ))
+                })?;
+                return Ok((text, format!("the assembly of job {id}")));
+            }
             let source: StructureSpec = serde_json::from_value(spec["structure"].clone())
                 .map_err(|e| failed(format!("structure.job: job {id} has no MD structure: {e}")))?;
             let (text, name) = structure_text(&source, ctx, links + 1)?;
@@ -67,6 +81,12 @@ fn structure_text(
             (text, format!("{start} ({name})"))
         }
     })
+}
+
+/// Whether job `id` is an `md.assemble`, whose structure starts a run at its own positions.
+fn is_assembly(ctx: &JobContext, id: &str) -> Result<bool, JobError> {
+    let (spec, _) = ctx.finished_job("structure.job", id)?;
+    Ok(spec["kind"] == "md.assemble")
 }
 
 fn failed(message: impl Into<String>) -> JobError {
@@ -132,6 +152,7 @@ pub fn load(
     };
     let mut positions = pdb.positions_nm();
     let start = match structure {
+        StructureSpec::Job { id, .. } if is_assembly(ctx, id)? => None,
         StructureSpec::Job { id, frame } => {
             let start = start_from(ctx, id, *frame, pdb.atoms.len())?;
             match &start {

@@ -1,9 +1,11 @@
 //! The MD job kinds: `md.energy` (single-point evaluation of every term, forces as .npy),
 //! `md.run` (dynamics with the thesis's settings, trajectories, series and checkpoints) and
 //! `md.export` (an md.run's model as a GROMACS deck and an OpenMM System with its script) and
-//! `silica.anneal` (the amorphous silica substrate of thesis section 3.2.2 and its slab).
+//! `silica.anneal` (the amorphous silica substrate of thesis section 3.2.2 and its slab) and
+//! `md.assemble` (the slab in water, or a bilayer above it: the scenes of 3.3.2 and 3.3.3).
 
 mod anneal;
+pub mod assemble;
 mod barostat;
 mod energy;
 mod export;
@@ -95,6 +97,14 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || crate::jobs::spec::schema_with_kind::<anneal::AnnealSpec>("silica.anneal"),
             artifacts: SILICA_ANNEAL_ARTIFACTS,
         },
+        JobKind {
+            name: "md.assemble",
+            description: "The supported-bilayer scenes of thesis 3.3.2-3.3.3: a silica slab (a silica.anneal job's, an upload, or crystalline beta-cristobalite) in water, or a bilayer above it with the lower leaflet's mean P z at a chosen z' from the slab's 50 % surface (run A: 16 A), in a 62 x 62 x 122 A box filled with water by a stated overlap rule, then minimised with the silica restrained; a structure for md.run, md.energy and md.export.",
+            validate: assemble::validate,
+            run: assemble::run,
+            schema: || crate::jobs::spec::schema_with_kind::<assemble::AssembleSpec>("md.assemble"),
+            artifacts: MD_ASSEMBLE_ARTIFACTS,
+        },
     ]
 }
 
@@ -143,6 +153,23 @@ pub fn presets() -> Vec<Preset> {
                    "report_interval_ps": 0.05, "checkpoint_interval_s": 10.0}),
         ),
         Preset::new(
+            "assemble-hydrated-silica",
+            "The hydrated silica of thesis 3.3.2 (Fig. 3.4): the vendored amorphous slab (silica.anneal at 10 % of the thesis's stage lengths, 5,934 atoms, 62 x 62 A) centred in a box of its atoms' extent + 60 A filled with water, minimised with the silica restrained. The thesis states no box or water count for this run: ours.",
+            json!({"kind": "md.assemble", "slab": {"preset": "amorphous-short-anneal"}}),
+        ),
+        Preset::new(
+            "assemble-sp-run-a",
+            "The thesis's run A start (3.3.3): the FS bilayer above the vendored amorphous slab with the lower leaflet's mean P z 16 A above the slab's 50 % surface, in 62 x 62 x 122 A, the rest water, minimised with the silica restrained.",
+            json!({"kind": "md.assemble", "slab": {"preset": "amorphous-short-anneal"},
+                   "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 16.0}),
+        ),
+        Preset::new(
+            "assemble-sp14-shortcut",
+            "A labelled shortcut, not the thesis's history: SP14 built directly at z' = 13.9 A (the thesis reaches it after 100 ns of run A), with the water the fill rule traps at that separation.",
+            json!({"kind": "md.assemble", "slab": {"preset": "amorphous-short-anneal"},
+                   "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 13.9}),
+        ),
+        Preset::new(
             "md-energy-water-box",
             "Single point of 1,157 TIP3P waters in a 32.6 A cube at the thesis settings (PME order 4, 1 A spacing).",
             json!({"kind": "md.energy", "structure": {"preset": "water-box"}}),
@@ -189,6 +216,14 @@ const SILICA_ANNEAL_ARTIFACTS: &[ArtifactDoc] = &[
     always("angles.csv"),
     always("annealed.pdb"),
     always("slab.pdb"),
+];
+
+/// What `md.assemble` writes.
+const MD_ASSEMBLE_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always(assemble::ASSEMBLED_PDB),
+    always("density.svg"),
+    always("density.csv"),
 ];
 
 /// When md.run writes the membrane observables' artifacts.

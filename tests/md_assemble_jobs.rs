@@ -1,0 +1,164 @@
+//! `md.assemble` through the real server: the supported bilayer on the crystalline slab built,
+//! minimised, run for a few steps and measured by membrane.analyze (z′ and the trapped water as
+//! the observables read them); the hydrated slab evaluated by md.energy; a z′ too small failing
+//! with the atoms that clash; bad specs answered 422 naming their field.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use serde_json::{Value, json};
+
+fn succeeded(s: &Server, spec: Value, timeout_s: u64) -> (String, Value) {
+    let id = s.submit(&spec.to_string());
+    let done = s.wait_finished(&id, Duration::from_secs(timeout_s));
+    assert_eq!(done["status"], "succeeded", "{spec}: {done}");
+    (id, done["summary"].clone())
+}
+
+#[test]
+fn a_supported_bilayer_is_built_at_its_separation_and_the_observables_measure_it() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let (built, summary) = succeeded(
+        &s,
+        json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
+               "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 13.9,
+               "minimize": {"max_iterations": 20}}),
+        300,
+    );
+    println!("{summary:#}");
+    assert_eq!(summary["lipids"], 128);
+    assert_eq!(summary["box_angstrom"], json!([62.0, 62.0, 122.0]));
+    let waters = summary["waters"].as_u64().unwrap();
+    let atoms = summary["atoms"].as_u64().unwrap();
+    assert_eq!(
+        atoms,
+        15_104 + 3 * waters + summary["silica_atoms"].as_u64().unwrap()
+    );
+    assert_eq!(summary["minimisation"]["iterations"], 20);
+    let after = summary["separation_after_minimisation_angstrom"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (after - 13.9).abs() < 0.5,
+        "z' after minimisation {after} Å"
+    );
+    s.assert_declared_artifacts(&built);
+    let pdb = String::from_utf8(s.artifact(&built, "assembled.pdb")).unwrap();
+    assert!(pdb.starts_with("CRYST1   62.000   62.000  122.000"));
+
+    // A few steps from it, every atom stored, then the membrane observables.
+    let (run, _) = succeeded(
+        &s,
+        json!({"kind": "md.run", "structure": {"job": built},
+               "parameters": {"force_field": "charmm36-wca-silica"},
+               "duration_ps": 0.008, "report_interval_ps": 0.004,
+               "trajectory": {"interval_ps": 0.004}}),
+        300,
+    );
+    let (_, analysis) = succeeded(
+        &s,
+        json!({"kind": "membrane.analyze", "sources": [{"job": run, "label": "SP14 (crystalline)"}]}),
+        300,
+    );
+    let substrate = &analysis["sources"][0]["substrate"];
+    let measured = substrate["z_prime_nm"]["mean"].as_f64().unwrap() * 10.0;
+    println!("membrane.analyze: z' {measured:.2} Å; {substrate:#}");
+    // The observable's surface comes from the time-averaged profile in 1 Å slabs, the
+    // assembly's from 1 Å slabs of the slab alone: they agree within a slab.
+    assert!((measured - after).abs() < 1.0, "{measured} vs {after}");
+}
+
+#[test]
+fn the_hydrated_slab_evaluates_and_a_separation_too_small_fails_naming_the_clash() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let (built, summary) = succeeded(
+        &s,
+        json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
+               "box_z_angstrom": 60.0, "minimize": {"max_iterations": 0}}),
+        120,
+    );
+    assert_eq!(summary["lipids"], 0);
+    assert!(summary["separation_built_angstrom"].is_null());
+    let (_, energy) = succeeded(
+        &s,
+        json!({"kind": "md.energy", "structure": {"job": built},
+               "parameters": {"force_field": "charmm36-wca-silica"}}),
+        120,
+    );
+    assert!(energy["total_kJ_mol"].as_f64().unwrap().is_finite());
+    let plain = s.submit(&json!({"kind": "md.energy", "structure": {"job": built}}).to_string());
+    let done = s.wait_finished(&plain, Duration::from_secs(60));
+    assert_eq!(done["status"], "failed");
+    assert!(
+        done["error"].as_str().unwrap().contains("force field"),
+        "{done}"
+    );
+
+    let clash = s.submit(
+        &json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
+                "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 3.0})
+        .to_string(),
+    );
+    let done = s.wait_finished(&clash, Duration::from_secs(120));
+    assert_eq!(done["status"], "failed");
+    let error = done["error"].as_str().unwrap();
+    assert!(
+        error.contains("z′ is too small") && error.contains("DMP"),
+        "{error}"
+    );
+}
+
+#[test]
+fn bad_specs_are_422_naming_the_field() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let base = json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
+                      "bilayer": {"preset": "fs-bilayer"}});
+    for (change, field) in [
+        (json!({"separation_angstrom": 1.0}), "separation_angstrom"),
+        (json!({"box_z_angstrom": 5.0}), "box_z_angstrom"),
+        (
+            json!({"solute_clearance_angstrom": -1.0}),
+            "solute_clearance_angstrom",
+        ),
+        (
+            json!({"water_clearance_angstrom": 9.0}),
+            "water_clearance_angstrom",
+        ),
+        (
+            json!({"minimize": {"max_iterations": 1_000_000}}),
+            "minimize.max_iterations",
+        ),
+        (
+            json!({"silica_restraint_kcal_mol_angstrom2": -2.0}),
+            "silica_restraint_kcal_mol_angstrom2",
+        ),
+    ] {
+        let mut spec = base.clone();
+        for (k, v) in change.as_object().unwrap() {
+            spec[k] = v.clone();
+        }
+        let p = s.post("/api/jobs", &spec.to_string()).problem(422);
+        assert_eq!(p["field"], field, "{spec}: {p}");
+    }
+    let p = s
+        .post(
+            "/api/jobs",
+            &json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
+                    "separation_angstrom": 16.0})
+            .to_string(),
+        )
+        .problem(422);
+    assert_eq!(p["field"], "separation_angstrom", "{p}");
+    let p = s
+        .post(
+            "/api/jobs",
+            &json!({"kind": "md.assemble", "slab": {"preset": "quartz"}}).to_string(),
+        )
+        .problem(422);
+    println!("{p}");
+}
