@@ -1,6 +1,7 @@
 //! `md.assemble` through the real server: the supported bilayer on the crystalline slab built,
 //! minimised, run for a few steps and measured by membrane.analyze (z′ and the trapped water as
-//! the observables read them); the hydrated slab evaluated by md.energy; a z′ too small failing
+//! the observables read them); the hydrated slab evaluated by md.energy, built inline, and run
+//! with its silica restrained and profiled by silica.hydration (Fig. 3.4); a z′ too small failing
 //! with the atoms that clash; bad specs answered 422 naming their field.
 
 mod common;
@@ -98,6 +99,24 @@ fn the_hydrated_slab_evaluates_and_a_separation_too_small_fails_naming_the_clash
         "{done}"
     );
 
+    // The same scene inline: md.energy builds it at its start, to the same energy.
+    let (_, inline) = succeeded(
+        &s,
+        json!({"kind": "md.energy",
+               "structure": {"assemble": {"slab": {"preset": "beta-cristobalite"},
+                                          "box_z_angstrom": 60.0, "minimize": {"max_iterations": 0}}},
+               "parameters": {"force_field": "charmm36-wca-silica"}}),
+        120,
+    );
+    assert_eq!(inline["total_kJ_mol"], energy["total_kJ_mol"]);
+    assert!(
+        inline["source"]
+            .as_str()
+            .unwrap()
+            .contains("beta-cristobalite"),
+        "{inline}"
+    );
+
     let clash = s.submit(
         &json!({"kind": "md.assemble", "slab": {"preset": "beta-cristobalite"},
                 "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 3.0})
@@ -157,8 +176,64 @@ fn bad_specs_are_422_naming_the_field() {
     let p = s
         .post(
             "/api/jobs",
+            &json!({"kind": "md.run", "duration_ps": 1.0,
+                    "structure": {"assemble": {"slab": {"preset": "beta-cristobalite"},
+                                               "box_z_angstrom": 3.0}}})
+            .to_string(),
+        )
+        .problem(422);
+    assert_eq!(p["field"], "structure.assemble.box_z_angstrom", "{p}");
+    let p = s
+        .post(
+            "/api/jobs",
             &json!({"kind": "md.assemble", "slab": {"preset": "quartz"}}).to_string(),
         )
         .problem(422);
     println!("{p}");
+}
+
+#[test]
+fn a_hydrated_slab_runs_restrained_and_its_water_profile_is_bulk_away_from_the_faces() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let (run, summary) = succeeded(
+        &s,
+        json!({"kind": "md.run",
+               "structure": {"assemble": {"slab": {"preset": "beta-cristobalite"},
+                                          "box_z_angstrom": 60.0, "minimize": {"max_iterations": 30}}},
+               "parameters": {"force_field": "charmm36-wca-silica"},
+               "restraints": [{"selection": "chain S"}],
+               "duration_ps": 0.02, "report_interval_ps": 0.004,
+               "trajectory": {"interval_ps": 0.004, "selection": "chain S or water"}}),
+        300,
+    );
+    println!("{}", summary["source"]);
+    let (_, profile) = succeeded(
+        &s,
+        json!({"kind": "silica.hydration", "sources": [{"job": run, "label": "cristobalite"}]}),
+        120,
+    );
+    println!("{profile:#}");
+    let source = &profile["sources"][0];
+    assert_eq!(source["frames"], 6);
+    let faces = source["silica_surfaces_angstrom"].as_array().unwrap();
+    let (lower, upper) = (faces[0].as_f64().unwrap(), faces[1].as_f64().unwrap());
+    assert!(
+        (lower + 12.5).abs() < 1.0 && (upper - 12.5).abs() < 1.0,
+        "{faces:?}"
+    );
+    let bulk = source["bulk_water_g_cm3"].as_f64().unwrap();
+    assert!((0.9..1.1).contains(&bulk), "bulk water {bulk} g/cm³");
+    let peak = source["adsorption_peaks"][1]["g_cm3"].as_f64().unwrap();
+    assert!(peak > bulk, "no adsorption peak: {peak} vs {bulk}");
+    // Crystalline β-cristobalite has no pore.
+    assert!(source["waters_in_slab"].as_f64().unwrap() < 10.0);
+    let p = s
+        .post(
+            "/api/jobs",
+            &json!({"kind": "silica.hydration", "sources": [{"job": run}], "bin_angstrom": 0.0})
+                .to_string(),
+        )
+        .problem(422);
+    assert_eq!(p["field"], "bin_angstrom", "{p}");
 }

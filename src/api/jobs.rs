@@ -66,11 +66,11 @@ fn chain_sources(
     use crate::jobs::trajectory::MCAP;
     if spec_kind.starts_with("cpd.") {
         &[("cpd.aggregate", FINAL_STATE)]
-    } else if spec_kind.starts_with("membrane.") || frame {
+    } else if spec_kind.starts_with("membrane.") || spec_kind == "silica.hydration" || frame {
         &[("md.run", MCAP)]
-    } else if field == "slab.job" {
+    } else if field.ends_with("slab.job") {
         &[("silica.anneal", "slab.pdb")]
-    } else if field == "bilayer.job" {
+    } else if field.ends_with("bilayer.job") {
         &[("md.run", FINAL_STATE)]
     } else {
         &[

@@ -47,6 +47,14 @@ impl FieldError {
         }
     }
 
+    /// The same error for a spec nested at `prefix` (`structure.assemble`).
+    pub fn prefixed(self, prefix: &str) -> Self {
+        FieldError {
+            path: format!("{prefix}.{}", self.path),
+            reason: self.reason,
+        }
+    }
+
     /// Converts a `serde_path_to_error` failure into a field error.
     pub fn from_serde(err: serde_path_to_error::Error<serde_json::Error>) -> Self {
         FieldError {

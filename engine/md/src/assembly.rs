@@ -8,7 +8,7 @@
 //! `solvate` and of the NAMD nanopore tutorials:
 //!
 //! 1. **The slab** is made whole along z about the circular mean of its atoms' z and centred
-//!    at z = 0 between its two 50 % mass-density surfaces ([`crate::mass_profile`], the
+//!    between its two 50 % mass-density surfaces ([`crate::mass_profile`], the
 //!    surface Eq. 3.2 measures from), so that its faces lie at ±h, as in the thesis's SP frame
 //!    (silica surface at z = 12.3 Å for a slab of about 25 Å). Its lateral positions are
 //!    stretched to the bilayer's box, which its own lateral edges may miss by at most
@@ -27,10 +27,13 @@
 //!    image in the new box. The pore of the slab and the space between slab and bilayer fill
 //!    by the same rule, so the number of waters trapped at a given z′ is what the rule gives.
 //! 4. **The output** lists lipids (chain L), waters (chain W, residue HOH), silica (chain S),
-//!    each molecule whole and placed by its first atom in the window of z that starts half the
-//!    water outside the slab–bilayer gap below the slab's lower surface (the thesis's SP frame
-//!    has the box from about −19 to 103 Å); residues are renumbered from 1 in each chain and
-//!    the inputs' bonds (CONECT) are kept.
+//!    each molecule whole and placed by its first atom in [0, L_z): z = 0 lies half the water
+//!    outside the slab–bilayer gap below the slab's lower surface (without a bilayer, half the
+//!    box below the slab's centre), so coordinate selections, which wrap positions into the
+//!    box, see the scene as written (the thesis's SP frame, silica centred at 0, has the box
+//!    from about −19 to 103 Å; ours is that frame moved up by the window's lower edge, which
+//!    the composition reports as the slab's centre). Residues are renumbered from 1 in each
+//!    chain and the inputs' bonds (CONECT) are kept.
 //!
 //! Units: nm, as [`PdbStructure`].
 
@@ -75,7 +78,7 @@ pub struct Assembly {
     pub composition: Composition,
 }
 
-/// The counts and heights of an assembly (z in the output's coordinates, nm).
+/// The counts and heights of an assembly (z in the output's coordinates, [0, L_z), nm).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Composition {
     pub lipids: usize,
@@ -101,8 +104,9 @@ pub struct Composition {
     /// The factors the slab's x and y were stretched by.
     pub slab_lateral_stretch: [f64; 2],
     pub box_nm: Vec3,
-    /// The lower edge of the z window the molecules are placed in.
-    pub window_lower_z_nm: f64,
+    /// The slab's centre (midway between its surfaces): the output's z = 0 is the lower edge
+    /// of the window the molecules are placed in.
+    pub slab_centre_z_nm: f64,
 }
 
 fn is_water(residue_name: &str) -> bool {
@@ -460,7 +464,7 @@ pub fn assemble(request: &AssemblyRequest) -> Result<Assembly, String> {
     let mut push = |molecule: &Molecule, chain: &str, number: usize, residue_name: &str| {
         let first = atoms.len();
         let z0 = molecule.atoms[0].position_nm[2];
-        let shift_z = window_lower + (z0 - window_lower).rem_euclid(box_z_nm) - z0;
+        let shift_z = (z0 - window_lower).rem_euclid(box_z_nm) - z0;
         let xy: [f64; 2] = std::array::from_fn(|a| {
             let x0 = molecule.atoms[0].position_nm[a];
             x0.rem_euclid(box_nm[a]) - x0
@@ -516,15 +520,15 @@ pub fn assemble(request: &AssemblyRequest) -> Result<Assembly, String> {
         waters_from_bilayer,
         bilayer_waters_dropped: n_bilayer_waters - waters_from_bilayer,
         waters_added: waters.len() - waters_from_bilayer,
-        silica_surface_lower_nm: surfaces[0],
-        silica_surface_upper_nm: surfaces[1],
-        lower_leaflet_phosphorus_z_nm: lower_p,
+        silica_surface_lower_nm: surfaces[0] - window_lower,
+        silica_surface_upper_nm: surfaces[1] - window_lower,
+        lower_leaflet_phosphorus_z_nm: lower_p.map(|p| p - window_lower),
         separation_nm: lower_p.map(|p| p - surfaces[1]),
         waters_between,
         waters_in_slab,
         slab_lateral_stretch: stretch,
         box_nm,
-        window_lower_z_nm: window_lower,
+        slab_centre_z_nm: -window_lower,
     };
     Ok(Assembly {
         structure: PdbStructure::from_atoms(atoms, Some(box_nm), bonds),

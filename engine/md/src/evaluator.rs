@@ -369,13 +369,7 @@ impl ForceEvaluator {
         restraints: Vec<PositionRestraints>,
         constant_forces: Vec<ConstantForce>,
     ) -> Result<Self, String> {
-        let n = self.system.n_atoms();
-        for r in &restraints {
-            r.validate(n).map_err(|e| e.to_string())?;
-        }
-        for f in &constant_forces {
-            f.validate(n).map_err(|e| e.to_string())?;
-        }
+        validate_external(self.system.n_atoms(), &restraints, &constant_forces)?;
         self.restraints = restraints;
         self.constant_forces = constant_forces;
         Ok(self)
@@ -385,21 +379,34 @@ impl ForceEvaluator {
     /// [`Reselection`] chooses its force's atoms anew on its interval
     /// ([`ForceEvaluator::reselect_due`]); at most one per force.
     pub fn with_reselections(mut self, reselections: Vec<Reselection>) -> Result<Self, String> {
-        let (n, forces) = (self.system.n_atoms(), self.constant_forces.len());
-        for (k, r) in reselections.iter().enumerate() {
-            r.validate(n, forces).map_err(|e| e.to_string())?;
-            if reselections[..k]
-                .iter()
-                .any(|earlier| earlier.force == r.force)
-            {
-                return Err(format!(
-                    "constant force {} has two dynamic selections",
-                    r.force
-                ));
-            }
-        }
+        let forces = self.constant_forces.len();
+        validate_reselections(self.system.n_atoms(), forces, &reselections)?;
         self.reselections = reselections;
         Ok(self)
+    }
+
+    /// Replaces every external term between two steps (the next segment of a run, as a NAMD
+    /// config changes its restraints between `run` commands): the restraints, the constant
+    /// forces and their dynamic selections, which then choose their atoms at `positions_nm` in
+    /// the current box with no atom entered before ([`ForceEvaluator::start_reselections`]).
+    /// Checked as [`ForceEvaluator::with_external`] and [`ForceEvaluator::with_reselections`]
+    /// check; on an error nothing is replaced. The caller evaluates the forces anew
+    /// ([`crate::integrator::Dynamics::replace_external`]).
+    pub fn replace_external(
+        &mut self,
+        restraints: Vec<PositionRestraints>,
+        constant_forces: Vec<ConstantForce>,
+        reselections: Vec<Reselection>,
+        positions_nm: &[Vec3],
+    ) -> Result<(), String> {
+        let n = self.system.n_atoms();
+        validate_external(n, &restraints, &constant_forces)?;
+        validate_reselections(n, constant_forces.len(), &reselections)?;
+        self.restraints = restraints;
+        self.constant_forces = constant_forces;
+        self.reselections = reselections;
+        self.start_reselections(positions_nm);
+        Ok(())
     }
 
     /// The dynamic selections added with [`ForceEvaluator::with_reselections`].
@@ -795,6 +802,42 @@ impl ForceEvaluator {
 
 /// The system with every charge switched off, the 1-4 charge products included: what is left of
 /// a term is its Lennard-Jones part.
+/// Checks restraints and constant forces against a system of `n_atoms` atoms.
+fn validate_external(
+    n_atoms: usize,
+    restraints: &[PositionRestraints],
+    constant_forces: &[ConstantForce],
+) -> Result<(), String> {
+    for r in restraints {
+        r.validate(n_atoms).map_err(|e| e.to_string())?;
+    }
+    for f in constant_forces {
+        f.validate(n_atoms).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Checks dynamic selections against `n_forces` constant forces: at most one per force.
+fn validate_reselections(
+    n_atoms: usize,
+    n_forces: usize,
+    reselections: &[Reselection],
+) -> Result<(), String> {
+    for (k, r) in reselections.iter().enumerate() {
+        r.validate(n_atoms, n_forces).map_err(|e| e.to_string())?;
+        if reselections[..k]
+            .iter()
+            .any(|earlier| earlier.force == r.force)
+        {
+            return Err(format!(
+                "constant force {} has two dynamic selections",
+                r.force
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn uncharged(system: &System) -> System {
     let mut uncharged = system.clone();
     uncharged.charges_e.fill(0.0);

@@ -35,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::constraints::{ConstraintError, Constraints};
 use crate::evaluator::{EnergyTerms, Evaluation, ForceEvaluator, ForceGroup};
+use crate::restraints::{ConstantForce, PositionRestraints, Reselection};
 use crate::units::BOLTZMANN_KJ_PER_MOL_K;
 use crate::vector::{Tensor3, Vec3, add_tensor};
 
@@ -277,53 +278,90 @@ impl Dynamics {
     /// Evaluates the groups due at `step` (all of them when `all`), checking for blow-ups.
     fn evaluate_due(&mut self, step: u64, all: bool) -> Result<(), BlowUp> {
         for (index, group) in ForceGroup::ALL.into_iter().enumerate() {
-            if !all && self.weight(group, step).is_none() {
-                continue;
-            }
-            let positions = &self.state.positions_nm;
-            let every = self.weight(group, step).unwrap_or(1.0) as u64;
-            let barostat_trial = (self.barostat.as_deref()).is_some_and(|run| run.is_due(step));
-            let energies = all
-                || barostat_trial
-                || step.div_ceil(self.energy_every) * self.energy_every < step + every;
-            let evaluate = if energies {
-                ForceEvaluator::evaluate
-            } else {
-                ForceEvaluator::evaluate_forces
-            };
-            evaluate(
-                &mut self.evaluator,
-                positions,
-                &[group],
-                &mut self.groups[index],
-            )
-            .map_err(|cause| BlowUp {
-                step,
-                atom: 0,
-                cause,
-            })?;
-            if let Err(mut blow_up) = check_forces(&self.groups[index].forces, step, group) {
-                if !energies {
-                    // The same forces with their energies: a blown-up run's summary reads them.
-                    let _ = self.evaluator.evaluate(
-                        &self.state.positions_nm,
-                        &[group],
-                        &mut self.groups[index],
-                    );
-                }
-                if let Some((term, force)) =
-                    self.evaluator
-                        .dominant_term(&self.state.positions_nm, group, blow_up.atom)
-                {
-                    blow_up.cause = format!(
-                        "{}; the largest term on it: {term} ({force:.3e} kJ/mol/nm)",
-                        blow_up.cause
-                    );
-                }
-                return Err(blow_up);
+            if all || self.weight(group, step).is_some() {
+                self.evaluate_group(index, group, step, all)?;
             }
         }
         Ok(())
+    }
+
+    /// Evaluates `group` (`ForceGroup::ALL[index]`) at `step`, with its energies when `all` or
+    /// when a series or barostat step needs them, checking for blow-ups.
+    fn evaluate_group(
+        &mut self,
+        index: usize,
+        group: ForceGroup,
+        step: u64,
+        all: bool,
+    ) -> Result<(), BlowUp> {
+        let positions = &self.state.positions_nm;
+        let every = self.weight(group, step).unwrap_or(1.0) as u64;
+        let barostat_trial = (self.barostat.as_deref()).is_some_and(|run| run.is_due(step));
+        let energies = all
+            || barostat_trial
+            || step.div_ceil(self.energy_every) * self.energy_every < step + every;
+        let evaluate = if energies {
+            ForceEvaluator::evaluate
+        } else {
+            ForceEvaluator::evaluate_forces
+        };
+        evaluate(
+            &mut self.evaluator,
+            positions,
+            &[group],
+            &mut self.groups[index],
+        )
+        .map_err(|cause| BlowUp {
+            step,
+            atom: 0,
+            cause,
+        })?;
+        if let Err(mut blow_up) = check_forces(&self.groups[index].forces, step, group) {
+            if !energies {
+                // The same forces with their energies: a blown-up run's summary reads them.
+                let _ = self.evaluator.evaluate(
+                    &self.state.positions_nm,
+                    &[group],
+                    &mut self.groups[index],
+                );
+            }
+            if let Some((term, force)) =
+                self.evaluator
+                    .dominant_term(&self.state.positions_nm, group, blow_up.atom)
+            {
+                blow_up.cause = format!(
+                    "{}; the largest term on it: {term} ({force:.3e} kJ/mol/nm)",
+                    blow_up.cause
+                );
+            }
+            return Err(blow_up);
+        }
+        Ok(())
+    }
+
+    /// Replaces the external terms at the current step, between two steps of a run (its next
+    /// segment; [`ForceEvaluator::replace_external`], dynamic selections chosen at the current
+    /// positions), and evaluates the bonded group, which holds them, anew. The other groups'
+    /// forces are untouched, so the run goes on bit for bit as one resumed at this step with
+    /// these terms (whose every group is evaluated anew at the same positions) would.
+    pub fn replace_external(
+        &mut self,
+        restraints: Vec<PositionRestraints>,
+        constant_forces: Vec<ConstantForce>,
+        reselections: Vec<Reselection>,
+    ) -> Result<(), String> {
+        self.evaluator.replace_external(
+            restraints,
+            constant_forces,
+            reselections,
+            &self.state.positions_nm,
+        )?;
+        let bonded = ForceGroup::ALL
+            .iter()
+            .position(|&g| g == ForceGroup::Bonded);
+        let index = bonded.expect("the bonded group is one of ALL");
+        self.evaluate_group(index, ForceGroup::Bonded, self.state.step, false)
+            .map_err(|b| b.to_string())
     }
 
     /// v += (fraction · dt) F_eff/m with the impulse weights of the current step.

@@ -69,6 +69,18 @@ fn constrained_move(
         .map_err(|e| MinimizeError::Failed(e.to_string()))
 }
 
+/// The largest move before the constraints, per unit of scale: max |F_i| / m_i.
+fn largest_move_per_scale(forces: &[Vec3], inverse_masses: &[f64]) -> f64 {
+    (forces.iter().zip(inverse_masses))
+        .map(|(f, w)| w * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
+        .fold(0.0, f64::max)
+}
+
+/// How many times the step the move before the constraints may be: a rigid water's hydrogen
+/// pulled along its bonds moves far before SETTLE takes the move back, and SETTLE cannot
+/// project a distortion of the size of the molecule.
+const MAX_UNCONSTRAINED_MOVES: f64 = 5.0;
+
 /// What a small constrained probe move tells (module documentation): the largest force the
 /// constraints leave (kJ/mol/nm), and the largest displacement per unit of the move's scale
 /// (nm per (kJ/mol/nm/amu)), which turns a wanted largest move into a scale.
@@ -78,9 +90,7 @@ fn constrained_probe(
     forces: &[Vec3],
     inverse_masses: &[f64],
 ) -> Result<(f64, f64), MinimizeError> {
-    let raw = (forces.iter().zip(inverse_masses))
-        .map(|(f, w)| w * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
-        .fold(0.0, f64::max);
+    let raw = largest_move_per_scale(forces, inverse_masses);
     if raw == 0.0 {
         return Ok((0.0, 0.0));
     }
@@ -167,21 +177,30 @@ pub fn steepest_descent(
             });
         }
         let (f_max, reach) = constrained_probe(constraints, positions, &current.forces, &w)?;
+        let raw_reach = largest_move_per_scale(&current.forces, &w);
         if f_max < settings.force_tolerance {
             break;
         }
         iterations += 1;
-        let scale = step / reach;
-        constrained_move(
+        // The constrained move's largest displacement is `step`; the move before the
+        // constraints is capped at MAX_UNCONSTRAINED_MOVES steps, so that SETTLE can project it.
+        let scale = (step / reach).min(MAX_UNCONSTRAINED_MOVES * step / raw_reach);
+        // A move the constraints cannot project is a rejected step, as one that raises the energy.
+        let moved = constrained_move(
             constraints,
             positions,
             &current.forces,
             &w,
             scale,
             &mut candidate,
-        )?;
-        evaluator.evaluate(&candidate, &ForceGroup::ALL, &mut trial)?;
-        let trial_energy = trial.energies.total();
+        );
+        let trial_energy = match moved {
+            Ok(()) => {
+                evaluator.evaluate(&candidate, &ForceGroup::ALL, &mut trial)?;
+                trial.energies.total()
+            }
+            Err(_) => f64::INFINITY,
+        };
         if trial_energy.is_finite() && trial_energy < energy {
             positions.copy_from_slice(&candidate);
             std::mem::swap(&mut current, &mut trial);

@@ -37,10 +37,12 @@ use crate::selection::Selection;
 use crate::units::{KJ_PER_KCAL, NM_PER_ANGSTROM};
 use crate::vector::{Tensor3, Vec3};
 
-/// The thesis's position-restraint constant, 20 kcal/mol/Å², in kJ/mol/nm²:
-/// 20 · 4.184 / 0.1² = 8,368.
+/// The thesis's position restraints, 20 kcal/mol/Å² (sections 3.2.2 and 3.3.3), as the k of
+/// [`PositionRestraints`] (E = ½ k d²), kJ/mol/nm². The thesis ran NAMD, whose harmonic
+/// restraints are E = k d² with no ½ (NAMD's `constraints`/`consexp 2`), so its 20 is
+/// ½ k here: k = 2 · 20 · 4.184 / 0.1² = 16,736.
 pub const THESIS_RESTRAINT_K_KJ_PER_MOL_NM2: f64 =
-    20.0 * KJ_PER_KCAL / (NM_PER_ANGSTROM * NM_PER_ANGSTROM);
+    2.0 * 20.0 * KJ_PER_KCAL / (NM_PER_ANGSTROM * NM_PER_ANGSTROM);
 
 /// Why a restraint or force cannot be applied to a system.
 #[derive(Clone, Debug, PartialEq)]
@@ -73,7 +75,8 @@ fn check_atoms(atoms: &[usize], n_atoms: usize, what: &str) -> Result<(), Restra
 
 /// Harmonic position restraints,
 /// E = ½ k Σ_i Σ_{a ∈ axes} (r_i,a − r_ref,i,a)²,
-/// with k in kJ/mol/nm² ([`THESIS_RESTRAINT_K_KJ_PER_MOL_NM2`] for the thesis's 20 kcal/mol/Å²).
+/// with k in kJ/mol/nm² (GROMACS's and OpenMM's convention; [`THESIS_RESTRAINT_K_KJ_PER_MOL_NM2`]
+/// for the thesis's 20 kcal/mol/Å² in NAMD's E = k d², which is k = 40 kcal/mol/Å² here).
 ///
 /// Only the axes whose flag is set are restrained (`[false, false, true]`: a supported
 /// bilayer's silica held in z and free to slide in x and y). The displacement r_i − r_ref,i is

@@ -34,6 +34,11 @@ pub trait RunControl<E> {
     /// Called before the steps that are multiples of the poll interval: reports progress, and
     /// an `Err` (a cancel) stops the run before the step.
     fn poll(&mut self, dynamics: &Dynamics) -> Result<(), E>;
+    /// Called after every step, before the reporters of the step reached: a change of the
+    /// model there (md.run's next segment, [`Dynamics::replace_external`]) is what they see.
+    fn after_step(&mut self, _dynamics: &mut Dynamics) -> Result<(), E> {
+        Ok(())
+    }
 }
 
 /// Why a run ended before its target step.
@@ -59,6 +64,7 @@ impl Dynamics {
                 control.poll(self).map_err(RunStop::Stopped)?;
             }
             self.step().map_err(RunStop::BlowUp)?;
+            control.after_step(self).map_err(RunStop::Stopped)?;
             let step = self.state.step;
             let at_poll = step.is_multiple_of(poll) && step < end_step;
             for (reporter, last) in reporters.iter_mut().zip(&mut last_report) {

@@ -62,12 +62,17 @@ fn hydrated_silica_fills_the_box_with_water_at_bulk_density_and_clear_of_the_sla
     assert_eq!(c.silicon + c.silica_oxygen, slab.atoms.len());
     assert_eq!(s.atoms.len(), slab.atoms.len() + 3 * c.waters);
     assert_eq!((c.lipids, c.waters_from_bilayer), (0, 0));
-    // Centred between its surfaces, faces about 1.25 nm out.
-    assert!((c.silica_surface_upper_nm + c.silica_surface_lower_nm).abs() < 1e-9);
-    assert!((c.silica_surface_upper_nm - 1.25).abs() < 0.15, "{c:?}");
+    // Centred in the box between its surfaces, faces about 1.25 nm out.
+    assert!((c.slab_centre_z_nm - 3.5).abs() < 1e-9, "{c:?}");
+    let mid = 0.5 * (c.silica_surface_upper_nm + c.silica_surface_lower_nm);
+    assert!((mid - c.slab_centre_z_nm).abs() < 1e-9);
+    assert!(
+        (c.silica_surface_upper_nm - mid - 1.25).abs() < 0.15,
+        "{c:?}"
+    );
     // Away from the slab the water is at the water box's density (0.996 g/cm³) within the
     // loss at tile seams.
-    let bulk = water_density(s, 2.2, 3.3);
+    let bulk = water_density(s, 5.7, 6.8);
     assert!((bulk - 0.996).abs() < 0.06, "bulk water {bulk} g/cm³");
     let box_nm = s.box_nm.unwrap();
     let silica: Vec<_> = s.atoms.iter().filter(|a| a.chain == "S").collect();
@@ -89,10 +94,9 @@ fn hydrated_silica_fills_the_box_with_water_at_bulk_density_and_clear_of_the_sla
             assert!(d >= DEFAULT_WATER_CLEARANCE_NM, "{a:?} {b:?} {d} nm");
         }
     }
-    // Every molecule starts inside the window and the structure parameterises.
+    // Every molecule starts inside the box and the structure parameterises.
     for a in s.atoms.iter().filter(|a| a.name == "O" || a.chain == "S") {
-        let z = a.position_nm[2] - c.window_lower_z_nm;
-        assert!((0.0..box_nm[2]).contains(&z), "{a:?}");
+        assert!((0.0..box_nm[2]).contains(&a.position_nm[2]), "{a:?}");
     }
     let text = md::silica_slab::pdb_text(s);
     let reread = PdbStructure::parse(&text).unwrap();

@@ -212,11 +212,11 @@ fn z_only_restraints_leave_x_and_y_free() {
 
 #[test]
 fn thesis_force_constant_in_kj_per_mol_nm2() {
-    // 20 kcal/mol/Å² = 20 · 4.184 kJ/mol / (0.1 nm)².
-    assert!((THESIS_RESTRAINT_K_KJ_PER_MOL_NM2 - 8368.0).abs() < 1e-9);
-    assert!((THESIS_RESTRAINT_K_KJ_PER_MOL_NM2 - 20.0 * KJ_PER_KCAL * 100.0).abs() < 1e-9);
-    // One atom 1 Å from its reference: ½ · 20 kcal/mol/Å² · (1 Å)² = 10 kcal/mol, force
-    // 20 kcal/mol/Å back towards it.
+    // NAMD's 20 kcal/mol/Å² in E = k d² is k = 2 · 20 · 4.184 kJ/mol / (0.1 nm)² in ½ k d².
+    assert!((THESIS_RESTRAINT_K_KJ_PER_MOL_NM2 - 16_736.0).abs() < 1e-9);
+    assert!((THESIS_RESTRAINT_K_KJ_PER_MOL_NM2 - 2.0 * 20.0 * KJ_PER_KCAL * 100.0).abs() < 1e-9);
+    // One atom 1 Å from its reference: NAMD's 20 kcal/mol/Å² · (1 Å)² = 20 kcal/mol, force
+    // 2 · 20 kcal/mol/Å back towards it.
     let restraints = PositionRestraints {
         atoms: vec![0],
         reference_nm: vec![[1.0, 1.0, 1.0]],
@@ -227,11 +227,11 @@ fn thesis_force_constant_in_kj_per_mol_nm2() {
     let mut virial = [[0.0; 3]; 3];
     let energy = restraints.compute(&[[1.0, 1.0, 1.1]], BOX, &mut forces, &mut virial);
     assert!(
-        (energy / KJ_PER_KCAL - 10.0).abs() < 1e-9,
+        (energy / KJ_PER_KCAL - 20.0).abs() < 1e-9,
         "{energy} kJ/mol"
     );
     let force_kcal_per_mol_angstrom = forces[0][2] / KJ_PER_KCAL / 10.0;
-    assert!((force_kcal_per_mol_angstrom + 20.0).abs() < 1e-9);
+    assert!((force_kcal_per_mol_angstrom + 40.0).abs() < 1e-9);
     assert_eq!(&forces[0][..2], &[0.0, 0.0]);
 }
 

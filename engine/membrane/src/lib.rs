@@ -15,6 +15,7 @@
 //! | [`pn_angle`] | P→N vector angle to the leaflet's outward normal, by the z of P; per-leaflet mean | Fig. 3.17 |
 //! | [`water_layers`] | water layers by oxygen z: continuous residency N(t)/N₀, residence times, lateral MSD and D of resident waters | Tables 3.8–3.10, Figs 3.20–3.22 |
 //! | [`substrate`] | silica–bilayer separation z′, waters between silica and bilayer, HLT | Eq. 3.2, Table 3.3, Figs 3.7, 3.11 |
+//! | [`hydration`] | water and silica mass density from a silica slab's centre (no bilayer), bulk water, adsorption peaks, pore water | Fig. 3.4 |
 //! | [`water_diffusion`] | 3-D water self-diffusion (windowed MSD), D_PBC and the Yeh–Hummer D∞ | bulk water D compared with in O13 |
 //!
 //! The frame conventions ([`conventions`], [`frame`]), applied once per frame before any
@@ -47,6 +48,7 @@ mod flat_points;
 pub mod fluctuations;
 pub mod frame;
 pub mod groups;
+pub mod hydration;
 pub mod msd;
 #[cfg(test)]
 mod msd_fft;

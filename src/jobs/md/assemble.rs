@@ -9,15 +9,19 @@
 //! which gives the same bits.
 
 use super::load::load;
-use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, PrecisionSpec, StructureSpec};
+use super::spec::{
+    ConstraintsSpec, NonbondedSpec, ParametersSpec, PrecisionSpec, StructurePreset,
+    StructureSource, StructureSpec,
+};
 use super::state::Start;
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::{FieldError, JobError, Limits};
-use crate::jobs::spec::{check, parse};
+use crate::jobs::spec::{check as in_range, parse};
 use crate::plots::xy::{Curve, XyChart, render};
 use md::assembly::{
-    Assembly, AssemblyRequest, DEFAULT_SOLUTE_CLEARANCE_NM, DEFAULT_WATER_CLEARANCE_NM, assemble,
+    Assembly, AssemblyRequest, Composition, DEFAULT_SOLUTE_CLEARANCE_NM,
+    DEFAULT_WATER_CLEARANCE_NM, assemble,
 };
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
@@ -71,7 +75,7 @@ fn thesis_silica_restraint() -> f64 {
 }
 
 /// Steepest descent after the assembly.
-#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AssemblyMinimizeSpec {
     /// Iterations (default 500; 0: none).
@@ -98,13 +102,42 @@ impl Default for AssemblyMinimizeSpec {
     }
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
+/// The bilayer: a structure as md.run takes it (`preset`, `upload`, or `job` with an optional
+/// `frame`), but not itself an assembly.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BilayerSource {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<StructurePreset>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upload: Option<String>,
+    /// A finished md.run's id: its final positions and box (or a frame's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<usize>,
+}
+
+impl BilayerSource {
+    /// The structure it names, or why it names none.
+    pub fn structure(&self) -> Result<StructureSpec, String> {
+        StructureSpec::try_from(StructureSource {
+            preset: self.preset,
+            upload: self.upload.clone(),
+            job: self.job.clone(),
+            frame: self.frame,
+            assemble: None,
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AssembleSpec {
     pub slab: SlabSource,
     /// The bilayer to place above the slab (absent: the hydrated slab of thesis 3.3.2).
     #[serde(default)]
-    pub bilayer: Option<StructureSpec>,
+    pub bilayer: Option<BilayerSource>,
     /// z′: the lower leaflet's mean P z above the slab's 50 % surface, Å (default 16, the
     /// thesis's run A; with a bilayer only).
     #[serde(default)]
@@ -131,7 +164,16 @@ pub struct AssembleSpec {
 }
 
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
-    let s: AssembleSpec = parse(spec)?;
+    check(&parse(spec)?)
+}
+
+/// The checks of an assembly's fields (also those of md.run's `{"assemble": …}` structure).
+pub fn check(s: &AssembleSpec) -> Result<(), FieldError> {
+    if let Some(bilayer) = &s.bilayer {
+        bilayer
+            .structure()
+            .map_err(|why| FieldError::new("bilayer", why))?;
+    }
     match (&s.bilayer, s.separation_angstrom) {
         (None, Some(_)) => {
             return Err(FieldError::new(
@@ -139,25 +181,25 @@ pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
                 "is the bilayer's height above the slab: give a bilayer",
             ));
         }
-        (_, Some(z)) => check("separation_angstrom", z, 3.0, 100.0)?,
+        (_, Some(z)) => in_range("separation_angstrom", z, 3.0, 100.0)?,
         _ => {}
     }
     if let Some(z) = s.box_z_angstrom {
-        check("box_z_angstrom", z, 10.0, 1000.0)?;
+        in_range("box_z_angstrom", z, 10.0, 1000.0)?;
     }
-    check(
+    in_range(
         "solute_clearance_angstrom",
         s.solute_clearance_angstrom,
         0.5,
         5.0,
     )?;
-    check(
+    in_range(
         "water_clearance_angstrom",
         s.water_clearance_angstrom,
         0.5,
         5.0,
     )?;
-    check(
+    in_range(
         "minimize.force_tolerance_kj_mol_nm",
         s.minimize.force_tolerance_kj_mol_nm,
         1e-3,
@@ -169,7 +211,7 @@ pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
             "must be at most 100000",
         ));
     }
-    check(
+    in_range(
         "silica_restraint_kcal_mol_angstrom2",
         s.silica_restraint_kcal_mol_angstrom2,
         0.0,
@@ -264,10 +306,26 @@ fn bilayer_structure(
     Ok((pdb, loaded.source))
 }
 
-pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
-    let s: AssembleSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
+/// An assembly built and minimised, and where its parts came from.
+pub struct Built {
+    pub structure: PdbStructure,
+    pub composition: Composition,
+    /// z′ after the minimisation (None without a bilayer).
+    pub separation_after_nm: Option<f64>,
+    pub minimisation: Value,
+    pub slab_source: String,
+    pub bilayer_source: Option<String>,
+}
+
+/// Builds and minimises the scene of `s` (module documentation).
+pub fn build(s: &AssembleSpec, ctx: &JobContext) -> Result<Built, JobError> {
     let bilayer = match &s.bilayer {
-        Some(b) => Some(bilayer_structure(b, ctx)?),
+        Some(b) => {
+            let spec = b
+                .structure()
+                .map_err(|why| failed(format!("bilayer: {why}")))?;
+            Some(bilayer_structure(&spec, ctx)?)
+        }
         None => None,
     };
     let lateral_nm = bilayer
@@ -283,7 +341,6 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         (None, Some(_)) => 12.2,
         (None, None) => slab_extent_nm(&slab) + 6.0,
     };
-    ctx.progress(0.05);
     let Assembly {
         mut structure,
         composition,
@@ -303,16 +360,41 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         )));
     }
     ctx.progress(0.15);
-    let minimisation = minimise(&s, &mut structure, ctx)?;
-    let after = md::assembly::separation_after(&structure, &composition);
-    let text = md::silica_slab::pdb_text(&structure);
+    let minimisation = minimise(s, &mut structure, ctx)?;
+    Ok(Built {
+        separation_after_nm: md::assembly::separation_after(&structure, &composition),
+        structure,
+        composition,
+        minimisation,
+        slab_source,
+        bilayer_source: bilayer.map(|(_, source)| source),
+    })
+}
+
+pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
+    let s: AssembleSpec = parse(spec).map_err(|e| failed(e.to_string()))?;
+    ctx.progress(0.05);
+    let built = build(&s, ctx)?;
+    let text = md::silica_slab::pdb_text(&built.structure);
     ctx.write_artifact(ASSEMBLED_PDB, "chemical/x-pdb", text.as_bytes())?;
-    write_density(ctx, &structure)?;
+    write_density(ctx, &built.structure)?;
+    let summary = summary(&built);
+    output::json(
+        ctx,
+        "results.json",
+        &json!({"kind": "md.assemble", "spec": spec, "summary": summary}),
+    )?;
+    ctx.progress(1.0);
+    Ok(summary)
+}
+
+/// What was built, beside the thesis's SP numbers.
+pub fn summary(built: &Built) -> Value {
     // Å to 10⁻⁹ Å, so that a 122 Å edge reads 122.
     let to_angstrom = |nm: f64| (nm / NM_PER_ANGSTROM * 1e9).round() / 1e9;
-    let c = &composition;
-    let summary = json!({
-        "atoms": structure.atoms.len(),
+    let c = &built.composition;
+    json!({
+        "atoms": built.structure.atoms.len(),
         "lipids": c.lipids,
         "lipid_atoms": c.lipid_atoms,
         "waters": c.waters,
@@ -323,16 +405,16 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "silicon": c.silicon,
         "silica_oxygen": c.silica_oxygen,
         "box_angstrom": c.box_nm.map(to_angstrom),
-        "window_lower_z_angstrom": to_angstrom(c.window_lower_z_nm),
+        "slab_centre_z_angstrom": to_angstrom(c.slab_centre_z_nm),
         "silica_surfaces_angstrom": [to_angstrom(c.silica_surface_lower_nm), to_angstrom(c.silica_surface_upper_nm)],
         "slab_lateral_stretch": c.slab_lateral_stretch,
         "separation_built_angstrom": c.separation_nm.map(to_angstrom),
-        "separation_after_minimisation_angstrom": after.map(to_angstrom),
+        "separation_after_minimisation_angstrom": built.separation_after_nm.map(to_angstrom),
         "waters_between_silica_and_leaflet": c.waters_between,
         "waters_in_slab": c.waters_in_slab,
-        "minimisation": minimisation,
-        "slab": slab_source,
-        "bilayer": bilayer.as_ref().map(|(_, source)| source.clone()),
+        "minimisation": built.minimisation,
+        "slab": built.slab_source,
+        "bilayer": built.bilayer_source,
         "thesis": {
             "sp_atoms": 46_715, "sp_waters": 8_337, "sp_silica_atoms": 6_600,
             "sp_box_angstrom": [62.0, 62.0, 122.0], "run_a_separation_angstrom": 16.0,
@@ -341,14 +423,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         },
         "rule": "md::assembly: the slab centred between its 50 % surfaces; the bilayer's lower-leaflet mean P z placed z' above the upper one; the bilayer's waters kept unless within the solute clearance of silica, then the water box tiled over the box, each water kept unless within the solute clearance of silica or lipid or its O within the water clearance of a kept water's O; silica restrained during the minimisation",
         "parameters": "charmm36-wca-silica",
-    });
-    output::json(
-        ctx,
-        "results.json",
-        &json!({"kind": "md.assemble", "spec": spec, "summary": summary}),
-    )?;
-    ctx.progress(1.0);
-    Ok(summary)
+    })
 }
 
 fn slab_extent_nm(slab: &PdbStructure) -> f64 {

@@ -30,6 +30,7 @@ pub struct EnergySpec {
 
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
     let s: EnergySpec = parse(spec)?;
+    s.structure.validate("structure")?;
     s.nonbonded.validate("nonbonded")
 }
 

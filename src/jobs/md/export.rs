@@ -6,7 +6,7 @@
 
 use super::load::{Loaded, load};
 use super::run::{
-    Plan, RunSpec, Scheme, check_trajectory, checked_plan, dynamic_forces_refused, external,
+    Plan, RunSpec, Scheme, check_trajectory, checked_plan, external, this_engine_only,
 };
 use super::state::Start;
 use crate::jobs::artifacts as output;
@@ -23,7 +23,7 @@ pub const ARCHIVE: &str = "md_export.tar.gz";
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
     let s: RunSpec = parse(spec)?;
     checked_plan(&s)?;
-    dynamic_forces_refused(&s, "the exported GROMACS and OpenMM decks")?;
+    this_engine_only(&s, "the exported GROMACS and OpenMM decks")?;
     if s.barostat.is_some() {
         return Err(FieldError::new(
             "barostat",

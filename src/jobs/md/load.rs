@@ -50,6 +50,17 @@ fn structure_text(
                 .map_err(|_| failed(format!("uploaded structure {id} is not UTF-8 text")))?;
             (text, format!("upload {id}"))
         }
+        StructureSpec::Assemble(spec) => {
+            let built = super::assemble::build(spec, ctx).map_err(|e| match e {
+                JobError::Failed(why) => failed(format!("structure.assemble: {why}")),
+                other => other,
+            })?;
+            let name = match &built.bilayer_source {
+                Some(bilayer) => format!("assembled from {} and {bilayer}", built.slab_source),
+                None => format!("assembled from {} in water", built.slab_source),
+            };
+            (md::silica_slab::pdb_text(&built.structure), name)
+        }
         StructureSpec::Job { id, frame } => {
             if links >= MAX_CHAIN {
                 return Err(failed(format!(

@@ -10,11 +10,13 @@ mod barostat;
 mod energy;
 mod export;
 mod external;
+mod hydration;
 mod load;
 mod observed;
 pub mod pressure;
 mod reporters;
 mod run;
+mod segments;
 mod spec;
 pub mod state;
 
@@ -105,6 +107,16 @@ pub fn kinds() -> Vec<JobKind> {
             schema: || crate::jobs::spec::schema_with_kind::<assemble::AssembleSpec>("md.assemble"),
             artifacts: MD_ASSEMBLE_ARTIFACTS,
         },
+        JobKind {
+            name: "silica.hydration",
+            description: "The water on a silica slab (thesis 3.3.2, Fig. 3.4) from md.run trajectories of a hydrated slab: water and silica mass density from the slab's centre, its 50 % surfaces, the bulk water beside the thesis's 1.03 g/cm3, the adsorption peak at each face and the water in the pore.",
+            validate: hydration::validate,
+            run: hydration::run,
+            schema: || {
+                crate::jobs::spec::schema_with_kind::<hydration::HydrationSpec>("silica.hydration")
+            },
+            artifacts: SILICA_HYDRATION_ARTIFACTS,
+        },
     ]
 }
 
@@ -170,11 +182,79 @@ pub fn presets() -> Vec<Preset> {
                    "bilayer": {"preset": "fs-bilayer"}, "separation_angstrom": 13.9}),
         ),
         Preset::new(
+            "md-hydrated-silica",
+            "The thesis's hydrated-silica test (3.3.2) at full length: 10 ns NVT at the thesis settings (303 K, 1 fs, MTS 2/4 fs) of the vendored amorphous slab in water (assembled at the job's start), every silica atom restrained at 20 kcal/mol/A2; silica and water stored every 20 ps for silica.hydration (Fig. 3.4).",
+            json!({"kind": "md.run",
+                   "structure": {"assemble": {"slab": {"preset": "amorphous-short-anneal"}}},
+                   "parameters": {"force_field": "charmm36-wca-silica"},
+                   "restraints": [{"selection": "chain S", "k_kcal_mol_angstrom2": 20.0}],
+                   "duration_ps": 10000.0, "report_interval_ps": 1.0,
+                   "trajectory": {"interval_ps": 20.0, "selection": "chain S or water"}}),
+        ),
+        Preset::new(
+            "md-hydrated-silica-short",
+            "20 ps of the hydrated-silica test (the vendored amorphous slab in water, silica restrained), silica and water stored every picosecond: the start of the Fig. 3.4 profile on this machine.",
+            json!({"kind": "md.run",
+                   "structure": {"assemble": {"slab": {"preset": "amorphous-short-anneal"}}},
+                   "parameters": {"force_field": "charmm36-wca-silica"},
+                   "restraints": [{"selection": "chain S", "k_kcal_mol_angstrom2": 20.0}],
+                   "duration_ps": 20.0, "report_interval_ps": 0.1,
+                   "trajectory": {"interval_ps": 1.0, "selection": "chain S or water"}}),
+        ),
+        Preset::new(
+            "md-sp-history",
+            "The thesis's supported-bilayer history (3.3.3) as one run at full length: the FS bilayer assembled 16 A above the vendored amorphous slab (run A, 100 ns, free pore water), then SP14 (150 ns, the waters in the pore restrained where they are), the steered drain (2 ns, 0.4 kcal/mol/A along -z on the water oxygens in the pore, chosen anew every picosecond) and SP9 (150 ns); silica restrained at 20 kcal/mol/A2 (NAMD's E = k d2) throughout, 1 fs with MTS 2/4 fs. Stored every 20 ps: P, N, silica and water oxygens. The pore region (axis x = y = 31 A, radius 13 A, z 18.3-43.2 A) is where this assembly puts the vendored slab.",
+            json!({"kind": "md.run", "structure": {"assemble": sp_run_a()},
+                   "parameters": {"force_field": "charmm36-wca-silica"},
+                   "segments": sp_history_segments([100_000.0, 150_000.0, 2_000.0, 150_000.0]),
+                   "report_interval_ps": 5.0,
+                   "trajectory": {"interval_ps": 20.0,
+                                  "selection": "name P N or chain S or (water and name O)"}}),
+        ),
+        Preset::new(
+            "md-sp-history-short",
+            "The supported-bilayer history of md-sp-history with every segment shortened for this machine (run A 10 ps, SP14 10 ps, drain 4 ps, SP9 10 ps: about 40 min on 2 cores): it exercises every stage, but the drain moves a few waters, not the thesis's 600 in 2 ns. Every atom stored each picosecond.",
+            json!({"kind": "md.run", "structure": {"assemble": sp_run_a()},
+                   "parameters": {"force_field": "charmm36-wca-silica"},
+                   "segments": sp_history_segments([10.0, 10.0, 4.0, 10.0]),
+                   "report_interval_ps": 0.1, "trajectory": {"interval_ps": 1.0}}),
+        ),
+        Preset::new(
             "md-energy-water-box",
             "Single point of 1,157 TIP3P waters in a 32.6 A cube at the thesis settings (PME order 4, 1 A spacing).",
             json!({"kind": "md.energy", "structure": {"preset": "water-box"}}),
         ),
     ]
+}
+
+/// The thesis's run A start: the FS bilayer 16 Å above the vendored amorphous slab.
+fn sp_run_a() -> serde_json::Value {
+    json!({"slab": {"preset": "amorphous-short-anneal"}, "bilayer": {"preset": "fs-bilayer"},
+           "separation_angstrom": 16.0})
+}
+
+/// The waters of the slab's pore in [`sp_run_a`]'s assembly: about the pore grid's axis (the
+/// anneal box's centre, x = y = 31 Å) within 13 Å (the free radius is 10.2 Å; the rough wall
+/// holds water out to 13 Å, beyond which only a few waters sit in pockets of the faces),
+/// between the slab's 50 % surfaces there (18.3 and 43.2 Å; `cargo test --bin cpdmd
+/// sp_history`).
+const SP_PORE_WATER_OXYGENS: &str =
+    "water and name O and cylinder 31 31 13 and z > 18.3 and z < 43.2";
+
+/// The segments of the thesis's history (3.3.3) with the given durations, ps: run A with
+/// free pore water, SP14 with the pore waters restrained, the steered drain, SP9.
+fn sp_history_segments(durations_ps: [f64; 4]) -> serde_json::Value {
+    let silica = json!({"selection": "chain S", "k_kcal_mol_angstrom2": 20.0});
+    let pore_waters = json!({"selection": format!("same residue as ({SP_PORE_WATER_OXYGENS})"),
+                             "k_kcal_mol_angstrom2": 20.0});
+    json!([
+        {"label": "run A", "duration_ps": durations_ps[0], "restraints": [silica]},
+        {"label": "SP14", "duration_ps": durations_ps[1], "restraints": [silica, pore_waters]},
+        {"label": "drain", "duration_ps": durations_ps[2], "restraints": [silica],
+         "forces": [{"selection": SP_PORE_WATER_OXYGENS, "force_kcal_mol_angstrom": [0.0, 0.0, -0.4],
+                     "reselect_interval_ps": 1.0}]},
+        {"label": "SP9", "duration_ps": durations_ps[3], "restraints": [silica, pore_waters]},
+    ])
 }
 
 /// What `md.energy` writes.
@@ -224,6 +304,13 @@ const MD_ASSEMBLE_ARTIFACTS: &[ArtifactDoc] = &[
     always(assemble::ASSEMBLED_PDB),
     always("density.svg"),
     always("density.csv"),
+];
+
+/// What `silica.hydration` writes.
+const SILICA_HYDRATION_ARTIFACTS: &[ArtifactDoc] = &[
+    always("results.json"),
+    always("hydration.svg"),
+    always("hydration.csv"),
 ];
 
 /// When md.run writes the membrane observables' artifacts.
@@ -280,3 +367,49 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
         "with trajectory.interval_ps > 0 and trajectory.dcd",
     ),
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use md::assembly::{
+        AssemblyRequest, DEFAULT_SOLUTE_CLEARANCE_NM, DEFAULT_WATER_CLEARANCE_NM, assemble,
+    };
+    use md::pdb::PdbStructure;
+    use md::selection::Selection;
+
+    /// The history presets' pore region is where the run-A assembly puts the vendored slab's
+    /// surfaces and pore, and it holds the pore's water.
+    #[test]
+    fn sp_history_pore_region_matches_the_assembly() {
+        let parse = |text: &str| PdbStructure::parse(text).unwrap();
+        let (slab, bilayer, water) = (
+            parse(md::structures::SILICA_SLAB_SHORT_ANNEAL_PDB),
+            parse(md::structures::FS_BILAYER_PDB),
+            parse(md::structures::WATER_BOX_PDB),
+        );
+        let built = assemble(&AssemblyRequest {
+            slab: &slab,
+            bilayer: Some((&bilayer, 1.6)),
+            water: &water,
+            box_z_nm: 12.2,
+            solute_clearance_nm: DEFAULT_SOLUTE_CLEARANCE_NM,
+            water_clearance_nm: DEFAULT_WATER_CLEARANCE_NM,
+        })
+        .unwrap();
+        let c = &built.composition;
+        assert!((c.silica_surface_lower_nm - 1.83).abs() < 0.01, "{c:?}");
+        assert!((c.silica_surface_upper_nm - 4.32).abs() < 0.01, "{c:?}");
+        let s = &built.structure;
+        let pore = Selection::parse(SP_PORE_WATER_OXYGENS)
+            .unwrap()
+            .atoms_in_box(s, &s.positions_nm(), s.box_nm.unwrap());
+        // Nearly every water inside the slab is in the pore cylinder (281 of 309 at the
+        // minimised positions; the rest in pockets of the rough faces).
+        assert!(
+            pore.len() as f64 > 0.85 * c.waters_in_slab as f64,
+            "{} of {c:?}",
+            pore.len()
+        );
+        assert!(pore.len() <= c.waters_in_slab);
+    }
+}

@@ -10,6 +10,7 @@ use serde_json::Value;
 
 use super::barostat::{BOX_COLUMNS, BoxMeasures};
 use super::observed::OnTheFly;
+use super::segments::{SegmentRun, SegmentState};
 use crate::jobs::checkpoint;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
@@ -42,17 +43,64 @@ pub const SERIES_COLUMNS: [&str; 15] = [
     BOX_COLUMNS[5],
 ];
 
-/// The series' columns: [`SERIES_COLUMNS`], then for each constant force with a dynamic
-/// selection (its index `i` in the spec's `forces`) `forces[i]_atoms`, the atoms it pushes at
-/// the row's step, and `forces[i]_entered`, the distinct atoms it has pushed since the run
-/// started (see [`md::restraints::Reselection`]).
-pub fn series_columns(dynamic_forces: impl IntoIterator<Item = usize>) -> Vec<String> {
-    let mut columns: Vec<String> = SERIES_COLUMNS.iter().map(|c| c.to_string()).collect();
-    for i in dynamic_forces {
-        columns.push(format!("forces[{i}]_atoms"));
-        columns.push(format!("forces[{i}]_entered"));
+/// What the series holds after [`SERIES_COLUMNS`]: for each constant force with a dynamic
+/// selection (force `i` of the spec's `forces`, or of segment `k`'s) `forces[i]_atoms` (or
+/// `segments[k].forces[i]_atoms`), the atoms it pushes at the row's step, and
+/// `forces[i]_entered`, the distinct atoms it has pushed since the run (or its segment)
+/// started (see [`md::restraints::Reselection`]; NaN in the rows of another segment); then,
+/// in a run with segments, `segment`, the index of the segment whose terms act at the row's
+/// step (a segment's first step is its own).
+pub struct SeriesLayout {
+    /// The (segment, force) of each dynamic selection, in column order.
+    pub dynamic: Vec<(usize, usize)>,
+    /// The step each segment begins at, in a run with segments.
+    pub segment_first_steps: Option<Vec<u64>>,
+}
+
+impl SeriesLayout {
+    pub fn columns(&self) -> Vec<String> {
+        let mut columns: Vec<String> = SERIES_COLUMNS.iter().map(|c| c.to_string()).collect();
+        let segmented = self.segment_first_steps.is_some();
+        for &(k, i) in &self.dynamic {
+            let force = match segmented {
+                true => format!("segments[{k}].forces[{i}]"),
+                false => format!("forces[{i}]"),
+            };
+            columns.push(format!("{force}_atoms"));
+            columns.push(format!("{force}_entered"));
+        }
+        if segmented {
+            columns.push("segment".into());
+        }
+        columns
     }
-    columns
+
+    /// The segment whose terms act at `step` (0 without segments).
+    fn segment(&self, step: u64) -> usize {
+        let first_steps = self.segment_first_steps.as_deref().unwrap_or(&[]);
+        first_steps.partition_point(|&first| first <= step).max(1) - 1
+    }
+
+    /// The row's values after [`SERIES_COLUMNS`].
+    fn values(&self, dynamics: &Dynamics) -> Vec<f64> {
+        let segment = self.segment(dynamics.state.step);
+        let evaluator = &dynamics.evaluator;
+        let mut values = Vec::new();
+        for &(k, i) in &self.dynamic {
+            let now = (evaluator.reselections().iter()).find(|r| k == segment && r.force == i);
+            match now {
+                Some(r) => {
+                    values.push(evaluator.constant_forces()[i].atoms.len() as f64);
+                    values.push(r.entered() as f64);
+                }
+                None => values.extend([f64::NAN; 2]),
+            }
+        }
+        if self.segment_first_steps.is_some() {
+            values.push(segment as f64);
+        }
+        values
+    }
 }
 
 /// The column of `box_x_nm` in the series.
@@ -94,16 +142,14 @@ pub struct StreamedOutputs {
     pub observables: Option<OnTheFly>,
     /// What the series' box columns are computed with.
     pub box_measures: BoxMeasures,
+    /// The series' columns after [`SERIES_COLUMNS`].
+    pub layout: SeriesLayout,
 }
 
 impl StreamedOutputs {
     pub fn append_row(&mut self, dynamics: &Dynamics) -> Result<(), JobError> {
         let mut row = series_row(&dynamics.thermodynamic_state(), &self.box_measures).to_vec();
-        let evaluator = &dynamics.evaluator;
-        for r in evaluator.reselections() {
-            row.push(evaluator.constant_forces()[r.force].atoms.len() as f64);
-            row.push(r.entered() as f64);
-        }
+        row.extend(self.layout.values(dynamics));
         self.series.append(&row)
     }
 
@@ -170,6 +216,9 @@ pub struct RunCheckpoint {
     /// The atoms each dynamic selection pushes and has pushed, when the run has some.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub reselections: Vec<SelectionState>,
+    /// The segment acting and what its terms were selected at, in a run with segments.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segments: Option<SegmentState>,
 }
 
 /// The clock a DCD header states: the time step, the steps between frames and the step of
@@ -240,6 +289,8 @@ pub struct Checkpoints<'a> {
     /// Carried into every checkpoint ([`RunCheckpoint::dcd_clock`]).
     pub dcd_clock: Option<DcdClock>,
     pub outputs: &'a RefCell<StreamedOutputs>,
+    /// The run's segments, when it has some.
+    pub segments: Option<&'a RefCell<SegmentRun>>,
 }
 
 impl Reporter<JobError> for Checkpoints<'_> {
@@ -275,19 +326,21 @@ impl Reporter<JobError> for Checkpoints<'_> {
             box_nm: Some(dynamics.box_nm()),
             barostat: dynamics.barostat().map(|b| b.state.clone()),
             reselections: dynamics.evaluator.reselection_states(),
+            segments: self.segments.map(|s| s.borrow().state.clone()),
         };
         checkpoint::save(self.ctx, self.spec, "run", &state)
     }
 }
 
 /// Progress of the job's whole run in ns/day (since this run started or resumed, checkpoint
-/// writes included) and its cancel.
+/// writes included), its cancel and the start of each of its segments.
 pub struct JobControl<'a> {
     pub ctx: &'a JobContext,
     pub first_step: u64,
     pub total_steps: u64,
     pub started: Instant,
     pub start_step: u64,
+    pub segments: Option<&'a RefCell<SegmentRun>>,
 }
 
 impl JobControl<'_> {
@@ -317,5 +370,12 @@ impl RunControl<JobError> for JobControl<'_> {
             self.ctx.progress(fraction);
         }
         Ok(())
+    }
+
+    fn after_step(&mut self, dynamics: &mut Dynamics) -> Result<(), JobError> {
+        match self.segments {
+            Some(segments) => segments.borrow_mut().after_step(dynamics),
+            None => Ok(()),
+        }
     }
 }

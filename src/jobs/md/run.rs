@@ -14,8 +14,9 @@ use super::pressure::{
 };
 use super::reporters::{
     BOX_COLUMN, Checkpoints, DcdClock, Frames, JobControl, Observed, RunCheckpoint, SERIES,
-    SeriesRows, StreamedOutputs, series_columns,
+    SeriesLayout, SeriesRows, StreamedOutputs,
 };
+use super::segments::{self, SegmentRun, SegmentSpec};
 use super::spec::{ConstraintsSpec, NonbondedSpec, ParametersSpec, StructureSpec};
 use super::state::{FinalState, Start};
 use crate::jobs::artifacts::{self as output, FINAL_STATE};
@@ -32,11 +33,13 @@ use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
 use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
+use md::pdb::PdbStructure;
 use md::pressure_profile::LocalPressure;
 use md::restraints::{ConstantForce, PositionRestraints, Reselection};
 use md::run::{Reporter, RunStop};
 use md::selection::Selection;
 use md::units::KJ_PER_KCAL;
+use md::vector::Vec3;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -185,13 +188,15 @@ fn all_axes() -> String {
 }
 
 /// Harmonic restraints of a selection to its positions in the input structure (thesis 3.2.2:
-/// the silica at 20 kcal/mol/Å²).
+/// the silica at 20 kcal/mol/Å²), E = k Σ d² with NAMD's k, which the thesis ran (no ½: the
+/// engine's ½ k′ d² with k′ = 2k, [`restraint_k_kj_per_mol_nm2`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RestraintSpec {
     /// Atoms (grammar of `md::selection`).
     pub selection: String,
-    /// Force constant, kcal/mol/Å² (default 20, the thesis's).
+    /// Force constant k of NAMD's E = k d², kcal/mol/Å² (default 20, the thesis's); GROMACS's
+    /// and OpenMM's ½ k′ d² is k′ = 2k.
     #[serde(default = "thesis_restraint")]
     pub k_kcal_mol_angstrom2: f64,
     /// Restrained axes: any of "x", "y", "z" (default "xyz").
@@ -255,8 +260,9 @@ pub struct RunSpec {
     pub integrator: IntegratorSpec,
     #[serde(default)]
     pub minimize: MinimizeSpec,
-    /// Simulated time, ps.
-    pub duration_ps: f64,
+    /// Simulated time, ps: required without `segments`; with them, their sum (or absent).
+    #[serde(default)]
+    pub duration_ps: Option<f64>,
     /// Interval of the energy, temperature and pressure series, ps (default 0.1).
     #[serde(default = "report_interval")]
     pub report_interval_ps: f64,
@@ -268,6 +274,11 @@ pub struct RunSpec {
     /// Constant forces (default none).
     #[serde(default)]
     pub forces: Vec<ForceSpec>,
+    /// The run in 1–16 parts, each with its own restraints and forces, which replace the
+    /// previous part's at its first step (default none: one part with the top-level `restraints`
+    /// and `forces`, which must be empty when segments are given).
+    #[serde(default)]
+    pub segments: Option<Vec<SegmentSpec>>,
     /// Wall-clock seconds between checkpoints (default 120).
     #[serde(default = "checkpoint_interval")]
     pub checkpoint_interval_s: f64,
@@ -309,7 +320,7 @@ fn checkpoint_interval() -> f64 {
     120.0
 }
 
-fn steps(path: &str, interval_ps: f64, dt_ps: f64) -> Result<u64, FieldError> {
+pub(super) fn steps(path: &str, interval_ps: f64, dt_ps: f64) -> Result<u64, FieldError> {
     let steps = (interval_ps / dt_ps).round();
     if (steps * dt_ps - interval_ps).abs() > 1e-6 * interval_ps.max(dt_ps) {
         return Err(FieldError::new(
@@ -322,6 +333,8 @@ fn steps(path: &str, interval_ps: f64, dt_ps: f64) -> Result<u64, FieldError> {
 
 pub(super) struct Plan {
     pub(super) total_steps: u64,
+    /// Steps of each segment (none without `segments`).
+    pub(super) segment_steps: Vec<u64>,
     pub(super) report_steps: u64,
     pub(super) frame_steps: u64,
     /// Steps between pressure profiles (0: none).
@@ -368,13 +381,18 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
         ));
     }
     let dt_ps = i.time_step_fs * 1e-3;
-    check("duration_ps", s.duration_ps, dt_ps, 1e6)?;
-    let total_steps = steps("duration_ps", s.duration_ps, dt_ps)?;
+    let (duration_ps, segment_steps) = segments::planned(s, dt_ps, i.long_range_every)?;
+    let total_steps = if segment_steps.is_empty() {
+        check("duration_ps", duration_ps, dt_ps, 1e6)?;
+        steps("duration_ps", duration_ps, dt_ps)?
+    } else {
+        segment_steps.iter().sum()
+    };
     check(
         "report_interval_ps",
         s.report_interval_ps,
         dt_ps,
-        s.duration_ps,
+        duration_ps,
     )?;
     let report_steps = steps("report_interval_ps", s.report_interval_ps, dt_ps)?;
     let frame_steps = if s.trajectory.interval_ps == 0.0 {
@@ -389,17 +407,12 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
         steps("trajectory.interval_ps", s.trajectory.interval_ps, dt_ps)?
     };
     let profile_steps = match &s.pressure_profile {
-        Some(p) => profile_steps(p, dt_ps, i.long_range_every, s.duration_ps)?,
+        Some(p) => profile_steps(p, dt_ps, i.long_range_every, duration_ps)?,
         None => 0,
     };
     let observable_steps = match &s.observables {
         Some(o) => {
-            check(
-                "observables.interval_ps",
-                o.interval_ps,
-                dt_ps,
-                s.duration_ps,
-            )?;
+            check("observables.interval_ps", o.interval_ps, dt_ps, duration_ps)?;
             o.parameters.check("observables.")?;
             steps("observables.interval_ps", o.interval_ps, dt_ps)?
         }
@@ -428,6 +441,7 @@ fn plan(s: &RunSpec) -> Result<Plan, FieldError> {
     }
     Ok(Plan {
         total_steps,
+        segment_steps,
         report_steps,
         frame_steps,
         profile_steps,
@@ -480,7 +494,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
                 ),
             ));
         }
-        dynamic_forces_refused(&s, engine.name())?;
+        this_engine_only(&s, engine.name())?;
         if s.observables.is_some() {
             return Err(FieldError::new(
                 "observables",
@@ -513,7 +527,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
         StructureSpec::Preset(super::spec::StructurePreset::WaterBox) => {
             Some(md::structures::WATER_BOX_PDB)
         }
-        StructureSpec::Upload(_) | StructureSpec::Job { .. } => None,
+        StructureSpec::Upload(_) | StructureSpec::Job { .. } | StructureSpec::Assemble(_) => None,
     };
     if let Some(text) = preset {
         let pdb = md::pdb::PdbStructure::parse(text)
@@ -530,6 +544,7 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
 /// Every check of an md.run spec that does not depend on the server's limits or the structure's
 /// size (what `md.export` shares), and the step plan.
 pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
+    s.structure.validate("structure")?;
     s.nonbonded.validate("nonbonded")?;
     check_count(
         "minimize.max_iterations",
@@ -552,9 +567,22 @@ pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
     )?;
     Selection::parse(&s.trajectory.selection)
         .map_err(|e| FieldError::new("trajectory.selection", e.to_string()))?;
-    check_count("restraints", s.restraints.len(), 0, MAX_EXTERNAL_TERMS)?;
-    for (i, r) in s.restraints.iter().enumerate() {
-        let path = format!("restraints[{i}]");
+    check_external("", &s.restraints, &s.forces, plan.settings.dt_ps)?;
+    Ok(plan)
+}
+
+/// The checks of `restraints` and `forces` at `prefix` (the spec's own: "", a segment's:
+/// "segments[i].").
+pub(super) fn check_external(
+    prefix: &str,
+    restraints: &[RestraintSpec],
+    forces: &[ForceSpec],
+    dt_ps: f64,
+) -> Result<(), FieldError> {
+    let restraints_path = format!("{prefix}restraints");
+    check_count(&restraints_path, restraints.len(), 0, MAX_EXTERNAL_TERMS)?;
+    for (i, r) in restraints.iter().enumerate() {
+        let path = format!("{restraints_path}[{i}]");
         Selection::parse(&r.selection)
             .map_err(|e| FieldError::new(format!("{path}.selection"), e.to_string()))?;
         check(
@@ -565,9 +593,10 @@ pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
         )?;
         axes(&r.axes).map_err(|e| FieldError::new(format!("{path}.axes"), e))?;
     }
-    check_count("forces", s.forces.len(), 0, MAX_EXTERNAL_TERMS)?;
-    for (i, f) in s.forces.iter().enumerate() {
-        let path = format!("forces[{i}]");
+    let forces_path = format!("{prefix}forces");
+    check_count(&forces_path, forces.len(), 0, MAX_EXTERNAL_TERMS)?;
+    for (i, f) in forces.iter().enumerate() {
+        let path = format!("{forces_path}[{i}]");
         Selection::parse(&f.selection)
             .map_err(|e| FieldError::new(format!("{path}.selection"), e.to_string()))?;
         for (a, v) in f.force_kcal_mol_angstrom.iter().enumerate() {
@@ -578,9 +607,9 @@ pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
                 1e4,
             )?;
         }
-        reselect_steps(&path, f, plan.settings.dt_ps)?;
+        reselect_steps(&path, f, dt_ps)?;
     }
-    Ok(plan)
+    Ok(())
 }
 
 /// Steps between the choices of a dynamic selection (None: a static one).
@@ -593,8 +622,10 @@ fn reselect_steps(path: &str, f: &ForceSpec, dt_ps: f64) -> Result<Option<u64>, 
     steps(&path, interval_ps, dt_ps).map(Some)
 }
 
-/// The first force with a dynamic selection, refused on `engine` (it runs on this one only).
-pub(super) fn dynamic_forces_refused(s: &RunSpec, engine: &str) -> Result<(), FieldError> {
+/// Segments and the first force with a dynamic selection, refused on `engine` (they run on
+/// this one only).
+pub(super) fn this_engine_only(s: &RunSpec, engine: &str) -> Result<(), FieldError> {
+    segments::refused(s, engine)?;
     match s
         .forces
         .iter()
@@ -661,6 +692,28 @@ fn axes(text: &str) -> Result<[bool; 3], String> {
 const KJ_NM2_PER_KCAL_A2: f64 = KJ_PER_KCAL * 100.0;
 const KJ_NM_PER_KCAL_A: f64 = KJ_PER_KCAL * 10.0;
 
+/// The engine's k′ (E = ½ k′ d², kJ/mol/nm²) of a spec's k (NAMD's E = k d², kcal/mol/Å²; the
+/// thesis ran NAMD): k′ = 2k, so 20 kcal/mol/Å² is
+/// [`md::restraints::THESIS_RESTRAINT_K_KJ_PER_MOL_NM2`].
+pub(super) fn restraint_k_kj_per_mol_nm2(k_kcal_mol_angstrom2: f64) -> f64 {
+    2.0 * k_kcal_mol_angstrom2 * KJ_NM2_PER_KCAL_A2
+}
+
+/// The restraints, constant forces and dynamic selections of a run or one of its segments.
+pub(super) type ExternalTerms = (
+    Vec<PositionRestraints>,
+    Vec<ConstantForce>,
+    Vec<Reselection>,
+);
+
+/// Where a set of terms is selected: the positions (which restraints refer to) and box, and
+/// whether static selections see the positions wrapped into the box (dynamic ones always do).
+pub(super) struct SelectedAt<'a> {
+    pub positions_nm: &'a [Vec3],
+    pub box_nm: Vec3,
+    pub wrapped: bool,
+}
+
 /// The restraints and forces of the spec on this structure (references: its input positions).
 /// A dynamic selection's atoms are chosen here at those positions wrapped into the box, as its
 /// choices during the run are; at least one atom, as for a static one.
@@ -668,65 +721,106 @@ pub(super) fn external(
     s: &RunSpec,
     loaded: &Loaded,
 ) -> Result<(Vec<PositionRestraints>, Vec<ConstantForce>), JobError> {
-    let select = |path: String, text: &str, dynamic: bool| -> Result<Vec<usize>, JobError> {
-        let selection = Selection::parse(text).map_err(|e| failed(format!("{path}: {e}")))?;
-        let atoms = if dynamic {
-            selection.atoms_in_box(&loaded.pdb, &loaded.positions, loaded.system.box_nm)
-        } else {
-            selection.atoms(&loaded.pdb, &loaded.positions)
-        };
-        if atoms.is_empty() {
-            return Err(failed(format!(
-                "{path} {text:?} selects no atom of this structure"
-            )));
-        }
-        Ok(atoms)
-    };
-    let mut restraints = Vec::new();
-    for (i, r) in s.restraints.iter().enumerate() {
-        let atoms = select(format!("restraints[{i}].selection"), &r.selection, false)?;
-        let axes = axes(&r.axes).map_err(failed)?;
-        restraints.push(
-            PositionRestraints::at_current_positions(
-                atoms,
-                &loaded.positions,
-                r.k_kcal_mol_angstrom2 * KJ_NM2_PER_KCAL_A2,
-            )
-            .with_axes(axes),
-        );
-    }
-    let mut forces = Vec::new();
-    for (i, f) in s.forces.iter().enumerate() {
-        let dynamic = f.reselect_interval_ps.is_some();
-        forces.push(ConstantForce {
-            atoms: select(format!("forces[{i}].selection"), &f.selection, dynamic)?,
-            force_kj_per_mol_nm: f.force_kcal_mol_angstrom.map(|x| x * KJ_NM_PER_KCAL_A),
-        });
-    }
+    let (restraints, forces, _) = own_terms(s, loaded)?;
     Ok((restraints, forces))
 }
 
-/// The rules that choose the dynamic forces' atoms during the run, in the order of `forces`.
-fn reselections(s: &RunSpec, plan: &Plan, loaded: &Loaded) -> Result<Vec<Reselection>, JobError> {
+/// The spec's own restraints and forces ([`external`]) with the dynamic forces' rules.
+fn own_terms(s: &RunSpec, loaded: &Loaded) -> Result<ExternalTerms, JobError> {
+    let at = SelectedAt {
+        positions_nm: &loaded.positions,
+        box_nm: loaded.system.box_nm,
+        wrapped: false,
+    };
+    let dt_ps = s.integrator.time_step_fs * 1e-3;
     let structure = Arc::new(loaded.pdb.clone());
-    let mut reselections = Vec::new();
-    for (i, f) in s.forces.iter().enumerate() {
-        let path = format!("forces[{i}]");
-        let Some(every_steps) =
-            reselect_steps(&path, f, plan.settings.dt_ps).map_err(|e| failed(e.to_string()))?
-        else {
-            continue;
-        };
-        let selection =
-            Selection::parse(&f.selection).map_err(|e| failed(format!("{path}: {e}")))?;
-        reselections.push(Reselection::new(
-            i,
-            selection,
-            structure.clone(),
-            every_steps,
-        ));
+    terms("", &s.restraints, &s.forces, &structure, &at, dt_ps).map_err(failed)
+}
+
+/// The series' columns after the box's: the dynamic forces' counts (of each segment, in a
+/// run with `segment_first_steps`), then the segment.
+fn series_layout(s: &RunSpec, segment_first_steps: Option<Vec<u64>>) -> SeriesLayout {
+    let dynamic_of = |k: usize, forces: &[ForceSpec]| -> Vec<(usize, usize)> {
+        (forces.iter().enumerate())
+            .filter(|(_, f)| f.reselect_interval_ps.is_some())
+            .map(|(i, _)| (k, i))
+            .collect()
+    };
+    let dynamic = match &s.segments {
+        Some(segments) => (segments.iter().enumerate())
+            .flat_map(|(k, g)| dynamic_of(k, &g.forces))
+            .collect(),
+        None => dynamic_of(0, &s.forces),
+    };
+    SeriesLayout {
+        dynamic,
+        segment_first_steps,
     }
-    Ok(reselections)
+}
+
+/// The terms of `restraints` and `forces` (at `prefix` in the spec) selected `at`, with the
+/// rules that choose the dynamic forces' atoms during the run, in the order of `forces`. Every
+/// selection must select an atom.
+pub(super) fn terms(
+    prefix: &str,
+    restraints: &[RestraintSpec],
+    forces: &[ForceSpec],
+    structure: &Arc<PdbStructure>,
+    at: &SelectedAt,
+    dt_ps: f64,
+) -> Result<ExternalTerms, String> {
+    let select = |path: String, text: &str, dynamic: bool| -> Result<Vec<usize>, String> {
+        let selection = Selection::parse(text).map_err(|e| format!("{path}: {e}"))?;
+        let atoms = if dynamic || at.wrapped {
+            selection.atoms_in_box(structure, at.positions_nm, at.box_nm)
+        } else {
+            selection.atoms(structure, at.positions_nm)
+        };
+        if atoms.is_empty() {
+            return Err(format!("{path} {text:?} selects no atom of this structure"));
+        }
+        Ok(atoms)
+    };
+    let mut restrained = Vec::new();
+    for (i, r) in restraints.iter().enumerate() {
+        let atoms = select(
+            format!("{prefix}restraints[{i}].selection"),
+            &r.selection,
+            false,
+        )?;
+        restrained.push(
+            PositionRestraints::at_current_positions(
+                atoms,
+                at.positions_nm,
+                restraint_k_kj_per_mol_nm2(r.k_kcal_mol_angstrom2),
+            )
+            .with_axes(axes(&r.axes)?),
+        );
+    }
+    let mut pushed = Vec::new();
+    let mut reselections = Vec::new();
+    for (i, f) in forces.iter().enumerate() {
+        let path = format!("{prefix}forces[{i}]");
+        let every_steps = reselect_steps(&path, f, dt_ps).map_err(|e| e.to_string())?;
+        pushed.push(ConstantForce {
+            atoms: select(
+                format!("{path}.selection"),
+                &f.selection,
+                every_steps.is_some(),
+            )?,
+            force_kj_per_mol_nm: f.force_kcal_mol_angstrom.map(|x| x * KJ_NM_PER_KCAL_A),
+        });
+        if let Some(every_steps) = every_steps {
+            let selection = Selection::parse(&f.selection).map_err(|e| format!("{path}: {e}"))?;
+            reselections.push(Reselection::new(
+                i,
+                selection,
+                structure.clone(),
+                every_steps,
+            ));
+        }
+    }
+    Ok((restrained, pushed, reselections))
 }
 
 fn failed(message: impl Into<String>) -> JobError {
@@ -891,27 +985,49 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .settings(loaded.system.box_nm, super::spec::PrecisionSpec::Mixed);
     let box_nm = loaded.system.box_nm;
     let constraints = Constraints::new(&loaded.system, 1e-8).map_err(failed)?;
-    let (restraints, forces) = external(&s, &loaded)?;
     let box_measures = BoxMeasures::of(&loaded.pdb, &loaded.system.masses_amu);
-    let reselections = reselections(&s, &plan, &loaded)?;
-    let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
-        .and_then(|e| e.with_external(restraints, forces))
-        .and_then(|e| e.with_reselections(reselections))
-        .map_err(failed)?;
-    let series_columns = series_columns(evaluator.reselections().iter().map(|r| r.force));
-    let series_header: Vec<&str> = series_columns.iter().map(String::as_str).collect();
     let Resumed {
-        checkpoint: resumed,
+        checkpoint: mut resumed,
         note,
     } = from_checkpoint(ctx, spec, &s, &plan)?;
-    let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
-    let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
     // A run continued from another job's final state counts its steps on from that state's.
     let first_step = match (&resumed, &loaded.start) {
         (Some(c), _) => c.first_step,
         (None, Some(Start::Continue(state))) => state.step,
         _ => 0,
     };
+    let segment_state = resumed.as_mut().and_then(|c| c.segments.take());
+    let segment_run = (s.segments.as_deref())
+        .map(|segments| {
+            let dt_ps = plan.settings.dt_ps;
+            SegmentRun::new(
+                segments,
+                &plan.segment_steps,
+                dt_ps,
+                &loaded,
+                first_step,
+                segment_state,
+            )
+        })
+        .map(RefCell::new);
+    let (restraints, forces, reselections) = match &segment_run {
+        Some(run) => run.borrow_mut().terms()?,
+        None => own_terms(&s, &loaded)?,
+    };
+    let mut evaluator = ForceEvaluator::new(loaded.system.clone(), settings)
+        .and_then(|e| e.with_external(restraints, forces))
+        .and_then(|e| e.with_reselections(reselections))
+        .map_err(failed)?;
+    let layout = series_layout(
+        &s,
+        segment_run
+            .as_ref()
+            .map(|r| r.borrow().first_steps().to_vec()),
+    );
+    let series_columns = layout.columns();
+    let series_header: Vec<&str> = series_columns.iter().map(String::as_str).collect();
+    let topology = topology(&loaded, &stored_atoms, &s.trajectory.selection);
+    let resumed_from_step = resumed.as_ref().map(|c| c.state.step);
     let end_step = first_step + plan.total_steps;
     let dcd_clock = resumed.as_ref().and_then(|c| c.dcd_clock);
     let clock = dcd_clock.unwrap_or(plan.dcd_clock(first_step));
@@ -963,6 +1079,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 pressure_profile,
                 observables,
                 box_measures,
+                layout,
             };
             (dynamics, outputs, c.minimisation)
         }
@@ -1004,6 +1121,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 pressure_profile,
                 observables,
                 box_measures,
+                layout,
             };
             // The series, the trajectory and the observables start with the run's first state.
             outputs.append_row(&dynamics)?;
@@ -1030,6 +1148,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         total_steps: plan.total_steps,
         started: Instant::now(),
         start_step: dynamics.state.step,
+        segments: segment_run.as_ref(),
     };
     let mut blown_up = false;
     // A cancel or a blow-up ends the run; the series, trajectory and summary so far are
@@ -1050,6 +1169,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         minimisation: &minimisation,
         dcd_clock,
         outputs: &outputs,
+        segments: segment_run.as_ref(),
     };
     let mut observed = Observed {
         every_steps: plan.observable_steps,
@@ -1082,6 +1202,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     let start_step = control.start_step;
     drop(reporters);
     drop(profiles);
+    let segment_run = segment_run.as_ref().map(RefCell::borrow);
     let outputs = outputs.into_inner();
     let trajectory_frames = outputs.frames();
     let stored = outputs.stored_atoms.len();
@@ -1119,7 +1240,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             positions_nm: dynamics.state.positions_nm.clone(),
             velocities_nm_per_ps: dynamics.state.velocities_nm_per_ps.clone(),
             pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
-            reference_positions_nm: loaded.positions.clone(),
+            // A chained run continues the last segment: its restraints refer to where it began.
+            reference_positions_nm: match &segment_run {
+                Some(run) => run.state.start_positions_nm.clone(),
+                None => loaded.positions.clone(),
+            },
             barostat: dynamics.barostat().map(|b| Box::new(b.state.clone())),
         };
         let bytes = serde_json::to_vec(&state).map_err(|e| failed(format!("final state: {e}")))?;
@@ -1163,7 +1288,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "pressure_profile": pressure_profile,
         "observables": observables,
         "barostat": barostat_summary,
-        "dynamic_forces": dynamic_forces_summary(&s, &dynamics),
+        "dynamic_forces": dynamic_forces_summary(
+            segment_run.as_ref().map_or(&s.forces, |r| &r.current().forces),
+            &dynamics,
+        ),
+        "segments": segment_run.as_ref().map(|r| r.summary(end_step)),
         "trajectory": {
             "frames": trajectory_frames,
             "atoms": stored,
@@ -1188,16 +1317,17 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     Ok(summary)
 }
 
-/// Each dynamic selection at the end of the run (null without any): its force, selection, the
-/// atoms it pushes now and the distinct atoms it has pushed since the run started.
-fn dynamic_forces_summary(s: &RunSpec, dynamics: &Dynamics) -> Value {
+/// Each dynamic selection at the end of the run (of `forces`, the spec's or the last segment's;
+/// null without any): its force, selection, the atoms it pushes now and the distinct atoms it
+/// has pushed since the run (or the segment) started.
+fn dynamic_forces_summary(forces: &[ForceSpec], dynamics: &Dynamics) -> Value {
     let evaluator = &dynamics.evaluator;
     let forces: Vec<Value> = (evaluator.reselections().iter())
         .map(|r| {
             json!({
                 "force": r.force,
-                "selection": s.forces[r.force].selection,
-                "reselect_interval_ps": s.forces[r.force].reselect_interval_ps,
+                "selection": forces[r.force].selection,
+                "reselect_interval_ps": forces[r.force].reselect_interval_ps,
                 "atoms": evaluator.constant_forces()[r.force].atoms.len(),
                 "entered": r.entered(),
             })

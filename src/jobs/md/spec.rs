@@ -34,6 +34,22 @@ pub enum StructureSpec {
     /// `{"job": "<id>", "frame": k}`: frame k of its trajectory, which must hold every atom;
     /// the velocities are drawn anew. The topology is that job's structure's.
     Job { id: String, frame: Option<usize> },
+    /// `{"assemble": {…}}`: the fields of an `md.assemble` job (without `kind`), built when the
+    /// job starts (the same bits every time, so a resumed run resumes exactly): a hydrated slab
+    /// or a supported bilayer that a preset can name without a job id.
+    Assemble(Box<super::assemble::AssembleSpec>),
+}
+
+impl StructureSpec {
+    /// The checks of the fields inside an inline assembly, named from `path` (`structure`).
+    pub fn validate(&self, path: &str) -> Result<(), FieldError> {
+        match self {
+            StructureSpec::Assemble(spec) => {
+                super::assemble::check(spec).map_err(|e| e.prefixed(&format!("{path}.assemble")))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// The JSON of a [`StructureSpec`]: exactly one of `preset`, `upload` or `job` (with an
@@ -51,20 +67,25 @@ pub struct StructureSource {
     /// With `job`: the trajectory frame to start from (0 = its first).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<usize>,
+    /// An md.assemble spec (without `kind`) built at the job's start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assemble: Option<Box<super::assemble::AssembleSpec>>,
 }
 
 impl TryFrom<StructureSource> for StructureSpec {
     type Error = String;
 
     fn try_from(s: StructureSource) -> Result<Self, String> {
-        match (s.preset, s.upload, s.job, s.frame) {
-            (Some(p), None, None, None) => Ok(StructureSpec::Preset(p)),
-            (None, Some(id), None, None) => Ok(StructureSpec::Upload(id)),
-            (None, None, Some(id), frame) => Ok(StructureSpec::Job { id, frame }),
-            (None, None, None, Some(_)) => Err("`frame` needs a `job`".into()),
+        match (s.preset, s.upload, s.job, s.frame, s.assemble) {
+            (Some(p), None, None, None, None) => Ok(StructureSpec::Preset(p)),
+            (None, Some(id), None, None, None) => Ok(StructureSpec::Upload(id)),
+            (None, None, Some(id), frame, None) => Ok(StructureSpec::Job { id, frame }),
+            (None, None, None, None, Some(a)) => Ok(StructureSpec::Assemble(a)),
+            (None, None, None, Some(_), None) => Err("`frame` needs a `job`".into()),
             _ => Err(
                 "give exactly one of {\"preset\": \"fs-bilayer\" | \"water-box\"}, \
-                 {\"upload\": \"<id>\"} or {\"job\": \"<id>\"} (with an optional \"frame\")"
+                 {\"upload\": \"<id>\"}, {\"job\": \"<id>\"} (with an optional \"frame\") \
+                 or {\"assemble\": {…md.assemble's fields}}"
                     .into(),
             ),
         }
@@ -85,6 +106,10 @@ impl From<StructureSpec> for StructureSource {
             StructureSpec::Job { id, frame } => StructureSource {
                 job: Some(id),
                 frame,
+                ..Default::default()
+            },
+            StructureSpec::Assemble(a) => StructureSource {
+                assemble: Some(a),
                 ..Default::default()
             },
         }
