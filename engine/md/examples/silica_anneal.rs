@@ -9,15 +9,23 @@
 //! (2 + 2 + 5 + 5 ps); `time_scale` 1 is the thesis's 140 ps. The annealed box is then cleaved
 //! to a slab of half its SiO₂ ([`md::silica_slab`]). `timing` as the only argument
 //! times the 6,600-atom evaluation instead (`timing N_Si`: N_Si SiO₂ in 2.2 nm laterally).
+//! `lammps-bench DATA STEPS` places 2,200 SiO₂ at 2.2 g/cm³ in 6.2 × 6.2 nm laterally (no pore),
+//! writes the configuration and its initial velocities to DATA as a LAMMPS data file (metal
+//! units, atom_style charge), prints its step-0 energies, the time of each term and the Coulomb
+//! energy on finer PME grids, and times STEPS steps of the 7000 K Langevin melt on it
+//! (`bench/md/anneal_lammps.py` drives it beside LAMMPS).
 
 use std::time::Instant;
 
 use md::annealing::{
-    AnnealingPore, DEFAULT_PORE_GRID_SPACING_NM, MinimumSeparations, SilicaAnnealing,
-    SilicaPlacement, THESIS_SILICA_DENSITY_G_PER_CM3, silicon_count_for_density,
+    AnnealingPore, AnnealingSettings, DEFAULT_PORE_GRID_SPACING_NM, MinimumSeparations,
+    SilicaAnnealing, SilicaPlacement, THESIS_SILICA_DENSITY_G_PER_CM3, silicon_count_for_density,
 };
 use md::annealing_forces::{AnnealingEvaluation, AnnealingForces, AnnealingTerm, EwaldSettings};
+use md::buckingham::{BksSpecies, KJ_PER_MOL_PER_EV, OXYGEN_MASS_AMU, SILICON_MASS_AMU};
 use md::nonbonded::Precision;
+use md::pme::grid_for_spacing;
+use md::silica_checks::G_PER_CM3_PER_AMU_PER_NM3;
 use md::silica_slab::{cleave_slab, slab_surfaces};
 use md::temperature_schedule::{THESIS_SILICA_ANNEALING, TemperatureStage};
 
@@ -28,6 +36,15 @@ fn main() -> Result<(), String> {
             .get(1)
             .map_or(Ok(2200), |a| a.parse().map_err(|e| format!("{e}")))?;
         return time_one_evaluation(n_silicon);
+    }
+    if args.first().map(String::as_str) == Some("lammps-bench") {
+        let data = args
+            .get(1)
+            .ok_or("lammps-bench DATA STEPS: the data file to write")?;
+        let steps = args
+            .get(2)
+            .map_or(Ok(300), |a| a.parse().map_err(|e| format!("{e}")))?;
+        return lammps_bench(std::path::Path::new(data), steps);
     }
     let number = |i: usize, default: f64| -> Result<f64, String> {
         args.get(i).map_or(Ok(default), |a| {
@@ -214,6 +231,171 @@ fn time_one_evaluation(n_silicon: usize) -> Result<(), String> {
     println!(
         "bks_coulomb, real space in mixed precision: {:.1} ms",
         1e3 * seconds
+    );
+    Ok(())
+}
+
+/// `lammps-bench`: 2,200 SiO₂ at 2.2 g/cm³ in 6.2 × 6.2 nm laterally without a pore (the pore
+/// grid has no LAMMPS counterpart here), the configuration and the Maxwell–Boltzmann velocities
+/// of step 0 written to `data` (Å, Å/ps, e), then `steps` steps of Langevin NVT at 7000 K (1 fs,
+/// 5 ps⁻¹, the pair lists rebuilt every 10 steps as `silica.anneal` does) timed on the current
+/// rayon pool. Prints `BENCH` lines for bench/md/anneal_lammps.py.
+fn lammps_bench(data: &std::path::Path, steps: u64) -> Result<(), String> {
+    let n_silicon = 2200;
+    let lateral = 6.2;
+    let unit_mass = SILICON_MASS_AMU + 2.0 * OXYGEN_MASS_AMU;
+    let volume_nm3 =
+        n_silicon as f64 * unit_mass * G_PER_CM3_PER_AMU_PER_NM3 / THESIS_SILICA_DENSITY_G_PER_CM3;
+    let box_nm = [lateral, lateral, volume_nm3 / (lateral * lateral)];
+    let temperature_k = 7000.0;
+    let annealing = SilicaAnnealing {
+        box_nm,
+        n_silicon,
+        separations: MinimumSeparations::DEFAULT,
+        pore: None,
+        stages: vec![TemperatureStage {
+            temperature_k,
+            duration_ps: steps as f64 * 0.001,
+        }],
+        settings: AnnealingSettings {
+            progress_every_steps: 10,
+            ..AnnealingSettings::thesis(1)
+        },
+        ewald: EwaldSettings::annealing(),
+    };
+    let mut run = annealing.start()?;
+    let n = run.positions_nm.len();
+    let ewald = annealing.ewald;
+    let grid = grid_for_spacing(box_nm, ewald.grid_spacing_nm);
+    println!(
+        "BENCH system atoms {n} silicon {n_silicon} box_angstrom {:.10} {:.10} {:.10} threads {}",
+        10.0 * box_nm[0],
+        10.0 * box_nm[1],
+        10.0 * box_nm[2],
+        rayon::current_num_threads()
+    );
+    println!(
+        "BENCH ewald alpha_per_angstrom {:.10} grid {} {} {} order {} tolerance {:e} \
+         buffer_angstrom {}",
+        run.forces.ewald_alpha_per_nm() / 10.0,
+        grid[0],
+        grid[1],
+        grid[2],
+        ewald.order,
+        ewald.ewald_tolerance,
+        10.0 * ewald.pair_buffer_nm
+    );
+    let e0 = run.energies();
+    println!(
+        "BENCH step0 buckingham_ev {:.10} coulomb_ev {:.10} pore_ev {:.10} kinetic_k {:.3}",
+        e0.buckingham_kj_mol / KJ_PER_MOL_PER_EV,
+        e0.coulomb_kj_mol / KJ_PER_MOL_PER_EV,
+        e0.pore_grid_kj_mol / KJ_PER_MOL_PER_EV,
+        run.kinetic_temperature_k()
+    );
+    let mut text = format!(
+        "SiO2 at 2.2 g/cm3, cargo run -p md --example silica_anneal -- lammps-bench\n\n\
+         {n} atoms\n2 atom types\n\n0 {:.17e} xlo xhi\n0 {:.17e} ylo yhi\n0 {:.17e} zlo zhi\n\n\
+         Masses\n\n1 {SILICON_MASS_AMU}\n2 {OXYGEN_MASS_AMU}\n\nAtoms # charge\n\n",
+        10.0 * box_nm[0],
+        10.0 * box_nm[1],
+        10.0 * box_nm[2]
+    );
+    let positions = run.wrapped_positions_nm();
+    for (i, (r, s)) in positions.iter().zip(run.forces.species()).enumerate() {
+        let t = match s {
+            BksSpecies::Silicon => 1,
+            BksSpecies::Oxygen => 2,
+        };
+        text += &format!(
+            "{} {t} {} {:.17e} {:.17e} {:.17e}\n",
+            i + 1,
+            s.charge_e(),
+            10.0 * r[0],
+            10.0 * r[1],
+            10.0 * r[2]
+        );
+    }
+    text += "\nVelocities\n\n";
+    for (i, v) in run.velocities_nm_per_ps.iter().enumerate() {
+        text += &format!(
+            "{} {:.17e} {:.17e} {:.17e}\n",
+            i + 1,
+            10.0 * v[0],
+            10.0 * v[1],
+            10.0 * v[2]
+        );
+    }
+    std::fs::write(data, text).map_err(|e| format!("{}: {e}", data.display()))?;
+    // The cost of each term on the configuration of step 0 (best of three), and the Coulomb
+    // energy of step 0 on finer PME grids at the same α (what the grid contributes to its error).
+    let mut times = Vec::new();
+    for term in AnnealingTerm::ALL {
+        let mut term_forces = vec![[0.0; 3]; n];
+        let seconds = (0..3)
+            .map(|_| {
+                let t = Instant::now();
+                run.forces
+                    .compute_term(
+                        term,
+                        &run.positions_nm,
+                        &mut term_forces,
+                        &mut [[0.0; 3]; 3],
+                    )
+                    .expect("finite positions");
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min);
+        times.push(format!("{} {:.3}", term.name(), 1e3 * seconds));
+    }
+    println!("BENCH term_ms {}", times.join(" "));
+    for (spacing_nm, order) in [(0.035, 5), (0.035, 6)] {
+        let finer = EwaldSettings {
+            grid_spacing_nm: spacing_nm,
+            order,
+            ..ewald
+        };
+        let mut forces = AnnealingForces::new(run.forces.species().to_vec(), box_nm, finer, None)?;
+        let coulomb = forces.compute_term(
+            AnnealingTerm::Coulomb,
+            &run.positions_nm,
+            &mut vec![[0.0; 3]; n],
+            &mut [[0.0; 3]; 3],
+        )?;
+        let g = grid_for_spacing(box_nm, spacing_nm);
+        println!(
+            "BENCH finer_pme grid {} {} {} order {order} coulomb_ev {:.10}",
+            g[0],
+            g[1],
+            g[2],
+            coulomb / KJ_PER_MOL_PER_EV
+        );
+    }
+    let (mut samples, mut sum_t, mut sum_u) = (0u64, 0.0, 0.0);
+    let started = Instant::now();
+    run.run_schedule(&annealing.stages, &mut |p| {
+        samples += 1;
+        sum_t += p.kinetic_temperature_k;
+        sum_u += p.potential_kj_mol;
+        Ok(())
+    })
+    .map_err(|stop| format!("{stop:?}"))?;
+    let seconds = started.elapsed().as_secs_f64();
+    let ms_per_step = 1e3 * seconds / steps as f64;
+    println!(
+        "BENCH run steps {steps} seconds {seconds:.4} ms_per_step {ms_per_step:.4} ns_per_day \
+         {:.5}",
+        86_400.0 * 1e-6 * steps as f64 / seconds
+    );
+    let e = run.energies();
+    println!(
+        "BENCH mean_every_10 kinetic_k {:.2} potential_ev {:.4}\nBENCH last buckingham_ev {:.4} \
+         coulomb_ev {:.4} kinetic_k {:.2}",
+        sum_t / samples.max(1) as f64,
+        sum_u / samples.max(1) as f64 / KJ_PER_MOL_PER_EV,
+        e.buckingham_kj_mol / KJ_PER_MOL_PER_EV,
+        e.coulomb_kj_mol / KJ_PER_MOL_PER_EV,
+        run.kinetic_temperature_k()
     );
     Ok(())
 }
