@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """MD throughput on the FS bilayer (37,001 atoms): cpdmd, OpenMM (CPU platform) and GROMACS,
-side by side in one run on the same machine.
+side by side in one run on the same machine; with `--system sp14`, the supported bilayer
+(md.assemble's SP14 shortcut on the vendored amorphous slab, 45,434 atoms, silica restrained)
+in cpdmd and in GROMACS on md.export's deck of the same spec.
 
     bash bench/md/setup.sh            # OpenMM 8.6.1 in bench/md/.venv, Debian's gromacs
     bench/md/.venv/bin/python bench/md/peers.py --steps 200 --threads 2
@@ -86,6 +88,12 @@ def gromacs_ns_per_day(steps, threads):
     return float(match.group(1)), rss_mib
 
 
+# The supported bilayer of `--system sp14`: SP14 built directly at z' = 13.9 A (md.assemble).
+SP14 = {"slab": {"preset": "amorphous-short-anneal"}, "bilayer": {"preset": "fs-bilayer"},
+        "separation_angstrom": 13.9}
+SYSTEM = "fs"
+
+
 def cpdmd_spec(steps, variant, kind="md.run"):
     dt_fs, constraints, short, long_, precision = variant
     spec = {
@@ -100,6 +108,12 @@ def cpdmd_spec(steps, variant, kind="md.run"):
     }
     if precision is not None:
         spec["nonbonded"]["precision"] = precision
+    if SYSTEM == "sp14":
+        # The same grid spacing as the FS deck's (0.97 A) over the 122 A box.
+        spec["structure"] = {"assemble": SP14}
+        spec["parameters"] = {"force_field": "charmm36-wca-silica"}
+        spec["nonbonded"]["pme"]["grid"] = [64, 64, 128]
+        spec["restraints"] = [{"selection": "chain S", "k_kcal_mol_angstrom2": 20.0}]
     return spec
 
 
@@ -120,8 +134,9 @@ def gromacs_export_ns_per_day(steps, threads, variant):
     subprocess.run([cpdmd_binary(), "run", path, "--out", out], cwd=work, check=True,
                    capture_output=True, text=True)
     run = lambda *a: subprocess.run([gmx, *a], cwd=out, check=True, capture_output=True, text=True)
+    restrained = ["-r", "posre.gro"] if os.path.exists(os.path.join(out, "posre.gro")) else []
     run("grompp", "-f", "grompp.mdp", "-c", "conf.gro", "-p", "topol.top", "-n", "index.ndx",
-        "-o", "bench.tpr")
+        *restrained, "-o", "bench.tpr")
     rss_mib = run_measured([gmx, "mdrun", "-s", "bench.tpr", "-ntmpi", "1", "-ntomp", str(threads), "-nb", "cpu",
                             "-resethway", "-nsteps", str(steps), "-g", "md.log"], out)
     log = open(os.path.join(out, "md.log")).read()
@@ -151,8 +166,14 @@ def main():
     parser.add_argument("--repeat", type=int, default=1, help="alternate the engines this many times")
     parser.add_argument("--baseline", default=None,
                         help="another cpdmd binary (e.g. an earlier commit's) to run beside this one")
+    parser.add_argument("--system", default="fs", choices=["fs", "sp14"],
+                        help="fs: the FS bilayer; sp14: the assembled SP14 (cpdmd and GROMACS's export only)")
     args = parser.parse_args()
+    global SYSTEM
+    SYSTEM = args.system
     engines = args.engines.split(",")
+    if SYSTEM == "sp14":
+        engines = [e for e in engines if e != "openmm"]
     variants = [
         ("2 fs, H-bond constraints, all forces every step", (2.0, "h-bonds", 1, 1, args.precision)),
         ("1 fs, rigid water, short range every 2 fs, PME every 4 fs (thesis)", (1.0, "water", 2, 4, args.precision)),
@@ -169,12 +190,14 @@ def main():
         if "openmm" in engines:
             rows.append(("OpenMM 8.6.1 CPU", "2 fs, H-bond constraints, LangevinMiddle", openmm_ns_per_day(args.steps, args.threads, 2.0)))
             rows.append(("OpenMM 8.6.1 CPU", "1 fs, same System", openmm_ns_per_day(args.steps, args.threads, 1.0)))
-        if "gromacs" in engines:
+        if "gromacs" in engines and SYSTEM == "fs":
             rows.append(("GROMACS (Debian, mixed)", "2 fs, sd, H-bond LINCS (bench.mdp)", gromacs_ns_per_day(max(args.steps, 200), args.threads)))
+        if "gromacs" in engines:
             for label, variant in variants:
                 rows.append(("GROMACS (Debian, mixed), md.export deck", label + "; GROMACS MTS: PME with the pairs" if variant[3] > 1 else label,
                              gromacs_export_ns_per_day(max(args.steps, 200), args.threads, variant)))
-    print(f"FS bilayer, 37,001 atoms, {args.threads} threads, {args.steps} steps, {args.repeat} rounds; "
+    system = "FS bilayer, 37,001 atoms" if SYSTEM == "fs" else "SP14 (md.assemble shortcut), 45,434 atoms"
+    print(f"{system}, {args.threads} threads, {args.steps} steps, {args.repeat} rounds; "
           f"load average at start {load:.2f}, at end {os.getloadavg()[0]:.2f}\n")
     print("| engine | scheme | ns/day | peak RSS MiB |\n|---|---|---|---|")
     for engine, label, (rate, rss_mib) in rows:

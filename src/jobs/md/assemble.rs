@@ -303,7 +303,14 @@ fn bilayer_structure(
         atom.position_nm = r;
     }
     pdb.box_nm = Some(loaded.system.box_nm);
-    Ok((pdb, loaded.source))
+    // The structure part of the source; the parameters are the assembly's, not CHARMM36's.
+    let structure = loaded
+        .source
+        .split("; ")
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    Ok((pdb, structure))
 }
 
 /// An assembly built and minimised, and where its parts came from.

@@ -513,6 +513,17 @@ fn index(model: &Model, dynamics: &Dynamics, pull: &[PullGroup]) -> String {
     out
 }
 
+/// Whether a bond joins atoms more than half a box edge apart in the stored positions: a
+/// molecule bonded to its own periodic image (md.assemble's and silica.anneal's slabs).
+fn has_periodic_molecule(model: &Model) -> bool {
+    let box_nm = model.system.box_nm;
+    (model.system.bonds.iter()).any(|bond| {
+        let [i, j] = bond.atoms;
+        (0..3)
+            .any(|a| (model.positions_nm[i][a] - model.positions_nm[j][a]).abs() > 0.5 * box_nm[a])
+    })
+}
+
 /// A run setting (a cutoff, a temperature) to 12 significant digits: 1.2, not the
 /// 1.2000000000000002 of 12 Å × 0.1.
 fn setting(x: f64) -> String {
@@ -586,6 +597,11 @@ fn parameters(model: &Model, dynamics: &Dynamics, pull: &[PullGroup], triangles:
         set("compressed-x-grps", "Trajectory".into());
     }
     set("pbc", "xyz".into());
+    if has_periodic_molecule(model) {
+        // A silica slab bonded across the lateral boundaries is one infinite molecule: GROMACS
+        // takes its bonds at the minimum image only with periodic-molecules.
+        set("periodic-molecules", "yes".into());
+    }
     set("cutoff-scheme", "Verlet".into());
     set("rcoulomb", setting(s.cutoff_nm));
     set("rvdw", setting(s.cutoff_nm));
