@@ -227,6 +227,33 @@ fn the_gromacs_topology_writes_each_molecule_type_once() {
     assert!(top.contains("[ settles ]"));
 }
 
+/// A silica slab is one molecule bonded to its own lateral images: its deck asks GROMACS for
+/// periodic molecules; the FS bilayer's, whose molecules are whole, does not.
+#[test]
+fn a_slab_bonded_across_the_box_is_a_periodic_molecule_for_gromacs() {
+    let mdp = |system: &System, pdb: &PdbStructure| {
+        let names = names(pdb);
+        let positions = pdb.positions_nm();
+        let model = plain_model(system, &names, &positions);
+        let deck = gromacs::deck(&model, &dynamics()).unwrap();
+        (deck.files.into_iter())
+            .find(|(n, _)| *n == "grompp.mdp")
+            .unwrap()
+            .1
+    };
+    let slab = md::silica::beta_cristobalite_slab(&md::silica::SlabRequest {
+        lateral_nm: 6.2,
+        thickness_nm: 1.0,
+        vacuum_nm: 3.0,
+    })
+    .unwrap()
+    .structure;
+    let ff = md::forcefield::ForceField::charmm36_dmpc_tip3p_wca_silica();
+    let system = md::forcefield::build_system(&slab, &ff, &Default::default()).unwrap();
+    assert!(mdp(&system, &slab).contains("periodic-molecules       = yes"));
+    assert!(!mdp(&fs_system(), &fs_structure()).contains("periodic-molecules"));
+}
+
 /// A peer program: the one the environment variable `variable` names (which must then work:
 /// `scripts/test` sets it after installing the peer), else `default`; `None` with a printed
 /// reason when the default is absent.
