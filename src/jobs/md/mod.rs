@@ -203,13 +203,12 @@ pub fn presets() -> Vec<Preset> {
         ),
         Preset::new(
             "md-sp-history",
-            "The thesis's supported-bilayer history (3.3.3) as one run at full length: the FS bilayer assembled 16 A above the vendored amorphous slab (run A, 100 ns, free pore water), then SP14 (150 ns, the waters in the pore restrained where they are), the steered drain (2 ns, 0.4 kcal/mol/A along -z on the water oxygens in the pore, chosen anew every picosecond) and SP9 (150 ns); silica restrained at 20 kcal/mol/A2 (NAMD's E = k d2) throughout, 1 fs with MTS 2/4 fs. Stored every 20 ps: P, N, silica and water oxygens. The pore region (axis x = y = 31 A, radius 13 A, z 18.3-43.2 A) is where this assembly puts the vendored slab.",
+            "The thesis's supported-bilayer history (3.3.3) as one run at full length: the FS bilayer assembled 16 A above the vendored amorphous slab (run A, 100 ns, free pore water), then SP14 (150 ns, the waters in the pore restrained where they are), the steered drain (2 ns, 0.4 kcal/mol/A along -z on the water oxygens in the pore, chosen anew every picosecond) and SP9 (150 ns); silica restrained at 20 kcal/mol/A2 (NAMD's E = k d2) throughout, 1 fs with MTS 2/4 fs. Every atom stored each 30 ps (1.8e9 coordinates, under md.run's 2e9; about 7 GB per file): membrane.analyze's SP observables need the lipid tails (HLT), the waters' hydrogens (dipole) and the silica. The pore region (axis x = y = 31 A, radius 13 A, z 18.3-43.2 A) is where this assembly puts the vendored slab.",
             json!({"kind": "md.run", "structure": {"assemble": sp_run_a()},
                    "parameters": {"force_field": "charmm36-wca-silica"},
                    "segments": sp_history_segments([100_000.0, 150_000.0, 2_000.0, 150_000.0]),
                    "report_interval_ps": 5.0,
-                   "trajectory": {"interval_ps": 20.0,
-                                  "selection": "name P N or chain S or (water and name O)"}}),
+                   "trajectory": {"interval_ps": 30.0}}),
         ),
         Preset::new(
             "md-sp-history-short",
