@@ -2,7 +2,8 @@
 //! stored, analysed with every observable (artifacts, plausible values, the thesis table); the
 //! same frames uploaded as a DCD with the PDB as topology give the same numbers; uploads that
 //! do not match their topology are 422s naming what; a trajectory of the P atoms gives what
-//! needs only them and names what it skips; bad specs are 422s naming the field.
+//! needs only them and names what it skips; a run under a barostat is read from its DCD with
+//! each frame's box; bad specs are 422s naming the field.
 
 mod common;
 
@@ -410,4 +411,44 @@ fn on_the_fly_observables_resume_after_kill_to_the_same_results() {
     );
     assert_eq!(r.status, 422, "{}", r.text());
     assert!(r.text().contains("observables.bin_nm"), "{}", r.text());
+}
+
+/// An md.run under a barostat is analysed from its DCD, which records each frame's box: the
+/// area per lipid follows the box the run's series reports.
+#[test]
+fn a_run_under_a_barostat_is_analysed_with_the_box_of_each_frame() {
+    let dir = temp_dir();
+    let s = Server::start(dir.path());
+    let run = s.submit(
+        r#"{"kind": "md.run", "structure": {"preset": "fs-bilayer"}, "duration_ps": 0.04,
+            "report_interval_ps": 0.01, "trajectory": {"interval_ps": 0.01},
+            "constraints": {"hydrogen_bonds": true},
+            "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1},
+            "barostat": {"pressure_bar": 1.0, "coupling": "semi_isotropic", "interval_steps": 2}}"#,
+    );
+    let done = s.wait_finished(&run, Duration::from_secs(300));
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let id = s.submit(&format!(
+        r#"{{"kind": "membrane.analyze", "sources": [{{"job": "{run}"}}]}}"#
+    ));
+    let analysed = s.wait_finished(&id, Duration::from_secs(120));
+    assert_eq!(analysed["status"], "succeeded", "{analysed}");
+    let source = &analysed["summary"]["sources"][0];
+    assert_eq!(source["frames"], 5);
+    let apl = &source["area_per_lipid_nm2"];
+    // The box of each frame: the lateral trials change the area, so the per-frame values vary
+    // (an analysis with the structure's fixed box would give 0.600625 nm² with SD 0).
+    assert!(apl["sd"].as_f64().unwrap() > 0.0, "{apl}");
+    // The same area per lipid as the run's series at the frames' times (0, 10, …, 40 fs).
+    let series = String::from_utf8(s.artifact(&run, "series.csv")).unwrap();
+    let areas: Vec<f64> = (series.lines().skip(1))
+        .map(|row| row.rsplit(',').next().unwrap().parse::<f64>().unwrap() / 100.0)
+        .collect();
+    assert_eq!(areas.len(), 5);
+    let mean = areas.iter().sum::<f64>() / 5.0;
+    let measured = apl["mean"].as_f64().unwrap();
+    assert!(
+        (measured - mean).abs() < 1e-6,
+        "{measured} against the series' {mean}"
+    );
 }

@@ -76,6 +76,13 @@ fn profile(s: &HydrationSpec, index: usize, ctx: &JobContext) -> Result<Hydratio
     let id = &s.sources[index].job;
     let topology = super::run_topology(ctx, &field, id)?;
     let fail = |why: String| failed(format!("{field}: job {id}: {why}"));
+    if topology.box_varies {
+        return Err(fail(
+            "ran under a barostat; the profile is measured at constant volume (run an NVT \
+             md.run chained from it)"
+                .into(),
+        ));
+    }
     let positions_nm = topology.pdb.positions_nm();
     let group = |text: &str| {
         let selection = Selection::parse(text).expect("a valid built-in selection");

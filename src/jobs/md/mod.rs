@@ -26,14 +26,17 @@ use serde_json::json;
 use std::path::PathBuf;
 
 /// What an analysis of a finished `md.run` needs beside its trajectory: the structure (the
-/// job's own, followed back through its chain), the force field's masses and charges, the box
-/// (fixed: a run under a barostat is refused) and where the trajectory is.
+/// job's own, followed back through its chain), the force field's masses and charges, the
+/// structure's box, and where the trajectory is.
 pub struct RunTopology {
     pub pdb: md::pdb::PdbStructure,
     pub masses_amu: Vec<f64>,
     pub charges_e: Vec<f64>,
     pub box_nm: [f64; 3],
     pub trajectory: PathBuf,
+    /// The run had a barostat: its box changed, which its MCAP frames do not record (its DCD,
+    /// `trajectory.dcd` beside them, does).
+    pub box_varies: bool,
     /// Where the structure and parameters came from.
     pub source: String,
 }
@@ -46,14 +49,6 @@ pub fn run_topology(ctx: &JobContext, field: &str, id: &str) -> Result<RunTopolo
         return Err(failed(format!("is a {}, not an md.run", spec["kind"])));
     }
     let s: run::RunSpec = crate::jobs::spec::parse(&spec).map_err(|e| failed(e.to_string()))?;
-    if s.barostat.is_some() {
-        return Err(failed(
-            "ran under a barostat, and its MCAP frames carry no box: upload its trajectory.dcd \
-             (which records each frame's box) with POST /api/trajectories, or analyse an NVT run \
-             chained from it"
-                .into(),
-        ));
-    }
     let loaded = load::load(&s.structure, &s.parameters, &s.constraints, ctx)?;
     Ok(RunTopology {
         pdb: loaded.pdb,
@@ -61,6 +56,7 @@ pub fn run_topology(ctx: &JobContext, field: &str, id: &str) -> Result<RunTopolo
         charges_e: loaded.system.charges_e,
         box_nm: loaded.system.box_nm,
         trajectory: dir.join(crate::jobs::trajectory::MCAP),
+        box_varies: s.barostat.is_some(),
         source: loaded.source,
     })
 }

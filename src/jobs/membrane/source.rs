@@ -107,6 +107,7 @@ impl Source {
                 charges_e,
                 box_nm,
                 trajectory,
+                box_varies,
                 source,
             } = run_topology(ctx, &field, job)?;
             let stored = stored_atoms(&trajectory, pdb.atoms.len()).map_err(|why| {
@@ -129,8 +130,22 @@ impl Source {
                 masses_amu: Some(masses_amu),
                 charges_e: Some(charges_e),
                 box_nm: Some(box_nm),
-                frames: Frames::Mcap(trajectory),
+                frames: Frames::Mcap(trajectory.clone()),
             };
+            if box_varies {
+                // A barostat's box changes; the run's DCD records it per frame.
+                let dcd = trajectory.with_file_name("trajectory.dcd");
+                if !dcd.is_file() {
+                    return Err(JobError::Failed(format!(
+                        "{}: job {job} ran under a barostat and has no trajectory.dcd, which \
+                         records each frame's box (its MCAP frames do not): run it with \
+                         trajectory.dcd true",
+                        resolved.field
+                    )));
+                }
+                resolved.frames = Frames::Uploaded(dcd, traj::read::Format::Dcd);
+                resolved.box_nm = None;
+            }
             if let Some(atoms) = stored {
                 resolved.keep_only(&atoms);
             }
