@@ -83,16 +83,17 @@ const MAX_UNCONSTRAINED_MOVES: f64 = 5.0;
 
 /// What a small constrained probe move tells (module documentation): the largest force the
 /// constraints leave (kJ/mol/nm), and the largest displacement per unit of the move's scale
-/// (nm per (kJ/mol/nm/amu)), which turns a wanted largest move into a scale.
+/// (nm per (kJ/mol/nm/amu)) after and before the constraints, which turn a wanted largest
+/// move into a scale.
 fn constrained_probe(
     constraints: &Constraints,
     positions: &[Vec3],
     forces: &[Vec3],
     inverse_masses: &[f64],
-) -> Result<(f64, f64), MinimizeError> {
+) -> Result<(f64, f64, f64), MinimizeError> {
     let raw = largest_move_per_scale(forces, inverse_masses);
     if raw == 0.0 {
-        return Ok((0.0, 0.0));
+        return Ok((0.0, 0.0, 0.0));
     }
     // At most 10⁻⁴ nm before the constraints.
     let scale = 1e-4 / raw;
@@ -113,7 +114,7 @@ fn constrained_probe(
             force = force.max(d / (scale * w));
         }
     }
-    Ok((force, displacement / scale))
+    Ok((force, displacement / scale, raw))
 }
 
 /// Why a minimisation stopped without a report.
@@ -176,8 +177,8 @@ pub fn steepest_descent(
                 iteration: iterations,
             });
         }
-        let (f_max, reach) = constrained_probe(constraints, positions, &current.forces, &w)?;
-        let raw_reach = largest_move_per_scale(&current.forces, &w);
+        let (f_max, reach, raw_reach) =
+            constrained_probe(constraints, positions, &current.forces, &w)?;
         if f_max < settings.force_tolerance {
             break;
         }
@@ -220,7 +221,7 @@ pub fn steepest_descent(
             }
         }
     }
-    let (max_force_kj_per_mol_nm, _) =
+    let (max_force_kj_per_mol_nm, _, _) =
         constrained_probe(constraints, positions, &current.forces, &w)?;
     Ok(MinimizeReport {
         iterations,

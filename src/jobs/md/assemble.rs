@@ -26,11 +26,10 @@ use md::assembly::{
 use md::constraints::Constraints;
 use md::evaluator::ForceEvaluator;
 use md::forcefield::{BuildOptions, ForceField, build_system};
-use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
 use md::pdb::PdbStructure;
 use md::restraints::PositionRestraints;
 use md::silica::{SlabRequest, beta_cristobalite_slab};
-use md::units::{KJ_PER_KCAL, NM_PER_ANGSTROM};
+use md::units::NM_PER_ANGSTROM;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -456,9 +455,7 @@ fn minimise(
         .filter(|(_, a)| a.chain == "S")
         .map(|(i, _)| i)
         .collect();
-    // NAMD's E = k d² is ½ (2k) d² in the engine's form.
-    let k = 2.0 * s.silica_restraint_kcal_mol_angstrom2 * KJ_PER_KCAL
-        / (NM_PER_ANGSTROM * NM_PER_ANGSTROM);
+    let k = super::run::restraint_k_kj_per_mol_nm2(s.silica_restraint_kcal_mol_angstrom2);
     let restraints = vec![PositionRestraints::at_current_positions(
         silica, &positions, k,
     )];
@@ -467,31 +464,20 @@ fn minimise(
     let mut evaluator = ForceEvaluator::new(system, settings)
         .and_then(|e| e.with_external(restraints, Vec::new()))
         .map_err(failed)?;
-    let report = steepest_descent(
+    let report = super::run::minimise(
         &mut evaluator,
         &constraints,
         &mut positions,
-        &MinimizeSettings {
-            force_tolerance: s.minimize.force_tolerance_kj_mol_nm,
+        &super::run::MinimizeSpec {
             max_iterations: s.minimize.max_iterations,
-            initial_step_nm: 0.01,
+            force_tolerance_kj_mol_nm: s.minimize.force_tolerance_kj_mol_nm,
         },
-        &|| ctx.is_cancelled(),
-    )
-    .map_err(|e| match e {
-        MinimizeError::Cancelled { .. } => JobError::Cancelled,
-        MinimizeError::Failed(why) => failed(format!("minimisation: {why}")),
-    })?;
+        ctx,
+    )?;
     for (atom, r) in structure.atoms.iter_mut().zip(positions) {
         atom.position_nm = r;
     }
-    Ok(json!({
-        "iterations": report.iterations,
-        "initial_energy_kJ_mol": report.initial_energy_kj,
-        "final_energy_kJ_mol": report.final_energy_kj,
-        "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
-        "converged": report.converged,
-    }))
+    Ok(report)
 }
 
 /// Mass density of silica, lipids and water along z (1 Å slabs over the box window), g/cm³.

@@ -28,14 +28,15 @@ pub struct Loaded {
 /// Most links in a chain of runs each started from the one before.
 const MAX_CHAIN: usize = 256;
 
-/// The PDB text and its name of a structure; a job's structure is that job's own, followed
-/// back through the chain to a preset or an upload.
+/// The PDB text of a structure, its name, and whether a run starts at its positions (every
+/// source but an md.run, whose final state or frame it continues from); a job's structure is
+/// that job's own, followed back through the chain to a preset, an upload or an assembly.
 fn structure_text(
     structure: &StructureSpec,
     ctx: &JobContext,
     links: usize,
-) -> Result<(String, String), JobError> {
-    Ok(match structure {
+) -> Result<(String, String, bool), JobError> {
+    let (text, name) = match structure {
         StructureSpec::Preset(StructurePreset::FsBilayer) => (
             md::structures::FS_BILAYER_PDB.to_string(),
             "preset fs-bilayer".to_string(),
@@ -80,24 +81,19 @@ fn structure_text(
                         "structure.job: job {id} has no assembled structure: {e}"
                     ))
                 })?;
-                return Ok((text, format!("the assembly of job {id}")));
+                return Ok((text, format!("the assembly of job {id}"), true));
             }
             let source: StructureSpec = serde_json::from_value(spec["structure"].clone())
                 .map_err(|e| failed(format!("structure.job: job {id} has no MD structure: {e}")))?;
-            let (text, name) = structure_text(&source, ctx, links + 1)?;
+            let (text, name, _) = structure_text(&source, ctx, links + 1)?;
             let start = match frame {
                 Some(k) => format!("frame {k} of job {id}"),
                 None => format!("the final state of job {id}"),
             };
-            (text, format!("{start} ({name})"))
+            return Ok((text, format!("{start} ({name})"), false));
         }
-    })
-}
-
-/// Whether job `id` is an `md.assemble`, whose structure starts a run at its own positions.
-fn is_assembly(ctx: &JobContext, id: &str) -> Result<bool, JobError> {
-    let (spec, _) = ctx.finished_job("structure.job", id)?;
-    Ok(spec["kind"] == "md.assemble")
+    };
+    Ok((text, name, true))
 }
 
 fn failed(message: impl Into<String>) -> JobError {
@@ -122,7 +118,7 @@ pub fn load(
     constraints: &ConstraintsSpec,
     ctx: &JobContext,
 ) -> Result<Loaded, JobError> {
-    let (text, structure_name) = structure_text(structure, ctx, 0)?;
+    let (text, structure_name, own_positions) = structure_text(structure, ctx, 0)?;
     let pdb = PdbStructure::parse(&text).map_err(|e| failed(format!("structure: {e}")))?;
     if pdb.atoms.is_empty() {
         return Err(failed("structure: the PDB has no atoms"));
@@ -163,8 +159,7 @@ pub fn load(
     };
     let mut positions = pdb.positions_nm();
     let start = match structure {
-        StructureSpec::Job { id, .. } if is_assembly(ctx, id)? => None,
-        StructureSpec::Job { id, frame } => {
+        StructureSpec::Job { id, frame } if !own_positions => {
             let start = start_from(ctx, id, *frame, pdb.atoms.len())?;
             match &start {
                 Start::Positions(p) => positions.clone_from(p),

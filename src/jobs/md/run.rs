@@ -1353,6 +1353,39 @@ fn with_barostat(
     }
 }
 
+/// Steepest descent of `positions` as `minimize` asks, polling the job's cancel; its report
+/// for the summary.
+pub(super) fn minimise(
+    evaluator: &mut ForceEvaluator,
+    constraints: &Constraints,
+    positions: &mut [md::vector::Vec3],
+    minimize: &MinimizeSpec,
+    ctx: &JobContext,
+) -> Result<Value, JobError> {
+    let report = steepest_descent(
+        evaluator,
+        constraints,
+        positions,
+        &MinimizeSettings {
+            force_tolerance: minimize.force_tolerance_kj_mol_nm,
+            max_iterations: minimize.max_iterations,
+            initial_step_nm: 0.01,
+        },
+        &|| ctx.is_cancelled(),
+    )
+    .map_err(|e| match e {
+        MinimizeError::Cancelled { .. } => JobError::Cancelled,
+        MinimizeError::Failed(why) => JobError::Failed(format!("minimisation: {why}")),
+    })?;
+    Ok(json!({
+        "iterations": report.iterations,
+        "initial_energy_kJ_mol": report.initial_energy_kj,
+        "final_energy_kJ_mol": report.final_energy_kj,
+        "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
+        "converged": report.converged,
+    }))
+}
+
 /// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
 /// velocities at the thermostat's temperature from the run's seed.
 fn fresh_start(
@@ -1365,28 +1398,13 @@ fn fresh_start(
 ) -> Result<(Dynamics, Option<Value>), JobError> {
     let mut positions = loaded.positions.clone();
     let minimisation = if s.minimize.max_iterations > 0 {
-        let report = steepest_descent(
+        Some(minimise(
             &mut evaluator,
             &constraints,
             &mut positions,
-            &MinimizeSettings {
-                force_tolerance: s.minimize.force_tolerance_kj_mol_nm,
-                max_iterations: s.minimize.max_iterations,
-                initial_step_nm: 0.01,
-            },
-            &|| ctx.is_cancelled(),
-        )
-        .map_err(|e| match e {
-            MinimizeError::Cancelled { .. } => JobError::Cancelled,
-            MinimizeError::Failed(why) => JobError::Failed(why),
-        })?;
-        Some(json!({
-            "iterations": report.iterations,
-            "initial_energy_kJ_mol": report.initial_energy_kj,
-            "final_energy_kJ_mol": report.final_energy_kj,
-            "max_force_kJ_mol_nm": report.max_force_kj_per_mol_nm,
-            "converged": report.converged,
-        }))
+            &s.minimize,
+            ctx,
+        )?)
     } else {
         None
     };

@@ -299,29 +299,13 @@ mod tests {
     use super::*;
     use crate::jobs::spec::parse;
 
-    /// The thesis's history of the supported bilayer with a pore (sections 3.3.2, 3.3.3): the
-    /// silica restrained throughout at 20 kcal/mol/Å² (NAMD's E = k d²), SP14 with the pore's
-    /// waters restrained too, the drain pushing the pore's water oxygens down with
-    /// 0.4 kcal/mol/Å (chosen anew every ps), SP9 with the silica alone.
-    fn history_segments() -> Value {
-        let silica = json!({"selection": "chain S", "k_kcal_mol_angstrom2": 20.0});
-        let pore_oxygens = "water and name O and cylinder 31 31 10 and z > -12.5 and z < 12.5";
-        json!([
-            {"label": "A", "duration_ps": 100_000.0, "restraints": [silica]},
-            {"label": "SP14", "duration_ps": 150_000.0,
-             "restraints": [silica, {"selection": format!("same residue as ({pore_oxygens})"),
-                                     "k_kcal_mol_angstrom2": 20.0}]},
-            {"label": "drain", "duration_ps": 2_000.0, "restraints": [silica],
-             "forces": [{"selection": pore_oxygens, "force_kcal_mol_angstrom": [0.0, 0.0, -0.4],
-                         "reselect_interval_ps": 1.0}]},
-            {"label": "SP9", "duration_ps": 150_000.0, "restraints": [silica]},
-        ])
-    }
-
     #[test]
     fn the_thesis_history_plans_as_one_run() {
+        // The segments of the md-sp-history preset at the thesis's lengths.
+        let segments =
+            crate::jobs::md::sp_history_segments([100_000.0, 150_000.0, 2_000.0, 150_000.0]);
         let spec = json!({"kind": "md.run", "structure": {"preset": "water-box"},
-                          "segments": history_segments()});
+                          "segments": segments});
         let s: RunSpec = parse(&spec).unwrap();
         let plan = checked_plan(&s).unwrap();
         // 1 fs steps, PME every 4: 402 ns.
