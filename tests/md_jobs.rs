@@ -97,6 +97,14 @@ fn water_run(checkpoint_interval_s: f64) -> Value {
            "checkpoint_interval_s": checkpoint_interval_s})
 }
 
+/// [`water_run`] long enough (500 steps, several wall seconds on a fast machine) to write a
+/// checkpoint every second before it ends, for the tests that interrupt it.
+fn interrupted_water_run() -> Value {
+    let mut spec = water_run(1.0);
+    spec["duration_ps"] = json!(1.0);
+    spec
+}
+
 #[test]
 fn md_run_writes_series_plots_and_trajectories() {
     let dir = temp_dir();
@@ -176,7 +184,7 @@ fn bad_md_specs_name_the_field() {
 
 #[test]
 fn md_run_resumes_after_kill_to_the_same_bits() {
-    let spec = water_run(1.0);
+    let spec = interrupted_water_run();
     // The uninterrupted run, by `cpdmd run`.
     let dir = temp_dir();
     let spec_path = dir.path().join("spec.json");
@@ -265,7 +273,7 @@ fn assert_same_files(s: &Server, id: &str, out: &std::path::Path) {
 /// of an uninterrupted run.
 #[test]
 fn md_run_cancelled_keeps_its_results_and_resumes_to_the_same_bits() {
-    let spec = water_run(1.0);
+    let spec = interrupted_water_run();
     let dir = temp_dir();
     let spec_path = dir.path().join("spec.json");
     std::fs::write(&spec_path, spec.to_string()).unwrap();

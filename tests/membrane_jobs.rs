@@ -373,13 +373,13 @@ fn the_fs_bilayer_is_analysed_with_every_observable() {
 #[test]
 fn on_the_fly_observables_resume_after_kill_to_the_same_results() {
     let spec = format!(
-        r#"{{"kind": "md.run", "structure": {{"preset": "fs-bilayer"}}, "duration_ps": 0.04, "report_interval_ps": 0.004, "trajectory": {{"interval_ps": 0}}, "checkpoint_interval_s": 1, "observables": {ON_THE_FLY}}}"#
+        r#"{{"kind": "md.run", "structure": {{"preset": "fs-bilayer"}}, "duration_ps": 0.08, "report_interval_ps": 0.004, "trajectory": {{"interval_ps": 0}}, "checkpoint_interval_s": 1, "observables": {ON_THE_FLY}}}"#
     );
     let dir = temp_dir();
     let spec_path = dir.path().join("spec.json");
     std::fs::write(&spec_path, &spec).unwrap();
     let (straight, _) = run_cli(&spec_path, &dir.path().join("out"), &dir.path().join("var"));
-    assert_eq!(straight["observables"]["frames"], 11, "{straight}");
+    assert_eq!(straight["observables"]["frames"], 21, "{straight}");
     let results = |bytes: &[u8]| {
         let mut v: Value = serde_json::from_slice(bytes).unwrap();
         v["results"]["origin"] = Value::Null;
@@ -395,7 +395,7 @@ fn on_the_fly_observables_resume_after_kill_to_the_same_results() {
     let id = s.submit(&spec);
     s.wait_checkpoint(&id);
     let (s, summary) = s.kill_and_resume(&id, &opts);
-    assert_eq!(summary["observables"]["frames"], 11, "{summary}");
+    assert_eq!(summary["observables"]["frames"], 21, "{summary}");
     assert!(
         results(&s.artifact(&id, "observables.json")) == expected,
         "the resumed run's observables differ from the uninterrupted run's"

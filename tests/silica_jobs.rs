@@ -133,8 +133,8 @@ fn the_small_preset_anneals_tetrahedral_silica_and_a_slab_that_uploads() {
 /// A short anneal of 219 atoms: 1.6 ps, a row every 10 fs, a checkpoint every second.
 fn short_anneal() -> Value {
     json!({"kind": "silica.anneal", "box_angstrom": [16.0, 16.0, 16.0], "seed": 7,
-           "stages": [{"temperature_k": 7000.0, "duration_ps": 0.8},
-                      {"temperature_k": 300.0, "duration_ps": 0.8}],
+           "stages": [{"temperature_k": 7000.0, "duration_ps": 2.0},
+                      {"temperature_k": 300.0, "duration_ps": 2.0}],
            "pore": {"grid_radius_angstrom": 1.0},
            "slab_thickness_angstrom": 6.0, "slab_vacuum_angstrom": 10.0,
            "report_interval_ps": 0.01, "checkpoint_interval_s": 1.0})

@@ -274,7 +274,15 @@ impl Server {
         let checkpoint = self.data.join("jobs").join(id).join(".checkpoint");
         let waited = Instant::now();
         while !checkpoint.exists() {
-            assert!(waited.elapsed() < Duration::from_secs(120), "no checkpoint");
+            let job = self.job(id);
+            assert!(
+                !matches!(job["status"].as_str(), Some("succeeded" | "failed")),
+                "job {id} ended before its first checkpoint (make its run longer): {job}"
+            );
+            assert!(
+                waited.elapsed() < Duration::from_secs(120),
+                "no checkpoint: {job}"
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
