@@ -70,6 +70,19 @@ fn a_supported_bilayer_is_built_at_its_separation_and_the_observables_measure_it
     // The observable's surface comes from the time-averaged profile in 1 Å slabs, the
     // assembly's from 1 Å slabs of the slab alone: they agree within a slab.
     assert!((measured - after).abs() < 1.0, "{measured} vs {after}");
+    // The profiles are in the SP frame: the slab centred at z = 0, its surface at half its
+    // thickness, the bilayer centre z′ and half the P–P thickness above that surface.
+    let source = &analysis["sources"][0];
+    assert_eq!(source["profile_frame"]["origin"], "SP", "{source}");
+    let mean = |v: &Value| v["mean"].as_f64().unwrap();
+    let surface = mean(&substrate["silica_surface_sp_frame_nm"]);
+    let centre = mean(&substrate["bilayer_centre_sp_frame_nm"]);
+    let half_thickness = 0.5 * mean(&source["thickness_nm"]);
+    assert!((1.0..1.5).contains(&surface), "{surface}");
+    assert!(
+        (centre - surface - 0.1 * measured - half_thickness).abs() < 0.05,
+        "bilayer centre {centre} nm, surface {surface} nm, z′ {measured} Å, half P–P {half_thickness} nm"
+    );
 }
 
 #[test]

@@ -1,5 +1,6 @@
-//! Slabs along z, measured from the bilayer centre: bin k covers [k w, (k + 1) w), so z = 0 is
-//! a bin edge and the bins of the two leaflets mirror each other. The range grows as frames
+//! Slabs along z, measured from the origin of the profiles' frame (the bilayer centre, or a
+//! supported bilayer's silica): bin k covers [k w, (k + 1) w), so z = 0 is a bin edge and, from
+//! the bilayer centre, the bins of the two leaflets mirror each other. The range grows as frames
 //! with taller boxes arrive (NPT), so no range has to be guessed in advance.
 
 use crate::error::AnalysisError;
@@ -41,26 +42,26 @@ impl<T: Clone> ZBins<T> {
         (z_nm / self.width_nm).floor() as i64
     }
 
-    /// The bin indices a box of height `lz_nm` centred on z = 0 overlaps: [−L_z/2, L_z/2).
-    pub fn indices_in_box(&self, lz_nm: f64) -> std::ops::RangeInclusive<i64> {
-        let half = 0.5 * lz_nm;
-        self.index(-half)..=((half / self.width_nm).ceil() as i64 - 1)
+    /// The bin indices the window [low, high) of z overlaps (a box's height in the profiles'
+    /// frame, [`crate::frame::BilayerFrame::profile_window_nm`]).
+    pub fn indices_in(&self, (low, high): (f64, f64)) -> std::ops::RangeInclusive<i64> {
+        self.index(low)..=((high / self.width_nm).ceil() as i64 - 1)
     }
 
-    /// The length of bin k inside [−L_z/2, L_z/2).
-    pub fn overlap_nm(&self, k: i64, lz_nm: f64) -> f64 {
-        let low = (k as f64 * self.width_nm).max(-0.5 * lz_nm);
-        let high = ((k + 1) as f64 * self.width_nm).min(0.5 * lz_nm);
-        (high - low).max(0.0)
+    /// The length of bin k inside the window [low, high).
+    pub fn overlap_nm(&self, k: i64, (low, high): (f64, f64)) -> f64 {
+        let from = (k as f64 * self.width_nm).max(low);
+        let to = ((k + 1) as f64 * self.width_nm).min(high);
+        (to - from).max(0.0)
     }
 
-    /// Extends the bins to cover the box of height `lz_nm`.
-    pub fn cover_box(&mut self, lz_nm: f64) {
-        let range = self.indices_in_box(lz_nm);
-        self.cover(*range.start(), *range.end());
+    /// Extends the bins to cover the window [low, high).
+    pub fn cover(&mut self, window: (f64, f64)) {
+        let range = self.indices_in(window);
+        self.cover_indices(*range.start(), *range.end());
     }
 
-    fn cover(&mut self, low: i64, high: i64) {
+    fn cover_indices(&mut self, low: i64, high: i64) {
         if self.values.is_empty() {
             self.first = low;
             self.values = vec![self.empty.clone(); (high - low + 1) as usize];
@@ -83,7 +84,7 @@ impl<T: Clone> ZBins<T> {
     #[inline]
     pub fn at_mut(&mut self, k: i64) -> &mut T {
         if self.values.is_empty() || k < self.first || k >= self.first + self.values.len() as i64 {
-            self.cover(k, k);
+            self.cover_indices(k, k);
         }
         &mut self.values[(k - self.first) as usize]
     }
@@ -120,17 +121,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn bins_cover_the_box_symmetrically_and_grow() {
+    fn bins_cover_windows_and_grow() {
         let mut bins = ZBins::new(0.1, 0u32).unwrap();
-        bins.cover_box(1.0);
+        bins.cover((-0.5, 0.5));
         assert_eq!(bins.centres_nm().len(), 10);
         assert!((bins.centres_nm()[0] + 0.45).abs() < 1e-12);
         *bins.at_z_mut(0.05) += 1;
-        bins.cover_box(1.25);
+        bins.cover((-0.625, 0.625));
         let centres = bins.centres_nm();
         assert_eq!(centres.len(), 14);
         assert!((centres[0] + 0.65).abs() < 1e-12);
-        assert!((bins.overlap_nm(-7, 1.25) - 0.025).abs() < 1e-12);
+        assert!((bins.overlap_nm(-7, (-0.625, 0.625)) - 0.025).abs() < 1e-12);
+        // A window off the origin (a supported bilayer's frame).
+        bins.cover((0.3, 1.55));
+        assert!((bins.centres_nm().last().unwrap() - 1.55).abs() < 1e-12);
+        assert!((bins.overlap_nm(3, (0.32, 1.55)) - 0.08).abs() < 1e-12);
         assert_eq!(bins.map(|&v| v).iter().sum::<u32>(), 1);
         assert_eq!(*bins.at_z_mut(0.05), 1);
         assert!(ZBins::new(0.0, 0u32).is_err());

@@ -1,6 +1,7 @@
 //! Frame conventions (chapter3.md O1, O3, items 16 and 20): periodic images, whole molecules and
-//! the bilayer centre. The thesis states none of them; these are the field's (MDAnalysis's
-//! `unwrap`/`center` transformations, LiPyphilic's leaflet assignment by headgroup z).
+//! the centres of the bilayer and of a substrate. The thesis states none of them; these are the
+//! field's (MDAnalysis's `unwrap`/`center` transformations, LiPyphilic's leaflet assignment by
+//! headgroup z).
 //!
 //! Boxes are orthorhombic, edges in nm, and may change from frame to frame.
 
@@ -50,15 +51,15 @@ pub fn make_molecules_whole(
     }
 }
 
-/// The z of the bilayer centre: the centre of mass along z of `atoms` (the lipid atoms),
-/// computed so that a bilayer split across the periodic z boundary gives the same answer as a
-/// whole one. First the circular mean (Bai & Breen, J. Graph. GPU Game Tools 13, 53 (2008)):
-/// each z is an angle 2πz/L_z on a circle, and the angle of the mass-weighted mean of the
-/// points on the circle gives a first estimate z₀. Then every z is wrapped into
-/// [z₀ − L_z/2, z₀ + L_z/2) and the plain mass-weighted mean is taken; for a bilayer with
-/// water on both sides, no lipid atom lies near z₀ ± L_z/2, so this is the centre of mass of
-/// the bilayer made whole. The result lies in [0, L_z).
-pub fn bilayer_centre_z(
+/// The centre of mass along z of `atoms` (the lipid atoms for the bilayer centre, the silica's
+/// for a supported bilayer's frame), computed so that a slab split across the periodic z
+/// boundary gives the same answer as a whole one. First the circular mean (Bai & Breen, J.
+/// Graph. GPU Game Tools 13, 53 (2008)): each z is an angle 2πz/L_z on a circle, and the angle
+/// of the mass-weighted mean of the points on the circle gives a first estimate z₀. Then every
+/// z is wrapped into [z₀ − L_z/2, z₀ + L_z/2) and the plain mass-weighted mean is taken; for a
+/// slab with water on both sides, none of its atoms lies near z₀ ± L_z/2, so this is the
+/// centre of mass of the slab made whole. The result lies in [0, L_z).
+pub fn periodic_centre_of_mass_z(
     positions_nm: &[[f64; 3]],
     atoms: &[usize],
     masses_amu: &[f64],

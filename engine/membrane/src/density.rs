@@ -1,16 +1,18 @@
 //! Density profiles along the bilayer normal (thesis Figs 3.3, 3.4, 3.11, 3.14).
 //!
-//! For each group, slab k of width w (from the bilayer centre, [`crate::bins`]) collects over
-//! the frames f
+//! For each group, slab k of width w (in the profiles' frame, [`BilayerFrame::profile_z_nm`]:
+//! from the bilayer centre, or in the SP frame from the silica's centre of mass;
+//! [`crate::bins`]) collects over the frames f
 //!
-//! ρ_k = Σ_f Σ_{i ∈ group, z_i ∈ k} w_i / Σ_f V_kf,  V_kf = L_x L_y · |slab k ∩ [−L_z/2, L_z/2)|
+//! ρ_k = Σ_f Σ_{i ∈ group, z_i ∈ k} w_i / Σ_f V_kf,  V_kf = L_x L_y · |slab k ∩ W_f|
 //!
-//! with w_i = 1 (number density, nm⁻³), m_i (mass density, reported in g/cm³ as the thesis
+//! where W_f is the window of height L_z the box spans in frame f
+//! ([`BilayerFrame::profile_window_nm`]), with w_i = 1 (number density, nm⁻³), m_i (mass density, reported in g/cm³ as the thesis
 //! plots it) or Z_i − q_i (electron density, e/nm³, GROMACS `gmx density -dens electron`;
 //! only when the system has partial charges). For a constant box this is the frame average of
 //! the per-frame densities; with a box that changes (NPT) each frame weighs by its slab volume,
 //! and the slabs a shorter box does not reach take only the frames that reach them. A slab no
-//! frame reached has density 0, not NaN. z is each atom's own, wrapped into the box: the
+//! frame reached has density 0, not NaN. z is each atom's own, wrapped into the window: the
 //! profile is periodic. Bin width: a parameter (the thesis does not state its own).
 
 use serde::{Deserialize, Serialize};
@@ -57,7 +59,7 @@ pub struct GroupDensity {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DensityProfiles {
     pub bin_width_nm: f64,
-    /// Slab centres from the bilayer centre.
+    /// Slab centres in the profiles' frame ([`BilayerFrame::profile_z_nm`]).
     pub z_nm: Vec<f64>,
     /// The mean volume of each slab inside the box, Σ_f V_kf / frames: Σ_k ρ_k V_k is the
     /// mean number (mass, electrons) of the group in the box, also for the partial slabs at
@@ -106,17 +108,17 @@ impl Observable for DensityProfile {
     }
 
     fn accumulate(&mut self, frame: &BilayerFrame) -> Result<(), AnalysisError> {
-        let lz = frame.box_nm[2];
+        let window = frame.profile_window_nm();
         let area = frame.area_nm2();
-        self.volume_nm3.cover_box(lz);
-        for k in self.volume_nm3.indices_in_box(lz) {
-            let overlap = self.volume_nm3.overlap_nm(k, lz);
+        self.volume_nm3.cover(window);
+        for k in self.volume_nm3.indices_in(window) {
+            let overlap = self.volume_nm3.overlap_nm(k, window);
             *self.volume_nm3.at_mut(k) += area * overlap;
         }
         for ((_, atoms), sums) in self.groups.iter().zip(&mut self.sums) {
-            sums.cover_box(lz);
+            sums.cover(window);
             for &a in atoms {
-                let slab = sums.at_z_mut(frame.z_nm(a));
+                let slab = sums.at_z_mut(frame.profile_z_nm(a));
                 slab.atoms += 1;
                 slab.mass_amu += self.masses_amu[a];
                 if let Some(e) = &self.electrons {

@@ -4,7 +4,8 @@
 //! the midpoint of the two hydrogens. For any three-site water whose hydrogens carry equal
 //! charges (TIP3P, SPC) this is exactly the direction of the charge dipole Σ q r, whatever the
 //! charges; the thesis does not say which it used (chapter3.md O10). Waters are binned by the z
-//! of their oxygen from the bilayer centre, and each slab gives ⟨cos θ⟩ over its waters and
+//! of their oxygen in the profiles' frame ([`BilayerFrame::profile_z_nm`]: from the bilayer
+//! centre, or in the SP frame from the silica's centre of mass), and each slab gives ⟨cos θ⟩ over its waters and
 //! frames (0 where no water was found). z is not flipped for the lower leaflet: the profile is
 //! odd about the centre when both leaflets orient water alike.
 //!
@@ -44,7 +45,7 @@ pub struct WaterDipoleProfile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DipoleProfile {
     pub bin_width_nm: f64,
-    /// Slab centres from the bilayer centre.
+    /// Slab centres in the profiles' frame ([`BilayerFrame::profile_z_nm`]).
     pub z_nm: Vec<f64>,
     pub mean_cos_theta: Vec<f64>,
     pub water_mass_density_g_cm3: Vec<f64>,
@@ -116,12 +117,12 @@ impl Observable for WaterDipoleProfile {
     }
 
     fn accumulate(&mut self, frame: &BilayerFrame) -> Result<(), AnalysisError> {
-        let lz = frame.box_nm[2];
+        let window = frame.profile_window_nm();
         let area = frame.area_nm2();
-        self.volume_nm3.cover_box(lz);
-        self.sums.cover_box(lz);
-        for k in self.volume_nm3.indices_in_box(lz) {
-            let overlap = self.volume_nm3.overlap_nm(k, lz);
+        self.volume_nm3.cover(window);
+        self.sums.cover(window);
+        for k in self.volume_nm3.indices_in(window) {
+            let overlap = self.volume_nm3.overlap_nm(k, window);
             *self.volume_nm3.at_mut(k) += area * overlap;
         }
         let p = &frame.positions_nm;
@@ -131,7 +132,7 @@ impl Observable for WaterDipoleProfile {
                 .collect();
             let length =
                 (dipole[0] * dipole[0] + dipole[1] * dipole[1] + dipole[2] * dipole[2]).sqrt();
-            let slab = self.sums.at_z_mut(frame.z_nm(o));
+            let slab = self.sums.at_z_mut(frame.profile_z_nm(o));
             slab.cos_theta += dipole[2] / length;
             slab.waters += 1;
             slab.mass_amu += mass;

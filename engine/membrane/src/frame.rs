@@ -2,7 +2,9 @@
 //! MCAP or from anywhere) and what every observable sees ([`BilayerFrame`]: the same frame
 //! with the conventions of [`crate::conventions`] applied once).
 
-use crate::conventions::{bilayer_centre_z, make_molecules_whole, wrap_centred, wrap_positive};
+use crate::conventions::{
+    make_molecules_whole, periodic_centre_of_mass_z, wrap_centred, wrap_positive,
+};
 use crate::error::AnalysisError;
 use crate::system::{BilayerSystem, Leaflet};
 
@@ -66,9 +68,15 @@ pub struct BilayerFrame {
     pub index: usize,
     pub time_ps: f64,
     pub box_nm: [f64; 3],
-    /// The bilayer centre's z in the input frame's coordinates, in [0, L_z)
-    /// ([`bilayer_centre_z`]).
+    /// The bilayer centre's z in the input frame's coordinates, in [0, L_z): the centre of
+    /// mass of the lipid atoms ([`periodic_centre_of_mass_z`]).
     pub centre_z_nm: f64,
+    /// The bilayer centre's z in the profiles' frame: 0 in the FS frame; in the SP frame
+    /// ([`BilayerSystem::with_substrate_origin`]) its height above the substrate's centre of
+    /// mass, so that the silica slab is centred at z = 0 as in the thesis's Fig. 3.4 and its
+    /// surface facing the bilayer lies at half the slab's thickness (12.3 Å in the thesis's
+    /// SP figures, chapter3.md item 26).
+    pub profile_offset_nm: f64,
     /// Every molecule (residue) whole, z measured from the bilayer centre, and each molecule
     /// moved by box vectors so that its first atom has x, y in [0, L) and z in [−L_z/2, L_z/2):
     /// the FS frame, bilayer centre at z = 0.
@@ -85,6 +93,21 @@ impl BilayerFrame {
     #[inline]
     pub fn z_nm(&self, atom: usize) -> f64 {
         wrap_centred(self.positions_nm[atom][2], self.box_nm[2])
+    }
+
+    /// The z of an atom in the profiles' frame: [`BilayerFrame::z_nm`] plus
+    /// [`BilayerFrame::profile_offset_nm`], so within [`BilayerFrame::profile_window_nm`].
+    #[inline]
+    pub fn profile_z_nm(&self, atom: usize) -> f64 {
+        self.z_nm(atom) + self.profile_offset_nm
+    }
+
+    /// The window of z the box spans in the profiles' frame: its height centred on the
+    /// bilayer centre, as in the FS frame (for the thesis's SP14 box, 122 Å with the bilayer
+    /// centre 44.5 Å above the silica's, about [−16.5, 105.5) Å).
+    pub fn profile_window_nm(&self) -> (f64, f64) {
+        let half = 0.5 * self.box_nm[2];
+        (self.profile_offset_nm - half, self.profile_offset_nm + half)
     }
 
     /// The lateral area L_x · L_y.
@@ -141,7 +164,7 @@ impl BilayerFrame {
         self.time_ps = input.time_ps;
         self.box_nm = box_nm;
         make_molecules_whole(&mut self.positions_nm, system.molecules(), box_nm);
-        self.centre_z_nm = bilayer_centre_z(
+        self.centre_z_nm = periodic_centre_of_mass_z(
             &self.positions_nm,
             system.lipid_atoms(),
             system.masses_amu(),
@@ -160,6 +183,15 @@ impl BilayerFrame {
                 }
             }
         }
+        self.profile_offset_nm = system.substrate_atoms().map_or(0.0, |substrate| {
+            let centre = periodic_centre_of_mass_z(
+                &self.positions_nm,
+                substrate,
+                system.masses_amu(),
+                box_nm[2],
+            );
+            -wrap_centred(centre, box_nm[2])
+        });
         let positions = &self.positions_nm;
         self.leaflets.clear();
         self.leaflets.extend(system.lipids().iter().map(|lipid| {

@@ -15,6 +15,7 @@
 //! | [`pn_angle`] | P→N vector angle to the leaflet's outward normal, by the z of P; per-leaflet mean | Fig. 3.17 |
 //! | [`water_layers`] | water layers by oxygen z: continuous residency N(t)/N₀, residence times, lateral MSD and D of resident waters | Tables 3.8–3.10, Figs 3.20–3.22 |
 //! | [`substrate`] | silica–bilayer separation z′, waters between silica and bilayer, HLT | Eq. 3.2, Table 3.3, Figs 3.7, 3.11 |
+//! | [`profile_frame`] | the profiles' frame (FS: from the bilayer centre; SP: from the silica's centre of mass) and the bilayer centre's height in it | Figs 3.4, 3.9, 3.11, 3.14 |
 //! | [`hydration`] | water and silica mass density from a silica slab's centre (no bilayer), bulk water, adsorption peaks, pore water | Fig. 3.4 |
 //! | [`water_diffusion`] | 3-D water self-diffusion (windowed MSD), D_PBC and the Yeh–Hummer D∞ | bulk water D compared with in O13 |
 //!
@@ -22,7 +23,8 @@
 //! observable sees it: molecules made whole; the bilayer centre is the centre of mass of the
 //! lipid atoms along z, found across the periodic boundary by the circular mean; z is measured
 //! from it (the FS frame, centre at z = 0); a lipid is in the upper leaflet when its headgroup
-//! atom (P) has z > 0. The thesis states none of these (chapter3.md items 16–20); each
+//! atom (P) has z > 0. The profiles of a supported bilayer may instead be measured from the
+//! silica's centre of mass (the SP frame, [`profile_frame`]). The thesis states none of these (chapter3.md items 16–20); each
 //! observable's documentation states the choices it makes where the thesis is silent (the
 //! newer ones also in their results' `conventions`). Shared machinery: [`bins`] (z slabs),
 //! [`stats`], [`msd_window`] (window-averaged MSD over every origin up to a maximum lag, in
@@ -55,6 +57,7 @@ mod msd_fft;
 pub mod msd_window;
 pub mod order;
 pub mod pn_angle;
+pub mod profile_frame;
 pub mod rdf;
 pub mod stats;
 pub mod substrate;

@@ -4,8 +4,8 @@
 //! θ the angle of v to the leaflet's outward normal n̂ (+ẑ for the upper leaflet, −ẑ for the
 //! lower): cos θ = (v · n̂) / |v|, θ in degrees in [0°, 180°]. θ < 90° points the choline away
 //! from the bilayer centre, into the water; θ > 90° is the inverted orientation the thesis sees
-//! for SP9 lipids near the silica. The samples are binned by the z of the P atom from the
-//! bilayer centre (bin width a parameter: the thesis's slabs are 0.25 Å, 0.025 nm), and each
+//! for SP9 lipids near the silica. The samples are binned by the z of the P atom in the
+//! profiles' frame ([`BilayerFrame::profile_z_nm`]; bin width a parameter: the thesis's slabs are 0.25 Å, 0.025 nm), and each
 //! bin gives the mean of θ with its SD (1/N) and ⟨cos θ⟩ over its samples; each leaflet gives
 //! the same over all its samples (the thesis: "relatively constant near 71°" in the region
 //! z = ±(18 ± 3) Å).
@@ -86,7 +86,7 @@ pub struct PnLeafletAngle {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PnAngleProfile {
     pub bin_width_nm: f64,
-    /// Centres of the bins that hold at least one P atom, from the bilayer centre, in order of
+    /// Centres of the bins that hold at least one P atom, in the profiles' frame, in order of
     /// z; the other columns are per bin in the same order.
     pub z_nm: Vec<f64>,
     pub mean_angle_deg: Vec<f64>,
@@ -173,7 +173,7 @@ impl Observable for PnOrientation {
             let cos_theta = (outward * v[2] / length).clamp(-1.0, 1.0);
             let angle_deg = cos_theta.acos().to_degrees();
             self.bins
-                .at_z_mut(frame.z_nm(phosphorus))
+                .at_z_mut(frame.profile_z_nm(phosphorus))
                 .add(angle_deg, cos_theta);
             self.leaflets[side].add(angle_deg, cos_theta);
         }
@@ -226,8 +226,9 @@ impl Conclude for PnOrientation {
                  atom's z from the bilayer centre)"
                     .into(),
                 format!(
-                    "samples are binned by the z of the {PHOSPHORUS_NAME} atom from the bilayer \
-                     centre in bins of {} nm; only bins with samples are listed",
+                    "samples are binned by the z of the {PHOSPHORUS_NAME} atom in the profiles' \
+                     frame (from the bilayer centre, or in the SP frame from the silica's centre \
+                     of mass) in bins of {} nm; only bins with samples are listed",
                     self.bin_width_nm
                 ),
                 "the mean angle is the mean of the per-lipid angles over lipids and frames, its \

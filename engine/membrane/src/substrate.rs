@@ -67,6 +67,10 @@ pub struct SilicaSeparation {
     z_prime: BlockAverage,
     waters_to_leaflet: BlockAverage,
     waters_to_centre: BlockAverage,
+    /// The silica surface in the profiles' frame ([`BilayerFrame::profile_z_nm`]), per frame
+    /// (absent from the checkpoints of earlier versions).
+    #[serde(default)]
+    surface_in_profiles: BlockAverage,
     /// Summed over frames, by z from the bilayer centre: silica mass (the silica placed whole)
     /// and lipid-tail mass.
     silica_mass_amu: ZBins<f64>,
@@ -81,6 +85,10 @@ pub struct Substrate {
     pub z_prime_nm: BlockEstimate,
     pub waters_to_leaflet: BlockEstimate,
     pub waters_to_centre: BlockEstimate,
+    /// The silica surface facing the bilayer in the profiles' frame, frame by frame: where
+    /// the density and orientation profiles draw it (in the SP frame, the slab's half
+    /// thickness above its centre of mass; the thesis's 12.3 Å).
+    pub surface_in_profiles_nm: BlockEstimate,
     /// From the time-averaged profiles: the silica surface, the tails' 50 % edge on the
     /// silica's side, and HLT = their distance (None where a profile has no such point).
     pub mean_silica_surface_z_nm: Option<f64>,
@@ -125,6 +133,7 @@ impl SilicaSeparation {
             z_prime: BlockAverage::default(),
             waters_to_leaflet: BlockAverage::default(),
             waters_to_centre: BlockAverage::default(),
+            surface_in_profiles: BlockAverage::default(),
             silica_mass_amu: ZBins::new(bin_width_nm, 0.0)?,
             tail_mass_amu: ZBins::new(bin_width_nm, 0.0)?,
         })
@@ -264,6 +273,8 @@ impl Observable for SilicaSeparation {
         self.z_prime.add(sample.z_prime_nm);
         self.waters_to_leaflet.add(to_leaflet as f64);
         self.waters_to_centre.add(to_centre as f64);
+        self.surface_in_profiles
+            .add(surface + frame.profile_offset_nm);
         self.samples.push(sample);
         Ok(())
     }
@@ -313,6 +324,7 @@ impl Conclude for SilicaSeparation {
             z_prime_nm: self.z_prime.estimate(),
             waters_to_leaflet: self.waters_to_leaflet.estimate(),
             waters_to_centre: self.waters_to_centre.estimate(),
+            surface_in_profiles_nm: self.surface_in_profiles.estimate(),
             mean_silica_surface_z_nm: surface,
             tail_edge_z_nm: edge,
             hydrophilic_layer_thickness_nm: surface.zip(edge).map(|(s, e)| direction * (e - s)),

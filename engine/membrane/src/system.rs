@@ -68,6 +68,9 @@ pub struct BilayerSystem {
     lipids: Vec<Lipid>,
     lipid_of_atom: Vec<Option<u32>>,
     lipid_atoms: Vec<usize>,
+    /// A supported bilayer's substrate (its silica atoms), when the profiles are measured from
+    /// its centre of mass (the SP frame, [`crate::frame::BilayerFrame::profile_offset_nm`]).
+    substrate_atoms: Option<Vec<usize>>,
 }
 
 impl BilayerSystem {
@@ -148,7 +151,32 @@ impl BilayerSystem {
             lipids,
             lipid_of_atom,
             lipid_atoms,
+            substrate_atoms: None,
         })
+    }
+
+    /// Measures the profiles of every frame from the centre of mass of the `substrate` atoms
+    /// (a supported bilayer's silica: the SP frame) instead of the bilayer centre (the FS
+    /// frame). An empty group, or one that overlaps the lipids, is refused.
+    pub fn with_substrate_origin(mut self, substrate: Vec<usize>) -> Result<Self, AnalysisError> {
+        self.check_group("substrate", &substrate)?;
+        if substrate.is_empty() {
+            return Err(AnalysisError::Topology(
+                "the SP frame needs the substrate's atoms, and the substrate group is empty".into(),
+            ));
+        }
+        if let Some(&a) = substrate.iter().find(|&&a| self.lipid_of_atom(a).is_some()) {
+            return Err(AnalysisError::Topology(format!(
+                "substrate atom {a} belongs to a lipid"
+            )));
+        }
+        self.substrate_atoms = Some(substrate);
+        Ok(self)
+    }
+
+    /// The substrate whose centre of mass is the profiles' origin (SP frame), if any.
+    pub fn substrate_atoms(&self) -> Option<&[usize]> {
+        self.substrate_atoms.as_deref()
     }
 
     /// Replaces the element masses, e.g. by a force field's (`md::system::System::masses_amu`).

@@ -52,7 +52,9 @@ pub struct BilayerThickness {
 pub struct ThicknessSample {
     pub time_ps: f64,
     pub thickness_nm: f64,
-    /// ⟨z⟩ of the upper and lower leaflet from the bilayer centre.
+    /// ⟨z⟩ of the upper and lower leaflet in the profiles' frame (from the bilayer centre, or
+    /// in the SP frame from the silica's centre of mass: Fig. 3.9 d–f, "with respect to the
+    /// silica support").
     pub upper_z_nm: f64,
     pub lower_z_nm: f64,
     pub area_per_lipid_nm2: f64,
@@ -161,11 +163,12 @@ impl Observable for BilayerThickness {
                 ),
             });
         }
+        let (upper_z, lower_z) = (upper.0 / upper.1 as f64, lower.0 / lower.1 as f64);
         let sample = ThicknessSample {
             time_ps: frame.time_ps,
-            thickness_nm: upper.0 / upper.1 as f64 - lower.0 / lower.1 as f64,
-            upper_z_nm: upper.0 / upper.1 as f64,
-            lower_z_nm: lower.0 / lower.1 as f64,
+            thickness_nm: upper_z - lower_z,
+            upper_z_nm: upper_z + frame.profile_offset_nm,
+            lower_z_nm: lower_z + frame.profile_offset_nm,
             area_per_lipid_nm2: frame.area_nm2() / (0.5 * self.lipids as f64),
             upper_lipids: upper.1,
             lower_lipids: lower.1,

@@ -349,6 +349,7 @@ const MD_RUN_ARTIFACTS: &[ArtifactDoc] = &[
     only("density.svg", OBSERVED),
     only("density.csv", OBSERVED),
     only("thickness.svg", OBSERVED),
+    only("leaflet_heights.svg", OBSERVED),
     only("thickness.csv", OBSERVED),
     only("order.svg", OBSERVED),
     only("order.csv", OBSERVED),

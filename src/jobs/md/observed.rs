@@ -92,7 +92,8 @@ impl OnTheFly {
             "span_ps": r.observed.span_ps,
             "thickness_nm": r.observed.thickness.as_ref().map(|t| &t.thickness_nm),
             "area_per_lipid_nm2": r.observed.thickness.as_ref().map(|t| t.area_per_lipid_nm2),
-            "substrate": r.observed.substrate.as_ref().map(substrate_summary),
+            "profile_frame": r.observed.profile_frame,
+            "substrate": r.observed.substrate.as_ref().map(|s| substrate_summary(s, &r.observed.profile_frame)),
             "skipped": r.skipped,
             "thesis_comparison": comparison,
         }))

@@ -4,6 +4,7 @@
 //! stand beside the measured ones with the run length they came from.
 
 use membrane::AnalysisError;
+use membrane::profile_frame::{ProfileFrame, ProfileOrigin};
 use membrane::substrate::Substrate;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -204,7 +205,8 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             "stored_atoms": r.stored_atoms,
             "thickness_nm": r.observed.thickness.as_ref().map(|t| &t.thickness_nm),
             "area_per_lipid_nm2": r.observed.thickness.as_ref().map(|t| t.area_per_lipid_nm2),
-            "substrate": r.observed.substrate.as_ref().map(substrate_summary),
+            "profile_frame": r.observed.profile_frame,
+            "substrate": r.observed.substrate.as_ref().map(|s| substrate_summary(s, &r.observed.profile_frame)),
             "skipped": r.skipped,
         })).collect::<Vec<_>>(),
         "thesis_comparison": comparison,
@@ -225,17 +227,23 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
     Ok(summary)
 }
 
-/// A supported bilayer's z′, HLT and waters between, beside the thesis's SP14 and SP9 values
-/// (Table 3.3, Fig. 3.7; 150 ns runs).
-pub fn substrate_summary(s: &Substrate) -> Value {
+/// A supported bilayer's z′, HLT and waters between, and in the SP frame the silica surface
+/// and the bilayer centre, beside the thesis's SP14 and SP9 values (Table 3.3, Figs 3.7, 3.9,
+/// the text near Table 3.8; 150 ns runs).
+pub fn substrate_summary(s: &Substrate, frame: &ProfileFrame) -> Value {
+    let in_sp_frame = frame.origin == ProfileOrigin::SubstrateCentre;
     json!({
         "facing_leaflet": s.facing_leaflet,
+        "silica_surface_sp_frame_nm": in_sp_frame.then_some(s.surface_in_profiles_nm),
+        "bilayer_centre_sp_frame_nm": in_sp_frame.then_some(frame.bilayer_centre_z_nm),
         "z_prime_nm": s.z_prime_nm,
         "mean_profile_z_prime_nm": s.mean_profile_z_prime_nm,
         "hydrophilic_layer_thickness_nm": s.hydrophilic_layer_thickness_nm,
         "waters_to_leaflet": s.waters_to_leaflet,
         "waters_to_centre": s.waters_to_centre,
         "thesis_150ns": {
+            "silica_surface_sp_frame_nm": 1.23,
+            "bilayer_centre_sp_frame_nm": {"SP14": 4.45, "SP9": 4.0},
             "z_prime_nm": {"SP14": 1.39, "SP9": 0.93},
             "hydrophilic_layer_thickness_nm": {"SP14": 1.90, "SP9": 1.43},
             "waters_between_run_a_50_100ns": 1840,
@@ -247,6 +255,7 @@ pub fn substrate_summary(s: &Substrate) -> Value {
 const CONVENTIONS: &[&str] = &[
     "molecules made whole per residue (minimum image to the residue's first atom) before any intramolecular vector",
     "bilayer centre: centre of mass of the lipid atoms along z, found across the boundary by the circular mean; z measured from it (FS frame)",
+    "profiles (density, water dipole, P→N angle, leaflet heights) of a structure with silica: z from the silica's centre of mass (SP frame, `frame`), the box's height centred on the bilayer centre; the thesis's SP figures put the silica surface at 12.3 Å, half its slab",
     "leaflets: a lipid is upper when its P is above the centre, assigned per frame (the MSD keeps the first frame's)",
     "thickness: mean P z of the upper leaflet minus the lower per frame; the thesis's ± (a standard deviation) compares with `sd`",
     "S_CD = ½⟨3cos²θ − 1⟩ per carbon over its hydrogens and lipids, θ to the z axis; −S_CD plotted; sn-1 = C3x, sn-2 = C2x",

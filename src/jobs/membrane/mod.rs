@@ -8,6 +8,7 @@ mod pass_checkpoint;
 pub(crate) mod plots;
 mod pressure;
 mod source;
+mod z_axis;
 
 use crate::jobs::kind::{ArtifactDoc, JobKind, always, only};
 
@@ -39,6 +40,7 @@ const MEMBRANE_ANALYZE_ARTIFACTS: &[ArtifactDoc] = &[
     always("density.svg"),
     always("density.csv"),
     always("thickness.svg"),
+    always("leaflet_heights.svg"),
     always("thickness.csv"),
     only("order.svg", NEEDS_ATOMS),
     only("order.csv", NEEDS_ATOMS),

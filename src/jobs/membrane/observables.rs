@@ -15,6 +15,7 @@ use membrane::groups::{Groups, dmpc_tip3p_groups, silica_group};
 use membrane::msd::{LateralMsd, Msd};
 use membrane::order::{OrderParameter, OrderParameters};
 use membrane::pn_angle::{PnAngleProfile, PnOrientation};
+use membrane::profile_frame::{BilayerHeight, ProfileFrame};
 use membrane::rdf::{RadialDistribution, Rdf};
 use membrane::substrate::{SilicaSeparation, Substrate};
 use membrane::thickness::{BilayerThickness, Thickness};
@@ -93,6 +94,20 @@ pub enum LayerPreset {
     Sp9Ii,
 }
 
+/// The frame of the profiles (density, water dipole, P→N angle, the leaflets' heights).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, JsonSchema, PartialEq)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameChoice {
+    /// SP when the structure has silica atoms, else FS.
+    #[default]
+    Auto,
+    /// z from the bilayer centre (the thesis's FS figures).
+    Fs,
+    /// z from the silica's centre of mass (the thesis's SP figures: the silica surface at half
+    /// its slab's thickness, 12.3 Å in the thesis).
+    Sp,
+}
+
 /// A region whose waters are in no layer (the thesis leaves out the silica pore water and the
 /// hydration water below the silica, Fig. 3.20): the slab [from_nm, to_nm) of z from the
 /// bilayer centre, or with a pore only the part of it within `pore_radius_nm` of the axis
@@ -167,6 +182,12 @@ pub struct WaterDiffusionSpec {
 /// The observables' parameters (flattened into `membrane.analyze` and md.run's `observables`).
 #[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 pub struct ObservableSpec {
+    /// The profiles' frame: `fs` (z from the bilayer centre), `sp` (z from the silica's centre
+    /// of mass; the structure must have silica) or `auto` (default: `sp` when it has silica).
+    /// The bilayer-centred observables (thickness, fluctuations, water layers, z′) are the
+    /// same in both.
+    #[serde(default)]
+    pub frame: FrameChoice,
     /// Slab width of the density and water-dipole profiles, nm (default 0.1).
     #[serde(default = "profile_bin")]
     pub profile_bin_nm: f64,
@@ -359,6 +380,10 @@ pub struct ObservableSet {
     substrate: Option<SilicaSeparation>,
     /// The bilayer centre in the box frame, for the pressure profiles' membrane frame.
     centre: Option<BilayerCentre>,
+    /// The profiles' frame and the bilayer centre's height in it (absent from the checkpoints
+    /// of earlier versions, which were all in the FS frame).
+    #[serde(default)]
+    profile_frame: BilayerHeight,
     /// What was not computed and why.
     pub skipped: Vec<String>,
     /// Frames fed so far.
@@ -382,6 +407,8 @@ pub struct Concluded {
     pub water_layers: Option<WaterLayers>,
     pub water_diffusion: Option<WaterDiffusion>,
     pub substrate: Option<Substrate>,
+    /// The frame of the profiles and the bilayer centre's height in it.
+    pub profile_frame: ProfileFrame,
     /// The mean bilayer centre z in the box frame, nm (when the set follows it).
     pub centre_z_nm: Option<f64>,
     pub frames: usize,
@@ -423,6 +450,20 @@ impl ObservableSet {
         }
         if let Some(charges) = topology.charges_e {
             system = system.with_charges(charges)?;
+        }
+        let silica = group("silica").filter(|atoms| !atoms.is_empty());
+        match (spec.frame, silica.clone()) {
+            (FrameChoice::Sp | FrameChoice::Auto, Some(silica)) => {
+                system = system.with_substrate_origin(silica)?;
+            }
+            (FrameChoice::Sp, None) => {
+                return Err(AnalysisError::Topology(
+                    "frame \"sp\" measures the profiles from the silica, and the stored atoms \
+                     have none (give frame \"fs\")"
+                        .into(),
+                ));
+            }
+            (FrameChoice::Fs, _) | (FrameChoice::Auto, None) => {}
         }
         let mut skipped = Vec::new();
         let mut lacking = |what: &str, needs: &str| {
@@ -528,7 +569,7 @@ impl ObservableSet {
             (None, _) => None,
         };
         // A supported bilayer: the silica's separation from it and the waters between.
-        let substrate = match (group("silica"), &water_oxygen, group("tails")) {
+        let substrate = match (silica, &water_oxygen, group("tails")) {
             (Some(silica), Some(oxygens), Some(tails)) => Some(SilicaSeparation::new(
                 silica,
                 oxygens.clone(),
@@ -550,6 +591,7 @@ impl ObservableSet {
             layers,
             water_diffusion,
             centre: with_centre.then(BilayerCentre::default),
+            profile_frame: BilayerHeight::default(),
             skipped,
             frames: 0,
             first_time_ps: None,
@@ -575,6 +617,7 @@ impl ObservableSet {
             all.push(o);
         }
         push!(dipole, pn_angle, layers, water_diffusion, substrate, centre);
+        all.push(&mut self.profile_frame);
         all
     }
 
@@ -614,6 +657,7 @@ impl ObservableSet {
             water_layers: each(&self.layers)?,
             water_diffusion: each(&self.water_diffusion)?,
             substrate: each(&self.substrate)?,
+            profile_frame: self.profile_frame.conclude()?,
             centre_z_nm: each(&self.centre)?.flatten(),
             frames: self.frames,
             span_ps: self.last_time_ps - self.first_time_ps.unwrap_or(self.last_time_ps),
@@ -625,6 +669,7 @@ impl ObservableSet {
 mod tests {
     use super::*;
     use md::pdb::PdbAtom;
+    use membrane::profile_frame::ProfileOrigin;
 
     /// The FS bilayer with a layer of silica atoms put into the water below it: the set finds
     /// the silica, computes its separation from the lower leaflet and adds its density.
@@ -666,20 +711,7 @@ mod tests {
             }
         }
         let pdb = PdbStructure::from_atoms(atoms, Some(box_nm), Vec::new());
-        let spec: ObservableSpec = serde_json::from_str("{}").unwrap();
-        let topology = Topology {
-            pdb: &pdb,
-            masses_amu: None,
-            charges_e: None,
-            every_atom: true,
-        };
-        let (system, mut set) = ObservableSet::new(topology, &spec, false).unwrap();
-        let positions = pdb.positions_nm();
-        for time_ps in [0.0, 1.0] {
-            set.add_frame(&system, &FrameInput::new(time_ps, &positions, box_nm))
-                .unwrap();
-        }
-        let observed = set.conclude().unwrap();
+        let observed = observe(&pdb, "{}").unwrap();
         let substrate = observed.substrate.expect("the silica is found");
         let sample = substrate.samples[0];
         // The slab's top is 1 nm below the lowest P: z′ from the lower leaflet's mean P is more.
@@ -690,7 +722,84 @@ mod tests {
             "{sample:?}"
         );
         assert!(substrate.hydrophilic_layer_thickness_nm.unwrap() > sample.z_prime_nm);
-        let density = observed.density.unwrap();
+        let density = observed.density.as_ref().unwrap();
         assert!(density.groups.iter().any(|g| g.group == "silica"));
+
+        // The SP frame (the default with silica): the slab's centre of mass, 0.5 nm below its
+        // top, is z = 0, its top surface near +0.5 nm and the bilayer centre above it.
+        let sp = &observed.profile_frame;
+        assert_eq!(sp.origin, ProfileOrigin::SubstrateCentre);
+        let lipid_centre = mean_z(density, "lipid");
+        assert!(
+            mean_z(density, "silica").abs() < 1e-3,
+            "{}",
+            mean_z(density, "silica")
+        );
+        let height = sp.bilayer_centre_z_nm.mean;
+        assert!(
+            (height - (lipid_centre)).abs() < 0.05
+                && (height - (-sample.silica_surface_z_nm + 0.5)).abs() < 0.1,
+            "bilayer centre {height} nm above the silica, lipids' profile mean {lipid_centre}"
+        );
+        let surface = substrate.surface_in_profiles_nm.mean;
+        assert!((surface - (sample.silica_surface_z_nm + height)).abs() < 1e-9);
+        assert!((0.4..0.6).contains(&surface), "{surface}");
+
+        // The FS frame: the same bilayer-centred observables, the profiles from the bilayer
+        // centre.
+        let fs = observe(&pdb, r#"{"frame": "fs"}"#).unwrap();
+        assert_eq!(fs.profile_frame.origin, ProfileOrigin::BilayerCentre);
+        assert_eq!(fs.profile_frame.bilayer_centre_z_nm.mean, 0.0);
+        assert_eq!(fs.substrate.as_ref().unwrap().samples, substrate.samples);
+        let (fs_thickness, sp_thickness) = (fs.thickness.unwrap(), observed.thickness.unwrap());
+        assert_eq!(fs_thickness.thickness_nm, sp_thickness.thickness_nm);
+        // The leaflets' heights move with the frame (Fig. 3.9 d–f).
+        let moved = sp_thickness.lower_z_nm.mean - fs_thickness.lower_z_nm.mean;
+        assert!((moved - height).abs() < 1e-9, "{moved} {height}");
+        let fs_density = fs.density.as_ref().unwrap();
+        assert!(mean_z(fs_density, "lipid").abs() < 0.05);
+        assert!((mean_z(fs_density, "silica") + height).abs() < 0.05);
+        // "sp" needs silica.
+        let bilayer = PdbStructure::parse(md::structures::FS_BILAYER_PDB).unwrap();
+        let error = observe(&bilayer, r#"{"frame": "sp"}"#).err().unwrap();
+        assert!(error.to_string().contains("silica"), "{error}");
+        assert_eq!(
+            observe(&bilayer, "{}").unwrap().profile_frame.origin,
+            ProfileOrigin::BilayerCentre
+        );
+    }
+
+    /// Every observable of `spec` over two copies of `pdb`'s own frame.
+    fn observe(pdb: &PdbStructure, spec: &str) -> Result<Concluded, AnalysisError> {
+        let spec: ObservableSpec = serde_json::from_str(spec).unwrap();
+        let topology = Topology {
+            pdb,
+            masses_amu: None,
+            charges_e: None,
+            every_atom: true,
+        };
+        let (system, mut set) = ObservableSet::new(topology, &spec, false)?;
+        let positions = pdb.positions_nm();
+        let box_nm = pdb.box_nm.unwrap();
+        for time_ps in [0.0, 1.0] {
+            set.add_frame(&system, &FrameInput::new(time_ps, &positions, box_nm))?;
+        }
+        set.conclude()
+    }
+
+    /// The mass-weighted mean z of a group's density profile.
+    fn mean_z(density: &DensityProfiles, group: &str) -> f64 {
+        let g = density.groups.iter().find(|g| g.group == group).unwrap();
+        let (mut mz, mut m) = (0.0, 0.0);
+        for ((z, rho), v) in density
+            .z_nm
+            .iter()
+            .zip(&g.mass_density_g_cm3)
+            .zip(&density.mean_slab_volume_nm3)
+        {
+            mz += z * rho * v;
+            m += rho * v;
+        }
+        mz / m
     }
 }

@@ -3,9 +3,11 @@
 //! FS numbers beside the measured ones.
 
 use membrane::Leaflet;
+use membrane::thickness::ThicknessSample;
 use serde_json::{Value, json};
 
 use super::analyze::SourceResults;
+use super::z_axis::ZAxis;
 use crate::jobs::artifacts as output;
 use crate::jobs::context::JobContext;
 use crate::jobs::kind::JobError;
@@ -38,21 +40,31 @@ fn curve(label: String, points: Vec<(f64, f64)>, dashed: bool) -> Curve {
     }
 }
 
-/// A dashed vertical line at each supported source's time-averaged silica surface (Eq. 3.2's
-/// 50 % point) across `y_range`, for the profiles against z.
-fn silica_surfaces(results: &[SourceResults], y_range: (f64, f64)) -> Vec<Curve> {
+/// The z on `axis` of each supported source's silica surface (Eq. 3.2's 50 % point), its mean
+/// over the frames in the profiles' frame.
+fn surfaces_on<'a>(
+    results: &'a [SourceResults],
+    axis: &'a ZAxis,
+) -> impl Iterator<Item = (&'a SourceResults, f64)> + 'a {
+    results.iter().enumerate().filter_map(|(k, r)| {
+        let surface = r.observed.substrate.as_ref()?.surface_in_profiles_nm.mean;
+        Some((r, axis.place(k, surface)))
+    })
+}
+
+/// A dashed vertical line at each supported source's silica surface across `y_range`, for the
+/// profiles against z.
+fn silica_surfaces(results: &[SourceResults], axis: &ZAxis, y_range: (f64, f64)) -> Vec<Curve> {
     if !(y_range.0.is_finite() && y_range.1.is_finite()) {
         return Vec::new();
     }
-    results
-        .iter()
-        .filter_map(|r| {
-            let z = r.observed.substrate.as_ref()?.mean_silica_surface_z_nm?;
-            Some(curve(
+    surfaces_on(results, axis)
+        .map(|(r, z)| {
+            curve(
                 format!("{} silica surface (50 %)", r.label),
                 vec![(z, y_range.0), (z, y_range.1)],
                 true,
-            ))
+            )
         })
         .collect()
 }
@@ -181,17 +193,25 @@ fn substrate(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobE
     )
 }
 
-/// P_∥ − P_⊥ against z from the bilayer centre (Fig. 3.12), the running integral σ(z) and σ per
-/// profile over time, every md.run source that took profiles overlaid.
+/// P_∥ − P_⊥ against z (Fig. 3.12: each source's profile, taken from its bilayer centre, placed
+/// with that centre on the profiles' axis), the running integral σ(z) and σ per profile over
+/// time, every md.run source that took profiles overlaid.
 fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let sources = having(results, |r| r.pressure.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
+    let axis = ZAxis::of(results);
     let (mut profile, mut running, mut series) = (Vec::new(), Vec::new(), Vec::new());
     let mut rows = Vec::new();
     for (k, r, p) in sources {
-        let points = |values: &[f64]| p.z_nm.iter().copied().zip(values.iter().copied()).collect();
+        let points = |values: &[f64]| {
+            p.z_nm
+                .iter()
+                .map(|&z| axis.place_from_centre(k, z))
+                .zip(values.iter().copied())
+                .collect()
+        };
         profile.push(curve(
             format!("{} P_∥ − P_⊥", r.label),
             points(&p.lateral_minus_normal_bar),
@@ -218,21 +238,22 @@ fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
             vec![
                 k as f64,
                 p.z_nm[i],
+                axis.place_from_centre(k, p.z_nm[i]),
                 p.lateral_minus_normal_bar[i],
                 p.running_tension_mn_m[i],
             ]
         }));
     }
     let extent = y_extent(&profile);
-    profile.extend(silica_surfaces(results, extent));
+    profile.extend(silica_surfaces(results, &axis, extent));
     let extent = y_extent(&running);
-    running.extend(silica_surfaces(results, extent));
+    running.extend(silica_surfaces(results, &axis, extent));
     output::svg(
         ctx,
         "pressure_profile.svg",
         render(&chart(
             "Lateral pressure profile, mean over the run (Eq. 3.5, Fig. 3.12)",
-            "z from the bilayer centre / nm",
+            axis.label(),
             "P_∥ − P_⊥ / bar",
             profile,
         )),
@@ -242,7 +263,7 @@ fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
         "surface_tension_running.svg",
         render(&chart(
             "Running integral σ(z) = −∫ (P_∥ − P_⊥) dz from the bottom of the box",
-            "z from the bilayer centre / nm",
+            axis.label(),
             "σ(z) / (mN/m)",
             running,
         )),
@@ -263,6 +284,7 @@ fn pressure(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
         &[
             "source",
             "z_from_bilayer_centre_nm",
+            "z_nm",
             "lateral_minus_normal_bar",
             "running_tension_mn_m",
         ],
@@ -277,13 +299,14 @@ fn pn_angle(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
     if sources.is_empty() {
         return Ok(());
     }
+    let axis = ZAxis::of(results);
     let mut curves = Vec::new();
     let mut rows = Vec::new();
     let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
     for (k, r, a) in sources {
         let points: Vec<(f64, f64)> = (0..a.z_nm.len())
             .filter(|&i| a.samples[i] > 0)
-            .map(|i| (a.z_nm[i], a.mean_angle_deg[i]))
+            .map(|i| (axis.place(k, a.z_nm[i]), a.mean_angle_deg[i]))
             .collect();
         for (z, _) in &points {
             low = low.min(*z);
@@ -293,7 +316,7 @@ fn pn_angle(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
         rows.extend((0..a.z_nm.len()).map(|i| {
             vec![
                 k as f64,
-                a.z_nm[i],
+                axis.place(k, a.z_nm[i]),
                 a.samples[i] as f64,
                 a.mean_angle_deg[i],
                 a.sd_angle_deg[i],
@@ -308,12 +331,14 @@ fn pn_angle(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobEr
             true,
         ));
     }
+    let extent = y_extent(&curves);
+    curves.extend(silica_surfaces(results, &axis, extent));
     output::svg(
         ctx,
         "pn_angle.svg",
         render(&chart(
             "P→N angle to the outward normal, by the z of P (Fig. 3.17)",
-            "z(P) / nm",
+            &format!("{} (of P)", axis.label()),
             "angle / °",
             curves,
         )),
@@ -444,7 +469,7 @@ fn water_diffusion(ctx: &mut JobContext, results: &[SourceResults]) -> Result<()
     )
 }
 
-/// Mass density of each group against z from the bilayer centre (Figs 3.3, 3.14).
+/// Mass density of each group against z on the profiles' axis (Figs 3.3, 3.11, 3.14).
 fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
     let mut rows = Vec::new();
@@ -452,12 +477,13 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
     if sources.is_empty() {
         return Ok(());
     }
+    let axis = ZAxis::of(results);
     for (k, r, d) in sources {
         for (g, group) in d.groups.iter().enumerate() {
             let points = d
                 .z_nm
                 .iter()
-                .copied()
+                .map(|&z| axis.place(k, z))
                 .zip(group.mass_density_g_cm3.iter().copied());
             curves.push(curve(
                 format!("{} {}", r.label, group.group),
@@ -468,7 +494,7 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
                 rows.push(vec![
                     k as f64,
                     g as f64,
-                    *z,
+                    axis.place(k, *z),
                     group.number_density_nm3[i],
                     group.mass_density_g_cm3[i],
                     group
@@ -480,13 +506,13 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
         }
     }
     let extent = y_extent(&curves);
-    curves.extend(silica_surfaces(results, extent));
+    curves.extend(silica_surfaces(results, &axis, extent));
     output::svg(
         ctx,
         "density.svg",
         render(&chart(
-            "Mass density profiles (z from the bilayer centre)",
-            "z / nm",
+            "Mass density profiles (Figs 3.3, 3.11, 3.14)",
+            axis.label(),
             "ρ / (g/cm³)",
             curves,
         )),
@@ -506,16 +532,36 @@ fn density(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErr
     )
 }
 
-/// Δz P–P against time (Fig. 3.9).
+/// Δz P–P against time (Fig. 3.9 a–c), and each leaflet's mean P z on the profiles' axis with
+/// the silica surface (Fig. 3.9 d–f).
 fn thickness(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobError> {
     let mut curves = Vec::new();
+    let mut heights = Vec::new();
     let mut rows = Vec::new();
     let sources = having(results, |r| r.observed.thickness.as_ref());
     if sources.is_empty() {
         return Ok(());
     }
+    let axis = ZAxis::of(results);
+    let mut span = (f64::INFINITY, f64::NEG_INFINITY);
     for (k, r, t) in sources {
         let samples = &t.samples;
+        for (leaflet, z) in [
+            ("upper", (|s| s.upper_z_nm) as fn(&ThicknessSample) -> f64),
+            ("lower", |s| s.lower_z_nm),
+        ] {
+            heights.push(curve(
+                format!("{} {leaflet} leaflet ⟨z_P⟩", r.label),
+                samples
+                    .iter()
+                    .map(|s| (s.time_ps, axis.place(k, z(s))))
+                    .collect(),
+                false,
+            ));
+        }
+        for s in samples {
+            span = (span.0.min(s.time_ps), span.1.max(s.time_ps));
+        }
         curves.push(curve(
             format!("{} Δz P–P", r.label),
             samples
@@ -529,12 +575,31 @@ fn thickness(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobE
                 k as f64,
                 s.time_ps,
                 s.thickness_nm,
-                s.upper_z_nm,
-                s.lower_z_nm,
+                axis.place(k, s.upper_z_nm),
+                axis.place(k, s.lower_z_nm),
                 s.area_per_lipid_nm2,
             ]
         }));
     }
+    if span.0.is_finite() {
+        heights.extend(surfaces_on(results, &axis).map(|(r, z)| {
+            curve(
+                format!("{} silica surface (50 %)", r.label),
+                vec![(span.0, z), (span.1, z)],
+                true,
+            )
+        }));
+    }
+    output::svg(
+        ctx,
+        "leaflet_heights.svg",
+        render(&chart(
+            "Mean P z of each leaflet with respect to the silica support (Fig. 3.9 d–f)",
+            "t / ps",
+            axis.label(),
+            heights,
+        )),
+    )?;
     output::svg(
         ctx,
         "thickness.svg",
@@ -745,41 +810,43 @@ fn dipole(ctx: &mut JobContext, results: &[SourceResults]) -> Result<(), JobErro
     if sources.is_empty() {
         return Ok(());
     }
+    let axis = ZAxis::of(results);
     for (k, r, d) in sources {
-        curves.push(curve(
-            format!("{} ⟨cos θ⟩", r.label),
+        let placed = |values: &[f64]| -> Vec<(f64, f64)> {
             d.z_nm
                 .iter()
-                .copied()
-                .zip(d.mean_cos_theta.iter().copied())
-                .collect(),
+                .map(|&z| axis.place(k, z))
+                .zip(values.iter().copied())
+                .collect()
+        };
+        curves.push(curve(
+            format!("{} ⟨cos θ⟩", r.label),
+            placed(&d.mean_cos_theta),
             false,
         ));
         curves.push(curve(
             format!("{} ⟨cos θ⟩ ρ_water", r.label),
-            d.z_nm
-                .iter()
-                .copied()
-                .zip(d.weighted_cos_theta_g_cm3.iter().copied())
-                .collect(),
+            placed(&d.weighted_cos_theta_g_cm3),
             true,
         ));
         rows.extend((0..d.z_nm.len()).map(|i| {
             vec![
                 k as f64,
-                d.z_nm[i],
+                axis.place(k, d.z_nm[i]),
                 d.mean_cos_theta[i],
                 d.water_mass_density_g_cm3[i],
                 d.weighted_cos_theta_g_cm3[i],
             ]
         }));
     }
+    let extent = y_extent(&curves);
+    curves.extend(silica_surfaces(results, &axis, extent));
     output::svg(
         ctx,
         "dipole.svg",
         render(&chart(
-            "Water dipole orientation (Eq. 3.6)",
-            "z / nm",
+            "Water dipole orientation (Eq. 3.6, Fig. 3.16)",
+            axis.label(),
             "⟨cos θ⟩, ⟨cos θ⟩·ρ / (g/cm³)",
             curves,
         )),
