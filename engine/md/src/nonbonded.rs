@@ -39,9 +39,10 @@ impl LennardJonesSwitch {
     #[inline]
     pub(crate) fn value_and_slope(self, r: f64, cutoff: f64) -> (f64, f64) {
         match self {
-            Self::Potential { switch_nm } if r > switch_nm => {
+            // For r ≤ r_s, x = 0 gives exactly S = 1 and dS/dr = 0: no branch on r.
+            Self::Potential { switch_nm } => {
                 let width = cutoff - switch_nm;
-                let x = (r - switch_nm) / width;
+                let x = (r - switch_nm).max(0.0) / width;
                 let x2 = x * x;
                 let s = 1.0 + x2 * x * (-10.0 + x * (15.0 - 6.0 * x));
                 let ds = x2 * (-30.0 + x * (60.0 - 30.0 * x)) / width;
@@ -547,12 +548,8 @@ pub(crate) fn cutoff_pair(
         coulomb_force_over_r: 0.0,
     };
     if a != 0.0 || b != 0.0 {
-        let inv_r6 = inv_r2 * inv_r2 * inv_r2;
-        let e_lj = (a * inv_r6 - b) * inv_r6;
-        let de_lj = -(12.0 * a * inv_r6 - 6.0 * b) * inv_r6 * inv_r;
-        let (s, ds) = settings.switch.value_and_slope(r, settings.cutoff_nm);
-        pair.lennard_jones_energy = s * e_lj;
-        pair.lennard_jones_force_over_r = 0.0 - (de_lj * s + e_lj * ds) * inv_r;
+        (pair.lennard_jones_energy, pair.lennard_jones_force_over_r) =
+            switched_lennard_jones((a, b), r, inv_r, settings);
     }
     if charge_product != 0.0 {
         let alpha = settings.ewald_alpha_per_nm;
@@ -563,6 +560,23 @@ pub(crate) fn cutoff_pair(
             * inv_r2;
     }
     pair
+}
+
+/// The switched Lennard-Jones energy (a/r¹² − b/r⁶) S(r) and −(dE/dr)/r of a pair at distance
+/// r < r_c with 1/r.
+#[inline]
+pub(crate) fn switched_lennard_jones(
+    (a, b): (f64, f64),
+    r: f64,
+    inv_r: f64,
+    settings: &CutoffSettings,
+) -> (f64, f64) {
+    let inv_r2 = inv_r * inv_r;
+    let inv_r6 = inv_r2 * inv_r2 * inv_r2;
+    let e_lj = (a * inv_r6 - b) * inv_r6;
+    let de_lj = -(12.0 * a * inv_r6 - 6.0 * b) * inv_r6 * inv_r;
+    let (s, ds) = settings.switch.value_and_slope(r, settings.cutoff_nm);
+    (s * e_lj, 0.0 - (de_lj * s + e_lj * ds) * inv_r)
 }
 
 /// The excluded-pair correction −C q_i q_j erf(α r)/r over every exclusion (minimum image).

@@ -76,8 +76,11 @@
 //! constraint terms.
 //!
 //! # Precision and multiple time stepping
-//! The profile is computed in f64 at the current positions, every term afresh (a separate,
-//! slower path: the engine's forces are not touched). Under [`crate::evaluator::Precision::Mixed`]
+//! The profile is computed in f64 at the current positions, every term afresh (a separate
+//! path: the engine's forces are not touched). Its pair sum takes the real-space Coulomb force
+//! from a cubic-Hermite table of erfc and exp (`ewald_table`, within 4e-12 of them), computes
+//! each atom's partners four at a time where AVX2 and FMA exist (`pair_forces`) and puts each
+//! pair into the slabs through its two end points in O(1) (`slabs::SegmentSums`). Under [`crate::evaluator::Precision::Mixed`]
 //! the engine's reported pressure differs from the profile's slab sum by the mixed kernel's error
 //! (about 1e-6 of the pair virial). The constraint term uses the integrator's latest forces, as
 //! the reported pressure does; take profiles at steps that are multiples of `long_range_every`,
@@ -85,6 +88,8 @@
 //!
 //! Surface tension and its errors are in [`tension`].
 
+mod ewald_table;
+mod pair_forces;
 mod reciprocal;
 mod slabs;
 pub mod tension;
@@ -97,6 +102,7 @@ use crate::integrator::{BAR_PER_KJ_MOL_NM3, Dynamics};
 use crate::nonbonded::CutoffSettings;
 use crate::pairlist::{ExclusionTable, PairList};
 use crate::vector::Vec3;
+use ewald_table::EwaldForceTable;
 use reciprocal::ReciprocalStress;
 pub use slabs::Slabs;
 
@@ -282,6 +288,8 @@ pub struct LocalPressure {
     /// The box the pair list was built in.
     pair_list_box: Vec3,
     reciprocal: Option<ReciprocalStress>,
+    /// The real-space Coulomb force of the pair sum.
+    ewald: EwaldForceTable,
     constraint_groups: Vec<Vec<usize>>,
 }
 
@@ -305,6 +313,7 @@ impl LocalPressure {
             pair_list: PairList::new(true),
             pair_list_box: [0.0; 3],
             reciprocal,
+            ewald: EwaldForceTable::new(alpha, evaluator.settings.cutoff_nm),
             constraint_groups: dynamics.constraints.coupled_groups().collect(),
         })
     }
@@ -387,8 +396,14 @@ impl LocalPressure {
             switch: settings.switch,
             ewald_alpha_per_nm: evaluator.ewald_alpha_per_nm(),
         };
-        let (lennard_jones, coulomb) =
-            terms::cutoff_pairs(&slabs, &self.pair_list, system, &cutoff, positions);
+        let (lennard_jones, coulomb) = terms::cutoff_pairs(
+            &slabs,
+            &self.pair_list,
+            system,
+            &cutoff,
+            &self.ewald,
+            positions,
+        );
         shares[T::LennardJones as usize] = lennard_jones;
         shares[T::CoulombRealSpace as usize] = coulomb;
         terms::pairs14(

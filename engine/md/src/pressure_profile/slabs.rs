@@ -133,6 +133,154 @@ pub fn add_arm(slabs: &Slabs, out: &mut [Vec3], r_from: Vec3, r_to: Vec3, force:
     add_along_segment(slabs, out, r_from[2], d[2], diagonal);
 }
 
+/// Segments shorter than this along z (nm) are split slab by slab ([`Slabs::overlaps`])
+/// instead of through their end points, whose differences lose eps · w / |dz| of the tensor.
+pub const SHORT_NM: f64 = 1e-6;
+
+/// Copies of the sums that consecutive segments alternate between, so that their additions to
+/// one slab need not wait for each other.
+const COPIES: usize = 2;
+
+/// Tensors of many segments, each spread along its segment by length as [`add_along_segment`]
+/// does, in O(1) per segment whatever the slabs it crosses: the pair sum of a profile adds
+/// millions. With C_k(z) = |(−∞, z] ∩ slab k| (w below z's slab, z − k w in it, 0 above), the
+/// share of slab k of a segment from a to b is u (C_k(b) − C_k(a)) with u the tensor over
+/// b − a (signed), so each end point only adds ±u (z − m w) to its own slab m and ±u w to every
+/// slab below it; the second is kept as one number per end slab and summed over the slabs
+/// above at the end ([`SegmentSums::add_into`]). The segments of an atom's pairs share their
+/// end at the atom ([`SharedEnd`]), so that end is added once for all of them. The slabs are
+/// unbounded here (a segment from an end in the box runs past its edge) and folded into the
+/// box at the end.
+pub struct SegmentSums<const C: usize> {
+    slabs: Slabs,
+    inverse_width_per_nm: f64,
+    /// Unbounded slab m is box slab (m − ghost) mod n.
+    ghost: usize,
+    /// Unbounded slabs per copy.
+    count: usize,
+    /// Per copy and unbounded slab: whole tensors of short segments, and the end points'
+    /// partial shares.
+    within: Vec<[f64; C]>,
+    /// Per copy and unbounded slab: ±u w of each end point in it, owed to every slab below.
+    below: Vec<[f64; C]>,
+}
+
+/// The end, inside the box, that segments added with [`SegmentSums::add_ending_at`] share.
+pub struct SharedEnd<const C: usize> {
+    z_nm: f64,
+    /// Its unbounded slab.
+    slab: usize,
+    /// Σ u of the segments so far.
+    per_length: [f64; C],
+}
+
+impl<const C: usize> SegmentSums<C> {
+    /// For segments no longer than `max_length_nm` along z.
+    pub fn new(slabs: Slabs, max_length_nm: f64) -> Self {
+        let ghost = (max_length_nm / slabs.width_nm).ceil() as usize + 1;
+        let count = slabs.n + 2 * ghost;
+        Self {
+            slabs,
+            inverse_width_per_nm: 1.0 / slabs.width_nm,
+            ghost,
+            count,
+            within: vec![[0.0; C]; COPIES * count],
+            below: vec![[0.0; C]; COPIES * count],
+        }
+    }
+
+    /// The unbounded slab of z, for z within the maximum length of the box.
+    #[inline]
+    fn slab(&self, z_nm: f64) -> usize {
+        (floor(z_nm * self.inverse_width_per_nm) + self.ghost as i64)
+            .clamp(0, self.count as i64 - 1) as usize
+    }
+
+    /// An end at z (any z: it is wrapped into the box).
+    #[inline]
+    pub fn shared_end(&self, z_nm: f64) -> SharedEnd<C> {
+        let l = self.slabs.box_z_nm;
+        let z_nm = z_nm - l * floor(z_nm / l) as f64;
+        SharedEnd {
+            z_nm,
+            slab: self.slab(z_nm),
+            per_length: [0.0; C],
+        }
+    }
+
+    /// Spreads `values` along the segment from end.z − dz to end.z (|dz| within the maximum
+    /// length).
+    #[inline(always)]
+    pub fn add_ending_at(&mut self, end: &mut SharedEnd<C>, dz_nm: f64, values: [f64; C]) {
+        let start = end.z_nm - dz_nm;
+        if dz_nm.abs() < SHORT_NM {
+            let first = self.slab(start.min(end.z_nm));
+            let within = &mut self.within;
+            let mut slab = first;
+            self.slabs.overlaps(start, dz_nm, |_, fraction| {
+                add_to(&mut within[slab], values, fraction);
+                slab += 1;
+            });
+            return;
+        }
+        self.add_per_length(end, dz_nm, values.map(|x| x / dz_nm), 0);
+    }
+
+    /// [`SegmentSums::add_ending_at`] of a segment at least [`SHORT_NM`] long, given its tensor
+    /// per unit length u = values / dz, into the copy of the sums that `lane` (0, 1, …: the
+    /// segment's position in a batch) picks.
+    #[inline(always)]
+    pub fn add_per_length(
+        &mut self,
+        end: &mut SharedEnd<C>,
+        dz_nm: f64,
+        per_length: [f64; C],
+        lane: usize,
+    ) {
+        let start = end.z_nm - dz_nm;
+        add_to(&mut end.per_length, per_length, 1.0);
+        let slab = self.slab(start);
+        let w = self.slabs.width_nm;
+        let phi = start - (slab as f64 - self.ghost as f64) * w;
+        let at = (lane % COPIES) * self.count + slab;
+        add_to(&mut self.within[at], per_length, -phi);
+        add_to(&mut self.below[at], per_length, -w);
+    }
+
+    /// Adds the shared end of the segments added to it.
+    #[inline]
+    pub fn close(&mut self, end: SharedEnd<C>) {
+        let w = self.slabs.width_nm;
+        let phi = end.z_nm - (end.slab as f64 - self.ghost as f64) * w;
+        add_to(&mut self.within[end.slab], end.per_length, phi);
+        add_to(&mut self.below[end.slab], end.per_length, w);
+    }
+
+    /// Adds the shares, folded into the box's slabs, to `outs` (C = 3 · outs.len()).
+    pub fn add_into(&self, outs: &mut [&mut [Vec3]]) {
+        let n = self.slabs.n;
+        for copy in 0..COPIES {
+            let within = &self.within[copy * self.count..(copy + 1) * self.count];
+            let below = &self.below[copy * self.count..(copy + 1) * self.count];
+            let mut owed = [0.0; C];
+            for m in (0..self.count).rev() {
+                let k = (m + n * self.ghost - self.ghost) % n;
+                for c in 0..C {
+                    outs[c / 3][k][c % 3] += within[m][c] + owed[c];
+                }
+                add_to(&mut owed, below[m], 1.0);
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn add_to<const C: usize>(sum: &mut [f64; C], values: [f64; C], factor: f64) {
+    for c in 0..C {
+        sum[c] += factor * values[c];
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,5 +321,52 @@ mod tests {
         }
         let total: f64 = out.iter().map(|t| t[2]).sum();
         assert!((total - 1.0).abs() < 1e-15);
+    }
+
+    /// Segments of every kind (inside one slab, across several, across the box edge from
+    /// either end, ending far outside the box, shorter than [`SHORT_NM`] across a boundary)
+    /// give through [`SegmentSums`] the shares of [`add_along_segment`].
+    #[test]
+    fn segment_sums_share_like_segments_one_by_one() {
+        let slabs = Slabs::new(3.1, 0.2).unwrap();
+        let mut one_by_one = vec![[0.0; 3]; slabs.n];
+        let mut sums = SegmentSums::<3>::new(slabs, 1.2);
+        let mut state = 12345u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut segments = vec![
+            (0.05, 0.1),
+            (3.05, 0.3),
+            (0.1, -0.4),
+            (-7.0, 1.19),
+            (12.5, -1.2),
+            (0.2 - 1e-7, 2e-7),
+            (0.2 + 1e-7, 2e-7),
+            (0.0, 0.0),
+        ];
+        for _ in 0..2_000 {
+            segments.push((20.0 * uniform() - 10.0, 2.4 * uniform() - 1.2));
+        }
+        // Segments in groups that share an end, as an atom's pairs do.
+        for group in segments.chunks(3) {
+            let mut end = sums.shared_end(group[0].0);
+            for &(_, dz) in group {
+                let values = [1.0 + uniform(), -2.0 * uniform(), 3.0];
+                add_along_segment(&slabs, &mut one_by_one, group[0].0 - dz, dz, values);
+                sums.add_ending_at(&mut end, dz, values);
+            }
+            sums.close(end);
+        }
+        let mut folded = vec![[0.0; 3]; slabs.n];
+        sums.add_into(&mut [&mut folded]);
+        for (a, b) in one_by_one.iter().zip(&folded) {
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-11, "{a:?} against {b:?}");
+            }
+        }
     }
 }

@@ -5,16 +5,19 @@
 
 use rayon::prelude::*;
 
-use super::slabs::{SlabDiagonals, Slabs, add_along_segment, add_arm, add_at_point};
+use super::ewald_table::EwaldForceTable;
+use super::pair_forces::{PARTNERS, PairInputs, Partners};
+use super::slabs::{
+    SHORT_NM, SegmentSums, SlabDiagonals, Slabs, add_along_segment, add_arm, add_at_point,
+};
 use crate::bonded;
-use crate::nonbonded::{self, CutoffSettings, cutoff_pair, nearest_image};
+use crate::nonbonded::{self, CutoffSettings, nearest_image};
 use crate::pairlist::PairList;
 use crate::restraints::{ConstantForce, PositionRestraints};
 use crate::system::{
     DistanceConstraint, HarmonicAngle, HarmonicBond, HarmonicImproper, Pair14, PeriodicTorsion,
     System,
 };
-use crate::units::COULOMB_KJ_NM_PER_MOL_E2;
 use crate::vector::{Tensor3, Vec3, add, dot, sub};
 
 fn diagonal(w: &Tensor3) -> Vec3 {
@@ -230,71 +233,81 @@ pub fn exclusion_correction(
 /// Fixed blocks of atoms of the cutoff pair sum (the parallel grain; the sum is in block order).
 const PAIR_BLOCKS: usize = 64;
 
-/// The cutoff Lennard-Jones (switched) and real-space Coulomb pairs of `list` (per-atom lists, no
-/// buffer needed) within the cutoff, each along its minimum-image segment: (Lennard-Jones,
-/// Coulomb). The pair formulas are those of the engine's double-precision sum
-/// (`nonbonded::CutoffPairs`).
+/// The pairs of atoms `atoms` into `sums`, each atom's partners in batches ([`Partners`]):
+/// every segment of atom i's pairs ends at i, the short ones (|d_z| < [`SHORT_NM`]) split slab
+/// by slab.
+fn pair_block(
+    atoms: std::ops::Range<usize>,
+    list: &PairList,
+    inputs: &PairInputs,
+    cutoff: &CutoffSettings,
+    ewald: &EwaldForceTable,
+    sums: &mut SegmentSums<6>,
+) {
+    let mut partners = Partners::new();
+    for i in atoms {
+        let mut end = sums.shared_end(inputs.z_nm(i));
+        for batch in list.partners[list.start[i]..list.start[i + 1]].chunks(PARTNERS) {
+            partners.load(i, batch, inputs, cutoff, ewald);
+            for k in 0..partners.len {
+                let d = [0, 1, 2].map(|a| partners.d[a][k]);
+                let dd = d.map(|x| x * x);
+                let short = d[2].abs() < SHORT_NM;
+                let (lj, coulomb) = if short {
+                    (
+                        partners.lj_force_over_r[k],
+                        partners.coulomb_force_over_r[k],
+                    )
+                } else {
+                    (partners.lj_per_dz[k], partners.coulomb_per_dz[k])
+                };
+                let values = [
+                    lj * dd[0],
+                    lj * dd[1],
+                    lj * dd[2],
+                    coulomb * dd[0],
+                    coulomb * dd[1],
+                    coulomb * dd[2],
+                ];
+                if short {
+                    sums.add_ending_at(&mut end, d[2], values);
+                } else {
+                    sums.add_per_length(&mut end, d[2], values, k);
+                }
+            }
+        }
+        sums.close(end);
+    }
+}
+
+/// Cutoff pairs (LJ with the engine's switch, real-space Coulomb from the [`EwaldForceTable`],
+/// [`Partners`]): each pair's tensor along its minimum-image segment, LJ and Coulomb apart,
+/// O(1) per pair ([`SegmentSums`]); the list's pairs beyond the cutoff add nothing.
 pub fn cutoff_pairs(
     slabs: &Slabs,
     list: &PairList,
     system: &System,
     settings: &CutoffSettings,
+    ewald: &EwaldForceTable,
     positions: &[Vec3],
 ) -> (SlabDiagonals, SlabDiagonals) {
     let n = positions.len();
     let n_blocks = PAIR_BLOCKS.min(n.max(1));
     let block = n.div_ceil(n_blocks).max(1);
-    let box_nm = system.box_nm;
-    let inverse_box = box_nm.map(|edge| 1.0 / edge);
-    let lennard_jones = &system.lennard_jones;
-    let charges = &system.charges_e;
-    let rc2 = settings.cutoff_nm * settings.cutoff_nm;
-    let two_alpha_over_sqrt_pi = 2.0 * settings.ewald_alpha_per_nm / std::f64::consts::PI.sqrt();
-    let partial: Vec<(SlabDiagonals, SlabDiagonals)> = (0..n_blocks)
+    let inputs = PairInputs::new(system, positions);
+    let partial: Vec<SegmentSums<6>> = (0..n_blocks)
         .into_par_iter()
         .map(|b| {
-            let mut lj_out = vec![[0.0; 3]; slabs.n];
-            let mut coulomb_out = vec![[0.0; 3]; slabs.n];
-            for i in (b * block).min(n)..((b + 1) * block).min(n) {
-                let qi = charges[i] * COULOMB_KJ_NM_PER_MOL_E2;
-                for &j in &list.partners[list.start[i]..list.start[i + 1]] {
-                    let j = j as usize;
-                    let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
-                    let r2 = dot(d, d);
-                    if r2 >= rc2 {
-                        continue;
-                    }
-                    // −(dE/dr)/r of each part, so that F_i = (that) d.
-                    let pair = cutoff_pair(
-                        lennard_jones.pair(i, j),
-                        qi * charges[j],
-                        r2,
-                        settings,
-                        two_alpha_over_sqrt_pi,
-                    );
-                    let lj_f_over_r = pair.lennard_jones_force_over_r;
-                    let coulomb_f_over_r = pair.coulomb_force_over_r;
-                    let dd = d.map(|x| x * x);
-                    slabs.overlaps(positions[j][2], d[2], |k, fraction| {
-                        for c in 0..3 {
-                            lj_out[k][c] += fraction * lj_f_over_r * dd[c];
-                            coulomb_out[k][c] += fraction * coulomb_f_over_r * dd[c];
-                        }
-                    });
-                }
-            }
-            (lj_out, coulomb_out)
+            let mut sums = SegmentSums::<6>::new(*slabs, settings.cutoff_nm);
+            let atoms = (b * block).min(n)..((b + 1) * block).min(n);
+            pair_block(atoms, list, &inputs, settings, ewald, &mut sums);
+            sums
         })
         .collect();
     let mut lj = vec![[0.0; 3]; slabs.n];
     let mut coulomb = vec![[0.0; 3]; slabs.n];
-    for (lj_block, coulomb_block) in &partial {
-        for (total, part) in lj.iter_mut().zip(lj_block) {
-            *total = add(*total, *part);
-        }
-        for (total, part) in coulomb.iter_mut().zip(coulomb_block) {
-            *total = add(*total, *part);
-        }
+    for sums in &partial {
+        sums.add_into(&mut [&mut lj, &mut coulomb]);
     }
     (lj, coulomb)
 }
