@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -118,6 +119,8 @@ def main():
     registry_path = os.path.join(a.data, "sensitivity_jobs.json")
     registry = json.load(open(registry_path)) if os.path.exists(registry_path) else {}
     server = Server(a.cpdmd, a.data, a.threads)
+    # A terminated study stops its server too (rerun, it resumes the job in progress).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     print(f"# {' '.join(sys.argv)}")
     print(f"# machine: {open('/proc/cpuinfo').read().split('model name')[1].split(chr(10))[0].split(':', 1)[1].strip()}, "
           f"load {open('/proc/loadavg').read().split()[:3]}")
