@@ -20,6 +20,7 @@ use jobs::kind::Limits;
 use jobs::registry::Registry;
 use jobs::worker::Queue;
 use store::Store;
+use store::lock::DataDirLock;
 
 #[derive(Parser)]
 #[command(
@@ -222,6 +223,8 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         );
     }
     let data = args.data.clone();
+    // Held until the server exits: no second server recovers this one's running jobs.
+    let _lock = DataDirLock::acquire(&data)?;
     let store = Arc::new(Store::open(&data)?);
     let recovery = store.recover_interrupted()?;
     let partial_uploads = store.remove_partial_trajectory_uploads()?;

@@ -219,6 +219,29 @@ fn token_guards_post_and_delete() {
     assert_eq!(s.get("/").status, 200);
 }
 
+/// A second server on a data directory in use is refused at start, naming the first one's
+/// process; the first keeps serving, and once it has stopped the directory can be served again.
+#[test]
+fn a_second_server_on_the_same_data_directory_is_refused() {
+    let dir = temp_dir();
+    let data = dir.path().join("data");
+    let first = Server::start(&data);
+    let log = dir.path().join("second.log");
+    let out = serve_command(&data, "127.0.0.1:0", &Options::default(), &log)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "a second server must not start");
+    let err = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        err.contains("in use by another cpdmd server") && err.contains(&first.pid().to_string()),
+        "{err}"
+    );
+    assert_eq!(first.get("/api/health").status, 200);
+    first.kill();
+    let again = Server::start(&data);
+    assert_eq!(again.get("/api/health").status, 200);
+}
+
 #[test]
 fn refuses_public_address_without_token() {
     let dir = temp_dir();

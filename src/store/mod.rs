@@ -6,6 +6,7 @@
 //! the async executor directly.
 
 pub mod files;
+pub mod lock;
 pub mod structures;
 pub mod trajectories;
 

@@ -190,6 +190,11 @@ impl Server {
     }
 
     /// Kills the server with SIGKILL (no shutdown of any kind).
+    /// The server's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     pub fn kill(mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
