@@ -72,14 +72,15 @@ class Server:
     def get(self, path):
         return self.request("GET", path)
 
-    def run(self, spec, registry):
+    def run(self, spec, registry, registry_path):
         """The summary and wall seconds of the job of `spec`, submitting it unless `registry`
-        (spec text -> job id, kept in the data directory) has it."""
+        (spec text -> job id, saved at `registry_path` as soon as a job is submitted) has it."""
         key = json.dumps(spec, sort_keys=True)
         job = registry.get(key)
         if job is None:
             job = self.request("POST", "/api/jobs", spec)["id"]
             registry[key] = job
+            json.dump(registry, open(registry_path, "w"), indent=1)
         while True:
             j = self.get(f"/api/jobs/{job}")
             if j["status"] in ("succeeded", "failed", "cancelled"):
@@ -128,8 +129,7 @@ def main():
         for cells, fusion_time in zip(a.cells, a.time * len(a.cells) if len(a.time) == 1 else a.time):
             aggregate, summary, _ = server.run(
                 {"kind": "cpd.aggregate", "cells": cells, "seed": 1,
-                 "equilibration_time": a.equilibration}, registry)
-            json.dump(registry, open(registry_path, "w"), indent=1)
+                 "equilibration_time": a.equilibration}, registry, registry_path)
             print(f"\n## 2 x {cells} cells: aggregate {aggregate} ({a.equilibration} T, overdamped, "
                   f"Table 2.1), fusion {fusion_time} T, frames every {a.frame} T, seeds {a.seeds}")
             print("| variant | tau (T) | t0 (T) | tau / overdamped | final theta1 (deg) | seeds | s per run |")
@@ -142,8 +142,7 @@ def main():
                             "seed": seed, "aggregates": [{"job": aggregate}], "time": fusion_time,
                             "frame_interval": a.frame, "trajectory_every": 0,
                             "parameters": VARIANTS[variant]}
-                    _, s, wall = server.run(spec, registry)
-                    json.dump(registry, open(registry_path, "w"), indent=1)
+                    _, s, wall = server.run(spec, registry, registry_path)
                     if s.get("tau") is None:
                         print(f"#   {variant} seed {seed}: no fit ({s.get('fit_failure')})", flush=True)
                         continue
