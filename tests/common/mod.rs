@@ -189,12 +189,12 @@ impl Server {
         format!("{}{}", self.base, path)
     }
 
-    /// Kills the server with SIGKILL (no shutdown of any kind).
     /// The server's process id.
     pub fn pid(&self) -> u32 {
         self.child.id()
     }
 
+    /// Kills the server with SIGKILL (no shutdown of any kind).
     pub fn kill(mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();

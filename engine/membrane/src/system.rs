@@ -174,6 +174,12 @@ impl BilayerSystem {
         Ok(self)
     }
 
+    /// The same system with the profiles measured from the bilayer centre (the FS frame).
+    pub fn without_substrate_origin(mut self) -> Self {
+        self.substrate_atoms = None;
+        self
+    }
+
     /// The substrate whose centre of mass is the profiles' origin (SP frame), if any.
     pub fn substrate_atoms(&self) -> Option<&[usize]> {
         self.substrate_atoms.as_deref()

@@ -46,13 +46,15 @@ impl OnTheFly {
         };
         let (system, fresh) =
             ObservableSet::new(topology, &spec.parameters, false).map_err(failed)?;
-        let set = match checkpointed {
-            Some(saved) => serde_json::from_value(saved).map_err(|e| {
-                JobError::Failed(format!(
-                    "observables: the checkpoint's accumulators cannot be read ({e})"
-                ))
-            })?,
-            None => fresh,
+        let (system, set) = match checkpointed {
+            Some(saved) => serde_json::from_value::<ObservableSet>(saved)
+                .map_err(|e| {
+                    JobError::Failed(format!(
+                        "observables: the checkpoint's accumulators cannot be read ({e})"
+                    ))
+                })?
+                .restored(system),
+            None => (system, fresh),
         };
         Ok(Self { system, set })
     }

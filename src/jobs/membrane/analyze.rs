@@ -131,10 +131,16 @@ fn analyse_source(
     let (system, fresh) =
         ObservableSet::new(topology, &s.observables, source.pressure_profile.is_some())
             .map_err(failed)?;
-    let (mut set, done_until) = match checkpoints.start(index)? {
-        Start::Fresh => (fresh, None),
-        Start::After(last_frame, set) => (set, Some(last_frame)),
-        Start::Finished(set) => (set, Some(usize::MAX)),
+    let (system, mut set, done_until) = match checkpoints.start(index)? {
+        Start::Fresh => (system, fresh, None),
+        Start::After(last_frame, set) => {
+            let (system, set) = set.restored(system);
+            (system, set, Some(last_frame))
+        }
+        Start::Finished(set) => {
+            let (system, set) = set.restored(system);
+            (system, set, Some(usize::MAX))
+        }
     };
     let range = FrameRange {
         first: s.first_frame,

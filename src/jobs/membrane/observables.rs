@@ -380,10 +380,11 @@ pub struct ObservableSet {
     substrate: Option<SilicaSeparation>,
     /// The bilayer centre in the box frame, for the pressure profiles' membrane frame.
     centre: Option<BilayerCentre>,
-    /// The profiles' frame and the bilayer centre's height in it (absent from the checkpoints
-    /// of earlier versions, which were all in the FS frame).
+    /// The profiles' frame and the bilayer centre's height in it; None in the checkpoints of
+    /// versions before the SP frame, whose profiles are all from the bilayer centre
+    /// ([`ObservableSet::restored`]).
     #[serde(default)]
-    profile_frame: BilayerHeight,
+    profile_frame: Option<BilayerHeight>,
     /// What was not computed and why.
     pub skipped: Vec<String>,
     /// Frames fed so far.
@@ -591,7 +592,7 @@ impl ObservableSet {
             layers,
             water_diffusion,
             centre: with_centre.then(BilayerCentre::default),
-            profile_frame: BilayerHeight::default(),
+            profile_frame: Some(BilayerHeight::default()),
             skipped,
             frames: 0,
             first_time_ps: None,
@@ -616,9 +617,28 @@ impl ObservableSet {
         for o in self.msds.iter_mut() {
             all.push(o);
         }
-        push!(dipole, pn_angle, layers, water_diffusion, substrate, centre);
-        all.push(&mut self.profile_frame);
+        push!(
+            dipole,
+            pn_angle,
+            layers,
+            water_diffusion,
+            substrate,
+            centre,
+            profile_frame
+        );
         all
+    }
+
+    /// A set read from a checkpoint, with the system [`ObservableSet::new`] made for its spec.
+    /// A set a version before the SP frame saved accumulated its profiles from the bilayer
+    /// centre: it goes on in that frame (its system without the substrate origin), so that the
+    /// frames before and after the resume add up in one frame.
+    pub fn restored(mut self, system: BilayerSystem) -> (BilayerSystem, Self) {
+        if self.profile_frame.is_some() {
+            return (system, self);
+        }
+        self.profile_frame = Some(BilayerHeight::default());
+        (system.without_substrate_origin(), self)
     }
 
     /// Feeds one frame to every observable (one step of a pass over `system`, the system the
@@ -657,7 +677,10 @@ impl ObservableSet {
             water_layers: each(&self.layers)?,
             water_diffusion: each(&self.water_diffusion)?,
             substrate: each(&self.substrate)?,
-            profile_frame: self.profile_frame.conclude()?,
+            profile_frame: self
+                .profile_frame
+                .as_ref()
+                .map_or_else(|| BilayerHeight::default().conclude(), Conclude::conclude)?,
             centre_z_nm: each(&self.centre)?.flatten(),
             frames: self.frames,
             span_ps: self.last_time_ps - self.first_time_ps.unwrap_or(self.last_time_ps),
@@ -759,6 +782,30 @@ mod tests {
         let fs_density = fs.density.as_ref().unwrap();
         assert!(mean_z(fs_density, "lipid").abs() < 0.05);
         assert!((mean_z(fs_density, "silica") + height).abs() < 0.05);
+        // A set saved by a version before the SP frame goes on in the FS frame.
+        let spec: ObservableSpec = serde_json::from_str("{}").unwrap();
+        let topology = Topology {
+            pdb: &pdb,
+            masses_amu: None,
+            charges_e: None,
+            every_atom: true,
+        };
+        let (system, set) = ObservableSet::new(topology, &spec, false).unwrap();
+        assert!(system.substrate_atoms().is_some());
+        let mut saved = serde_json::to_value(&set).unwrap();
+        saved.as_object_mut().unwrap().remove("profile_frame");
+        let old: ObservableSet = serde_json::from_value(saved).unwrap();
+        let (system, mut old) = old.restored(system);
+        assert!(system.substrate_atoms().is_none());
+        let positions = pdb.positions_nm();
+        for time_ps in [0.0, 1.0] {
+            let frame = FrameInput::new(time_ps, &positions, pdb.box_nm.unwrap());
+            old.add_frame(&system, &frame).unwrap();
+        }
+        assert_eq!(
+            old.conclude().unwrap().profile_frame.origin,
+            ProfileOrigin::BilayerCentre
+        );
         // "sp" needs silica.
         let bilayer = PdbStructure::parse(md::structures::FS_BILAYER_PDB).unwrap();
         let error = observe(&bilayer, r#"{"frame": "sp"}"#).err().unwrap();

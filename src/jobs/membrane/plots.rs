@@ -47,7 +47,13 @@ fn surfaces_on<'a>(
     axis: &'a ZAxis,
 ) -> impl Iterator<Item = (&'a SourceResults, f64)> + 'a {
     results.iter().enumerate().filter_map(|(k, r)| {
-        let surface = r.observed.substrate.as_ref()?.surface_in_profiles_nm.mean;
+        let substrate = r.observed.substrate.as_ref()?;
+        // A set resumed from a checkpoint of a version before the SP frame (in the FS frame)
+        // may have no frame of its own there: the time-averaged profile's surface instead.
+        let surface = match substrate.surface_in_profiles_nm {
+            estimate if estimate.frames > 0 => estimate.mean,
+            _ => substrate.mean_silica_surface_z_nm?,
+        };
         Some((r, axis.place(k, surface)))
     })
 }

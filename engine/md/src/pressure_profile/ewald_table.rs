@@ -22,6 +22,8 @@ const SPACING_NM: f64 = 1e-3;
 
 /// h(r) for r in [0, r_max], as cubic polynomials in t = (r − r_k)/Δ per interval k.
 pub struct EwaldForceTable {
+    /// The largest r tabulated, nm.
+    r_max_nm: f64,
     inverse_spacing_per_nm: f64,
     /// a0 + a1 t + a2 t² + a3 t³ per interval.
     coefficients: Vec<[f64; 4]>,
@@ -51,6 +53,7 @@ impl EwaldForceTable {
             })
             .collect();
         Self {
+            r_max_nm,
             inverse_spacing_per_nm: 1.0 / SPACING_NM,
             coefficients,
         }
@@ -64,6 +67,11 @@ impl EwaldForceTable {
         let t = x - k as f64;
         let [a0, a1, a2, a3] = self.coefficients[k];
         ((a3 * t + a2) * t + a1) * t + a0
+    }
+
+    /// The largest r tabulated (the cutoff it was built for), nm.
+    pub fn r_max_nm(&self) -> f64 {
+        self.r_max_nm
     }
 
     /// 1/Δ and the polynomials, for vectorised lookups.

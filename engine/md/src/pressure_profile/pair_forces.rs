@@ -32,6 +32,14 @@ pub struct PairInputs {
 impl PairInputs {
     pub fn new(system: &System, positions: &[Vec3]) -> Self {
         let table = &system.lennard_jones;
+        // The vectorised loads index these by atom without bounds checks.
+        assert!(
+            system.charges_e.len() == positions.len()
+                && table.type_of_atom.len() == positions.len()
+                && table.a_kj_nm12.len() == table.n_types * table.n_types
+                && table.b_kj_nm6.len() == table.n_types * table.n_types,
+            "per-atom arrays of different lengths"
+        );
         Self {
             x: positions.iter().map(|p| p[0]).collect(),
             y: positions.iter().map(|p| p[1]).collect(),

@@ -214,12 +214,10 @@ impl<const C: usize> SegmentSums<C> {
     pub fn add_ending_at(&mut self, end: &mut SharedEnd<C>, dz_nm: f64, values: [f64; C]) {
         let start = end.z_nm - dz_nm;
         if dz_nm.abs() < SHORT_NM {
-            let first = self.slab(start.min(end.z_nm));
-            let within = &mut self.within;
-            let mut slab = first;
-            self.slabs.overlaps(start, dz_nm, |_, fraction| {
-                add_to(&mut within[slab], values, fraction);
-                slab += 1;
+            // Box slab k is unbounded slab k + ghost, which folds back to k.
+            let (within, ghost) = (&mut self.within, self.ghost);
+            self.slabs.overlaps(start, dz_nm, |k, fraction| {
+                add_to(&mut within[k + ghost], values, fraction);
             });
             return;
         }

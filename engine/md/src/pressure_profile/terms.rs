@@ -291,6 +291,13 @@ pub fn cutoff_pairs(
     ewald: &EwaldForceTable,
     positions: &[Vec3],
 ) -> (SlabDiagonals, SlabDiagonals) {
+    // The table's lookups (vectorised, unchecked) stay inside it only up to its r_max.
+    assert!(
+        settings.cutoff_nm <= ewald.r_max_nm(),
+        "the Ewald table ends at {} nm, before the cutoff {} nm",
+        ewald.r_max_nm(),
+        settings.cutoff_nm
+    );
     let n = positions.len();
     let n_blocks = PAIR_BLOCKS.min(n.max(1));
     let block = n.div_ceil(n_blocks).max(1);
