@@ -142,7 +142,12 @@ def main():
                             "seed": seed, "aggregates": [{"job": aggregate}], "time": fusion_time,
                             "frame_interval": a.frame, "trajectory_every": 0,
                             "parameters": VARIANTS[variant]}
-                    _, s, wall = server.run(spec, registry, registry_path)
+                    try:
+                        _, s, wall = server.run(spec, registry, registry_path)
+                    except RuntimeError as failure:
+                        # A blow-up ends the job with its step, particle and cause: reported.
+                        print(f"#   {variant} seed {seed}: {failure}", flush=True)
+                        continue
                     if s.get("tau") is None:
                         print(f"#   {variant} seed {seed}: no fit ({s.get('fit_failure')})", flush=True)
                         continue
