@@ -302,14 +302,8 @@ fn bilayer_structure(
         atom.position_nm = r;
     }
     pdb.box_nm = Some(loaded.system.box_nm);
-    // The structure part of the source; the parameters are the assembly's, not CHARMM36's.
-    let structure = loaded
-        .source
-        .split("; ")
-        .next()
-        .unwrap_or_default()
-        .to_string();
-    Ok((pdb, structure))
+    // The structure alone: the parameters are the assembly's, not CHARMM36's.
+    Ok((pdb, loaded.structure_name))
 }
 
 /// An assembly built and minimised, and where its parts came from.

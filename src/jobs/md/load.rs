@@ -19,6 +19,8 @@ pub struct Loaded {
     pub positions: Vec<Vec3>,
     /// Where the structure and parameters came from, for the summary.
     pub source: String,
+    /// Where the structure alone came from (the first part of `source`).
+    pub structure_name: String,
     /// For a structure from another job: its final state to continue, or a frame's positions.
     /// `positions` are what restraints and coordinate selections refer to: the frame's, or
     /// those the continued run referred to.
@@ -179,6 +181,7 @@ pub fn load(
         system,
         positions,
         source: format!("{structure_name}; {parameters_name}"),
+        structure_name,
         start,
     })
 }

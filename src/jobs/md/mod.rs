@@ -116,6 +116,18 @@ pub fn kinds() -> Vec<JobKind> {
     ]
 }
 
+/// The FS bilayer under the semi-isotropic barostat at 1 atm and 303 K (a Monte Carlo trial
+/// every 25 steps), 2 fs with H-bond constraints, every atom stored (the DCD records each
+/// frame's box): the md-FS-npt presets.
+fn fs_npt(duration_ps: f64, report_interval_ps: f64, frame_interval_ps: f64) -> serde_json::Value {
+    json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"},
+           "constraints": {"rigid_water": true, "hydrogen_bonds": true},
+           "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1},
+           "barostat": {"pressure_bar": 1.01325, "coupling": "semi_isotropic", "interval_steps": 25},
+           "duration_ps": duration_ps, "report_interval_ps": report_interval_ps,
+           "trajectory": {"interval_ps": frame_interval_ps}})
+}
+
 pub fn presets() -> Vec<Preset> {
     vec![
         Preset::new(
@@ -140,22 +152,12 @@ pub fn presets() -> Vec<Preset> {
         Preset::new(
             "md-FS-npt",
             "The FS bilayer's pre-equilibration (thesis 3.3.1: its box came from 100 ns of NPT then NPAT, the split not stated): 100 ns semi-isotropic NPT at 1 atm and 303 K (Monte Carlo membrane barostat, a trial every 25 steps), 2 fs with H-bond constraints, every atom every 100 ps in the DCD, which records each frame's box. Chain an NPAT run (coupling constant_area) from its final state for the second stage.",
-            json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"},
-                   "constraints": {"rigid_water": true, "hydrogen_bonds": true},
-                   "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1},
-                   "barostat": {"pressure_bar": 1.01325, "coupling": "semi_isotropic", "interval_steps": 25},
-                   "duration_ps": 100_000.0, "report_interval_ps": 10.0,
-                   "trajectory": {"interval_ps": 100.0}}),
+            fs_npt(100_000.0, 10.0, 100.0),
         ),
         Preset::new(
             "md-FS-npt-short",
             "50 ps of md-FS-npt: the run of BENCHMARKS.md (area per lipid 60.06 -> about 61.0 A2 within 5 ps), about 40 min on 2 cores.",
-            json!({"kind": "md.run", "structure": {"preset": "fs-bilayer"},
-                   "constraints": {"rigid_water": true, "hydrogen_bonds": true},
-                   "integrator": {"time_step_fs": 2.0, "short_range_every": 1, "long_range_every": 1},
-                   "barostat": {"pressure_bar": 1.01325, "coupling": "semi_isotropic", "interval_steps": 25},
-                   "duration_ps": 50.0, "report_interval_ps": 1.0,
-                   "trajectory": {"interval_ps": 5.0}}),
+            fs_npt(50.0, 1.0, 5.0),
         ),
         Preset::new(
             "md-water-box-small",

@@ -120,6 +120,20 @@ impl Source {
                 .parent()
                 .map(|dir| dir.join(crate::jobs::md::pressure::PROFILE))
                 .filter(|path| path.is_file());
+            // A barostat's box changes: the run's DCD records it per frame (its MCAP does not).
+            let (frames, box_nm) = if box_varies {
+                let dcd = trajectory.with_file_name("trajectory.dcd");
+                if !dcd.is_file() {
+                    return Err(JobError::Failed(format!(
+                        "{field}: job {job} ran under a barostat and has no trajectory.dcd, which \
+                         records each frame's box (its MCAP frames do not): run it with \
+                         trajectory.dcd true"
+                    )));
+                }
+                (Frames::Uploaded(dcd, traj::read::Format::Dcd), None)
+            } else {
+                (Frames::Mcap(trajectory), Some(box_nm))
+            };
             let mut resolved = Self {
                 pressure_profile,
                 field,
@@ -129,23 +143,9 @@ impl Source {
                 pdb,
                 masses_amu: Some(masses_amu),
                 charges_e: Some(charges_e),
-                box_nm: Some(box_nm),
-                frames: Frames::Mcap(trajectory.clone()),
+                box_nm,
+                frames,
             };
-            if box_varies {
-                // A barostat's box changes; the run's DCD records it per frame.
-                let dcd = trajectory.with_file_name("trajectory.dcd");
-                if !dcd.is_file() {
-                    return Err(JobError::Failed(format!(
-                        "{}: job {job} ran under a barostat and has no trajectory.dcd, which \
-                         records each frame's box (its MCAP frames do not): run it with \
-                         trajectory.dcd true",
-                        resolved.field
-                    )));
-                }
-                resolved.frames = Frames::Uploaded(dcd, traj::read::Format::Dcd);
-                resolved.box_nm = None;
-            }
             if let Some(atoms) = stored {
                 resolved.keep_only(&atoms);
             }
