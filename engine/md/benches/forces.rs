@@ -1,6 +1,9 @@
 //! Time per force group on the FS bilayer (37,001 atoms) at the thesis settings, 1 and 2 threads,
 //! the pair-list build and the cutoff pair sum in both precisions, and the mixed-precision error
-//! against double: `cargo bench -p md --bench forces`.
+//! against double: `cargo bench -p md --bench forces`. With `-- --kernel-only [REPEATS]` only
+//! the mixed-precision pair sum (the fastest kernel, forces only), on 1 and 2 threads: the best
+//! and the median of REPEATS (default 30) timed calls, and a hash of the forces' bits, to compare
+//! kernel variants.
 
 use std::time::Instant;
 
@@ -19,6 +22,51 @@ fn time_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
         f();
     }
     start.elapsed().as_secs_f64() * 1e3 / repeats as f64
+}
+
+/// The mixed-precision pair sum's forces-only time on 1 and 2 threads, best and median of
+/// `repeats` calls, with a hash of the forces' bits.
+fn time_kernel_only(
+    system: &md::system::System,
+    list: &PairList,
+    positions: &[Vec3],
+    cutoff: CutoffSettings,
+    repeats: usize,
+) {
+    use std::hash::{Hash, Hasher};
+    let n = system.n_atoms();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut pairs = CutoffPairs::with_precision(cutoff, n, Precision::Mixed);
+            pairs.set_mixed_kernel(MixedKernel::detect()).unwrap();
+            let mut forces = vec![[0.0; 3]; n];
+            let mut virial = [[0.0; 3]; 3];
+            pairs.compute_forces(list, system, positions, &mut forces, &mut virial);
+            let mut times: Vec<f64> = (0..repeats)
+                .map(|_| {
+                    let start = Instant::now();
+                    pairs.compute_forces(list, system, positions, &mut forces, &mut virial);
+                    start.elapsed().as_secs_f64() * 1e3
+                })
+                .collect();
+            times.sort_by(f64::total_cmp);
+            let mut hasher = std::collections::hash_map::DefaultHasher::new();
+            for f in &forces {
+                f.map(f64::to_bits).hash(&mut hasher);
+            }
+            println!(
+                "{threads} thread(s): {:?} forces only: best {:.1} ms, median {:.1} ms of {repeats}; forces hash {:016x}",
+                MixedKernel::detect(),
+                times[0],
+                times[repeats / 2],
+                hasher.finish()
+            );
+        });
+    }
 }
 
 fn rms(forces: &[Vec3]) -> f64 {
@@ -74,6 +122,12 @@ fn main() {
         let e = pairs.compute(&list, &system, &positions, &mut forces, &mut virial);
         (e, forces, virial)
     };
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(at) = args.iter().position(|a| a == "--kernel-only") {
+        let repeats = args.get(at + 1).and_then(|r| r.parse().ok()).unwrap_or(30);
+        time_kernel_only(&system, &list, &positions, cutoff, repeats);
+        return;
+    }
     let (double, f_double, w_double) = pair_sum(Precision::Double, MixedKernel::Portable);
     let force_rms = rms(&f_double);
     let mut kernels = vec![MixedKernel::Portable];

@@ -675,7 +675,8 @@ impl ForceEvaluator {
     /// Adds the forces and virial of `term`, and its energies to their entries of `energies`
     /// (which must start at zero). A term that does not apply adds nothing: the cutoff pairs
     /// before a pair list is built, PME's terms in a system without charges. Without
-    /// `pair_energies` the cutoff pairs add their forces and virial only.
+    /// `pair_energies` the cutoff pairs and the excluded-pair correction add their forces and
+    /// virial only.
     fn compute_term(
         &mut self,
         term: ForceTerm,
@@ -738,12 +739,13 @@ impl ForceEvaluator {
             }
             ForceTerm::ExclusionCorrection => {
                 if self.pme.is_some() {
-                    e.coulomb_exclusion_correction = nonbonded::exclusion_correction(
+                    e.coulomb_exclusion_correction = nonbonded::exclusion_correction_with(
                         &s.exclusions,
                         self.alpha_per_nm,
                         &s.charges_e,
                         positions,
                         s.box_nm,
+                        pair_energies,
                         f,
                         w,
                     );

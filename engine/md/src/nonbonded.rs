@@ -589,39 +589,105 @@ pub fn exclusion_correction(
     forces: &mut [Vec3],
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
-    let two_alpha_over_sqrt_pi = 2.0 * alpha_per_nm / std::f64::consts::PI.sqrt();
+    exclusion_correction_with(
+        exclusions,
+        alpha_per_nm,
+        charges_e,
+        positions,
+        box_nm,
+        true,
+        forces,
+        virial,
+    )
+}
+
+/// [`exclusion_correction`], its energy summed only when `energy` (0 otherwise); the forces
+/// and the virial are the same bits either way.
+#[allow(clippy::too_many_arguments)]
+pub fn exclusion_correction_with(
+    exclusions: &[[usize; 2]],
+    alpha_per_nm: f64,
+    charges_e: &[f64],
+    positions: &[Vec3],
+    box_nm: Vec3,
+    energy: bool,
+    forces: &mut [Vec3],
+    virial: &mut [[f64; 3]; 3],
+) -> f64 {
+    let alpha2 = alpha_per_nm * alpha_per_nm;
+    let alpha3 = alpha2 * alpha_per_nm;
     let inverse_box = box_nm.map(|edge| 1.0 / edge);
-    // erf and exp per pair in parallel; the sums in the order of `exclusions` (the same bits
-    // on any number of threads).
-    let pairs: Vec<Option<(f64, Vec3, f64)>> = exclusions
-        .par_iter()
-        .with_min_len(1024)
-        .map(|&[i, j]| {
-            let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
-            if qq == 0.0 {
-                return None;
-            }
-            // Excluded pairs are bonded neighbours, far closer than half a box edge: the same
-            // bits as `minimum_image`.
-            let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
-            let r2 = dot(d, d);
-            let r = r2.sqrt();
-            let erf = libm::erf(alpha_per_nm * r);
-            // d/dr[erf(αr)/r] = (2α/√π e^{−α²r²} r − erf(αr))/r².
-            let de_dr = -qq
-                * (two_alpha_over_sqrt_pi * (-alpha_per_nm * alpha_per_nm * r2).exp() * r - erf)
-                / r2;
-            Some((qq * erf / r, d, -de_dr / r))
+    // The force per pair in parallel; the sums in the order of `exclusions` (the same bits on
+    // any number of threads). Collected in blocks: one vector of every pair would be a fresh
+    // mapping of megabytes, page faults and all, at every evaluation (it was 60 % of the time).
+    let pairs: Vec<Vec<Option<(f64, Vec3, f64)>>> = exclusions
+        .par_chunks(1024)
+        .map(|chunk| {
+            chunk
+                .iter()
+                .map(|&[i, j]| {
+                    let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
+                    if qq == 0.0 {
+                        return None;
+                    }
+                    // Excluded pairs are bonded neighbours, far closer than half a box edge: the same
+                    // bits as `minimum_image`.
+                    let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
+                    let r2 = dot(d, d);
+                    // E = −qq erf(αr)/r, so −(dE/dr)/r = −qq α³ h(αr) (see `ewald_h`).
+                    let f_over_r = -qq * alpha3 * ewald_h(alpha2 * r2);
+                    let pair_energy = if energy {
+                        let r = r2.sqrt();
+                        qq * libm::erf(alpha_per_nm * r) / r
+                    } else {
+                        0.0
+                    };
+                    Some((pair_energy, d, f_over_r))
+                })
+                .collect()
         })
         .collect();
-    let mut energy = 0.0;
-    for (&[i, j], pair) in exclusions.iter().zip(pairs) {
-        if let Some((pair_energy, d, f_over_r)) = pair {
-            energy -= pair_energy;
+    let mut total = 0.0;
+    for (&[i, j], pair) in exclusions.iter().zip(pairs.iter().flatten()) {
+        if let Some((pair_energy, d, f_over_r)) = *pair {
+            total -= pair_energy;
             add_pair(i, j, d, f_over_r, forces, virial);
         }
     }
-    energy
+    total
+}
+
+/// Largest z² of [`ewald_h`]'s power series (z ≈ 1.41; at α = 2.9 /nm, r ≈ 0.49 nm, beyond
+/// every bonded exclusion).
+const EWALD_H_SERIES_MAX_W: f64 = 2.0;
+/// Terms of [`ewald_h`]'s power series: the first omitted one is below 2e-17 of h on
+/// w ≤ [`EWALD_H_SERIES_MAX_W`].
+const EWALD_H_SERIES_TERMS: usize = 24;
+
+/// h(z) = (erf z − (2/√π) z e^(−z²))/z³ at w = z², in double precision: with z = αr,
+/// d/dr[erf(αr)/r] = −α³ r h(αr). For w ≤ [`EWALD_H_SERIES_MAX_W`] (every bonded pair) its
+/// power series h = (2/√π) Σ_{n≥1} (−w)^(n−1) 2n/(n! (2n+1)) (from the series of erf and of
+/// z e^(−z²)), which needs no square root, erf or exp; beyond, the closed form.
+pub fn ewald_h(w: f64) -> f64 {
+    const COEFFICIENTS: [f64; EWALD_H_SERIES_TERMS] = {
+        let mut c = [0.0; EWALD_H_SERIES_TERMS];
+        let mut factorial = 1.0;
+        let mut n = 1;
+        while n <= EWALD_H_SERIES_TERMS {
+            factorial *= n as f64;
+            let sign = if n % 2 == 1 { 1.0 } else { -1.0 };
+            c[n - 1] = sign * (2 * n) as f64 / (factorial * (2 * n + 1) as f64);
+            n += 1;
+        }
+        c
+    };
+    if w <= EWALD_H_SERIES_MAX_W {
+        let sum = COEFFICIENTS.iter().rev().fold(0.0, |acc, &c| acc * w + c);
+        sum * std::f64::consts::FRAC_2_SQRT_PI
+    } else {
+        let z = w.sqrt();
+        (libm::erf(z) - std::f64::consts::FRAC_2_SQRT_PI * z * (-w).exp()) / (w * z)
+    }
 }
 
 /// Energies of the 1-4 pairs, kJ/mol.

@@ -276,6 +276,39 @@ fn ewald_force_rational_fit_is_single_precision_accurate() {
     assert!(worst_force < 8e-7, "{worst_force}");
 }
 
+/// The double-precision h(z) of the excluded-pair correction: its power series against the
+/// closed form where that form has no cancellation (z ≥ 0.3), against the series' first three
+/// terms near zero, and continuous where it hands over to the closed form (z² = 2).
+#[test]
+fn ewald_h_series_is_double_precision_accurate() {
+    let closed = |w: f64| {
+        let z = w.sqrt();
+        (libm::erf(z) - std::f64::consts::FRAC_2_SQRT_PI * z * (-w).exp()) / (w * z)
+    };
+    let mut worst = 0.0f64;
+    for k in 0..=10_000 {
+        let w = 0.09 + (2.0 - 0.09) * k as f64 / 10_000.0;
+        worst = worst.max((md::nonbonded::ewald_h(w) / closed(w) - 1.0).abs());
+    }
+    println!("ewald_h: series against the closed form on z in [0.3, 1.414]: {worst:.2e}");
+    // The closed form's own cancellation at z = 0.3 is about 1e-16 / z² = 1e-15.
+    assert!(worst < 5e-15, "{worst}");
+    for w in [1e-12, 1e-8, 1e-5] {
+        let three_terms = std::f64::consts::FRAC_2_SQRT_PI * (2.0 / 3.0 - 0.4 * w + w * w / 7.0);
+        let h = md::nonbonded::ewald_h(w);
+        assert!(
+            (h / three_terms - 1.0).abs() < 1e-15,
+            "w {w}: {h} vs {three_terms}"
+        );
+    }
+    // The next double above 2 (h changes by 2e-17 over that step).
+    let (below, above) = (
+        md::nonbonded::ewald_h(2.0),
+        md::nonbonded::ewald_h(2.0 + 4.5e-16),
+    );
+    assert!((below / above - 1.0).abs() < 1e-14, "{below} vs {above}");
+}
+
 /// An Ewald tolerance that puts α r_c beyond the fit's range is refused in mixed precision
 /// (1e-14, the service's smallest, lies inside it) and accepted in double.
 #[test]
