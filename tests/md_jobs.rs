@@ -115,6 +115,10 @@ fn md_run_writes_series_plots_and_trajectories() {
     let summary = &done["summary"];
     assert_eq!(summary["steps"], 100);
     assert!(summary["ns_per_day"].as_f64().unwrap() > 0.0);
+    assert!(
+        summary["ns_per_day_second_half"].as_f64().unwrap() > 0.0,
+        "{summary}"
+    );
     // The rate of the live progress is kept when the job ends: the run's ns/day.
     assert_eq!(done["rate"]["unit"], "ns/day", "{done}");
     assert_eq!(done["rate"]["value"], summary["ns_per_day"], "{done}");

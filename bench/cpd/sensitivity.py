@@ -70,6 +70,13 @@ class Server:
             raise RuntimeError(f"{method} {path}: {e.code} {e.read().decode()}") from None
 
     def get(self, path):
+        """GET, retried while the server does not answer (e.g. paused for a timing run beside
+        it) for up to an hour; a POST is not retried (it could submit a job twice)."""
+        for attempt in range(60):
+            try:
+                return self.request("GET", path)
+            except TimeoutError:
+                print(f"# GET {path}: no answer in 60 s, retrying ({attempt + 1})", file=sys.stderr)
         return self.request("GET", path)
 
     def run(self, spec, registry, registry_path):

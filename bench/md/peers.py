@@ -154,7 +154,12 @@ def cpdmd_ns_per_day(steps, threads, variant, binary=None):
     rss_mib = run_measured([binary, "run", path, "--out", os.path.join(work, "out"), "--threads", str(threads)], work)
     summary = json.loads(open(os.path.join(work, "stdout.txt")).read())
     shutil.rmtree(work, ignore_errors=True)
-    return summary["ns_per_day"], rss_mib
+    # The second half of the steps, as GROMACS's -resethway and OpenMM's timing after its warm-up
+    # steps; a binary from before 2026-12-25 reports only its whole run (marked with a *).
+    rate = summary.get("ns_per_day_second_half")
+    if rate is None:
+        return f"{summary['ns_per_day']:.3f}*", rss_mib
+    return rate, rss_mib
 
 
 def main():
@@ -201,7 +206,10 @@ def main():
           f"load average at start {load:.2f}, at end {os.getloadavg()[0]:.2f}\n")
     print("| engine | scheme | ns/day | peak RSS MiB |\n|---|---|---|---|")
     for engine, label, (rate, rss_mib) in rows:
-        print(f"| {engine} | {label} | {rate:.3f} | {rss_mib:.0f} |")
+        rate = rate if isinstance(rate, str) else f"{rate:.3f}"
+        print(f"| {engine} | {label} | {rate} | {rss_mib:.0f} |")
+    print("\ncpdmd: the second half of its steps (the summary's ns_per_day_second_half); GROMACS: the "
+          "second half too (-resethway); OpenMM: after 10 warm-up steps. * a whole run's rate.")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
 //! Time per force group on the FS bilayer (37,001 atoms) at the thesis settings, 1 and 2 threads,
 //! the pair-list build and the cutoff pair sum in both precisions, and the mixed-precision error
-//! against double: `cargo bench -p md --bench forces`. With `-- --kernel-only [REPEATS]` only
-//! the mixed-precision pair sum (the fastest kernel, forces only), on 1 and 2 threads: the best
-//! and the median of REPEATS (default 30) timed calls, and a hash of the forces' bits, to compare
-//! kernel variants.
+//! against double: `cargo bench -p md --bench forces`. With `-- --kernel-only [REPEATS
+//! [BUFFER_NM]]` only the mixed-precision pair sum (the fastest kernel, forces only) over a list
+//! of radius r_c + BUFFER_NM (default md.run's 0.1), on 1 and 2 threads: the best and the median
+//! of REPEATS (default 30) timed calls, and a hash of the forces' bits, to compare kernel
+//! variants and list radii.
 
 use std::time::Instant;
 
@@ -125,6 +126,25 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(at) = args.iter().position(|a| a == "--kernel-only") {
         let repeats = args.get(at + 1).and_then(|r| r.parse().ok()).unwrap_or(30);
+        // The list radius r_c + buffer: the md.run default 0.1 nm unless given.
+        let buffer = args
+            .get(at + 2)
+            .and_then(|b| b.parse().ok())
+            .unwrap_or(settings.pair_buffer_nm);
+        let list = PairList::build(
+            &positions,
+            system.box_nm,
+            settings.cutoff_nm,
+            buffer,
+            &exclusions,
+        )
+        .unwrap();
+        println!(
+            "list radius {:.3} nm: {} pairs, {} 8-lane rows",
+            list.list_radius_nm,
+            list.n_pairs(),
+            list.n_tile_rows()
+        );
         time_kernel_only(&system, &list, &positions, cutoff, repeats);
         return;
     }

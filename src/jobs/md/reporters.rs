@@ -341,18 +341,50 @@ pub struct JobControl<'a> {
     pub started: Instant,
     pub start_step: u64,
     pub segments: Option<&'a RefCell<SegmentRun>>,
+    /// When and at which step this run passed the middle of its remaining steps.
+    pub halfway: Option<(Instant, u64)>,
 }
 
 impl JobControl<'_> {
+    pub fn new<'a>(
+        ctx: &'a JobContext,
+        first_step: u64,
+        total_steps: u64,
+        start_step: u64,
+        segments: Option<&'a RefCell<SegmentRun>>,
+    ) -> JobControl<'a> {
+        JobControl {
+            ctx,
+            first_step,
+            total_steps,
+            started: Instant::now(),
+            start_step,
+            segments,
+            halfway: None,
+        }
+    }
+
     /// Simulated ns per wall day since the run started or resumed.
     pub fn ns_per_day(&self, dynamics: &Dynamics) -> f64 {
-        let wall_s = self.started.elapsed().as_secs_f64();
-        let steps = dynamics.state.step - self.start_step;
-        if wall_s > 0.0 {
-            steps as f64 * dynamics.settings.dt_ps * 1e-3 / wall_s * 86_400.0
-        } else {
-            0.0
-        }
+        rate_ns_per_day(self.started, self.start_step, dynamics)
+    }
+
+    /// Simulated ns per wall day over the second half of this run's steps (None before it
+    /// began): the steady rate, without the first evaluation and the first pair list, as
+    /// GROMACS's `mdrun -resethway` reports it.
+    pub fn ns_per_day_second_half(&self, dynamics: &Dynamics) -> Option<f64> {
+        let (at, step) = self.halfway?;
+        (dynamics.state.step > step).then(|| rate_ns_per_day(at, step, dynamics))
+    }
+}
+
+fn rate_ns_per_day(since: Instant, since_step: u64, dynamics: &Dynamics) -> f64 {
+    let wall_s = since.elapsed().as_secs_f64();
+    let steps = dynamics.state.step - since_step;
+    if wall_s > 0.0 {
+        steps as f64 * dynamics.settings.dt_ps * 1e-3 / wall_s * 86_400.0
+    } else {
+        0.0
     }
 }
 
@@ -373,6 +405,11 @@ impl RunControl<JobError> for JobControl<'_> {
     }
 
     fn after_step(&mut self, dynamics: &mut Dynamics) -> Result<(), JobError> {
+        let end_step = self.first_step + self.total_steps;
+        let step = dynamics.state.step;
+        if self.halfway.is_none() && 2 * step >= self.start_step + end_step {
+            self.halfway = Some((Instant::now(), step));
+        }
         match self.segments {
             Some(segments) => segments.borrow_mut().after_step(dynamics),
             None => Ok(()),

@@ -45,7 +45,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::cell::RefCell;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The most coordinates (atoms × frames × 3) one trajectory may hold: 8 GB of f32 in each of
 /// its files (frames are streamed to disk, so this bounds the disk, not the memory).
@@ -1142,14 +1142,13 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         }),
         None => None,
     };
-    let mut control = JobControl {
+    let mut control = JobControl::new(
         ctx,
         first_step,
-        total_steps: plan.total_steps,
-        started: Instant::now(),
-        start_step: dynamics.state.step,
-        segments: segment_run.as_ref(),
-    };
+        plan.total_steps,
+        dynamics.state.step,
+        segment_run.as_ref(),
+    );
     let mut blown_up = false;
     // A cancel or a blow-up ends the run; the series, trajectory and summary so far are
     // written like a complete run's, and the job then ends with the error (checkpoint kept).
@@ -1199,6 +1198,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         });
     let wall_s = control.started.elapsed().as_secs_f64();
     let ns_per_day = control.ns_per_day(&dynamics);
+    let ns_per_day_second_half = control.ns_per_day_second_half(&dynamics);
     let start_step = control.start_step;
     drop(reporters);
     drop(profiles);
@@ -1267,6 +1267,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "simulated_ps": (dynamics.state.step - first_step) as f64 * plan.settings.dt_ps,
         "time_ps": dynamics.state.step as f64 * plan.settings.dt_ps,
         "ns_per_day": ns_per_day,
+        "ns_per_day_second_half": ns_per_day_second_half,
         "wall_seconds": wall_s,
         "degrees_of_freedom": dynamics.degrees_of_freedom(),
         "pair_list_builds": dynamics.evaluator.pair_list_builds(),
