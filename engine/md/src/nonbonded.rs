@@ -601,6 +601,9 @@ pub fn exclusion_correction(
     )
 }
 
+/// Excluded pairs per parallel task of [`exclusion_correction_with`].
+const EXCLUSION_BLOCK: usize = 1024;
+
 /// [`exclusion_correction`], its energy summed only when `energy` (0 otherwise); the forces
 /// and the virial are the same bits either way.
 #[allow(clippy::too_many_arguments)]
@@ -621,7 +624,7 @@ pub fn exclusion_correction_with(
     // any number of threads). Collected in blocks: one vector of every pair would be a fresh
     // mapping of megabytes, page faults and all, at every evaluation (it was 60 % of the time).
     let pairs: Vec<Vec<Option<(f64, Vec3, f64)>>> = exclusions
-        .par_chunks(1024)
+        .par_chunks(EXCLUSION_BLOCK)
         .map(|chunk| {
             chunk
                 .iter()
@@ -630,8 +633,8 @@ pub fn exclusion_correction_with(
                     if qq == 0.0 {
                         return None;
                     }
-                    // Excluded pairs are bonded neighbours, far closer than half a box edge: the same
-                    // bits as `minimum_image`.
+                    // Excluded pairs are bonded neighbours, far closer than half a box
+                    // edge: the same bits as `minimum_image`.
                     let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
                     let r2 = dot(d, d);
                     // E = −qq erf(αr)/r, so −(dE/dr)/r = −qq α³ h(αr) (see `ewald_h`).
