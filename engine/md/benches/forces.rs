@@ -37,11 +37,7 @@ fn time_kernel_only(
     use std::hash::{Hash, Hasher};
     let n = system.n_atoms();
     for threads in [1, 2] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        pool(threads).install(|| {
             let mut pairs = CutoffPairs::with_precision(cutoff, n, Precision::Mixed);
             pairs.set_mixed_kernel(MixedKernel::detect()).unwrap();
             let mut forces = vec![[0.0; 3]; n];
@@ -68,6 +64,13 @@ fn time_kernel_only(
             );
         });
     }
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
 }
 
 fn rms(forces: &[Vec3]) -> f64 {
@@ -181,11 +184,7 @@ fn main() {
     }
 
     for threads in [1, 2] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        pool(threads).install(|| {
             for (atom_lists, what) in [
                 (false, "cluster pairs (mixed precision)"),
                 (true, "cluster pairs + per-atom lists (double precision)"),

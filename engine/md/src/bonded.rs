@@ -14,17 +14,12 @@
 //! computed from positions relative to its first atom, which is the same because its forces sum
 //! to zero.
 
-use rayon::prelude::*;
-
 use crate::nonbonded::nearest_image;
 use crate::system::{HarmonicAngle, HarmonicBond, HarmonicImproper, PeriodicTorsion};
 use crate::vector::{Vec3, add, cross, dot, norm, scale, sub};
 
 /// One term's energy and, unless its geometry is degenerate, the forces on its atoms.
 type Contribution<const N: usize> = (f64, Option<[Vec3; N]>);
-
-/// Terms per parallel task of [`sum_in_order`].
-const PARALLEL_BLOCK: usize = 1024;
 
 /// Evaluates every term of `terms` in parallel (`contribution`: None for a term that adds
 /// nothing), then adds the energies, forces and virial in the order of `terms`: the same bits
@@ -37,14 +32,9 @@ fn sum_in_order<T: Sync, const N: usize>(
     forces: &mut [Vec3],
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
-    // Collected in blocks: one vector the size of all the terms would be a fresh mapping of
-    // megabytes, page faults and all, at every evaluation.
-    let contributions: Vec<Vec<Option<Contribution<N>>>> = terms
-        .par_chunks(PARALLEL_BLOCK)
-        .map(|block| block.iter().map(&contribution).collect())
-        .collect();
+    let contributions = crate::ordered_map::map_in_order(terms, contribution);
     let mut energy = 0.0;
-    for (term, c) in terms.iter().zip(contributions.into_iter().flatten()) {
+    for (term, c) in terms.iter().zip(contributions) {
         let Some((term_energy, term_forces)) = c else {
             continue;
         };

@@ -21,6 +21,7 @@ pub mod minimize;
 pub mod neighbour_list;
 pub mod nonbonded;
 pub mod npy;
+pub mod ordered_map;
 pub mod pair_kernels;
 pub mod pairlist;
 pub mod pdb;

@@ -601,9 +601,6 @@ pub fn exclusion_correction(
     )
 }
 
-/// Excluded pairs per parallel task of [`exclusion_correction_with`].
-const EXCLUSION_BLOCK: usize = 1024;
-
 /// [`exclusion_correction`], its energy summed only when `energy` (0 otherwise); the forces
 /// and the virial are the same bits either way.
 #[allow(clippy::too_many_arguments)]
@@ -621,38 +618,29 @@ pub fn exclusion_correction_with(
     let alpha3 = alpha2 * alpha_per_nm;
     let inverse_box = box_nm.map(|edge| 1.0 / edge);
     // The force per pair in parallel; the sums in the order of `exclusions` (the same bits on
-    // any number of threads). Collected in blocks: one vector of every pair would be a fresh
-    // mapping of megabytes, page faults and all, at every evaluation (it was 60 % of the time).
-    let pairs: Vec<Vec<Option<(f64, Vec3, f64)>>> = exclusions
-        .par_chunks(EXCLUSION_BLOCK)
-        .map(|chunk| {
-            chunk
-                .iter()
-                .map(|&[i, j]| {
-                    let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
-                    if qq == 0.0 {
-                        return None;
-                    }
-                    // Excluded pairs are bonded neighbours, far closer than half a box
-                    // edge: the same bits as `minimum_image`.
-                    let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
-                    let r2 = dot(d, d);
-                    // E = −qq erf(αr)/r, so −(dE/dr)/r = −qq α³ h(αr) (see `ewald_h`).
-                    let f_over_r = -qq * alpha3 * ewald_h(alpha2 * r2);
-                    let pair_energy = if energy {
-                        let r = r2.sqrt();
-                        qq * libm::erf(alpha_per_nm * r) / r
-                    } else {
-                        0.0
-                    };
-                    Some((pair_energy, d, f_over_r))
-                })
-                .collect()
-        })
-        .collect();
+    // any number of threads).
+    let pairs = crate::ordered_map::map_in_order(exclusions, |&[i, j]| {
+        let qq = COULOMB_KJ_NM_PER_MOL_E2 * charges_e[i] * charges_e[j];
+        if qq == 0.0 {
+            return None;
+        }
+        // Excluded pairs are bonded neighbours, far closer than half a box edge: the same bits
+        // as `minimum_image`.
+        let d = nearest_image(sub(positions[i], positions[j]), box_nm, inverse_box);
+        let r2 = dot(d, d);
+        // E = −qq erf(αr)/r, so −(dE/dr)/r = −qq α³ h(αr) (see `ewald_h`).
+        let f_over_r = -qq * alpha3 * ewald_h(alpha2 * r2);
+        let pair_energy = if energy {
+            let r = r2.sqrt();
+            qq * libm::erf(alpha_per_nm * r) / r
+        } else {
+            0.0
+        };
+        Some((pair_energy, d, f_over_r))
+    });
     let mut total = 0.0;
-    for (&[i, j], pair) in exclusions.iter().zip(pairs.iter().flatten()) {
-        if let Some((pair_energy, d, f_over_r)) = *pair {
+    for (&[i, j], pair) in exclusions.iter().zip(pairs) {
+        if let Some((pair_energy, d, f_over_r)) = pair {
             total -= pair_energy;
             add_pair(i, j, d, f_over_r, forces, virial);
         }
