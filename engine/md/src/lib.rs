@@ -41,3 +41,4 @@ pub mod temperature_schedule;
 pub mod units;
 pub mod vector;
 pub mod velocities;
+pub mod verlet_buffer;
