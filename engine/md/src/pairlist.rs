@@ -306,6 +306,18 @@ pub struct PairList {
     chunks: Vec<ListChunk>,
     n_pairs: usize,
     reference_positions: Vec<Vec3>,
+    /// Whole tile rows: a row (one i atom against a j-cluster) lists every pair it may hold once
+    /// one of them is within r_list, so that the buffer estimate may count the cluster's extra
+    /// reach ([`crate::verlet_buffer::ROW_LIST`]). The kernels evaluate whole rows anyway.
+    row_masks: bool,
+    /// The inner list, pruned from `chunks` ([`PairList::prune`]) and used in their place until
+    /// the next build, with the positions it was pruned from.
+    inner: Vec<ListChunk>,
+    pruned_from: Option<Vec<Vec3>>,
+    /// Prune scratch: the wrapped positions by slot.
+    prune_x: Vec<f64>,
+    prune_y: Vec<f64>,
+    prune_z: Vec<f64>,
     /// Build scratch: (column, z bits, atom) of every atom, sorted.
     sort_keys: Vec<(u32, u64, u32)>,
     wrapped: Vec<Vec3>,
@@ -341,6 +353,16 @@ impl PairList {
         self.atom_lists
     }
 
+    /// Lists whole tile rows from the next build on (see the field); the per-atom lists, which
+    /// hold exactly the pairs within r_list, rule it out.
+    pub fn set_row_masks(&mut self, row_masks: bool) -> Result<(), String> {
+        if row_masks && self.atom_lists {
+            return Err("row-granular pair lists have no per-atom lists (double precision)".into());
+        }
+        self.row_masks = row_masks;
+        Ok(())
+    }
+
     /// Builds the list again in place, reusing every buffer of the previous build.
     pub fn rebuild(
         &mut self,
@@ -361,19 +383,22 @@ impl PairList {
         }
         self.list_radius_nm = r_list;
         self.buffer_nm = buffer_nm;
+        self.pruned_from = None;
         self.reference_positions.clear();
         self.reference_positions.extend_from_slice(positions);
         self.sort_into_clusters(positions, box_nm);
         let n_clusters = self.clusters.lower.len();
         let n_chunks = MAX_CHUNKS.min(n_clusters);
         self.chunks.resize_with(n_chunks, ListChunk::default);
-        let clusters = &self.clusters;
+        let (clusters, row_masks) = (&self.clusters, self.row_masks);
         self.chunks
             .par_iter_mut()
             .enumerate()
             .for_each(|(k, chunk)| {
                 let range = k * n_clusters / n_chunks..(k + 1) * n_clusters / n_chunks;
-                build_chunk(chunk, range, clusters, exclusions, box_nm, r_list);
+                build_chunk(
+                    chunk, range, clusters, exclusions, box_nm, r_list, row_masks,
+                );
             });
         self.n_pairs = self.chunks.iter().map(|c| c.n_pairs).sum();
         if self.atom_lists {
@@ -557,6 +582,82 @@ impl PairList {
             });
     }
 
+    /// Prunes the list built last to the rows with a pair within `inner_radius_nm` at
+    /// `positions` (GROMACS's dynamic pruning, at row granularity): the kernels then run over
+    /// the inner list until the next build or prune. Pruning keeps the order of the list and the
+    /// rows whole, so the forces are the same bits as over the full list as long as the inner
+    /// list misses no pair within the cutoff. With `box_nm` the box of the build.
+    pub fn prune(&mut self, positions: &[Vec3], box_nm: Vec3, inner_radius_nm: f64) {
+        let n_slots = self.clusters.slot_atom.len();
+        let (slot_atom, image) = (&self.clusters.slot_atom, &self.atom_image);
+        for (axis, v) in [&mut self.prune_x, &mut self.prune_y, &mut self.prune_z]
+            .into_iter()
+            .enumerate()
+        {
+            v.resize(n_slots, 0.0);
+            v.par_iter_mut().zip(slot_atom).for_each(|(x, &atom)| {
+                *x = match atom {
+                    NO_ATOM => 0.0,
+                    atom => {
+                        let atom = atom as usize;
+                        positions[atom][axis] - image[atom][axis] as f64 * box_nm[axis]
+                    }
+                }
+            });
+        }
+        let now = SlotPositions {
+            slot_x: &self.prune_x,
+            slot_y: &self.prune_y,
+            slot_z: &self.prune_z,
+            cluster_atoms: &self.clusters.cluster_atoms,
+        };
+        let r2 = inner_radius_nm * inner_radius_nm;
+        let avx2 = crate::pair_kernels::avx2_available();
+        let shifts = shift_vectors(box_nm);
+        self.inner
+            .resize_with(self.chunks.len(), ListChunk::default);
+        self.inner
+            .par_iter_mut()
+            .zip(&self.chunks)
+            .for_each(|(inner, outer)| {
+                inner.entries.clear();
+                inner.pairs.clear();
+                inner.n_pairs = 0;
+                for entry in &outer.entries {
+                    let first_pair = inner.pairs.len();
+                    let ci = entry.i_cluster as usize;
+                    for pair in &outer.pairs[entry.first_pair as usize..entry.end_pair as usize] {
+                        let s = shifts[pair.shift as usize];
+                        let within = tile_mask(now, ci, pair.j_cluster as usize, s, r2, avx2);
+                        let mask = fill_rows(within & pair.mask) & pair.mask;
+                        if mask != 0 {
+                            inner.n_pairs += mask.count_ones() as usize;
+                            inner.pairs.push(ClusterPair { mask, ..*pair });
+                        }
+                    }
+                    if inner.pairs.len() > first_pair {
+                        inner.entries.push(ClusterEntry {
+                            i_cluster: entry.i_cluster,
+                            first_pair: first_pair as u32,
+                            end_pair: inner.pairs.len() as u32,
+                        });
+                    }
+                }
+                // The outer list's pages: a superset, each zeroed and summed as before.
+                inner.pages.clone_from(&outer.pages);
+                inner.page_bits.clone_from(&outer.page_bits);
+            });
+        match &mut self.pruned_from {
+            Some(from) => from.copy_from_slice(positions),
+            None => self.pruned_from = Some(positions.to_vec()),
+        }
+    }
+
+    /// The positions of the last prune since the build, if any.
+    pub fn pruned_from(&self) -> Option<&[Vec3]> {
+        self.pruned_from.as_deref()
+    }
+
     /// True once some atom has moved more than half the buffer since the build.
     pub fn needs_rebuild(&self, positions: &[Vec3]) -> bool {
         let limit2 = 0.25 * self.buffer_nm * self.buffer_nm;
@@ -575,21 +676,27 @@ impl PairList {
         &self.reference_positions
     }
 
-    /// Atom pairs in the list: exactly the non-excluded pairs within the list radius at the build.
+    /// Atom pairs in the list the kernels use: with per-pair masks exactly the non-excluded
+    /// pairs within the list radius at the build; with row masks, whole rows; after a prune,
+    /// those of the inner list.
     pub fn n_pairs(&self) -> usize {
-        self.n_pairs
+        if self.pruned_from.is_some() {
+            self.inner.iter().map(|c| c.n_pairs).sum()
+        } else {
+            self.n_pairs
+        }
     }
 
-    /// Cluster pairs (8 × 8 tiles) in the list.
+    /// Cluster pairs (8 × 8 tiles) in the list the kernels use.
     pub fn n_cluster_pairs(&self) -> usize {
-        self.chunks.iter().map(|c| c.pairs.len()).sum()
+        self.chunks().iter().map(|c| c.pairs.len()).sum()
     }
 
     /// Tile rows (one i atom against the 8 atoms of a j-cluster) with at least one pair: the
     /// 8-lane vectors the mixed kernel evaluates.
     pub fn n_tile_rows(&self) -> usize {
         let rows = |mask: u64| (0..8).filter(|a| (mask >> (8 * a)) & 0xff != 0).count();
-        self.chunks
+        self.chunks()
             .iter()
             .flat_map(|c| &c.pairs)
             .map(|p| rows(p.mask))
@@ -603,15 +710,20 @@ impl PairList {
     /// Every atom pair of the list as (i, j) atom indices, in list order (for tests and
     /// diagnostics; allocates).
     pub fn atom_pairs(&self) -> Vec<[usize; 2]> {
-        let mut out = Vec::with_capacity(self.n_pairs);
-        for chunk in &self.chunks {
+        let mut out = Vec::with_capacity(self.n_pairs());
+        for chunk in self.chunks() {
             chunk.for_each_atom_pair(&self.clusters.slot_atom, |i, j| out.push([i, j]));
         }
         out
     }
 
+    /// The chunks the kernels run over: the inner list after a prune, else the built one.
     pub(crate) fn chunks(&self) -> &[ListChunk] {
-        &self.chunks
+        if self.pruned_from.is_some() {
+            &self.inner
+        } else {
+            &self.chunks
+        }
     }
 
     pub(crate) fn n_slots(&self) -> usize {
@@ -638,10 +750,39 @@ fn gap2(lo_a: f64, hi_a: f64, lo_b: f64, hi_b: f64) -> f64 {
     gap * gap
 }
 
+/// Wrapped positions by slot (padding at 0), nm, with the real atoms of every cluster: the
+/// build's, or a later step's for pruning.
+#[derive(Clone, Copy)]
+struct SlotPositions<'a> {
+    slot_x: &'a [f64],
+    slot_y: &'a [f64],
+    slot_z: &'a [f64],
+    cluster_atoms: &'a [u8],
+}
+
+impl Clusters {
+    fn build_positions(&self) -> SlotPositions<'_> {
+        SlotPositions {
+            slot_x: &self.slot_x,
+            slot_y: &self.slot_y,
+            slot_z: &self.slot_z,
+            cluster_atoms: &self.cluster_atoms,
+        }
+    }
+}
+
+/// Every byte of `mask` that has a bit set, filled: whole tile rows.
+#[inline]
+fn fill_rows(mask: u64) -> u64 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    let nonzero_high = ((mask & LOW7).wrapping_add(LOW7) | mask) & !LOW7;
+    (nonzero_high >> 7) * 0xff
+}
+
 /// Bits 8a + b of the atom pairs of clusters ci and cj (at image S) within √r2_max, padding
 /// left out.
 #[inline(always)]
-fn tile_mask(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64, avx2: bool) -> u64 {
+fn tile_mask(c: SlotPositions, ci: usize, cj: usize, shift: Vec3, r2_max: f64, avx2: bool) -> u64 {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the caller detected AVX2; the slots of both clusters lie inside the arrays.
@@ -651,7 +792,7 @@ fn tile_mask(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64, avx2:
     tile_mask_portable(c, ci, cj, shift, r2_max)
 }
 
-fn tile_mask_portable(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
+fn tile_mask_portable(c: SlotPositions, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
     let (i0, j0) = (ci * CLUSTER_SIZE, cj * CLUSTER_SIZE);
     let xj: [f64; CLUSTER_SIZE] = std::array::from_fn(|b| c.slot_x[j0 + b]);
     let yj: [f64; CLUSTER_SIZE] = std::array::from_fn(|b| c.slot_y[j0 + b]);
@@ -679,7 +820,7 @@ fn tile_mask_portable(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f
 /// (no fused multiply–add), so the same bits, and the list stays exact.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn tile_mask_avx2(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
+unsafe fn tile_mask_avx2(c: SlotPositions, ci: usize, cj: usize, shift: Vec3, r2_max: f64) -> u64 {
     use std::arch::x86_64::*;
     let (i0, j0) = (ci * CLUSTER_SIZE, cj * CLUSTER_SIZE);
     let load = |v: &[f64], at: usize| {
@@ -688,9 +829,9 @@ unsafe fn tile_mask_avx2(c: &Clusters, ci: usize, cj: usize, shift: Vec3, r2_max
         unsafe { _mm256_loadu_pd(lanes.as_ptr()) }
     };
     let (xj, yj, zj) = (
-        [load(&c.slot_x, j0), load(&c.slot_x, j0 + 4)],
-        [load(&c.slot_y, j0), load(&c.slot_y, j0 + 4)],
-        [load(&c.slot_z, j0), load(&c.slot_z, j0 + 4)],
+        [load(c.slot_x, j0), load(c.slot_x, j0 + 4)],
+        [load(c.slot_y, j0), load(c.slot_y, j0 + 4)],
+        [load(c.slot_z, j0), load(c.slot_z, j0 + 4)],
     );
     let limit = _mm256_set1_pd(r2_max);
     let mut mask = 0u64;
@@ -726,6 +867,7 @@ fn build_chunk(
     exclusions: &ExclusionTable,
     box_nm: Vec3,
     r_list: f64,
+    row_masks: bool,
 ) {
     chunk.entries.clear();
     chunk.pairs.clear();
@@ -804,10 +946,16 @@ fn build_chunk(
                         if d2 >= r2 {
                             continue;
                         }
-                        let mut mask =
-                            tile_mask(c, ci, cj, s, r2, avx2) & !chunk.exclusion_bits[cj];
+                        let mut allowed = !chunk.exclusion_bits[cj];
                         if cj == ci && shift == ZERO_SHIFT {
-                            mask &= UPPER_TRIANGLE;
+                            allowed &= UPPER_TRIANGLE;
+                        }
+                        let mut mask =
+                            tile_mask(c.build_positions(), ci, cj, s, r2, avx2) & allowed;
+                        if row_masks {
+                            // Real atoms only: padding rows have no bits, padding columns none.
+                            let real_j = (1u64 << c.cluster_atoms[cj]) - 1;
+                            mask = fill_rows(mask) & allowed & (real_j * 0x0101_0101_0101_0101);
                         }
                         if mask != 0 {
                             chunk.n_pairs += mask.count_ones() as usize;
@@ -887,11 +1035,12 @@ mod tests {
             &ExclusionTable::new(2000, &[]),
         )
         .unwrap();
-        let c = &list.clusters;
+        let c = list.clusters.build_positions();
+        let n_clusters = list.clusters.lower.len();
         let shifts = shift_vectors(box_nm);
         let (mut tiles, mut pairs) = (0, 0);
-        for ci in 0..c.lower.len() {
-            for cj in 0..c.lower.len() {
+        for ci in 0..n_clusters {
+            for cj in 0..n_clusters {
                 for &shift in &[shifts[ZERO_SHIFT as usize], shifts[4], shifts[22]] {
                     let scalar = tile_mask_portable(c, ci, cj, shift, 1.21);
                     // SAFETY: AVX2 detected above.

@@ -547,6 +547,93 @@ fn rebuilding_in_place_equals_a_fresh_build() {
     assert!(list.needs_rebuild(&moved));
 }
 
+/// Row masks and pruning: the built list holds every pair within r_list in whole rows; pruned
+/// at moved positions it keeps every listed pair now within the inner radius, only rows with
+/// such a pair, and gives the same bits as the full list while it misses no pair within r_c.
+#[test]
+fn pruned_row_lists_keep_every_pair_within_the_inner_radius() {
+    // A whole row may list a pair at two images of its j-cluster; the box (over 2 r_list)
+    // leaves at most one of them within r_c.
+    let pairs_of = |list: &PairList| {
+        let mut pairs: Vec<[usize; 2]> = list
+            .atom_pairs()
+            .into_iter()
+            .map(|[i, j]| [i.min(j), i.max(j)])
+            .collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs
+    };
+    let box_nm = [3.3, 3.4, 3.2];
+    let n = 1000;
+    let (system, positions) = random_box(box_nm, n, 21);
+    let exclusions = ExclusionTable::new(n, &system.exclusions);
+    let (cutoff, outer, inner) = (1.0, 1.25, 1.05);
+    let mut list = PairList::new(false);
+    list.set_row_masks(true).unwrap();
+    list.rebuild(&positions, box_nm, cutoff, outer - cutoff, &exclusions)
+        .unwrap();
+    let built = pairs_of(&list);
+    let within_outer = brute_force_pairs(&positions, box_nm, outer, &exclusions);
+    assert!(within_outer.iter().all(|p| built.binary_search(p).is_ok()));
+    assert!(
+        built.len() > within_outer.len(),
+        "rows add pairs beyond r_list"
+    );
+    // Every atom moves by at most 0.06 nm per axis: pairs within r_c now were within
+    // 1.0 + 2·0.06·√3 < 1.25 at the build.
+    let mut state = 5u64;
+    let moved: Vec<Vec3> = positions
+        .iter()
+        .map(|p| {
+            std::array::from_fn(|a| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                p[a] + 0.12 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+            })
+        })
+        .collect();
+    let settings = CutoffSettings {
+        cutoff_nm: cutoff,
+        switch: LennardJonesSwitch::Potential { switch_nm: 0.9 },
+        ewald_alpha_per_nm: 3.0,
+    };
+    let full = pair_sum(
+        &list,
+        &system,
+        &moved,
+        settings,
+        Precision::Mixed,
+        MixedKernel::detect(),
+    );
+    list.prune(&moved, box_nm, inner);
+    assert_eq!(list.pruned_from(), Some(&moved[..]));
+    let pruned = pairs_of(&list);
+    assert!(pruned.len() < built.len());
+    assert!(pruned.iter().all(|p| built.binary_search(p).is_ok()));
+    let within_inner = brute_force_pairs(&moved, box_nm, inner, &exclusions);
+    for p in &within_inner {
+        assert!(
+            built.binary_search(p).is_err() || pruned.binary_search(p).is_ok(),
+            "pair {p:?} within the inner radius was pruned"
+        );
+    }
+    let after = pair_sum(
+        &list,
+        &system,
+        &moved,
+        settings,
+        Precision::Mixed,
+        MixedKernel::detect(),
+    );
+    assert!(same_bits(&full, &after), "pruning changed the forces");
+    // A rebuild drops the inner list.
+    list.rebuild(&moved, box_nm, cutoff, outer - cutoff, &exclusions)
+        .unwrap();
+    assert_eq!(list.pruned_from(), None);
+}
+
 struct Fs {
     system: System,
     positions: Vec<Vec3>,
