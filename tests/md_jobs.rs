@@ -98,10 +98,12 @@ fn water_run(checkpoint_interval_s: f64) -> Value {
 }
 
 /// [`water_run`] long enough (500 steps, several wall seconds on a fast machine) to write a
-/// checkpoint every second before it ends, for the tests that interrupt it.
+/// checkpoint every second before it ends, for the tests that interrupt it; its pair list on
+/// the Verlet-buffer schedule, whose build and prune positions a resume must restore.
 fn interrupted_water_run() -> Value {
     let mut spec = water_run(1.0);
     spec["duration_ps"] = json!(1.0);
+    spec["nonbonded"] = json!({"verlet_buffer_tolerance": 0.005});
     spec
 }
 
@@ -114,6 +116,7 @@ fn md_run_writes_series_plots_and_trajectories() {
     assert_eq!(done["status"], "succeeded", "{done}");
     let summary = &done["summary"];
     assert_eq!(summary["steps"], 100);
+    assert!(summary["pair_list"].is_null(), "the exact list: {summary}");
     assert!(summary["ns_per_day"].as_f64().unwrap() > 0.0);
     assert!(
         summary["ns_per_day_second_half"].as_f64().unwrap() > 0.0,
@@ -176,6 +179,21 @@ fn bad_md_specs_name_the_field() {
             json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 0.0015}),
             "duration_ps",
         ),
+        (
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
+                "nonbonded": {"precision": "double", "verlet_buffer_tolerance": 0.005}}),
+            "nonbonded.verlet_buffer_tolerance",
+        ),
+        (
+            json!({"kind": "md.run", "structure": {"preset": "water-box"}, "duration_ps": 1.0,
+                "nonbonded": {"verlet_buffer_tolerance": 0.0}}),
+            "nonbonded.verlet_buffer_tolerance",
+        ),
+        (
+            json!({"kind": "md.energy", "structure": {"preset": "water-box"},
+                "nonbonded": {"verlet_buffer_tolerance": 0.005}}),
+            "nonbonded.verlet_buffer_tolerance",
+        ),
     ] {
         let r = s.post("/api/jobs", &spec.to_string());
         let problem = r.problem(422);
@@ -199,6 +217,11 @@ fn md_run_resumes_after_kill_to_the_same_bits() {
             .lines()
             .any(|l| l.contains("100.0%") && l.ends_with(" ns/day")),
         "the last progress line ends with the rate: {stderr}"
+    );
+    let list = &straight["pair_list"];
+    assert!(
+        list["outer_every_steps"].as_u64().unwrap() > list["prune_every_steps"].as_u64().unwrap(),
+        "{list}"
     );
 
     let data = dir.path().join("server");

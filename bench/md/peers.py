@@ -92,6 +92,8 @@ def gromacs_ns_per_day(steps, threads):
 SP14 = {"slab": {"preset": "amorphous-short-anneal"}, "bilayer": {"preset": "fs-bilayer"},
         "separation_angstrom": 13.9}
 SYSTEM = "fs"
+# cpdmd's nonbonded.verlet_buffer_tolerance (kJ/mol/ps per atom), None: its exact list.
+VERLET_BUFFER_TOLERANCE = None
 
 
 def cpdmd_spec(steps, variant, kind="md.run"):
@@ -108,6 +110,8 @@ def cpdmd_spec(steps, variant, kind="md.run"):
     }
     if precision is not None:
         spec["nonbonded"]["precision"] = precision
+    if VERLET_BUFFER_TOLERANCE is not None and kind == "md.run":
+        spec["nonbonded"]["verlet_buffer_tolerance"] = VERLET_BUFFER_TOLERANCE
     if SYSTEM == "sp14":
         # The same grid spacing as the FS deck's (0.97 A) over the 122 A box.
         spec["structure"] = {"assemble": SP14}
@@ -173,9 +177,13 @@ def main():
                         help="another cpdmd binary (e.g. an earlier commit's) to run beside this one")
     parser.add_argument("--system", default="fs", choices=["fs", "sp14"],
                         help="fs: the FS bilayer; sp14: the assembled SP14 (cpdmd and GROMACS's export only)")
+    parser.add_argument("--verlet-buffer-tolerance", type=float, default=None,
+                        help="cpdmd's scheduled, pruned pair list at this drift (kJ/mol/ps per atom; "
+                             "GROMACS's default 0.005); absent: cpdmd's exact list")
     args = parser.parse_args()
-    global SYSTEM
+    global SYSTEM, VERLET_BUFFER_TOLERANCE
     SYSTEM = args.system
+    VERLET_BUFFER_TOLERANCE = args.verlet_buffer_tolerance
     engines = args.engines.split(",")
     if SYSTEM == "sp14":
         engines = [e for e in engines if e != "openmm"]

@@ -23,6 +23,7 @@ use crate::pme::{self, PmeSettings, ReciprocalPme};
 use crate::restraints::{ConstantForce, PositionRestraints, Reselection, SelectionState};
 use crate::system::System;
 use crate::vector::{Tensor3, Vec3, add_tensor, norm, sub};
+use crate::verlet_buffer::{self, BufferModel, ListSchedule};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Electrostatics {
@@ -276,12 +277,36 @@ impl Evaluation {
     }
 }
 
+/// The steps of a scheduled pair list: the step of the coming evaluations (set by the
+/// dynamics, [`ForceEvaluator::set_step`]) and those of the last build and prune.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct ListClock {
+    step: Option<u64>,
+    /// None: built by an evaluation without a step (a minimiser's), rebuilt at the first step.
+    built: Option<u64>,
+    pruned: u64,
+}
+
+/// What continues a scheduled pair list bit for bit after the build positions
+/// ([`ForceEvaluator::pair_list_reference`]): the steps of its build and prune and the positions
+/// it was pruned from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairListSchedule {
+    pub built_step: Option<u64>,
+    pub pruned_step: u64,
+    pub pruned_from: Option<Vec<Vec3>>,
+}
+
 /// The parameterised system with its pair list, PME grids and scratch space.
 pub struct ForceEvaluator {
     pub system: System,
     pub settings: ForceSettings,
     exclusions: ExclusionTable,
     pair_list: Option<PairList>,
+    /// When the list is built and pruned ([`ForceEvaluator::set_pair_list_schedule`]); without
+    /// one it is rebuilt once an atom has moved half the buffer, and misses no pair.
+    schedule: Option<ListSchedule>,
+    list_clock: ListClock,
     pairs: CutoffPairs,
     pme: Option<ReciprocalPme>,
     alpha_per_nm: f64,
@@ -354,6 +379,8 @@ impl ForceEvaluator {
             system,
             settings,
             pair_list: None,
+            schedule: None,
+            list_clock: ListClock::default(),
             pme,
             alpha_per_nm,
             pair_list_builds: 0,
@@ -502,26 +529,239 @@ impl ForceEvaluator {
         self.build_pair_list(reference)
     }
 
-    /// (Re)builds the pair list in place (it keeps its buffers from one build to the next);
-    /// double precision needs its per-atom lists too.
-    fn build_pair_list(&mut self, positions: &[Vec3]) -> Result<(), String> {
-        let atom_lists = self.settings.precision == Precision::Double;
-        let list = self
-            .pair_list
-            .get_or_insert_with(|| PairList::new(atom_lists));
-        let built = list.rebuild(
+    /// Builds and prunes the pair list on `schedule` from now on: at the steps the dynamics
+    /// give ([`ForceEvaluator::set_step`]) it is built every `outer_every_steps` steps to the
+    /// outer radius, with whole tile rows, and pruned to the inner radius every
+    /// `prune_every_steps`; pairs that come within the cutoff before the next build or prune are
+    /// missed, at the energy drift the schedule was chosen for ([`crate::verlet_buffer`]).
+    /// Evaluations without a step keep the list exact (rebuilt or re-pruned once an atom has
+    /// moved half a buffer). Double precision (the reference arithmetic, whose per-atom lists
+    /// hold exactly the pairs within r_list) refuses a schedule.
+    pub fn set_pair_list_schedule(&mut self, schedule: ListSchedule) -> Result<(), String> {
+        if self.settings.precision == Precision::Double {
+            return Err(
+                "a scheduled pair list needs mixed precision; double precision keeps the exact list"
+                    .into(),
+            );
+        }
+        let rc = self.settings.cutoff_nm;
+        if !(schedule.inner_radius_nm >= rc && schedule.outer_radius_nm >= schedule.inner_radius_nm)
+            || schedule.prune_every_steps == 0
+            || schedule.outer_every_steps == 0
+        {
+            return Err(format!(
+                "pair-list schedule {schedule:?} does not fit the cutoff {rc} nm"
+            ));
+        }
+        self.schedule = Some(schedule);
+        self.pair_list = None;
+        Ok(())
+    }
+
+    /// The schedule of [`ForceEvaluator::set_pair_list_schedule`], if any.
+    pub fn pair_list_schedule(&self) -> Option<ListSchedule> {
+        self.schedule
+    }
+
+    /// The Verlet-buffer model of this system at `temperature_k` and time step `dt_ps`, the
+    /// density from `positions`: what [`ListSchedule::choose`] needs.
+    pub fn buffer_model(&self, positions: &[Vec3], temperature_k: f64, dt_ps: f64) -> BufferModel {
+        let cutoff = verlet_buffer::CutoffModel {
+            cutoff_nm: self.settings.cutoff_nm,
+            switch: self.settings.switch,
+            ewald_alpha_per_nm: self.pme.as_ref().map(|_| self.alpha_per_nm),
+        };
+        BufferModel::new(&self.system, positions, temperature_k, dt_ps, cutoff)
+    }
+
+    /// The step of the evaluations that follow (the dynamics call this before each): a
+    /// scheduled pair list is built and pruned by it.
+    pub fn set_step(&mut self, step: u64) {
+        self.list_clock.step = Some(step);
+    }
+
+    /// The steps and prune positions of a scheduled list, for a checkpoint (None without a
+    /// schedule or before the first build).
+    pub fn pair_list_schedule_state(&self) -> Option<PairListSchedule> {
+        let list = self.pair_list.as_ref()?;
+        self.schedule?;
+        Some(PairListSchedule {
+            built_step: self.list_clock.built,
+            pruned_step: self.list_clock.pruned,
+            pruned_from: list.pruned_from().map(<[_]>::to_vec),
+        })
+    }
+
+    /// Restores a scheduled list as a checkpoint left it: built from `reference`
+    /// ([`ForceEvaluator::restore_pair_list`]), then pruned from the stored positions.
+    pub fn restore_pair_list_schedule(
+        &mut self,
+        reference: &[Vec3],
+        state: &PairListSchedule,
+    ) -> Result<(), String> {
+        let schedule = self
+            .schedule
+            .ok_or("the checkpoint's pair list was scheduled; this run's is not")?;
+        self.restore_pair_list(reference)?;
+        if let (Some(from), Some(list)) = (&state.pruned_from, self.pair_list.as_mut()) {
+            if from.len() != reference.len() {
+                return Err(format!(
+                    "pair-list prune positions: {} for {} atoms",
+                    from.len(),
+                    reference.len()
+                ));
+            }
+            list.prune(from, self.system.box_nm, schedule.inner_radius_nm);
+        }
+        self.list_clock.built = state.built_step;
+        self.list_clock.pruned = state.pruned_step;
+        Ok(())
+    }
+
+    /// The pairs within the cutoff at `positions` that the pair list of the last short-range
+    /// evaluation lacks (a scheduled list's missed pairs; none for the exact list), and their
+    /// Lennard-Jones plus real-space Coulomb energy in double precision, kJ/mol: a diagnostic
+    /// for benchmarks and tests (it builds an exact list, so it is slow). None before a list
+    /// exists.
+    pub fn missed_pairs(&self, positions: &[Vec3]) -> Option<Result<(usize, f64), String>> {
+        let list = self.pair_list.as_ref()?;
+        let exact = match PairList::build(
             positions,
             self.system.box_nm,
             self.settings.cutoff_nm,
-            self.settings.pair_buffer_nm,
+            0.0,
             &self.exclusions,
-        );
+        ) {
+            Ok(exact) => exact,
+            Err(e) => return Some(Err(e)),
+        };
+        let normalised = |pairs: Vec<[usize; 2]>| {
+            let mut pairs: Vec<[usize; 2]> = pairs
+                .into_iter()
+                .map(|[i, j]| [i.min(j), i.max(j)])
+                .collect();
+            pairs.sort_unstable();
+            pairs.dedup();
+            pairs
+        };
+        let listed = normalised(list.atom_pairs());
+        let settings = nonbonded::CutoffSettings {
+            cutoff_nm: self.settings.cutoff_nm,
+            switch: self.settings.switch,
+            ewald_alpha_per_nm: self.alpha_per_nm,
+        };
+        let two_alpha_over_sqrt_pi = 2.0 * self.alpha_per_nm / std::f64::consts::PI.sqrt();
+        let (mut count, mut energy) = (0, 0.0);
+        for [i, j] in normalised(exact.atom_pairs()) {
+            if listed.binary_search(&[i, j]).is_ok() {
+                continue;
+            }
+            let d =
+                crate::pairlist::minimum_image(sub(positions[i], positions[j]), self.system.box_nm);
+            let r2 = crate::vector::dot(d, d);
+            if r2 >= settings.cutoff_nm * settings.cutoff_nm {
+                continue;
+            }
+            let charge_product = crate::units::COULOMB_KJ_NM_PER_MOL_E2
+                * self.system.charges_e[i]
+                * self.system.charges_e[j];
+            let pair = nonbonded::cutoff_pair(
+                self.system.lennard_jones.pair(i, j),
+                charge_product,
+                r2,
+                &settings,
+                two_alpha_over_sqrt_pi,
+            );
+            count += 1;
+            energy += pair.lennard_jones_energy + pair.coulomb_energy;
+        }
+        Some(Ok((count, energy)))
+    }
+
+    /// The pair list's buffer beyond the cutoff: the schedule's outer one, or the settings'.
+    fn list_buffer_nm(&self) -> f64 {
+        match self.schedule {
+            Some(schedule) => schedule.outer_radius_nm - self.settings.cutoff_nm,
+            None => self.settings.pair_buffer_nm,
+        }
+    }
+
+    /// Builds, prunes or keeps the pair list before a short-range evaluation at `positions`.
+    fn refresh_pair_list(&mut self, positions: &[Vec3]) -> Result<(), String> {
+        let Some(list) = &self.pair_list else {
+            return self.build_pair_list(positions);
+        };
+        let clock = self.list_clock;
+        match (self.schedule, clock.step) {
+            (Some(schedule), Some(step)) => {
+                let expired = clock
+                    .built
+                    .is_none_or(|built| step < built || step >= built + schedule.outer_every_steps);
+                if expired {
+                    self.build_pair_list(positions)
+                } else {
+                    if schedule.prunes() && step >= clock.pruned + schedule.prune_every_steps {
+                        self.prune_pair_list(positions, schedule, step);
+                    }
+                    Ok(())
+                }
+            }
+            (Some(schedule), None) => {
+                let inner_buffer = schedule.inner_radius_nm - self.settings.cutoff_nm;
+                if list.needs_rebuild(positions) {
+                    self.build_pair_list(positions)
+                } else {
+                    if list
+                        .pruned_from()
+                        .is_some_and(|from| moved_more_than(positions, from, inner_buffer / 2.0))
+                    {
+                        self.prune_pair_list(positions, schedule, clock.pruned);
+                    }
+                    Ok(())
+                }
+            }
+            (None, _) if list.needs_rebuild(positions) => self.build_pair_list(positions),
+            (None, _) => Ok(()),
+        }
+    }
+
+    fn prune_pair_list(&mut self, positions: &[Vec3], schedule: ListSchedule, step: u64) {
+        if let Some(list) = self.pair_list.as_mut() {
+            list.prune(positions, self.system.box_nm, schedule.inner_radius_nm);
+            self.list_clock.pruned = step;
+        }
+    }
+
+    /// (Re)builds the pair list in place (it keeps its buffers from one build to the next);
+    /// double precision needs its per-atom lists too. A scheduled list is built with whole
+    /// rows to the outer radius and pruned at once.
+    fn build_pair_list(&mut self, positions: &[Vec3]) -> Result<(), String> {
+        let atom_lists = self.settings.precision == Precision::Double;
+        let buffer = self.list_buffer_nm();
+        let list = self
+            .pair_list
+            .get_or_insert_with(|| PairList::new(atom_lists));
+        let built = list.set_row_masks(self.schedule.is_some()).and_then(|()| {
+            list.rebuild(
+                positions,
+                self.system.box_nm,
+                self.settings.cutoff_nm,
+                buffer,
+                &self.exclusions,
+            )
+        });
         if built.is_err() {
             self.pair_list = None;
-        } else {
-            self.pair_list_builds += 1;
+            return built;
         }
-        built
+        self.pair_list_builds += 1;
+        let step = self.list_clock.step.unwrap_or(0);
+        self.list_clock.built = self.list_clock.step;
+        self.list_clock.pruned = step;
+        if let Some(schedule) = self.schedule.filter(ListSchedule::prunes) {
+            self.prune_pair_list(positions, schedule, step);
+        }
+        Ok(())
     }
 
     /// Which term of `group` puts the largest force on `atom`, and that force's magnitude
@@ -618,13 +858,8 @@ impl ForceEvaluator {
         energies: bool,
     ) -> Result<(), String> {
         out.clear();
-        if groups.contains(&ForceGroup::ShortRange)
-            && self
-                .pair_list
-                .as_ref()
-                .is_none_or(|list| list.needs_rebuild(positions))
-        {
-            self.build_pair_list(positions)?;
+        if groups.contains(&ForceGroup::ShortRange) {
+            self.refresh_pair_list(positions)?;
         }
         for term in ForceTerm::ALL {
             if groups.contains(&term.group()) {
@@ -653,13 +888,8 @@ impl ForceEvaluator {
         out: &mut Evaluation,
     ) -> Result<(), String> {
         out.clear();
-        if term.group() == ForceGroup::ShortRange
-            && self
-                .pair_list
-                .as_ref()
-                .is_none_or(|list| list.needs_rebuild(positions))
-        {
-            self.build_pair_list(positions)?;
+        if term.group() == ForceGroup::ShortRange {
+            self.refresh_pair_list(positions)?;
         }
         self.compute_term(
             term,
@@ -760,6 +990,7 @@ impl ForceEvaluator {
 pub struct ReplacedBox {
     box_nm: Vec3,
     pair_list: Option<PairList>,
+    list_clock: ListClock,
 }
 
 /// Box changes (a barostat's trials).
@@ -771,7 +1002,7 @@ impl ForceEvaluator {
     /// short-range evaluation builds one anew. Refuses a box narrower than two pair-list radii
     /// along any axis (the list's own check) and leaves everything as it was.
     pub fn set_box(&mut self, box_nm: Vec3) -> Result<ReplacedBox, String> {
-        let r_list = self.settings.cutoff_nm + self.settings.pair_buffer_nm;
+        let r_list = self.settings.cutoff_nm + self.list_buffer_nm();
         if let Some(a) = (0..3).find(|&a| box_nm[a].is_nan() || box_nm[a] < 2.0 * r_list) {
             return Err(format!(
                 "box edge {} = {} nm is shorter than twice the pair-list radius {r_list} nm",
@@ -785,6 +1016,7 @@ impl ForceEvaluator {
         let replaced = ReplacedBox {
             box_nm: self.system.box_nm,
             pair_list: self.pair_list.take(),
+            list_clock: self.list_clock,
         };
         self.system.box_nm = box_nm;
         Ok(replaced)
@@ -799,11 +1031,24 @@ impl ForceEvaluator {
         }
         self.system.box_nm = replaced.box_nm;
         self.pair_list = replaced.pair_list;
+        self.list_clock = ListClock {
+            step: self.list_clock.step,
+            ..replaced.list_clock
+        };
     }
 }
 
 /// The system with every charge switched off, the 1-4 charge products included: what is left of
 /// a term is its Lennard-Jones part.
+/// Whether some atom of `positions` lies more than `distance` from its place in `from`.
+fn moved_more_than(positions: &[Vec3], from: &[Vec3], distance: f64) -> bool {
+    use rayon::prelude::*;
+    positions.par_iter().zip(from).any(|(p, q)| {
+        let d = sub(*p, *q);
+        crate::vector::dot(d, d) > distance * distance
+    })
+}
+
 /// Checks restraints and constant forces against a system of `n_atoms` atoms.
 fn validate_external(
     n_atoms: usize,

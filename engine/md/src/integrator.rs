@@ -294,6 +294,7 @@ impl Dynamics {
         step: u64,
         all: bool,
     ) -> Result<(), BlowUp> {
+        self.evaluator.set_step(step);
         let positions = &self.state.positions_nm;
         let every = self.weight(group, step).unwrap_or(1.0) as u64;
         let barostat_trial = (self.barostat.as_deref()).is_some_and(|run| run.is_due(step));

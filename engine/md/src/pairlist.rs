@@ -38,8 +38,12 @@
 //! a run resumed from a checkpoint (which rebuilds its list from other positions) continues
 //! bitwise.
 //!
-//! Rebuild policy: the list stays valid while no atom has moved more than buffer/2 since the
-//! build ([`PairList::needs_rebuild`]).
+//! **Rebuild policy.** Exact: the list stays valid while no atom has moved more than buffer/2
+//! since the build ([`PairList::needs_rebuild`]). Scheduled (GROMACS's Verlet-buffer scheme,
+//! [`crate::verlet_buffer`]): the list is built with whole tile rows
+//! ([`PairList::set_row_masks`]) every so many steps and pruned to an inner radius in between
+//! ([`PairList::prune`]); pairs that come within r_c before the next build or prune are missed,
+//! at the energy drift the schedule was chosen for.
 
 use rayon::prelude::*;
 

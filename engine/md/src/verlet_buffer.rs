@@ -316,13 +316,18 @@ impl BufferModel {
             }
         }
         let mut classes: Vec<AtomClass> = Vec::new();
-        for atom in 0..n {
-            let mass = system.masses_amu[atom];
+        let atoms = system
+            .masses_amu
+            .iter()
+            .zip(&system.charges_e)
+            .zip(&system.lennard_jones.type_of_atom)
+            .zip(&heaviest);
+        for (((&mass, &charge), &lj_type), constraint) in atoms {
             let class = AtomClass {
                 mass_amu: mass,
-                charge_e: system.charges_e[atom],
-                lj_type: system.lennard_jones.type_of_atom[atom],
-                constraint: heaviest[atom].filter(|&(partner, _)| partner > 0.4 * mass),
+                charge_e: charge,
+                lj_type,
+                constraint: constraint.filter(|&(partner, _)| partner > 0.4 * mass),
                 count: 1,
             };
             match classes

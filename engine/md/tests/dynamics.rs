@@ -375,3 +375,84 @@ fn the_run_loop_reports_on_schedule_and_stops_when_told() {
     }
     assert_eq!(looped.state.step, 12);
 }
+
+/// A pair list on GROMACS's Verlet-buffer schedule (built every tens of steps, pruned between):
+/// the pairs it misses cost less energy than the tolerance allows over a list's life, and the
+/// run is bitwise the same on 1 and 2 threads and after a resume from the build positions, the
+/// prune positions and the steps of both.
+#[test]
+fn scheduled_pair_list_misses_little_and_resumes_bitwise() {
+    use md::verlet_buffer::{ListSchedule, ROW_LIST};
+    let settings = langevin(0.002, 1, 1, 5);
+    let mixed = ForceSettings {
+        precision: md::evaluator::Precision::Mixed,
+        ..force_settings()
+    };
+    let (system, _) = water_box();
+    let start = equilibrated();
+    let schedule = {
+        let evaluator = ForceEvaluator::new(system.clone(), mixed).unwrap();
+        let model = evaluator.buffer_model(&start.positions_nm, 303.0, settings.dt_ps);
+        ListSchedule::choose(&model, 0.005, 1, ROW_LIST)
+    };
+    println!("{schedule:?}");
+    assert!(
+        schedule.prunes() && schedule.outer_every_steps >= 20,
+        "{schedule:?}"
+    );
+    let scheduled = || {
+        let mut evaluator = ForceEvaluator::new(system.clone(), mixed).unwrap();
+        evaluator.set_pair_list_schedule(schedule).unwrap();
+        evaluator
+    };
+    let steps = schedule.outer_every_steps + schedule.prune_every_steps + 3;
+    let run = |threads: usize, steps: u64, probe: bool| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let constraints = Constraints::new(&system, 1e-10).unwrap();
+                let mut d =
+                    Dynamics::start(scheduled(), constraints, settings, start.clone()).unwrap();
+                let mut worst = 0.0f64;
+                for _ in 0..steps {
+                    d.step().unwrap();
+                    if probe {
+                        let (_, energy) = d
+                            .evaluator
+                            .missed_pairs(&d.state.positions_nm)
+                            .unwrap()
+                            .unwrap();
+                        worst = worst.max(energy.abs());
+                    }
+                }
+                let reference = d.evaluator.pair_list_reference().unwrap().to_vec();
+                let pruning = d.evaluator.pair_list_schedule_state().unwrap();
+                (d.state, reference, pruning, worst)
+            })
+    };
+    let (one, _, _, worst) = run(1, steps, true);
+    let per_atom = worst / system.n_atoms() as f64;
+    let allowed = 0.005 * schedule.outer_every_steps as f64 * settings.dt_ps;
+    println!(
+        "largest missed energy {worst:.3e} kJ/mol, {per_atom:.2e} per atom (allowed {allowed:.1e})"
+    );
+    assert!(per_atom < allowed);
+    let (two, _, _, _) = run(2, steps, false);
+    assert!(one == two, "1 and 2 threads differ");
+    // Resume between two prunes of the second outer list.
+    let at = schedule.outer_every_steps + schedule.prune_every_steps / 2;
+    let (half, reference, pruning, _) = run(2, at, false);
+    assert!(pruning.pruned_from.is_some());
+    let mut evaluator = scheduled();
+    evaluator
+        .restore_pair_list_schedule(&reference, &pruning)
+        .unwrap();
+    let constraints = Constraints::new(&system, 1e-10).unwrap();
+    let mut resumed = Dynamics::resume(evaluator, constraints, settings, half).unwrap();
+    for _ in at..steps {
+        resumed.step().unwrap();
+    }
+    assert!(resumed.state == one, "resume differs");
+}

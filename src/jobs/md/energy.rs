@@ -31,7 +31,14 @@ pub struct EnergySpec {
 pub fn validate(spec: &Value, _limits: &Limits) -> Result<(), FieldError> {
     let s: EnergySpec = parse(spec)?;
     s.structure.validate("structure")?;
-    s.nonbonded.validate("nonbonded")
+    s.nonbonded.validate("nonbonded")?;
+    if s.nonbonded.verlet_buffer_tolerance.is_some() {
+        return Err(FieldError::new(
+            "nonbonded.verlet_buffer_tolerance",
+            "md.energy evaluates one configuration with the exact list; the tolerance is md.run's",
+        ));
+    }
+    Ok(())
 }
 
 fn both_units(kj: f64) -> Value {

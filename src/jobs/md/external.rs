@@ -178,6 +178,7 @@ pub fn run(
         positions_nm: final_state.positions_nm,
         velocities_nm_per_ps: final_state.velocities_nm_per_ps,
         pair_list_reference: None,
+        pair_list_schedule: None,
         reference_positions_nm: exported.loaded.positions.clone(),
         barostat: None,
     };

@@ -196,6 +196,9 @@ pub struct RunCheckpoint {
     /// Positions of the last pair-list build: the mixed-precision sum depends on the list's
     /// tiles, so a resume rebuilds the list from them to continue bitwise.
     pub pair_list_reference: Option<Vec<Vec3>>,
+    /// A scheduled pair list's steps and prune positions (runs with a Verlet-buffer tolerance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair_list_schedule: Option<md::evaluator::PairListSchedule>,
     /// The clock the DCD's header was started with, when it is not this checkpoint's spec's
     /// (a run continued across a smaller time step). Absent: the spec's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -320,6 +323,7 @@ impl Reporter<JobError> for Checkpoints<'_> {
             first_step: self.first_step,
             minimisation: self.minimisation.clone(),
             pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
+            pair_list_schedule: dynamics.evaluator.pair_list_schedule_state(),
             dcd_clock: self.dcd_clock,
             pressure_profile,
             observables,

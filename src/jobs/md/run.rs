@@ -30,7 +30,7 @@ use crate::jobs::trajectory::{DcdLayout, TrajectoryFiles};
 use crate::plots::xy::{Curve, XyChart};
 use md::barostat::BarostatSettings;
 use md::constraints::Constraints;
-use md::evaluator::ForceEvaluator;
+use md::evaluator::{ForceEvaluator, PairListSchedule};
 use md::integrator::{Dynamics, DynamicsState, IntegratorSettings, Thermostat};
 use md::minimize::{MinimizeError, MinimizeSettings, steepest_descent};
 use md::pdb::PdbStructure;
@@ -40,6 +40,7 @@ use md::run::{Reporter, RunStop};
 use md::selection::Selection;
 use md::units::KJ_PER_KCAL;
 use md::vector::Vec3;
+use md::verlet_buffer::{ListSchedule, ROW_LIST};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -546,6 +547,15 @@ pub fn validate(spec: &Value, limits: &Limits) -> Result<(), FieldError> {
 pub(super) fn checked_plan(s: &RunSpec) -> Result<Plan, FieldError> {
     s.structure.validate("structure")?;
     s.nonbonded.validate("nonbonded")?;
+    if s.nonbonded.verlet_buffer_tolerance.is_some()
+        && s.nonbonded.precision == Some(super::spec::PrecisionSpec::Double)
+    {
+        return Err(FieldError::new(
+            "nonbonded.verlet_buffer_tolerance",
+            "needs \"precision\": \"mixed\": double precision is the reference arithmetic and \
+             keeps the exact list",
+        ));
+    }
     check_count(
         "minimize.max_iterations",
         s.minimize.max_iterations,
@@ -1018,6 +1028,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         .and_then(|e| e.with_external(restraints, forces))
         .and_then(|e| e.with_reselections(reselections))
         .map_err(failed)?;
+    let list_schedule = s
+        .nonbonded
+        .verlet_buffer_tolerance
+        .map(|tolerance| scheduled_pair_list(&mut evaluator, &loaded, &s, &plan, tolerance))
+        .transpose()?;
     let layout = series_layout(
         &s,
         segment_run
@@ -1059,7 +1074,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
                 evaluator.set_box(box_nm).map_err(failed)?;
             }
             if let Some(reference) = &c.pair_list_reference {
-                evaluator.restore_pair_list(reference).map_err(failed)?;
+                restore_pair_list(&mut evaluator, reference, c.pair_list_schedule.as_ref())?;
             }
             evaluator
                 .restore_reselections(c.reselections)
@@ -1087,7 +1102,11 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             let (dynamics, minimisation) = match loaded.start.take() {
                 Some(Start::Continue(state)) => {
                     if let Some(reference) = &state.pair_list_reference {
-                        evaluator.restore_pair_list(reference).map_err(failed)?;
+                        restore_pair_list(
+                            &mut evaluator,
+                            reference,
+                            state.pair_list_schedule.as_ref(),
+                        )?;
                     }
                     evaluator.start_reselections(&state.positions_nm);
                     let barostat_state = state.barostat.map(|b| *b);
@@ -1240,6 +1259,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
             positions_nm: dynamics.state.positions_nm.clone(),
             velocities_nm_per_ps: dynamics.state.velocities_nm_per_ps.clone(),
             pair_list_reference: dynamics.evaluator.pair_list_reference().map(<[_]>::to_vec),
+            pair_list_schedule: dynamics.evaluator.pair_list_schedule_state(),
             // A chained run continues the last segment: its restraints refer to where it began.
             reference_positions_nm: match &segment_run {
                 Some(run) => run.state.start_positions_nm.clone(),
@@ -1271,6 +1291,7 @@ pub fn run(spec: &Value, ctx: &mut JobContext) -> Result<Value, JobError> {
         "wall_seconds": wall_s,
         "degrees_of_freedom": dynamics.degrees_of_freedom(),
         "pair_list_builds": dynamics.evaluator.pair_list_builds(),
+        "pair_list": list_schedule,
         "precision": format!("{:?}", settings.precision).to_lowercase(),
         "final": {
             "potential_kJ_mol": last.potential_kj,
@@ -1389,6 +1410,55 @@ pub(super) fn minimise(
 
 /// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
 /// velocities at the thermostat's temperature from the run's seed.
+/// Puts the evaluator's pair list on the schedule GROMACS's Verlet-buffer estimate chooses at
+/// `tolerance` (kJ/mol/ps per atom) for this system, temperature and time step, the density from
+/// the structure's positions (so a resumed job chooses the same); returns what the summary
+/// reports of it.
+fn scheduled_pair_list(
+    evaluator: &mut ForceEvaluator,
+    loaded: &Loaded,
+    s: &RunSpec,
+    plan: &Plan,
+    tolerance: f64,
+) -> Result<Value, JobError> {
+    let settings = &plan.settings;
+    let model = evaluator.buffer_model(
+        &loaded.positions,
+        s.integrator.temperature_k,
+        settings.dt_ps,
+    );
+    let schedule = ListSchedule::choose(&model, tolerance, settings.short_range_every, ROW_LIST);
+    evaluator.set_pair_list_schedule(schedule).map_err(failed)?;
+    let rc = evaluator.settings.cutoff_nm;
+    Ok(json!({
+        "verlet_buffer_tolerance_kJ_mol_ps": tolerance,
+        "effective_density_per_nm3": model.density_per_nm3(),
+        "outer_every_steps": schedule.outer_every_steps,
+        "outer_radius_nm": schedule.outer_radius_nm,
+        "outer_buffer_nm": schedule.outer_radius_nm - rc,
+        "prune_every_steps": schedule.prune_every_steps,
+        "inner_radius_nm": schedule.inner_radius_nm,
+        "inner_buffer_nm": schedule.inner_radius_nm - rc,
+        "estimated_drift_kJ_mol_ps": {"outer": schedule.outer_drift, "inner": schedule.inner_drift},
+    }))
+}
+
+/// Rebuilds the pair list a checkpoint or final state left: with its schedule's prune when this
+/// run has a schedule too, else from the build positions alone.
+fn restore_pair_list(
+    evaluator: &mut ForceEvaluator,
+    reference: &[Vec3],
+    schedule: Option<&PairListSchedule>,
+) -> Result<(), JobError> {
+    match schedule {
+        Some(state) if evaluator.pair_list_schedule().is_some() => {
+            evaluator.restore_pair_list_schedule(reference, state)
+        }
+        _ => evaluator.restore_pair_list(reference),
+    }
+    .map_err(failed)
+}
+
 fn fresh_start(
     s: &RunSpec,
     plan: &Plan,

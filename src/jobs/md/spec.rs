@@ -243,6 +243,13 @@ pub struct NonbondedSpec {
     /// `double` or `mixed`; the default is the kind's (md.energy double, md.run mixed).
     #[serde(default)]
     pub precision: Option<PrecisionSpec>,
+    /// md.run only, mixed precision: the energy drift tolerated from pairs the list misses,
+    /// kJ/mol/ps per atom (GROMACS's `verlet-buffer-tolerance`, whose default is 0.005). The run
+    /// then builds its list on a schedule with dynamic pruning chosen by GROMACS's Verlet-buffer
+    /// estimate (reported in the summary's `pair_list`), and `pair_buffer_angstrom` is unused.
+    /// Absent (the default): the exact list, rebuilt once an atom has moved half the buffer.
+    #[serde(default)]
+    pub verlet_buffer_tolerance: Option<f64>,
 }
 
 impl Default for NonbondedSpec {
@@ -254,6 +261,7 @@ impl Default for NonbondedSpec {
             pme: PmeSpec::default(),
             pair_buffer_angstrom: buffer(),
             precision: None,
+            verlet_buffer_tolerance: None,
         }
     }
 }
@@ -280,6 +288,14 @@ impl NonbondedSpec {
             0.0,
             5.0,
         )?;
+        if let Some(tolerance) = self.verlet_buffer_tolerance {
+            check(
+                &format!("{path}.verlet_buffer_tolerance"),
+                tolerance,
+                1e-6,
+                1.0,
+            )?;
+        }
         let pme = &self.pme;
         check(
             &format!("{path}.pme.spacing_angstrom"),

@@ -26,6 +26,9 @@ pub struct FinalState {
     pub velocities_nm_per_ps: Vec<Vec3>,
     /// Positions at the last pair-list build: restoring them gives the same forces bit for bit.
     pub pair_list_reference: Option<Vec<Vec3>>,
+    /// A scheduled pair list's steps and prune positions (runs with a Verlet-buffer tolerance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair_list_schedule: Option<md::evaluator::PairListSchedule>,
     /// The positions the run's restraints and coordinate selections referred to (where its
     /// chain started): a run continuing this state refers to them too, so that it is one
     /// longer run.
