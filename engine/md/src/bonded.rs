@@ -197,24 +197,37 @@ impl DihedralGeometry {
     }
 }
 
-/// E = k (1 + cos(n φ − φ0)) summed over `torsions`.
+/// E = k (1 + cos(n φ − φ0)) summed over `torsions`. Consecutive terms on the same four atoms
+/// (a CHARMM dihedral's several multiplicities, which the force field lists together) share one
+/// angle and one force evaluation: dE/dφ is summed over them first, as the forces are linear in
+/// it.
 pub fn periodic_torsions(
     torsions: &[PeriodicTorsion],
     positions: &[Vec3],
     forces: &mut [Vec3],
     virial: &mut [[f64; 3]; 3],
 ) -> f64 {
-    let contribution = |torsion: &PeriodicTorsion| {
-        let (phi, geometry) = dihedral(positions, torsion.atoms)?;
-        let n = torsion.periodicity as f64;
-        let argument = n * phi - torsion.phase_rad;
-        let energy = torsion.k_kj_per_mol * (1.0 + argument.cos());
-        let de_dphi = -torsion.k_kj_per_mol * n * argument.sin();
+    let mut groups: Vec<std::ops::Range<usize>> = Vec::new();
+    for (k, torsion) in torsions.iter().enumerate() {
+        match groups.last_mut() {
+            Some(group) if torsions[group.start].atoms == torsion.atoms => group.end = k + 1,
+            _ => groups.push(k..k + 1),
+        }
+    }
+    let contribution = |group: &std::ops::Range<usize>| {
+        let (phi, geometry) = dihedral(positions, torsions[group.start].atoms)?;
+        let (mut energy, mut de_dphi) = (0.0, 0.0);
+        for torsion in &torsions[group.clone()] {
+            let n = torsion.periodicity as f64;
+            let (sin, cos) = (n * phi - torsion.phase_rad).sin_cos();
+            energy += torsion.k_kj_per_mol * (1.0 + cos);
+            de_dphi -= torsion.k_kj_per_mol * n * sin;
+        }
         Some((energy, Some(geometry.forces(de_dphi))))
     };
     sum_in_order(
-        torsions,
-        |torsion| torsion.atoms,
+        &groups,
+        |group| torsions[group.start].atoms,
         contribution,
         positions,
         forces,
