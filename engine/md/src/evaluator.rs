@@ -635,16 +635,7 @@ impl ForceEvaluator {
             Ok(exact) => exact,
             Err(e) => return Some(Err(e)),
         };
-        let normalised = |pairs: Vec<[usize; 2]>| {
-            let mut pairs: Vec<[usize; 2]> = pairs
-                .into_iter()
-                .map(|[i, j]| [i.min(j), i.max(j)])
-                .collect();
-            pairs.sort_unstable();
-            pairs.dedup();
-            pairs
-        };
-        let listed = normalised(list.atom_pairs());
+        let listed = list.distinct_atom_pairs();
         let settings = nonbonded::CutoffSettings {
             cutoff_nm: self.settings.cutoff_nm,
             switch: self.settings.switch,
@@ -652,7 +643,7 @@ impl ForceEvaluator {
         };
         let two_alpha_over_sqrt_pi = 2.0 * self.alpha_per_nm / std::f64::consts::PI.sqrt();
         let (mut count, mut energy) = (0, 0.0);
-        for [i, j] in normalised(exact.atom_pairs()) {
+        for [i, j] in exact.distinct_atom_pairs() {
             if listed.binary_search(&[i, j]).is_ok() {
                 continue;
             }

@@ -721,6 +721,19 @@ impl PairList {
         out
     }
 
+    /// The distinct atom pairs of the list as (i < j), sorted: a row-granular list may carry a
+    /// pair at two images of a j-cluster (at most one within r_c). For tests and diagnostics.
+    pub fn distinct_atom_pairs(&self) -> Vec<[usize; 2]> {
+        let mut pairs: Vec<[usize; 2]> = self
+            .atom_pairs()
+            .into_iter()
+            .map(|[i, j]| [i.min(j), i.max(j)])
+            .collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs
+    }
+
     /// The chunks the kernels run over: the inner list after a prune, else the built one.
     pub(crate) fn chunks(&self) -> &[ListChunk] {
         if self.pruned_from.is_some() {

@@ -360,6 +360,13 @@ impl BufferModel {
         self.density_per_nm3
     }
 
+    /// k_B T t² for a list life of `lifetime_steps`, kJ/mol ps²: m times the variance of a free
+    /// atom's displacement along one axis.
+    fn kt_t2(&self, lifetime_steps: u64) -> f64 {
+        let t = lifetime_steps as f64 * self.dt_ps;
+        BOLTZMANN_KJ_PER_MOL_K * self.temperature_k * t * t
+    }
+
     /// The energy drift, kJ/mol/ps per atom, of a list of radius `r_list_nm` and cluster
     /// `shape`, last used `lifetime_steps` after its build and rebuilt every `every_steps`.
     pub fn drift(
@@ -370,8 +377,7 @@ impl BufferModel {
         shape: ClusterShape,
     ) -> f64 {
         let rc = self.model.cutoff_nm;
-        let t = lifetime_steps as f64 * self.dt_ps;
-        let kt_t2 = BOLTZMANN_KJ_PER_MOL_K * self.temperature_k * t * t;
+        let kt_t2 = self.kt_t2(lifetime_steps);
         let buffer = r_list_nm - rc;
         let lj_switch = switch_jet(self.model.switch, rc);
         let repulsion = Jet::inverse_power(rc, 12).times(lj_switch);
@@ -421,8 +427,7 @@ impl BufferModel {
         shape: ClusterShape,
     ) -> f64 {
         let rc = self.model.cutoff_nm;
-        let t = lifetime_steps as f64 * self.dt_ps;
-        let kt_t2 = BOLTZMANN_KJ_PER_MOL_K * self.temperature_k * t * t;
+        let kt_t2 = self.kt_t2(lifetime_steps);
         let lightest = self
             .classes
             .iter()

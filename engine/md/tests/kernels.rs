@@ -554,16 +554,7 @@ fn rebuilding_in_place_equals_a_fresh_build() {
 fn pruned_row_lists_keep_every_pair_within_the_inner_radius() {
     // A whole row may list a pair at two images of its j-cluster; the box (over 2 r_list)
     // leaves at most one of them within r_c.
-    let pairs_of = |list: &PairList| {
-        let mut pairs: Vec<[usize; 2]> = list
-            .atom_pairs()
-            .into_iter()
-            .map(|[i, j]| [i.min(j), i.max(j)])
-            .collect();
-        pairs.sort_unstable();
-        pairs.dedup();
-        pairs
-    };
+    let pairs_of = PairList::distinct_atom_pairs;
     let box_nm = [3.3, 3.4, 3.2];
     let n = 1000;
     let (system, positions) = random_box(box_nm, n, 21);
