@@ -641,5 +641,12 @@ mod tests {
         assert!(schedule.prunes(), "{schedule:?}");
         assert!(schedule.inner_radius_nm < schedule.outer_radius_nm);
         assert!(schedule.outer_drift <= 0.005 && schedule.inner_drift <= 0.005);
+        // Short-range forces every 2 steps (the thesis's MTS): every interval a multiple of 2.
+        let mts = ListSchedule::choose(&model, 0.005, 2, ROW_LIST);
+        assert!(
+            mts.outer_every_steps.is_multiple_of(2) && mts.prune_every_steps.is_multiple_of(2),
+            "{mts:?}"
+        );
+        assert!(mts.outer_drift <= 0.005 && mts.inner_drift <= 0.005);
     }
 }
