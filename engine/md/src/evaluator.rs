@@ -702,10 +702,7 @@ impl ForceEvaluator {
                 if list.needs_rebuild(positions) {
                     self.build_pair_list(positions)
                 } else {
-                    if list
-                        .pruned_from()
-                        .is_some_and(|from| moved_more_than(positions, from, inner_buffer / 2.0))
-                    {
+                    if list.needs_prune(positions, inner_buffer) {
                         self.prune_pair_list(positions, schedule, clock.pruned);
                     }
                     Ok(())
@@ -746,11 +743,9 @@ impl ForceEvaluator {
             return built;
         }
         self.pair_list_builds += 1;
-        let step = self.list_clock.step.unwrap_or(0);
         self.list_clock.built = self.list_clock.step;
-        self.list_clock.pruned = step;
         if let Some(schedule) = self.schedule.filter(ListSchedule::prunes) {
-            self.prune_pair_list(positions, schedule, step);
+            self.prune_pair_list(positions, schedule, self.list_clock.step.unwrap_or(0));
         }
         Ok(())
     }
@@ -1029,17 +1024,6 @@ impl ForceEvaluator {
     }
 }
 
-/// The system with every charge switched off, the 1-4 charge products included: what is left of
-/// a term is its Lennard-Jones part.
-/// Whether some atom of `positions` lies more than `distance` from its place in `from`.
-fn moved_more_than(positions: &[Vec3], from: &[Vec3], distance: f64) -> bool {
-    use rayon::prelude::*;
-    positions.par_iter().zip(from).any(|(p, q)| {
-        let d = sub(*p, *q);
-        crate::vector::dot(d, d) > distance * distance
-    })
-}
-
 /// Checks restraints and constant forces against a system of `n_atoms` atoms.
 fn validate_external(
     n_atoms: usize,
@@ -1076,6 +1060,8 @@ fn validate_reselections(
     Ok(())
 }
 
+/// The system with every charge switched off, the 1-4 charge products included: what is left of
+/// a term is its Lennard-Jones part.
 fn uncharged(system: &System) -> System {
     let mut uncharged = system.clone();
     uncharged.charges_e.fill(0.0);

@@ -664,15 +664,15 @@ impl PairList {
 
     /// True once some atom has moved more than half the buffer since the build.
     pub fn needs_rebuild(&self, positions: &[Vec3]) -> bool {
-        let limit2 = 0.25 * self.buffer_nm * self.buffer_nm;
-        positions.len() != self.reference_positions.len()
-            || positions
-                .par_iter()
-                .zip(&self.reference_positions)
-                .any(|(p, q)| {
-                    let d = crate::vector::sub(*p, *q);
-                    crate::vector::dot(d, d) > limit2
-                })
+        moved_more_than(positions, &self.reference_positions, 0.5 * self.buffer_nm)
+    }
+
+    /// True once the list is pruned and some atom has moved more than half of `inner_buffer_nm`
+    /// (the inner radius beyond the cutoff) since the prune.
+    pub fn needs_prune(&self, positions: &[Vec3], inner_buffer_nm: f64) -> bool {
+        self.pruned_from
+            .as_deref()
+            .is_some_and(|from| moved_more_than(positions, from, 0.5 * inner_buffer_nm))
     }
 
     /// The positions of the last build.
@@ -758,6 +758,17 @@ impl PairList {
     pub(crate) fn cluster_origin(&self) -> &[Vec3] {
         &self.clusters.origin
     }
+}
+
+/// Whether `positions` and `from` differ in length or some atom lies more than `distance` from
+/// its place in `from`.
+fn moved_more_than(positions: &[Vec3], from: &[Vec3], distance: f64) -> bool {
+    let limit2 = distance * distance;
+    positions.len() != from.len()
+        || positions.par_iter().zip(from).any(|(p, q)| {
+            let d = crate::vector::sub(*p, *q);
+            crate::vector::dot(d, d) > limit2
+        })
 }
 
 /// Squared distance between two intervals, [lo_a, hi_a] and [lo_b, hi_b] (0 if they overlap).

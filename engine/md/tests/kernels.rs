@@ -590,14 +590,17 @@ fn pruned_row_lists_keep_every_pair_within_the_inner_radius() {
         switch: LennardJonesSwitch::Potential { switch_nm: 0.9 },
         ewald_alpha_per_nm: 3.0,
     };
-    let full = pair_sum(
-        &list,
-        &system,
-        &moved,
-        settings,
-        Precision::Mixed,
-        MixedKernel::detect(),
-    );
+    let sum = |list: &PairList| {
+        pair_sum(
+            list,
+            &system,
+            &moved,
+            settings,
+            Precision::Mixed,
+            MixedKernel::detect(),
+        )
+    };
+    let full = sum(&list);
     list.prune(&moved, box_nm, inner);
     assert_eq!(list.pruned_from(), Some(&moved[..]));
     let pruned = pairs_of(&list);
@@ -610,14 +613,7 @@ fn pruned_row_lists_keep_every_pair_within_the_inner_radius() {
             "pair {p:?} within the inner radius was pruned"
         );
     }
-    let after = pair_sum(
-        &list,
-        &system,
-        &moved,
-        settings,
-        Precision::Mixed,
-        MixedKernel::detect(),
-    );
+    let after = sum(&list);
     assert!(same_bits(&full, &after), "pruning changed the forces");
     // A rebuild drops the inner list.
     list.rebuild(&moved, box_nm, cutoff, outer - cutoff, &exclusions)

@@ -1408,8 +1408,6 @@ pub(super) fn minimise(
     }))
 }
 
-/// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
-/// velocities at the thermostat's temperature from the run's seed.
 /// Puts the evaluator's pair list on the schedule GROMACS's Verlet-buffer estimate chooses at
 /// `tolerance` (kJ/mol/ps per atom) for this system, temperature and time step, the density from
 /// the structure's positions (so a resumed job chooses the same); returns what the summary
@@ -1459,6 +1457,8 @@ fn restore_pair_list(
     .map_err(failed)
 }
 
+/// A run from a structure's positions: steepest descent when asked, then Maxwell–Boltzmann
+/// velocities at the thermostat's temperature from the run's seed.
 fn fresh_start(
     s: &RunSpec,
     plan: &Plan,
